@@ -1,0 +1,254 @@
+"""Contours per object, refined to the sub-pixel edge, with the object's area and moments.
+
+OpenCV traces the material mask (``RETR_CCOMP``: outer boundaries, each with its holes, so
+the holes come grouped with their object). Every traced boundary pixel is then moved along the
+local grey gradient to where the unblurred frame crosses the segmentation level (the two class
+means' midpoint), sampled bilinearly every half pixel along the gradient and interpolated
+linearly between samples: on a clean anti-aliased edge that is the true edge to about a tenth
+of a pixel, corners included (tests/test_vision_contours.py measures it). All of it is
+vectorised over the points of every kept contour at once.
+
+Points are mapped to table millimetres through the calibration before anything is measured, so
+a homography is honoured: area, centroid and the equivalent ellipse (semi-axes 2*sqrt of the
+eigenvalues of the area covariance, which gives a and b back for an a-by-b ellipse) come from
+Green's-theorem sums over the millimetre polygons, holes subtracting. Orientation follows
+graspd.plan: material on the left, so outer contours have positive and holes negative area.
+
+Blobs below ``vision.min_object_area_mm2`` are dropped and holes below
+``vision.min_hole_area_mm2`` filled (counted in ``rejections``); objects cut by the image
+border are kept, flagged ``touches_border`` and counted, for the planner to skip.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from graspd.calibration import Calibration
+from graspd.config import VisionConfig
+from graspd.plan import Contour, SceneObject
+from graspd.vision.io import Grey, to_grey
+from graspd.vision.moments import cyclic, ring_sums
+from graspd.vision.segment import binarise
+
+Array = NDArray[np.float64]
+Index = NDArray[np.intp]
+
+SEARCH_PX = 2.0  # how far along the normal an edge is looked for, each side of a boundary pixel
+STEP_PX = 0.5  # sample spacing along the normal
+EXPECTED_PX = -0.5  # the edge lies half a pixel outside the traced boundary pixel's centre
+
+
+@dataclass
+class VisionResult:
+    """What the vision stage found in one frame."""
+
+    objects: list[SceneObject]
+    notes: list[str] = field(default_factory=list)
+    rejections: Counter[str] = field(default_factory=Counter)
+    mask: Grey | None = None  # 255 = material, before small blobs and holes were dropped
+    polarity: str = "dark"
+    level: float = 0.0
+
+
+@dataclass
+class _Ring:
+    obj: int
+    hole: bool
+    chain: NDArray[Any]  # (N, 2) int32 traced boundary pixels (column, row)
+
+
+def find_objects(image: NDArray[np.generic], vcfg: VisionConfig, cal: Calibration) -> VisionResult:
+    """Segment ``image`` and return its objects, each with its outer contour and its holes."""
+    grey = to_grey(image)
+    seg = binarise(grey, vcfg)
+    result = VisionResult([], list(seg.notes), Counter(), seg.mask, seg.polarity, seg.level)
+    if seg.blank:
+        return result
+    h, w = grey.shape
+    traced, hierarchy = cv2.findContours(seg.mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
+    if hierarchy is None:
+        return result
+    links = hierarchy[0]
+    scale = _max_scale(cal, w, h)
+    min_obj_px = 0.5 * vcfg.min_object_area_mm2 / scale**2
+    min_hole_px = 0.5 * vcfg.min_hole_area_mm2 / scale**2
+    rings: list[_Ring] = []
+    n_obj = 0
+    for i in np.flatnonzero(links[:, 3] < 0):
+        if _area_bound_px(traced[int(i)]) < min_obj_px:
+            result.rejections["small blob"] += 1
+            continue
+        rings.append(_Ring(n_obj, False, traced[int(i)].reshape(-1, 2)))
+        child = links[i, 2]
+        while child >= 0:
+            if _area_bound_px(traced[child]) < min_hole_px:
+                result.rejections["small hole"] += 1
+            else:
+                rings.append(_Ring(n_obj, True, traced[child].reshape(-1, 2)))
+            child = links[child, 0]
+        n_obj += 1
+    if rings:
+        result.objects = _build_objects(rings, seg.signal, seg.level, vcfg, cal, w, h,
+                                        result.rejections)
+    return result
+
+
+def _area_bound_px(chain: NDArray[Any]) -> float:
+    """An upper bound of the area inside a traced boundary (its pixels count half)."""
+    return float(cv2.contourArea(chain)) + 0.5 * float(cv2.arcLength(chain, True)) + 1.0
+
+
+def _max_scale(cal: Calibration, w: int, h: int) -> float:
+    """The largest local mm-per-pixel over the image corners and centre."""
+    base = np.array([[0, 0], [w, 0], [0, h], [w, h], [w / 2, h / 2]], dtype=float)
+    p, px, py = (cal.px_to_mm(base + d) for d in ((0, 0), (1, 0), (0, 1)))
+    jx, jy = px - p, py - p
+    return float(np.sqrt(np.abs(jx[:, 0] * jy[:, 1] - jx[:, 1] * jy[:, 0])).max())
+
+
+def _bilinear(flat: NDArray[np.float32], w: int, h: int, qx: Array, qy: Array) -> Array:
+    """Bilinear samples of a raveled (h, w) image at array coordinates (centres at integers)."""
+    qx = np.clip(qx, 0.0, w - 1.0)
+    qy = np.clip(qy, 0.0, h - 1.0)
+    x0 = np.minimum(qx.astype(np.intp), w - 2)
+    y0 = np.minimum(qy.astype(np.intp), h - 2)
+    fx, fy = qx - x0, qy - y0
+    i = y0 * w + x0
+    v00, v01 = flat.take(i), flat.take(i + 1)
+    v10, v11 = flat.take(i + w), flat.take(i + w + 1)
+    return np.asarray((v00 + (v01 - v00) * fx) * (1.0 - fy) + (v10 + (v11 - v10) * fx) * fy)
+
+
+def refine_edges(signal: NDArray[np.generic], level: float, chain: Index, nxt: Index,
+                 prv: Index, inward: Array) -> Array:
+    """Move traced boundary pixels onto the ``level`` crossing of ``signal`` (material high).
+
+    ``chain`` holds (column, row) pixel indices, ``inward`` a per-point sign (+1 when the
+    material is left of the traced direction) used where the grey gradient is unusable.
+    Returns points in the image frame (origin at the top-left pixel *corner*).
+    """
+    h, w = signal.shape
+    flat = np.asarray(signal, dtype=np.float32).ravel()
+    x, y = chain[:, 0], chain[:, 1]
+    c = y * w + x
+    left = np.where(x > 0, -1, 0)
+    right = np.where(x < w - 1, 1, 0)
+    up = np.where(y > 0, -w, 0)
+    down = np.where(y < h - 1, w, 0)
+
+    def at(i: Index) -> NDArray[np.float32]:
+        return np.asarray(flat.take(i))
+
+    gx = (at(c + up + right) + 2 * at(c + right) + at(c + down + right)
+          - at(c + up + left) - 2 * at(c + left) - at(c + down + left))
+    gy = (at(c + down + left) + 2 * at(c + down) + at(c + down + right)
+          - at(c + up + left) - 2 * at(c + up) - at(c + up + right))
+    tan = (chain[nxt] - chain[prv]).astype(float)
+    geo = inward[:, None] * np.stack([-tan[:, 1], tan[:, 0]], axis=1)
+    geo /= np.maximum(np.hypot(geo[:, 0], geo[:, 1]), 1e-12)[:, None]
+    g = np.stack([gx, gy], axis=1).astype(float)
+    gn = np.hypot(g[:, 0], g[:, 1])
+    use_grad = (gn > 1e-9) & (np.einsum("ij,ij->i", g, geo) > 0)
+    n = np.where(use_grad[:, None], g / np.maximum(gn, 1e-12)[:, None], geo)
+    offs = np.arange(-SEARCH_PX, SEARCH_PX + STEP_PX / 2, STEP_PX)
+    qx = x[:, None] + offs[None, :] * n[:, :1]
+    qy = y[:, None] + offs[None, :] * n[:, 1:]
+    d = _bilinear(flat, w, h, qx, qy) - level
+    a, b = d[:, :-1], d[:, 1:]
+    rising = (a <= 0) & (b > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tc = offs[None, :-1] + STEP_PX * (a / (a - b))
+    cost = np.where(rising, np.abs(tc - EXPECTED_PX), np.inf)
+    k = np.argmin(cost, axis=1)
+    rows = np.arange(len(k))
+    t = np.where(np.isfinite(cost[rows, k]), tc[rows, k], 0.0)
+    return np.asarray(chain + t[:, None] * n + 0.5)
+
+
+def _build_objects(rings: list[_Ring], signal: NDArray[np.generic], level: float,
+                   vcfg: VisionConfig, cal: Calibration, w: int, h: int,
+                   rejections: Counter[str]) -> list[SceneObject]:
+    """Refine every ring at once, measure in millimetres, and assemble the objects."""
+    chain = np.concatenate([r.chain for r in rings]).astype(np.intp)
+    lengths = np.array([len(r.chain) for r in rings], dtype=np.intp)
+    starts, nxt, prv = cyclic(lengths)
+    if vcfg.subpixel and w >= 2 and h >= 2:
+        traced_area = ring_sums(chain.astype(float), nxt, starts)[:, 0]
+        want = np.array([-1.0 if r.hole else 1.0 for r in rings])
+        inward = np.repeat(np.sign(traced_area) * want, lengths)
+        px = refine_edges(signal, level, chain, nxt, prv, inward)
+        # Drop points that refinement made coincide with their predecessor.
+        keep = np.hypot(*(px - px[prv]).T) > 1e-3
+        keep[starts] = True
+        px = px[keep]
+        lengths = np.add.reduceat(keep.astype(np.intp), starts)
+        starts, nxt, prv = cyclic(lengths)
+    else:
+        px = chain.astype(float) + 0.5
+    mm = cal.px_to_mm(px)
+    ref = mm.mean(axis=0)
+    sums = ring_sums(mm - ref, nxt, starts)
+    want_positive = np.array([not r.hole for r in rings])
+    flip = (sums[:, 0] > 0) != want_positive
+    sums[flip] *= -1.0
+
+    by_obj: dict[int, list[int]] = {}
+    for k, r in enumerate(rings):
+        if r.hole and -sums[k, 0] < max(vcfg.min_hole_area_mm2, 1e-9):
+            rejections["small hole"] += 1
+            continue
+        by_obj.setdefault(r.obj, []).append(k)
+    found = []
+    for ks in by_obj.values():
+        total = sums[ks].sum(axis=0)
+        if total[0] < max(vcfg.min_object_area_mm2, 1e-9):
+            rejections["small blob"] += 1
+            continue
+        rings_out = []
+        for cid, k in enumerate([ks[0], *sorted(ks[1:], key=lambda j: sums[j, 0])]):
+            sl = slice(int(starts[k]), int(starts[k] + lengths[k]))
+            p, q = px[sl], mm[sl]
+            if flip[k]:
+                p, q = p[::-1].copy(), q[::-1].copy()
+            rings_out.append(Contour(cid, bool(rings[k].hole), p, q))
+        bx, by, bw, bh = cv2.boundingRect(rings[ks[0]].chain)
+        border = bx <= 0 or by <= 0 or bx + bw >= w or by + bh >= h
+        found.append((total, tuple(rings_out), border))
+    found.sort(key=lambda f: -f[0][0])
+    objects = []
+    for oid, (total, contours, border) in enumerate(found):
+        centroid, semi, axis_deg = _equivalent_ellipse(total)
+        centroid_mm = centroid + ref
+        cpx = cal.mm_to_px(centroid_mm.reshape(1, 2))[0]
+        if border:
+            rejections["border"] += 1
+        objects.append(SceneObject(
+            id=oid, contours=contours,
+            centroid_px=(float(cpx[0]), float(cpx[1])),
+            centroid_mm=(float(centroid_mm[0]), float(centroid_mm[1])),
+            area_mm2=float(total[0]), semi_axes_mm=(float(semi[0]), float(semi[1])),
+            axis_deg=axis_deg, touches_border=border))
+    return objects
+
+
+def _equivalent_ellipse(total: Array) -> tuple[Array, Array, float]:
+    """Centroid, semi-axes (major, minor) and major-axis angle from the area sums.
+
+    The ellipse with the same area covariance: an a-by-b ellipse has variances a²/4 and b²/4
+    along its axes, so each semi-axis is twice the square root of an eigenvalue.
+    """
+    area = total[0]
+    c = total[1:3] / area
+    cov = np.array([[total[3] / area - c[0] ** 2, total[5] / area - c[0] * c[1]],
+                    [total[5] / area - c[0] * c[1], total[4] / area - c[1] ** 2]])
+    evals, evecs = np.linalg.eigh(cov)
+    major = evecs[:, 1]
+    axis_deg = (math.degrees(math.atan2(major[1], major[0])) + 90.0) % 180.0 - 90.0
+    return c, 2.0 * np.sqrt(np.maximum(evals[::-1], 0.0)), float(axis_deg)

@@ -1,0 +1,145 @@
+"""Reading images: any common format, depth and channel layout becomes one grey uint8 frame.
+
+Segmentation works on a single grey channel, so the conversion happens here, once:
+
+* PNG, JPEG, BMP, TIFF (whatever OpenCV decodes), grey or colour (BGR order, as OpenCV gives
+  it), 8- or 16-bit integers (16-bit is mapped by ``v / 257``, so full range stays full range),
+  or floats in [0, 1].
+* Alpha is composited away: transparent pixels become *background*. When the border of the
+  image is mostly opaque, the background grey is the median of the opaque border pixels (the
+  scene's own background); when the border is mostly transparent (a cut-out object), it is
+  black or white, whichever contrasts more with the opaque pixels.
+* An image whose longest side exceeds ``max_image_px`` is downscaled (area averaging) and the
+  result says so: a note for the user and the scale, which :meth:`LoadedImage.calibration_for`
+  folds into the calibration so millimetres stay right.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from graspd.calibration import Calibration
+from graspd.errors import InputError
+
+Grey = NDArray[np.uint8]
+
+
+@dataclass(frozen=True)
+class LoadedImage:
+    """A frame ready for segmentation, and what was done to get it."""
+
+    grey: Grey  # (H, W) uint8
+    path: str | None
+    original_size: tuple[int, int]  # (width, height) before any downscaling
+    scale: tuple[float, float] = (1.0, 1.0)  # (sx, sy): new pixels per original pixel
+    notes: tuple[str, ...] = ()
+
+    @property
+    def width(self) -> int:
+        return int(self.grey.shape[1])
+
+    @property
+    def height(self) -> int:
+        return int(self.grey.shape[0])
+
+    def calibration_for(self, cal: Calibration) -> Calibration:
+        """``cal`` (for the original image) re-expressed for the possibly downscaled frame."""
+        sx, sy = self.scale
+        if sx == 1.0 and sy == 1.0:
+            return cal
+        H = cal.H @ np.diag([1.0 / sx, 1.0 / sy, 1.0])
+        return Calibration(H, cal.mm_per_px / float(np.sqrt(sx * sy)))
+
+
+def read_image(path: str | Path, max_image_px: int = 4096) -> LoadedImage:
+    """Read an image file as a grey frame; every failure is a one-line :class:`InputError`."""
+    p = Path(path)
+    try:
+        data = np.fromfile(p, dtype=np.uint8)
+    except FileNotFoundError:
+        raise InputError(f"image: no such file {p}") from None
+    except IsADirectoryError:
+        raise InputError(f"image: {p} is a directory, not an image file") from None
+    except OSError as err:
+        raise InputError(f"image: cannot read {p}: {err.strerror or err}") from None
+    if data.size == 0:
+        raise InputError(f"image: {p} is empty (0 bytes)")
+    decoded = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+    if decoded is None:
+        raise InputError(f"image: {p} is not a readable image (PNG, JPEG, BMP or TIFF)")
+    grey = to_grey(decoded, what=f"image: {p}")
+    return limit_size(grey, max_image_px, path=str(p))
+
+
+def to_grey(image: NDArray[np.generic], what: str = "image") -> Grey:
+    """Any decoded image array (grey, BGR, BGRA, grey+alpha; uint8/uint16/float) as grey uint8."""
+    a = np.asarray(image)
+    if a.ndim not in (2, 3) or a.size == 0 or min(a.shape[:2]) == 0:
+        raise InputError(f"{what} is empty or not an image (shape {a.shape})")
+    if a.ndim == 3 and a.shape[2] not in (1, 2, 3, 4):
+        raise InputError(f"{what} has {a.shape[2]} channels; expected 1 to 4")
+    if a.dtype == np.uint8 and a.ndim == 2:
+        return a
+    unit = _to_unit(a, what)  # float32 in [0, 1], channels kept
+    if unit.ndim == 2:
+        g = unit
+    else:
+        ch = unit.shape[2]
+        alpha = unit[:, :, -1] if ch in (2, 4) else None
+        if ch in (1, 2):
+            g = unit[:, :, 0]
+        else:
+            g = np.asarray(cv2.cvtColor(np.ascontiguousarray(unit[:, :, :3]),
+                                        cv2.COLOR_BGR2GRAY), dtype=np.float32)
+        if alpha is not None:
+            g = _composite(g, alpha)
+    return np.asarray(np.clip(np.rint(g * 255.0), 0, 255).astype(np.uint8))
+
+
+def _to_unit(a: NDArray[np.generic], what: str) -> NDArray[np.float32]:
+    if a.dtype == np.uint8:
+        return a.astype(np.float32) / np.float32(255.0)
+    if a.dtype == np.uint16:
+        return a.astype(np.float32) / np.float32(65535.0)
+    if np.issubdtype(a.dtype, np.floating):
+        f = np.nan_to_num(a.astype(np.float32), nan=0.0, posinf=1.0, neginf=0.0)
+        return np.asarray(np.clip(f, 0.0, 1.0), dtype=np.float32)
+    raise InputError(f"{what} has unsupported pixel type {a.dtype}")
+
+
+def _composite(g: NDArray[np.float32], alpha: NDArray[np.float32]) -> NDArray[np.float32]:
+    """Composite grey ``g`` over the background grey (see the module docstring)."""
+    border_g = border_pixels(g)
+    border_a = border_pixels(alpha)
+    opaque = border_a > 0.5
+    if opaque.mean() > 0.5:
+        bg = float(np.median(border_g[opaque]))
+    else:
+        inner = g[alpha > 0.5]
+        bg = 1.0 if inner.size and float(np.median(inner)) < 0.5 else 0.0
+    return np.asarray(alpha * g + (1.0 - alpha) * np.float32(bg), dtype=np.float32)
+
+
+def border_pixels(a: NDArray[Any]) -> NDArray[Any]:
+    """The pixels of the one-pixel frame around an image, as a flat array."""
+    return np.concatenate([a[0, :], a[-1, :], a[1:-1, 0], a[1:-1, -1]])
+
+
+def limit_size(grey: Grey, max_image_px: int, path: str | None = None) -> LoadedImage:
+    """Downscale ``grey`` so its longest side is at most ``max_image_px``, saying so."""
+    h, w = grey.shape
+    if max(w, h) <= max_image_px:
+        return LoadedImage(grey, path, (w, h))
+    f = max_image_px / max(w, h)
+    nw, nh = max(1, round(w * f)), max(1, round(h * f))
+    small = cv2.resize(grey, (nw, nh), interpolation=cv2.INTER_AREA)
+    sx, sy = nw / w, nh / h
+    note = (f"image: downscaled {w}x{h} to {nw}x{nh} (longest side above "
+            f"vision.max_image_px = {max_image_px}); mm_per_px scaled by {1 / sx:.4g}")
+    return LoadedImage(np.asarray(small, dtype=np.uint8), path, (w, h), (sx, sy), (note,))
