@@ -7,6 +7,7 @@ frames have x right and y down, seen from the camera.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,7 +26,8 @@ class Calibration:
     mm_per_px: float
 
     @classmethod
-    def from_scale(cls, mm_per_px: float, origin_px: tuple[float, float] = (0.0, 0.0)) -> Calibration:
+    def from_scale(cls, mm_per_px: float,
+                   origin_px: tuple[float, float] = (0.0, 0.0)) -> Calibration:
         s = float(mm_per_px)
         H = np.array([[s, 0.0, -s * origin_px[0]], [0.0, s, -s * origin_px[1]], [0.0, 0.0, 1.0]])
         return cls(H, s)
@@ -33,12 +35,12 @@ class Calibration:
     @classmethod
     def from_config(cls, cfg: CalibrationConfig) -> Calibration:
         if not cfg.homography:
-            ox, oy = (cfg.origin_px + [0.0, 0.0])[:2]
+            ox, oy = [*cfg.origin_px, 0.0, 0.0][:2]
             return cls.from_scale(cfg.mm_per_px, (ox, oy))
         H = np.asarray(cfg.homography, dtype=float)
         if H.shape != (3, 3) or not np.all(np.isfinite(H)) or abs(np.linalg.det(H)) < 1e-12:
             raise ConfigError("config: calibration.homography must be an invertible 3x3 matrix")
-        H = H / H[2, 2] if H[2, 2] != 0 else H
+        H = np.asarray(H / H[2, 2] if H[2, 2] != 0 else H, dtype=np.float64)
         # Local scale at the image origin: sqrt of the Jacobian determinant.
         return cls(H, float(np.sqrt(abs(np.linalg.det(H[:2, :2])))))
 
@@ -48,7 +50,12 @@ class Calibration:
 
     def mm_to_px(self, pts: Array) -> Array:
         """Map (N, 2) table millimetre points back to pixels."""
-        return _apply(np.linalg.inv(self.H), pts)
+        return _apply(self.H_inv, pts)
+
+    @cached_property
+    def H_inv(self) -> Array:
+        """The table-to-image homography, computed once."""
+        return np.asarray(np.linalg.inv(self.H), dtype=np.float64)
 
     def vec_mm_to_px(self, at_mm: Array, vecs: Array) -> Array:
         """Unit directions at points, mapped from the table frame to the image frame."""
