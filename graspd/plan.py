@@ -62,6 +62,9 @@ class Region:
     end_mm: Array  # (2,)
     normal: Array  # (2,) inward unit normal, table frame
     length_mm: float
+    # How far the contour's own normal strays from ``normal`` along the region: the largest
+    # deviation (degrees) in each of equal bins of arc length from start to end (empty: 0).
+    normal_error_deg: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,0 +1,105 @@
+"""Contour curvature by k-angular bending (Rosenfeld and Johnston), in degrees.
+
+The contour is first resampled at uniform arc length (``resample_closed``), so a support of
+``k`` samples is the same arc length everywhere and ``k`` can be given in millimetres.
+
+Definition used throughout the planner: the *k-angular bending* at sample i is the signed
+turning angle, in degrees, from the backward k-vector a = p[i] - p[i-k] to the forward k-vector
+b = p[i+k] - p[i] (Rosenfeld–Johnston's k-cosine measures the angle between p[i-k] - p[i] and
+p[i+k] - p[i]; the bending is 180 degrees minus that angle). It is 0 on a straight stretch, the
+full exterior angle at a polygon corner whose neighbouring edges are longer than k, and about
+k/R radians on a circle of radius R (the chords lie along the tangents k/2 before and after
+i). With the material on the left of the direction of travel (inward normal
+n = (-t_y, t_x), see ``graspd.plan``), turning toward the material is positive: convexities
+are positive, concavities (and the boundary of a hole) negative.
+
+Several contours (an object's outside and holes, or a whole frame's) are processed as one
+batch of *rings*: their samples concatenated, with per-ring cyclic indexing.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+MIN_SAMPLES = 8  # a resampled contour has at least this many points
+
+
+@dataclass(frozen=True)
+class Rings:
+    """Closed contours resampled at uniform arc length, concatenated, with their bending."""
+
+    points: Array  # (N, 2) every ring's samples, ring after ring
+    start: IntArray  # (C,) index of each ring's first sample
+    size: IntArray  # (C,) samples per ring
+    k: IntArray  # (C,) bending support per ring, in samples
+    bending_deg: Array  # (N,) signed k-angular bending of every sample
+    ring: IntArray  # (N,) the ring of each sample
+
+    def cyclic(self, idx: IntArray, offset: IntArray | int) -> IntArray:
+        """Index of the sample ``offset`` steps after sample ``idx`` within its own ring."""
+        r = self.ring[idx]
+        s, m = self.start[r], self.size[r]
+        return np.asarray(s + (idx - s + offset) % m, dtype=np.intp)
+
+
+def resample_rings(contours: Sequence[Array], step_mm: float) -> tuple[Array, IntArray, Array]:
+    """Resample closed polylines at uniform arc length, about ``step_mm`` apart.
+
+    Each ring's perimeter is divided into round(perimeter / step_mm) equal steps (at least
+    ``MIN_SAMPLES``); each ring's first output point is its first input point. Returns the
+    concatenated samples (N, 2), the sample count per ring and each ring's actual step.
+    """
+    rings = [np.asarray(c, dtype=float).reshape(-1, 2) for c in contours]
+    xy = np.concatenate([x for r in rings for x in (r, r[:1])])  # each ring closed
+    d = np.diff(xy, axis=0)
+    seg = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+    ends = np.cumsum([len(r) + 1 for r in rings]) - 1  # each ring's closing point
+    perimeter = np.add.reduceat(np.append(seg, 0.0), np.concatenate([[0], ends[:-1] + 1]))
+    perimeter -= np.append(seg, 0.0)[ends]  # drop the hop from one ring to the next
+    seg[ends[:-1]] = 1.0  # a gap between rings that no target falls in
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    size = np.maximum(MIN_SAMPLES, np.round(perimeter / step_mm)).astype(np.intp)
+    step = np.where(perimeter > 0, perimeter / size, 0.0)
+    first = s[np.concatenate([[0], ends[:-1] + 1])]
+    ring = np.repeat(np.arange(len(rings)), size)
+    local = np.arange(int(size.sum())) - np.repeat(np.cumsum(size) - size, size)
+    t = first[ring] + local * step[ring]
+    pts = np.empty((len(t), 2))
+    pts[:, 0], pts[:, 1] = np.interp(t, s, xy[:, 0]), np.interp(t, s, xy[:, 1])
+    return pts, size, step
+
+
+def curvature_rings(contours: Sequence[Array], k_mm: float, step_mm: float) -> Rings:
+    """Resample every contour and compute the k-angular bending of all their samples."""
+    pts, size, step = resample_rings(contours, step_mm)
+    start = (np.cumsum(size) - size).astype(np.intp)
+    k = np.maximum(1, np.round(k_mm / np.where(step > 0, step, step_mm))).astype(np.intp)
+    k = np.maximum(1, np.minimum(k, (size - 1) // 2)).astype(np.intp)
+    ring = np.repeat(np.arange(len(size)), size).astype(np.intp)
+    rings = Rings(pts, start, size.astype(np.intp), k, np.zeros(len(pts)), ring)
+    idx = np.arange(len(pts))
+    kk = k[ring]
+    a = pts - pts[rings.cyclic(idx, -kk)]  # p[i] - p[i-k]
+    b = pts[rings.cyclic(idx, kk)] - pts  # p[i+k] - p[i]
+    cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    dot = a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]
+    rings.bending_deg[:] = np.degrees(np.arctan2(cross, dot))
+    return rings
+
+
+def resample_closed(points_mm: Array, step_mm: float) -> Array:
+    """One closed polyline (N, 2) resampled at uniform arc length (see ``resample_rings``)."""
+    return resample_rings([points_mm], step_mm)[0]
+
+
+def curvature(points_mm: Array, k_mm: float, step_mm: float) -> tuple[Array, Array, int]:
+    """Resample one contour and compute its bending: (samples (M, 2), bending_deg (M,), k)."""
+    rings = curvature_rings([points_mm], k_mm, step_mm)
+    return rings.points, rings.bending_deg, int(rings.k[0])

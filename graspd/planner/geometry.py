@@ -1,0 +1,156 @@
+"""Shared pieces of the pair and triplet stages: regions as arrays, the robust closure check."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from numpy.typing import NDArray
+
+from graspd.config import PlannerConfig
+from graspd.plan import Region, SceneObject
+from graspd.planner import forceclosure
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+BoolArray = NDArray[np.bool_]
+
+
+def dot2(u: Array, v: Array) -> Array:
+    """Row-wise dot products of (N, 2) arrays."""
+    return np.asarray(u[:, 0] * v[:, 0] + u[:, 1] * v[:, 1])
+
+
+@lru_cache(maxsize=64)
+def pair_indices(n: int) -> tuple[IntArray, IntArray]:
+    """All index pairs i < j of n items, as two arrays."""
+    i, j = np.triu_indices(n, 1)
+    return i.astype(np.intp), j.astype(np.intp)
+
+
+@dataclass(frozen=True)
+class RegionArrays:
+    """R regions as stacked arrays, for vectorised tests over all their combinations."""
+
+    start: Array  # (R, 2)
+    end: Array  # (R, 2)
+    direction: Array  # (R, 2) unit, start -> end
+    normal: Array  # (R, 2) inward unit normal
+    length: Array  # (R,)
+    normal_error_deg: Array  # (R, ERROR_BINS), see Region.normal_error_deg
+
+    def normal_error_at(self, regions: IntArray, u_mm: Array) -> Array:
+        """Bound (degrees) on the true normal's deviation at arc length u along each region.
+
+        The largest deviation in u's bin and in its two neighbours, so a contact a little off
+        its bin (the projection of a contour point on the segment) is still covered.
+        """
+        bins = self.normal_error_deg.shape[1]
+        if bins == 0:
+            return np.zeros(np.shape(u_mm))
+        at = np.minimum(np.maximum(
+            (u_mm / np.maximum(self.length[regions], 1e-12) * bins).astype(np.intp), 0), bins - 1)
+        rows = np.asarray(regions)
+        table = self.normal_error_deg
+        return np.asarray(np.maximum(np.maximum(table[rows, np.maximum(at - 1, 0)],
+                                                table[rows, at]),
+                                     table[rows, np.minimum(at + 1, bins - 1)]))
+
+
+def region_arrays(regions: Sequence[Region]) -> RegionArrays:
+    """Stack the regions' segments, normals and error bins (missing bins count as 0)."""
+    start = np.array([r.start_mm for r in regions], dtype=float).reshape(-1, 2)
+    end = np.array([r.end_mm for r in regions], dtype=float).reshape(-1, 2)
+    normal = np.array([r.normal for r in regions], dtype=float).reshape(-1, 2)
+    direction = normal[:, ::-1] * np.array([1.0, -1.0])  # n = (-d_y, d_x)
+    length = np.array([r.length_mm for r in regions], dtype=float)
+    bins = max((len(r.normal_error_deg) for r in regions), default=0)
+    error = np.zeros((len(regions), bins))
+    for i, r in enumerate(regions):
+        if r.normal_error_deg:
+            error[i, :len(r.normal_error_deg)] = r.normal_error_deg
+    return RegionArrays(start, end, direction, normal, length, error)
+
+
+def closure_scale(obj: SceneObject) -> tuple[Array, float]:
+    """Torque reference and length scale for ε: the centroid and the mean semi-axis."""
+    scale = float(np.mean(obj.semi_axes_mm))
+    return np.asarray(obj.centroid_mm, dtype=float), scale if scale > 0 else 1.0
+
+
+def verified_epsilon(contacts: Array, normals: Array, error_deg: Array, obj: SceneObject,
+                     cfg: PlannerConfig, focus: Array | None = None) -> Array:
+    """Nominal ε (μ = tan β) of each grasp that passes the robust test; 0 for the others.
+
+    A grasp is reported when the result exceeds ``forceclosure.MIN_EPSILON``.
+
+    contacts, normals, error_deg: (B, n, 2), (B, n, 2), (B, n). The robust test narrows each
+    contact's friction cone by the bound on its normal's error (``normal_error_at``) plus
+    ``normal_tolerance_deg``: a grasp in force closure with those cones is in force closure for
+    every true normal within that angle of the region normal (the true cone contains the
+    narrowed one, and force closure only grows with the cones). For two contacts the robust
+    test is Nguyen's condition, which is exact; for three, a grasp whose ``focus`` (B, 2) is
+    certified by ``focus_closure`` skips the exact test with the narrowed cones, the others
+    take it. The nominal ε always comes from the exact wrench-space test.
+    """
+    if len(contacts) == 0:
+        return np.zeros(0)
+    center, scale = closure_scale(obj)
+    robust_deg = np.minimum(np.maximum(
+        cfg.beta_deg - error_deg - cfg.normal_tolerance_deg, 0.0), 89.0)
+    if contacts.shape[1] == 2:
+        robust = pair_closure(contacts, normals, robust_deg)
+    else:
+        robust = (focus_closure(contacts, normals, focus, robust_deg) if focus is not None
+                  else np.zeros(len(contacts), dtype=bool))
+        unsure = np.flatnonzero(~robust)
+        robust[unsure] = forceclosure.is_force_closure(
+            contacts[unsure], normals[unsure], np.tan(np.radians(robust_deg[unsure])),
+            center, scale)
+    out = np.zeros(len(contacts))
+    out[robust] = forceclosure.epsilon(contacts[robust], normals[robust],
+                                       math.tan(math.radians(cfg.beta_deg)), center, scale)
+    return out
+
+
+def _within(direction: Array, normal: Array, half_angle_deg: Array) -> BoolArray:
+    """Whether each direction lies strictly inside the cone of that half-angle about normal."""
+    length = np.sqrt(np.sum(direction * direction, axis=-1))
+    cos = np.sum(direction * normal, axis=-1) / np.where(length > 0, length, 1.0)
+    return np.asarray((length > 0) & (half_angle_deg > 0)
+                      & (cos > np.cos(np.radians(half_angle_deg))))
+
+
+def pair_closure(contacts: Array, normals: Array, half_angle_deg: Array) -> BoolArray:
+    """Nguyen's exact test for two frictional contacts: the grasp line strictly inside both
+    cones (B, 2) of the given half-angles, pointing into the object at both (squeeze) or out
+    of the gap at both (expansion)."""
+    line = contacts[:, 1] - contacts[:, 0]
+    length = np.sqrt(dot2(line, line))
+    cos0 = dot2(line, normals[:, 0]) / np.where(length > 0, length, 1.0)
+    cos1 = -dot2(line, normals[:, 1]) / np.where(length > 0, length, 1.0)
+    lim = np.cos(np.radians(half_angle_deg))
+    ok = (length > 0) & (half_angle_deg[:, 0] > 0) & (half_angle_deg[:, 1] > 0)
+    squeeze = (cos0 > lim[:, 0]) & (cos1 > lim[:, 1])
+    expand = (-cos0 > lim[:, 0]) & (-cos1 > lim[:, 1])
+    return np.asarray(ok & (squeeze | expand))
+
+
+def focus_closure(contacts: Array, normals: Array, focus: Array,
+                  half_angle_deg: Array) -> BoolArray:
+    """A sufficient test for three contacts (Ponce and Faverjon, Park and Starr): the forces
+    from each contact toward ``focus`` lie strictly inside the cones (B, 3) and positively span
+    the plane (the focus strictly inside the contacts' triangle). They are then concurrent,
+    balance with positive weights, and with distinct contacts their cone edges span the
+    wrench space, so the origin is interior to the primitive wrenches' hull."""
+    toward = focus[:, None, :] - contacts  # (B, 3, 2)
+    inside = np.all(_within(toward, normals, half_angle_deg), axis=1)
+    c = contacts
+    e = np.roll(c, -1, axis=1) - c
+    f = focus[:, None, :] - c
+    side = e[..., 0] * f[..., 1] - e[..., 1] * f[..., 0]  # (B, 3)
+    strictly = np.all(side > 0, axis=1) | np.all(side < 0, axis=1)
+    return np.asarray(inside & strictly)

@@ -1,0 +1,124 @@
+"""Three-finger grasps (paper section 4.2), vectorised over every triplet of regions.
+
+A triplet of regions is suitable when
+
+1. its normals positively span the plane: going round the circle the three normals leave
+   gaps that are all below 180 degrees. To keep a near-degenerate triplet (two opposite faces
+   plus a third, whose gaps are 180 degrees give or take the noise) from flickering in and
+   out, every gap must lie within [span_margin_deg, 180 - span_margin_deg]; equivalently the
+   three cross products n_i x n_j (taken round the circle) are at least sin(margin);
+2. the interior projections of the three regions intersect. The interior projection of a
+   region (the union of the interior halves of the friction cones of its points) is the
+   intersection of three half-planes: the region's line (interior side) and, at each end
+   point, the outer edge of the friction cone, tilted by β away from the segment.
+
+With positively spanning normals the nine half-planes bound a polygon (its recession cone
+{v : n_i . v >= 0 for all i} is {0}), so no bounding box is needed. The polygon's area and
+centroid come straight from its edges (``halfplanes.LineTable``: the bounds every line puts on
+every other are computed once per object), for all triplets at once. As a cheap exact
+pre-filter, the interior projections of every *pair* of regions are intersected first
+(R^2 / 2 problems instead of R^3 / 6): a triplet with a disjoint pair is empty.
+
+The focus is the centroid of the polygon, and each contact is the focus projected on its
+region, clamped to the segment: since the focus lies in the region's interior projection, the
+clamped point still sees it within β of the normal. Survivors are verified by the exact
+force-closure test, as for pairs (``geometry.verified_epsilon``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from collections.abc import Sequence
+from functools import lru_cache
+
+import numpy as np
+from numpy.typing import NDArray
+
+from graspd.config import PlannerConfig
+from graspd.plan import Region, SceneObject, Triplet
+from graspd.planner import forceclosure, halfplanes
+from graspd.planner.geometry import pair_indices, region_arrays, verified_epsilon
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+MIN_AREA_MM2 = 1e-9  # an intersection of smaller area is a point or a segment: empty
+
+
+@lru_cache(maxsize=64)
+def triplet_indices(n: int) -> tuple[IntArray, IntArray, IntArray]:
+    """All index triples i < j < k of n items, as three arrays (no Python loop)."""
+    i, j = np.triu_indices(n, 1)
+    per_pair = n - 1 - j  # how many k > j
+    total = int(per_pair.sum())
+    first = np.cumsum(per_pair) - per_pair
+    ii, jj = np.repeat(i, per_pair), np.repeat(j, per_pair)
+    kk = np.arange(total) - np.repeat(first, per_pair) + jj + 1
+    return ii.astype(np.intp), jj.astype(np.intp), kk.astype(np.intp)
+
+
+def interior_projections(start: Array, end: Array, direction: Array, normal: Array,
+                         beta_deg: float) -> tuple[Array, Array]:
+    """Each region's interior projection as three half-planes a . x <= b: (R, 3, 2), (R, 3)."""
+    beta = math.radians(beta_deg)
+    cb, sb = math.cos(beta), math.sin(beta)
+    m_start = direction * cb + normal * sb  # inward normal of the cone edge at the start
+    m_end = -direction * cb + normal * sb
+    a = -np.stack([normal, m_start, m_end], axis=1)
+    through = np.stack([start, start, end], axis=1)
+    return a, np.einsum("rhk,rhk->rh", a, through)
+
+
+def find_triplets(regions: Sequence[Region], obj: SceneObject, cfg: PlannerConfig,
+                  rejections: Counter[str] | None = None) -> list[Triplet]:
+    """The force-closure three-finger grasps on the regions of one object."""
+    rej = rejections if rejections is not None else Counter()
+    n_reg = len(regions)
+    if n_reg < 3:
+        return []
+    g = region_arrays(regions)
+    origin = np.asarray(obj.centroid_mm, dtype=float)
+    start = g.start - origin  # local frame: well-conditioned areas
+    i, j, k = triplet_indices(n_reg)
+
+    # 1. Positive spanning with the margin: w_i = n_j x n_k (sum_i w_i n_i = 0) all positive.
+    nx, ny = g.normal[:, 0], g.normal[:, 1]
+    cross = nx[:, None] * ny[None, :] - ny[:, None] * nx[None, :]  # (R, R)
+    w0, w1, w2 = cross[j, k], cross[k, i], cross[i, j]
+    sign = np.where(w2 < 0, -1.0, 1.0)
+    floor = max(math.sin(math.radians(cfg.span_margin_deg)), 1e-12)
+    spans = (w0 * sign >= floor) & (w1 * sign >= floor) & (w2 * sign >= floor)
+    rej["not positively spanning"] += int(np.count_nonzero(~spans))
+    i, j, k = i[spans], j[spans], k[spans]
+
+    # 2. Interior projections: pairwise pre-filter, then the nine half-planes of each triplet,
+    # all from one table of the 3R lines (``halfplanes.LineTable``).
+    a, b = interior_projections(start, g.end - origin, g.direction, g.normal, cfg.beta_deg)
+    table = halfplanes.LineTable(a.reshape(-1, 2), b.reshape(-1), group_size=3)
+    pi, pj = pair_indices(n_reg)
+    meets = np.zeros((n_reg, n_reg), dtype=bool)
+    pair_groups = np.stack([pi, pj], axis=1)
+    meets[pi, pj] = table.has_edge(table.lines_of(pair_groups), pair_groups)
+    pairwise = meets[i, j] & meets[i, k] & meets[j, k]
+    idx = np.stack([i[pairwise], j[pairwise], k[pairwise]], axis=1)
+    area, focus = table.area_centroid(table.lines_of(idx), idx)
+    good = area > MIN_AREA_MM2
+    rej["empty intersection"] += int(np.count_nonzero(~pairwise) + np.count_nonzero(~good))
+    idx, focus = idx[good], focus[good]
+
+    # Contacts: the focus projected on each region, clamped to the segment.
+    sd, dd, ln = start[idx], g.direction[idx], g.length[idx]
+    rel = focus[:, None, :] - sd
+    u = np.minimum(np.maximum(rel[..., 0] * dd[..., 0] + rel[..., 1] * dd[..., 1], 0.0), ln)
+    contacts = sd + u[..., None] * dd + origin
+    focus = focus + origin
+    eps = verified_epsilon(contacts, g.normal[idx], g.normal_error_at(idx, u), obj, cfg,
+                           focus=focus)
+    closed = eps > forceclosure.MIN_EPSILON
+    rej["not force closure"] += int(np.count_nonzero(~closed))
+
+    ids = np.array([r.id for r in regions])
+    return [Triplet(obj.id, (r0, r1, r2), c, f, e) for (r0, r1, r2), c, f, e in zip(
+        ids[idx[closed]].tolist(), list(contacts[closed]), list(focus[closed]),
+        eps[closed].tolist(), strict=True)]
