@@ -215,10 +215,13 @@ class HandConfig:
         return LinkModel(self.knuckle_mm, self.proximal_mm, self.distal_mm,
                          self.distal_coupling, self.distal_offset_deg)
 
+    def strain_full_scale(self) -> int:
+        """Full scale of the strain gauges: 8-bit on the 262, 12-bit on the 280 (ref. 1.7, 2.5)."""
+        return 255 if self.model == "bh8-262" else 4095
+
     def strain_threshold_counts(self) -> int:
         """``contact_strain_frac`` in raw SG counts of this hand model."""
-        full = 255 if self.model == "bh8-262" else 4095
-        return max(1, round(self.contact_strain_frac * full))
+        return max(1, round(self.contact_strain_frac * self.strain_full_scale()))
 
 
 @dataclass(frozen=True)

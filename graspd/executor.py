@@ -150,9 +150,6 @@ class Action:
 
 Listener = Callable[[str, dict[str, Any]], None]
 
-# Full scale of the strain gauges (reference 1.7 / 2.5): 8-bit on the 262, 12-bit on the 280.
-STRAIN_FULL_SCALE = {"bh8-262": 255, "bh8-280": 4095}
-
 
 class Executor:
     """Runs one action at a time on ``hand`` and ``arm`` (see the module doc)."""
@@ -167,8 +164,7 @@ class Executor:
         self.hand_cfg = hand_cfg
         self.link = hand_cfg.link_model()
         self.preshape_clearance_mm = preshape_clearance_mm  # the planner's (barrett section)
-        full = STRAIN_FULL_SCALE.get(hand.model, STRAIN_FULL_SCALE["bh8-280"])
-        self.hold_strain_min = round(cfg.hold_strain_frac * full)
+        self.hold_strain_min = round(cfg.hold_strain_frac * hand_cfg.strain_full_scale())
         self.listener = listener
         self.state = State.DISCONNECTED
         self.reason: str | None = None  # why we are in FAULT / ESTOP
@@ -230,14 +226,7 @@ class Executor:
 
     async def _reconnect_hand(self) -> None:
         """Open the link afresh (a reset after a fault may follow an unplug)."""
-        reconnect = getattr(self.hand, "reconnect", None)  # FakeHand keeps its fake alive
-        if reconnect is not None:
-            await reconnect()
-            return
-        with contextlib.suppress(HandError, TimeoutError):
-            async with asyncio.timeout(self.cfg.stop_timeout_s):
-                await self.hand.disconnect()
-        await self.hand.connect()
+        await self.hand.reconnect()  # every exchange in it has the driver's own deadline
 
     async def shutdown(self) -> None:
         """Stop everything and close the links (service exit)."""

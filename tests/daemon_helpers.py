@@ -55,7 +55,7 @@ class GeometricHand(Hand):
     def __init__(self, world: World, link: LinkModel | None = None) -> None:
         self.model = "bh8-280"
         self.world = world
-        self.link = link or LinkModel()
+        self.links = link or LinkModel()
         self.positions = {m: 0.0 for m in (*FINGERS, Motor.SPREAD)}
         self.contacts: dict[Motor, int] = {}  # finger -> world object index
         self.calls: list[str] = []
@@ -105,13 +105,13 @@ class GeometricHand(Hand):
         out = {}
         spread = self.positions[Motor.SPREAD]
         for m in params.velocity_deg_s:
-            start = self.link.extension_mm(self.positions[m])
-            c = self.world.first_contact(int(m), spread, start, self.link.min_extension_mm)
+            start = self.links.extension_mm(self.positions[m])
+            c = self.world.first_contact(int(m), spread, start, self.links.min_extension_mm)
             if c is None:
-                self.positions[m] = self.link.monotone_max_deg
+                self.positions[m] = self.links.monotone_max_deg
                 out[m] = FingerResult(m, StopReason.LIMIT, self.positions[m], 0)
             else:
-                self.positions[m] = self.link.inner_deg(c.extension_mm)
+                self.positions[m] = self.links.inner_deg(c.extension_mm)
                 self.contacts[m] = c.object_index
                 out[m] = FingerResult(m, StopReason.CONTACT, self.positions[m],
                                       self.CONTACT_STRAIN)
@@ -146,7 +146,7 @@ class GeometricHand(Hand):
     def _still_touching(self, m: Motor) -> bool:
         if m not in self.contacts:
             return False
-        ext = self.link.extension_mm(self.positions[m])
+        ext = self.links.extension_mm(self.positions[m])
         c = self.world.first_contact(int(m), self.positions[Motor.SPREAD], ext + 0.5, ext - 0.5)
         return c is not None
 

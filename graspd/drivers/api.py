@@ -8,9 +8,13 @@ takes or has a deadline; nothing here retries or resumes by itself.
 from __future__ import annotations
 
 import abc
+import contextlib
 import enum
 from collections.abc import Mapping
 from dataclasses import dataclass
+
+from graspd.errors import HandError, InputError
+from graspd.kinematics import LinkModel
 
 
 class Motor(enum.IntEnum):
@@ -62,6 +66,7 @@ class Hand(abc.ABC):
     """
 
     model: str  # "bh8-262" or "bh8-280"
+    links: LinkModel  # the finger link model: horizontal extension mm <-> inner joint deg
 
     @abc.abstractmethod
     async def connect(self) -> None:
@@ -75,11 +80,32 @@ class Hand(abc.ABC):
     async def disconnect(self) -> None:
         """Stop the motors if still reachable, then close the transport."""
 
+    async def reconnect(self) -> None:
+        """Close the link (stopping the motors if they answer) and connect again.
+
+        Only ever called on an explicit request (a reset after a fault); a driver never
+        reconnects by itself, and nothing that was running resumes.
+        """
+        with contextlib.suppress(HandError):
+            await self.disconnect()
+        await self.connect()
+
     @abc.abstractmethod
     async def preshape(
         self, spread_deg: float, finger_deg: Mapping[Motor, float], deadline_s: float
     ) -> None:
         """Move the spread and the given fingers to absolute joint angles; blocks until done."""
+
+    async def preshape_mm(self, spread_deg: float, extensions_mm: Mapping[Motor, float],
+                          deadline_s: float) -> None:
+        """Preshape with finger targets given as horizontal extensions (DESIGN section 4)."""
+        finger_deg: dict[Motor, float] = {}
+        for m, ext in extensions_mm.items():
+            try:
+                finger_deg[m] = self.links.inner_deg(ext)
+            except ValueError as err:
+                raise InputError(f"preshape: {m.name}: {err}") from None
+        await self.preshape(spread_deg, finger_deg, deadline_s)
 
     @abc.abstractmethod
     async def close_until_contact(self, params: CloseParams) -> dict[Motor, FingerResult]:

@@ -276,11 +276,6 @@ class SerialHand(Hand):
             raise HandFaultError("BH8-262 preshape: a motor could not reach its position "
                                  "(ERR 16)")
 
-    async def preshape_mm(self, spread_deg: float, extensions_mm: Mapping[Motor, float],
-                          deadline_s: float) -> None:
-        """Preshape with finger targets given as horizontal extensions (the link model)."""
-        await self.preshape(spread_deg, extensions_to_deg(extensions_mm, self.links), deadline_s)
-
     async def close_until_contact(self, params: CloseParams) -> dict[Motor, FingerResult]:
         """Close the fingers of ``params.velocity_deg_s`` at their velocities with HSG = the
         strain threshold and TSTOP; classify each (module docstring)."""
@@ -404,15 +399,3 @@ class SerialHand(Hand):
         await asyncio.sleep(self.baud_switch_wait_s)
         async with self._lock:
             await self._resync(self.exchange_timeout_s)
-
-
-def extensions_to_deg(extensions_mm: Mapping[Motor, float],
-                      links: LinkModel) -> dict[Motor, float]:
-    """Finger extensions (mm, DESIGN section 4) to inner-joint angles through the link model."""
-    out: dict[Motor, float] = {}
-    for m, ext in extensions_mm.items():
-        try:
-            out[m] = links.inner_deg(ext)
-        except ValueError as err:
-            raise InputError(f"{m.name}: {err}") from None
-    return out

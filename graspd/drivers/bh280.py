@@ -83,6 +83,7 @@ class CanHand(Hand):
     def __init__(self, open_bus: Callable[[], can.BusABC], cfg: HandConfig | None = None) -> None:
         self._open_bus = open_bus
         self.cfg = cfg or HandConfig(model="bh8-280")
+        self.links = self.cfg.link_model()
         self._link: PuckLink | None = None
         self._executor: ThreadPoolExecutor | None = None
         self._tables: dict[int, codec.PropertyTable] = {}

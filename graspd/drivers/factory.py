@@ -45,6 +45,7 @@ class FakeHand(Hand):
                  stop_fake: Callable[[], None]) -> None:
         self.driver = driver
         self.model = driver.model
+        self.links = driver.links
         self.sim = sim
         self.world = sim.world
         self.fake = fake
@@ -64,12 +65,8 @@ class FakeHand(Hand):
             self._stop_fake()
 
     async def reconnect(self) -> None:
-        reconnect = getattr(self.driver, "reconnect", None)
-        if reconnect is None:
-            await self.driver.disconnect()
-            await self.driver.connect()
-        else:
-            await reconnect()
+        """Reconnect the driver and keep the fake running (a reset after a fault)."""
+        await self.driver.reconnect()
 
     async def preshape(self, spread_deg: float, finger_deg: Mapping[Motor, float],
                        deadline_s: float) -> None:
