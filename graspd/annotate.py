@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from graspd.draw_hand import draw_configurations
 from graspd.errors import InputError
 from graspd.plan import Plan
 
@@ -43,15 +44,17 @@ _G = TypeVar("_G", bound=_Graded)
 
 
 def draw_plan(image: NDArray[np.generic], plan: Plan, *, max_pairs: int = 80,
-              max_triplets: int = 8) -> Image:
-    """The frame (grey or BGR) with the plan drawn on it, as a new BGR image."""
+              max_triplets: int = 8, max_configurations: int = 3) -> Image:
+    """The frame (grey or BGR) with the plan drawn on it, as a new BGR image: the synthesis
+    (figures 12-13) and the best hand configurations (figures 14-15)."""
     canvas = to_bgr(image)
     scale = _line_scale(canvas)
     draw_contours(canvas, plan, scale)
     draw_regions(canvas, plan, scale)
     draw_pairs(canvas, plan, scale, max_pairs)
     draw_triplets(canvas, plan, scale, max_triplets)
-    draw_legend(canvas, legend_lines(plan, max_pairs, max_triplets), scale)
+    draw_configurations(canvas, plan, max_configurations)
+    draw_legend(canvas, legend_lines(plan, max_pairs, max_triplets, max_configurations), scale)
     return canvas
 
 
@@ -150,13 +153,16 @@ def draw_triplets(canvas: Image, plan: Plan, scale: int = 1, limit: int = 8) -> 
         _dot(canvas, f, 3 * scale, FOCUS)
 
 
-def legend_lines(plan: Plan, max_pairs: int = 80, max_triplets: int = 8) -> list[str]:
+def legend_lines(plan: Plan, max_pairs: int = 80, max_triplets: int = 8,
+                 max_configurations: int = 3) -> list[str]:
     """The legend's text: counts, and how many of them are drawn."""
     planned = sum(not o.touches_border for o in plan.objects)
     lines = [f"objects {len(plan.objects)} ({planned} planned)",
              f"regions {len(plan.regions)}",
              f"pairs {len(plan.pairs)}" + _shown(len(plan.pairs), max_pairs),
              f"triplets {len(plan.triplets)}" + _shown(len(plan.triplets), max_triplets)]
+    ranked = sum(c.rank > 0 for c in plan.configurations)
+    lines.append(f"hand configurations {ranked}" + _shown(ranked, max_configurations))
     if not plan.objects:
         lines.append("no object found")
     return lines

@@ -22,6 +22,8 @@ from numpy.typing import NDArray
 from graspd.calibration import Calibration
 from graspd.config import Config
 from graspd.plan import Plan, Region, SceneObject
+from graspd.planner.configure import configure
+from graspd.planner.hands import make_hand
 from graspd.planner.pairs import find_pairs
 from graspd.planner.regions import find_regions
 from graspd.planner.triplets import find_triplets
@@ -32,8 +34,11 @@ _T = TypeVar("_T")
 
 
 def plan_image(image: NDArray[np.generic], cfg: Config, *, path: str | None = None,
-               calibration: Calibration | None = None) -> Plan:
-    """Plan on one frame (any array ``graspd.vision`` accepts); calibration from ``cfg``."""
+               calibration: Calibration | None = None, keep_all: bool = False) -> Plan:
+    """Plan on one frame (any array ``graspd.vision`` accepts); calibration from ``cfg``.
+
+    ``keep_all`` keeps the discarded hand configurations (rank 0, with their flags) too.
+    """
     t0 = time.perf_counter()
     cal = calibration if calibration is not None else Calibration.from_config(cfg.calibration)
     vision = find_objects(image, cfg.vision, cal)
@@ -45,20 +50,20 @@ def plan_image(image: NDArray[np.generic], cfg: Config, *, path: str | None = No
     plan.merge_rejections("vision", vision.rejections)
     if not vision.objects:
         plan.notes.append("no object found")
-    _synthesise(plan, vision.objects, cfg)
+    _synthesise(plan, vision.objects, cfg, keep_all)
     plan.timings_ms["total"] = (time.perf_counter() - t0) * 1e3
     return plan
 
 
 def plan_objects(objects: Sequence[SceneObject], cfg: Config, *,
                  calibration: Calibration | None = None, width: int = 0, height: int = 0,
-                 path: str | None = None) -> Plan:
+                 path: str | None = None, keep_all: bool = False) -> Plan:
     """Plan on objects that are already segmented (their contours in mm)."""
     t0 = time.perf_counter()
     cal = calibration if calibration is not None else Calibration.from_config(cfg.calibration)
     plan = _new_plan(cfg, cal, width, height, path)
     plan.timings_ms["vision"] = 0.0
-    _synthesise(plan, objects, cfg)
+    _synthesise(plan, objects, cfg, keep_all)
     plan.timings_ms["total"] = (time.perf_counter() - t0) * 1e3
     return plan
 
@@ -79,8 +84,10 @@ def _timed(plan: Plan, stage: str) -> Iterator[None]:
             time.perf_counter() - t0) * 1e3
 
 
-def _synthesise(plan: Plan, objects: Sequence[SceneObject], cfg: Config) -> None:
-    """Regions, pairs and triplets of every object not cut by the border, into ``plan``."""
+def _synthesise(plan: Plan, objects: Sequence[SceneObject], cfg: Config,
+                keep_all: bool = False) -> None:
+    """Regions, pairs, triplets and hand configurations of every object not cut by the
+    border, into ``plan``."""
     plan.objects = list(objects)
     planned = [o for o in objects if not o.touches_border]
     plan.reject("regions", "object touches border", len(objects) - len(planned))
@@ -90,6 +97,8 @@ def _synthesise(plan: Plan, objects: Sequence[SceneObject], cfg: Config) -> None
         pairs_stage(plan, planned, regions, cfg)
     with _timed(plan, "triplets"):
         triplets_stage(plan, planned, regions, cfg)
+    with _timed(plan, "hand"):
+        hand_stage(plan, objects, cfg, keep_all)
 
 
 def regions_stage(plan: Plan, objects: Sequence[SceneObject],
@@ -115,6 +124,16 @@ def triplets_stage(plan: Plan, objects: Sequence[SceneObject],
                    regions: dict[int, list[Region]], cfg: Config) -> None:
     """Three-finger force-closure grasps of each object, appended to ``plan.triplets``."""
     plan.triplets.extend(_per_object(plan, "triplets", find_triplets, objects, regions, cfg))
+
+
+def hand_stage(plan: Plan, objects: Sequence[SceneObject], cfg: Config,
+               keep_all: bool = False) -> None:
+    """The plan's pairs and triplets as ranked hand configurations (all objects are obstacles)."""
+    configurations, rejections = configure(objects, plan.regions, plan.pairs, plan.triplets, cfg,
+                                           keep_all=keep_all)
+    plan.configurations = configurations
+    plan.merge_rejections("hand", rejections)
+    plan.params["hand"] = make_hand(cfg).params()
 
 
 def _per_object(plan: Plan, stage: str, find: Callable[..., list[_T]],

@@ -43,8 +43,7 @@ def _plan_and_json(fn: PlanFunction, image: np.ndarray, cfg: Config
 
 
 def _warm_up() -> bool:
-    import graspd.pipeline
-    import graspd.planner.configure  # noqa: F401
+    import graspd.pipeline  # noqa: F401
 
     return True
 

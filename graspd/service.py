@@ -85,21 +85,10 @@ class PlanRecord:
 
 
 def default_plan_function(image: np.ndarray, cfg: Config) -> Plan:
-    """``pipeline.plan_image``, with the hand stage run here if the pipeline did not run it."""
+    """``pipeline.plan_image``: imported in the worker, where the planning runs."""
     from graspd.pipeline import plan_image
 
-    plan = plan_image(image, cfg)
-    if not plan.configurations and "hand" not in plan.rejections and (plan.pairs or
-                                                                       plan.triplets):
-        from graspd.planner.configure import configure
-
-        t0 = time.perf_counter()
-        configs, rejected = configure(plan.objects, plan.regions, plan.pairs, plan.triplets, cfg)
-        plan.configurations = configs
-        plan.merge_rejections("hand", rejected)
-        plan.timings_ms["hand"] = (time.perf_counter() - t0) * 1e3
-        plan.timings_ms["total"] = plan.timings_ms.get("total", 0.0) + plan.timings_ms["hand"]
-    return plan
+    return plan_image(image, cfg)
 
 
 def default_hand_factory(cfg: Config, world: World | None) -> Hand:

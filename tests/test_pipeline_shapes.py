@@ -134,7 +134,9 @@ def test_timings_and_json_shape() -> None:
     ids = [r["id"] for o in data["objects"] for r in o["regions"]]
     assert len(ids) == len(set(ids)) == 6
     assert {p["kind"] for p in data["pairs"]} == {"squeeze"}
-    assert data["configurations"] == []
+    ranks = [c["rank"] for c in data["configurations"]]
+    assert ranks == list(range(1, len(ranks) + 1)) and ranks  # a 90 mm hexagon fits the hand
+    assert data["params"]["hand"]["hand"] == "barrett"
 
 
 def test_plan_objects_matches_the_stages_and_keeps_ids_unique() -> None:

@@ -42,7 +42,7 @@ def near(canvas: np.ndarray, px: np.ndarray, colour: tuple[int, int, int], r: in
 
 def test_layers_are_drawn_at_their_places() -> None:
     img, plan = hexagon_plan()
-    canvas = draw_plan(img, plan)
+    canvas = draw_plan(img, plan, max_configurations=0)
     assert canvas.shape == (480, 640, 3) and canvas.dtype == np.uint8
     cal = plan.calibration
     for r in plan.regions:
@@ -57,7 +57,7 @@ def test_layers_are_drawn_at_their_places() -> None:
         for c in cal.mm_to_px(t.contacts_mm):
             assert near(canvas, c, TRIPLET, 3)
     # On the hexagon the triplets hide the pairs (same contacts); without them they show.
-    canvas = draw_plan(img, plan, max_triplets=0)
+    canvas = draw_plan(img, plan, max_triplets=0, max_configurations=0)
     for p in plan.pairs:
         c = cal.mm_to_px(p.contacts_mm)
         assert near(canvas, 0.3 * c[0] + 0.7 * c[1], PAIR) and near(canvas, c[0], PAIR)
@@ -65,9 +65,14 @@ def test_layers_are_drawn_at_their_places() -> None:
 
 def test_legend_counts_and_limits() -> None:
     _, plan = hexagon_plan()
+    ranked = sum(c.rank > 0 for c in plan.configurations)
+    assert ranked > 1
     assert legend_lines(plan) == ["objects 1 (1 planned)", "regions 6", "pairs 3",
-                                  "triplets 2"]
-    assert legend_lines(plan, max_triplets=1)[-1] == "triplets 2 (best 1 drawn)"
+                                  "triplets 2", f"hand configurations {ranked}"
+                                  + (" (best 3 drawn)" if ranked > 3 else "")]
+    assert legend_lines(plan, max_triplets=1)[3] == "triplets 2 (best 1 drawn)"
+    assert legend_lines(plan, max_configurations=1)[-1] == (
+        f"hand configurations {ranked} (best 1 drawn)")
 
 
 def test_empty_plan_and_colour_input(tmp_path: object) -> None:

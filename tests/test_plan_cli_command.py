@@ -47,7 +47,20 @@ def test_sample_nut_json(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, _ = run(capsys, "--sample", "nut", "--json")
     assert code == 0
     plan = json.loads(out)
-    assert plan["version"] == 1 and plan["configurations"] == []
+    assert plan["version"] == 1
+    configs = plan["configurations"]
+    assert configs, "the nut (70 mm across flats) fits the Barrett Hand"
+    assert [c["rank"] for c in configs] == list(range(1, len(configs) + 1))
+    assert all(c["feasible"] and c["reachable"] for c in configs)
+    qs = [c["quality"]["Q"] for c in configs]
+    assert qs == sorted(qs)
+    for c in configs:  # Q is the normalised sum of its criteria (DESIGN section 4)
+        q = c["quality"]
+        beta = np.radians(plan["params"]["beta_deg"])
+        semi = plan["objects"][c["object"]]["semi_axes_mm"]
+        eta = plan["params"]["hand"]["eta_mm"]
+        expect = q["FL"] / (3 * (beta / 2) ** 2) + q["FE"] / eta ** 2 + q["CD"] / np.mean(semi)
+        assert q["Q"] == pytest.approx(expect, rel=1e-3, abs=1e-5)
     assert plan["image"]["mm_per_px"] == 0.3 and plan["image"]["width"] == 640
     assert set(plan["timings_ms"]) == {"vision", "regions", "pairs", "triplets", "hand",
                                        "total"}
@@ -59,6 +72,18 @@ def test_sample_nut_json(capsys: pytest.CaptureFixture[str]) -> None:
     assert all(p["epsilon"] > 0 for p in plan["pairs"] + plan["triplets"])
     for r in regions.values():
         assert np.hypot(*r["normal"]) == pytest.approx(1.0, abs=1e-5)
+
+
+def test_top_and_all_shape_the_configuration_list(capsys: pytest.CaptureFixture[str]) -> None:
+    ranked = json.loads(run(capsys, "--sample", "nut", "--json")[1])["configurations"]
+    top = json.loads(run(capsys, "--sample", "nut", "--json", "--top", "2")[1])["configurations"]
+    assert top == ranked[:2]
+    every = json.loads(run(capsys, "--sample", "nut", "--json", "--all")[1])["configurations"]
+    assert every[:len(ranked)] == ranked
+    discarded = every[len(ranked):]
+    assert discarded and all(c["rank"] == 0 and c["reason"] for c in discarded)
+    assert all(not (c["feasible"] and c["reachable"]) for c in discarded)
+    one_line_error(*run(capsys, "--sample", "nut", "--top", "-1")[::2], "--top")
 
 
 def test_flags_override_scale_and_beta(capsys: pytest.CaptureFixture[str]) -> None:

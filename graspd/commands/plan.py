@@ -36,6 +36,10 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     p.add_argument("--json", action="store_true", help="print the plan as JSON")
     p.add_argument("--out", metavar="ANNOTATED.png",
                    help="also write the image with the plan drawn on it")
+    p.add_argument("--top", type=int, metavar="N",
+                   help="keep only the N best hand configurations")
+    p.add_argument("--all", action="store_true",
+                   help="keep discarded hand configurations in the JSON, with their flags")
     p.set_defaults(func=run)
 
 
@@ -56,11 +60,15 @@ def run(args: argparse.Namespace) -> int:
     if mm_per_px is not None:  # a given scale replaces any homography of the config
         overrides.update({"calibration.mm_per_px": mm_per_px, "calibration.homography": [],
                           "calibration.origin_px": [0.0, 0.0]})
+    if args.top is not None and args.top < 0:
+        raise InputError(f"plan: --top must be 0 or more, not {args.top}")
     cfg = load_config(args.config, overrides)
     loaded = read_image(path, cfg.vision.max_image_px)
     cal = loaded.calibration_for(Calibration.from_config(cfg.calibration))
-    plan = plan_image(loaded.grey, cfg, path=str(path), calibration=cal)
+    plan = plan_image(loaded.grey, cfg, path=str(path), calibration=cal, keep_all=args.all)
     plan.notes[:0] = loaded.notes
+    if args.top is not None:
+        plan.configurations = plan.configurations[:args.top]
     if args.out:
         write_annotated(args.out, loaded.grey, plan)
     if args.json:
@@ -103,6 +111,11 @@ def summary(plan: Plan) -> str:
                      + (f" ({kinds['squeeze']} squeeze, {kinds['expand']} expand)"
                         if pairs else "") + _best(pairs))
         lines.append(f"  triplets {len(triplets)} of {math.comb(n, 3)}" + _best(triplets))
+        ranked = [c for c in plan.configurations if c.object == obj.id and c.rank > 0]
+        lines.append(f"  hand     {len(ranked)} configuration(s)" + (
+            f", best #{ranked[0].rank} Q {ranked[0].Q:.3f} ({ranked[0].source}, spread "
+            f"{ranked[0].spread_deg:.1f} deg, tolerance {ranked[0].tolerance_mm:.1f} mm)"
+            if ranked else ""))
     if plan.rejections:
         lines.append("rejections:")
         for stage, counts in plan.rejections.items():
