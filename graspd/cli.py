@@ -16,17 +16,12 @@ COMMANDS = ("plan", "demo", "run", "fake_hand", "calibrate", "bench")
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="graspd", description="Vision-guided grasp planning and execution for the Barrett Hand.")
+        prog="graspd",
+        description="Vision-guided grasp planning and execution for the Barrett Hand.")
     parser.add_argument("--version", action="version", version=f"graspd {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for name in COMMANDS:
-        try:
-            module = importlib.import_module(f"graspd.commands.{name}")
-        except ModuleNotFoundError as err:
-            if err.name == f"graspd.commands.{name}":
-                continue
-            raise
-        module.add_parser(sub)
+    for name in COMMANDS:  # each module imports its heavy dependencies only when it runs
+        importlib.import_module(f"graspd.commands.{name}").add_parser(sub)
     return parser
 
 

@@ -47,7 +47,7 @@ def test_overrides_beat_the_file_and_are_checked(tmp_path: Path) -> None:
     assert cfg.planner.beta_deg == 12.5
     assert cfg.planner.alpha_deg == 20.0
     assert cfg.calibration.mm_per_px == Config().calibration.mm_per_px
-    with pytest.raises(ConfigError, match="planner.beta_deg"):
+    with pytest.raises(ConfigError, match=r"planner\.beta_deg = 50\.0 is above"):
         load_config(path, {"planner.beta_deg": 50})
 
 
