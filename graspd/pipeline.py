@@ -23,9 +23,10 @@ from graspd.calibration import Calibration
 from graspd.config import Config
 from graspd.plan import Plan, Region, SceneObject
 from graspd.planner.configure import configure
+from graspd.planner.geometry import RegionArrays
 from graspd.planner.hands import make_hand
 from graspd.planner.pairs import find_pairs
-from graspd.planner.regions import find_regions
+from graspd.planner.regions import stacked_regions
 from graspd.planner.triplets import find_triplets
 from graspd.vision.contours import find_objects
 
@@ -101,27 +102,30 @@ def _synthesise(plan: Plan, objects: Sequence[SceneObject], cfg: Config,
         hand_stage(plan, objects, cfg, keep_all)
 
 
-def regions_stage(plan: Plan, objects: Sequence[SceneObject],
-                  cfg: Config) -> dict[int, list[Region]]:
-    """Grasp regions of each object, ids unique within the plan; returns them per object."""
+Stacked = dict[int, tuple[list[Region], RegionArrays]]  # per object: regions, and as arrays
+
+
+def regions_stage(plan: Plan, objects: Sequence[SceneObject], cfg: Config) -> Stacked:
+    """Grasp regions of each object, ids unique within the plan; returns them per object,
+    also stacked as arrays for the grasp finders."""
     rej: Counter[str] = Counter()
-    per_object: dict[int, list[Region]] = {}
+    per_object: Stacked = {}
     for obj in objects:
-        found = find_regions(obj, cfg.planner, first_id=len(plan.regions), rejections=rej)
-        per_object[obj.id] = found
-        plan.regions.extend(found)
+        per_object.update(stacked_regions([obj], cfg.planner, first_id=len(plan.regions),
+                                          rejections=rej))
+        plan.regions.extend(per_object[obj.id][0])
     plan.merge_rejections("regions", rej)
     return per_object
 
 
-def pairs_stage(plan: Plan, objects: Sequence[SceneObject],
-                regions: dict[int, list[Region]], cfg: Config) -> None:
+def pairs_stage(plan: Plan, objects: Sequence[SceneObject], regions: Stacked,
+                cfg: Config) -> None:
     """Two-finger force-closure grasps of each object, appended to ``plan.pairs``."""
     plan.pairs.extend(_per_object(plan, "pairs", find_pairs, objects, regions, cfg))
 
 
-def triplets_stage(plan: Plan, objects: Sequence[SceneObject],
-                   regions: dict[int, list[Region]], cfg: Config) -> None:
+def triplets_stage(plan: Plan, objects: Sequence[SceneObject], regions: Stacked,
+                   cfg: Config) -> None:
     """Three-finger force-closure grasps of each object, appended to ``plan.triplets``."""
     plan.triplets.extend(_per_object(plan, "triplets", find_triplets, objects, regions, cfg))
 
@@ -137,12 +141,13 @@ def hand_stage(plan: Plan, objects: Sequence[SceneObject], cfg: Config,
 
 
 def _per_object(plan: Plan, stage: str, find: Callable[..., list[_T]],
-                objects: Sequence[SceneObject], regions: dict[int, list[Region]],
-                cfg: Config) -> list[_T]:
+                objects: Sequence[SceneObject], regions: Stacked, cfg: Config) -> list[_T]:
     """Run a grasp finder on each object's regions; count its rejections under ``stage``."""
     rej: Counter[str] = Counter()
     found: list[_T] = []
     for obj in objects:
-        found.extend(find(regions.get(obj.id, []), obj, cfg.planner, rej))
+        if obj.id in regions:
+            mine, arrays = regions[obj.id]
+            found.extend(find(mine, obj, cfg.planner, rej, arrays=arrays))
     plan.merge_rejections(stage, rej)
     return found

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,9 +45,22 @@ class Rings:
 
     def cyclic(self, idx: IntArray, offset: IntArray | int) -> IntArray:
         """Index of the sample ``offset`` steps after sample ``idx`` within its own ring."""
-        r = self.ring[idx]
-        s, m = self.start[r], self.size[r]
+        r = self.ring.take(idx)
+        s, m = self.start.take(r), self.size.take(r)
         return np.asarray(s + (idx - s + offset) % m, dtype=np.intp)
+
+    def rolled(self, values: NDArray[Any], offset: Sequence[int]) -> NDArray[Any]:
+        """``values`` (one row per sample) with each ring's rows rotated so that row i holds
+        the value ``offset[ring]`` samples after sample i: ``values[cyclic(i, offset)]``.
+
+        A few slice copies per ring instead of index arithmetic over every sample.
+        """
+        out = np.empty_like(values)
+        for s, m, o in zip(self.start.tolist(), self.size.tolist(), offset, strict=True):
+            o %= m
+            out[s:s + m - o] = values[s + o:s + m]
+            out[s + m - o:s + m] = values[s:s + o]
+        return out
 
 
 def resample_rings(contours: Sequence[Array], step_mm: float) -> tuple[Array, IntArray, Array]:
@@ -58,19 +72,20 @@ def resample_rings(contours: Sequence[Array], step_mm: float) -> tuple[Array, In
     """
     rings = [np.asarray(c, dtype=float).reshape(-1, 2) for c in contours]
     xy = np.concatenate([x for r in rings for x in (r, r[:1])])  # each ring closed
-    d = np.diff(xy, axis=0)
+    d = xy[1:] - xy[:-1]
     seg = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
-    ends = np.cumsum([len(r) + 1 for r in rings]) - 1  # each ring's closing point
-    perimeter = np.add.reduceat(np.append(seg, 0.0), np.concatenate([[0], ends[:-1] + 1]))
-    perimeter -= np.append(seg, 0.0)[ends]  # drop the hop from one ring to the next
+    ends = np.array([len(r) + 1 for r in rings]).cumsum() - 1  # each ring's closing point
+    firsts = np.concatenate([[0], ends[:-1] + 1])
+    seg0 = np.concatenate([seg, [0.0]])
+    perimeter = np.add.reduceat(seg0, firsts)
+    perimeter -= seg0[ends]  # drop the hop from one ring to the next
     seg[ends[:-1]] = 1.0  # a gap between rings that no target falls in
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    size = np.maximum(MIN_SAMPLES, np.round(perimeter / step_mm)).astype(np.intp)
+    s = np.concatenate([[0.0], seg.cumsum()])
+    size = np.maximum(MIN_SAMPLES, (perimeter / step_mm).round()).astype(np.intp)
     step = np.where(perimeter > 0, perimeter / size, 0.0)
-    first = s[np.concatenate([[0], ends[:-1] + 1])]
-    ring = np.repeat(np.arange(len(rings)), size)
-    local = np.arange(int(size.sum())) - np.repeat(np.cumsum(size) - size, size)
-    t = first[ring] + local * step[ring]
+    # Arc-length targets, ring by ring: its start plus a whole number of its steps.
+    t = np.concatenate([f + np.arange(n) * h for f, n, h in zip(
+        s.take(firsts).tolist(), size.tolist(), step.tolist(), strict=True)])
     pts = np.empty((len(t), 2))
     pts[:, 0], pts[:, 1] = np.interp(t, s, xy[:, 0]), np.interp(t, s, xy[:, 1])
     return pts, size, step
@@ -79,18 +94,18 @@ def resample_rings(contours: Sequence[Array], step_mm: float) -> tuple[Array, In
 def curvature_rings(contours: Sequence[Array], k_mm: float, step_mm: float) -> Rings:
     """Resample every contour and compute the k-angular bending of all their samples."""
     pts, size, step = resample_rings(contours, step_mm)
-    start = (np.cumsum(size) - size).astype(np.intp)
-    k = np.maximum(1, np.round(k_mm / np.where(step > 0, step, step_mm))).astype(np.intp)
+    start = (size.cumsum() - size).astype(np.intp)
+    k = np.maximum(1, (k_mm / np.where(step > 0, step, step_mm)).round()).astype(np.intp)
     k = np.maximum(1, np.minimum(k, (size - 1) // 2)).astype(np.intp)
-    ring = np.repeat(np.arange(len(size)), size).astype(np.intp)
-    rings = Rings(pts, start, size.astype(np.intp), k, np.zeros(len(pts)), ring)
-    idx = np.arange(len(pts))
-    kk = k[ring]
-    a = pts - pts[rings.cyclic(idx, -kk)]  # p[i] - p[i-k]
-    b = pts[rings.cyclic(idx, kk)] - pts  # p[i+k] - p[i]
+    ring = np.arange(len(size), dtype=np.intp).repeat(size)
+    bending = np.empty(len(pts))
+    rings = Rings(pts, start, size.astype(np.intp), k, bending, ring)
+    kk = k.tolist()
+    a = pts - rings.rolled(pts, [-x for x in kk])  # p[i] - p[i-k]
+    b = rings.rolled(pts, kk) - pts  # p[i+k] - p[i]
     cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
     dot = a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]
-    rings.bending_deg[:] = np.degrees(np.arctan2(cross, dot))
+    np.degrees(np.arctan2(cross, dot), out=bending)
     return rings
 
 

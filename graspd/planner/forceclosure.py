@@ -26,7 +26,11 @@ Array = NDArray[np.float64]
 
 _REL_TOL = 1e-9  # relative tolerance of the side tests, against the wrench magnitudes
 MIN_EPSILON = 1e-9  # epsilon at or below this is not force closure (boundary, round-off)
-_CHUNK = 32768  # grasps per chunk: bounds the temporary arrays to a few tens of MB
+# Values per (triples x grasps) block of the hull test: a batch is cut into chunks of
+# _BLOCK // T grasps (204 for six wrenches), so that its temporaries (tens of kB) stay in
+# the cache and are reused by the allocator; chunks of thousands are about twice as slow per
+# grasp (cache misses, fresh pages faulted in), much smaller ones pay the per-call overhead.
+_BLOCK = 4096
 
 
 def contact_wrenches(contacts_mm: Array, normals: Array, mu: float | Array, center_mm: Array,
@@ -38,19 +42,38 @@ def contact_wrenches(contacts_mm: Array, normals: Array, mu: float | Array, cent
     center_mm: (2,) or (B, 2) torque reference; scale_mm: scalar or (B,) torque length scale.
     Returns (B, 2n, 3): for each contact the two friction-cone edges (f_x, f_y, tau / scale).
     """
+    return np.ascontiguousarray(np.transpose(
+        wrench_columns(contacts_mm, normals, mu, center_mm, scale_mm), (2, 1, 0)))
+
+
+def wrench_columns(contacts_mm: Array, normals: Array, mu: float | Array, center_mm: Array,
+                   scale_mm: float | Array) -> Array:
+    """``contact_wrenches`` in the hull test's component-major layout (3, 2n, B), for
+    ``hull_epsilon_columns`` (a batch is then a slice or ``take`` along the last axis).
+
+    Point p < n is the edge n + mu t of contact p, point n + p its edge n - mu t, with the
+    tangent t = (-n_y, n_x) and both edges of unit length.
+    """
     c = np.asarray(contacts_mm, dtype=float)
-    n = np.asarray(normals, dtype=float)
-    n = n / np.sqrt((n * n).sum(axis=-1, keepdims=True))
-    t = n[..., ::-1] * np.array([-1.0, 1.0])  # tangent (-n_y, n_x)
-    m = np.broadcast_to(np.asarray(mu, dtype=float), n.shape[:-1])[..., None]
+    nrm = np.asarray(normals, dtype=float)
+    batch, n = nrm.shape[:2]
+    cx, cy = np.ascontiguousarray(c.transpose(2, 1, 0))  # (n, B) each
+    nx, ny = np.ascontiguousarray(nrm.transpose(2, 1, 0))
+    length = np.sqrt(nx * nx + ny * ny)
+    nx, ny = nx / length, ny / length
+    m = np.asarray(mu, dtype=float)
+    m = m.reshape((1,) * (2 - m.ndim) + m.shape).T  # broadcasts against (n, B)
     unit = 1.0 / np.sqrt(1.0 + m * m)  # |n +- m t| = sqrt(1 + m^2): n and t are orthonormal
-    edges = np.concatenate([(n + m * t) * unit, (n - m * t) * unit], axis=1)  # (B, 2n, 2)
-    r = c - np.asarray(center_mm, dtype=float).reshape(-1, 1, 2)
-    r = np.concatenate([r, r], axis=1)
-    out = np.empty((*edges.shape[:-1], 3))
-    out[..., :2] = edges
-    out[..., 2] = (r[..., 0] * edges[..., 1] - r[..., 1] * edges[..., 0]) / np.asarray(
-        scale_mm, dtype=float).reshape(-1, 1)
+    mnx, mny = m * nx, m * ny
+    center = np.asarray(center_mm, dtype=float).reshape(-1, 2)
+    rx, ry = cx - center[:, 0], cy - center[:, 1]
+    scale = np.asarray(scale_mm, dtype=float).reshape(-1)
+    out = np.empty((3, 2 * n, batch))
+    for edge, (ex, ey) in enumerate(((nx - mny, ny + mnx), (nx + mny, ny - mnx))):  # n +- m t
+        fx, fy = out[0, edge * n:(edge + 1) * n], out[1, edge * n:(edge + 1) * n]
+        np.multiply(ex, unit, out=fx)
+        np.multiply(ey, unit, out=fy)
+        np.divide(rx * fy - ry * fx, scale, out=out[2, edge * n:(edge + 1) * n])
     return out
 
 
@@ -62,13 +85,22 @@ def hull_epsilon(wrenches: Array) -> Array:
     (flat) hull, which can never contain a neighbourhood of the origin.
     """
     w = np.asarray(wrenches, dtype=float)
-    B, m, _ = w.shape
-    out = np.empty(B)
+    return hull_epsilon_columns(np.transpose(w, (2, 1, 0)))
+
+
+def hull_epsilon_columns(w: Array) -> Array:
+    """``hull_epsilon`` of wrenches laid out component-major, (3, m, B), chunk by chunk."""
+    _, m, batch = w.shape
     if m < 4:  # fewer than four points never enclose a neighbourhood of the origin in R^3
-        return np.zeros(B)
+        return np.zeros(batch)
     triples, others = _triples(m)
-    for s in range(0, B, _CHUNK):
-        out[s:s + _CHUNK] = _hull_epsilon_chunk(w[s:s + _CHUNK], triples, others)
+    chunk = max(1, _BLOCK // len(others))
+    if batch <= chunk:
+        return _hull_epsilon_chunk(np.ascontiguousarray(w), triples, others)
+    out = np.empty(batch)
+    for s in range(0, batch, chunk):
+        out[s:s + chunk] = _hull_epsilon_chunk(np.ascontiguousarray(w[:, :, s:s + chunk]),
+                                               triples, others)
     return out
 
 
@@ -84,25 +116,29 @@ def _triples(m: int) -> tuple[tuple[NDArray[np.intp], ...], NDArray[np.intp]]:
 
 def _hull_epsilon_chunk(w: Array, triples: tuple[NDArray[np.intp], ...],
                         others: NDArray[np.intp]) -> Array:
-    # Component-major layout (m, 3, B): every operation below runs over the batch axis, which
-    # is contiguous, instead of reducing along tiny trailing axes. Plane normals are left
+    # Component-major layout (3, m, B): each component of a gathered triple is one contiguous
+    # (T, B) block, so every operation below is one flat loop over T * B values. The points
+    # off each triple are taken one at a time, so no temporary outgrows (3, T, B) (larger
+    # ones are slower per grasp: cache misses and fresh pages). Plane normals are left
     # unnormalised (tolerances scale with their length) until the distances at the end.
-    W = np.ascontiguousarray(np.transpose(w, (1, 2, 0)))
-    a = W[triples[0]]  # (T, 3, B)
-    u, v = W[triples[1]] - a, W[triples[2]] - a
-    nx = u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1]
-    ny = u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2]
-    nz = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]  # (T, B)
+    a = w.take(triples[0], axis=1)  # (3, T, B)
+    u, v = w.take(triples[1], axis=1) - a, w.take(triples[2], axis=1) - a
+    nx = u[1] * v[2] - u[2] * v[1]
+    ny = u[2] * v[0] - u[0] * v[2]
+    nz = u[0] * v[1] - u[1] * v[0]  # (T, B)
     norm = np.sqrt(nx * nx + ny * ny + nz * nz)
-    offset = nx * a[:, 0] + ny * a[:, 1] + nz * a[:, 2]  # plane: normal . x = offset
-    rest = W[others]  # (T, m - 3, 3, B): the points off the triple (its own are on the plane)
-    side = (nx[:, None] * rest[:, :, 0] + ny[:, None] * rest[:, :, 1]
-            + nz[:, None] * rest[:, :, 2]) - offset[:, None]  # (T, m - 3, B)
-    mag = np.sqrt((W * W).sum(axis=1).max(axis=0))  # (B,) largest wrench
+    offset = nx * a[0] + ny * a[1] + nz * a[2]  # plane: normal . x = offset
+    # Each point off the triple (its own three are on the plane): its side of the plane.
+    sides = [nx * p[0] + ny * p[1] + nz * p[2] - offset
+             for p in (w.take(col, axis=1) for col in others.T)]
+    side_max = side_min = sides[0]
+    for side in sides[1:]:
+        side_max, side_min = np.maximum(side_max, side), np.minimum(side_min, side)
+    mag = np.sqrt((w * w).sum(axis=0).max(axis=0))  # (B,) largest wrench
     valid = norm > _REL_TOL * np.maximum(mag, 1e-300) ** 2
     tol = (_REL_TOL * 10) * mag * norm
-    below = side.max(axis=1) <= tol
-    above = side.min(axis=1) >= -tol
+    below = side_max <= tol
+    above = side_min >= -tol
     flat = (valid & below & above).any(axis=0)  # every point on one plane
     # Orient each facet outward: the other points lie on its negative side.
     facet = valid & (below | above)
@@ -114,7 +150,7 @@ def _hull_epsilon_chunk(w: Array, triples: tuple[NDArray[np.intp], ...],
 def epsilon(contacts_mm: Array, normals: Array, mu: float | Array, center_mm: Array,
             scale_mm: float | Array) -> Array:
     """Ferrari–Canny epsilon of each grasp; <= 0 means not force closure. Shapes as above."""
-    return hull_epsilon(contact_wrenches(contacts_mm, normals, mu, center_mm, scale_mm))
+    return hull_epsilon_columns(wrench_columns(contacts_mm, normals, mu, center_mm, scale_mm))
 
 
 def is_force_closure(contacts_mm: Array, normals: Array, mu: float | Array, center_mm: Array,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,6 +31,9 @@ def pair_indices(n: int) -> tuple[IntArray, IntArray]:
     return i.astype(np.intp), j.astype(np.intp)
 
 
+_FLIP = np.array([1.0, -1.0])
+
+
 @dataclass(frozen=True)
 class RegionArrays:
     """R regions as stacked arrays, for vectorised tests over all their combinations."""
@@ -42,6 +45,15 @@ class RegionArrays:
     length: Array  # (R,)
     normal_error_deg: Array  # (R, ERROR_BINS), see Region.normal_error_deg
 
+    @cached_property
+    def _error_near(self) -> Array:
+        """Per region and bin, the largest error in the bin and its two neighbours."""
+        e = self.normal_error_deg
+        near = e.copy()
+        np.maximum(near[:, 1:], e[:, :-1], out=near[:, 1:])
+        np.maximum(near[:, :-1], e[:, 1:], out=near[:, :-1])
+        return near
+
     def normal_error_at(self, regions: IntArray, u_mm: Array) -> Array:
         """Bound (degrees) on the true normal's deviation at arc length u along each region.
 
@@ -51,13 +63,9 @@ class RegionArrays:
         bins = self.normal_error_deg.shape[1]
         if bins == 0:
             return np.zeros(np.shape(u_mm))
-        at = np.minimum(np.maximum(
-            (u_mm / np.maximum(self.length[regions], 1e-12) * bins).astype(np.intp), 0), bins - 1)
-        rows = np.asarray(regions)
-        table = self.normal_error_deg
-        return np.asarray(np.maximum(np.maximum(table[rows, np.maximum(at - 1, 0)],
-                                                table[rows, at]),
-                                     table[rows, np.minimum(at + 1, bins - 1)]))
+        at = (u_mm / np.maximum(self.length[regions], 1e-12) * bins).astype(np.intp)
+        np.minimum(np.maximum(at, 0, out=at), bins - 1, out=at)
+        return np.asarray(self._error_near.take(np.asarray(regions) * bins + at))
 
 
 def region_arrays(regions: Sequence[Region]) -> RegionArrays:
@@ -65,19 +73,25 @@ def region_arrays(regions: Sequence[Region]) -> RegionArrays:
     start = np.array([r.start_mm for r in regions], dtype=float).reshape(-1, 2)
     end = np.array([r.end_mm for r in regions], dtype=float).reshape(-1, 2)
     normal = np.array([r.normal for r in regions], dtype=float).reshape(-1, 2)
-    direction = normal[:, ::-1] * np.array([1.0, -1.0])  # n = (-d_y, d_x)
+    direction = normal[:, ::-1] * _FLIP  # n = (-d_y, d_x)
     length = np.array([r.length_mm for r in regions], dtype=float)
-    bins = max((len(r.normal_error_deg) for r in regions), default=0)
-    error = np.zeros((len(regions), bins))
-    for i, r in enumerate(regions):
-        if r.normal_error_deg:
-            error[i, :len(r.normal_error_deg)] = r.normal_error_deg
+    sizes = {len(r.normal_error_deg) for r in regions}
+    bins = max(sizes, default=0)
+    if len(sizes) == 1:
+        error = np.array([r.normal_error_deg for r in regions], dtype=float).reshape(
+            len(regions), bins)
+    else:
+        error = np.zeros((len(regions), bins))
+        for i, r in enumerate(regions):
+            if r.normal_error_deg:
+                error[i, :len(r.normal_error_deg)] = r.normal_error_deg
     return RegionArrays(start, end, direction, normal, length, error)
 
 
 def closure_scale(obj: SceneObject) -> tuple[Array, float]:
     """Torque reference and length scale for ε: the centroid and the mean semi-axis."""
-    scale = float(np.mean(obj.semi_axes_mm))
+    major, minor = obj.semi_axes_mm
+    scale = (major + minor) / 2
     return np.asarray(obj.centroid_mm, dtype=float), scale if scale > 0 else 1.0
 
 
@@ -101,25 +115,37 @@ def verified_epsilon(contacts: Array, normals: Array, error_deg: Array, obj: Sce
     center, scale = closure_scale(obj)
     robust_deg = np.minimum(np.maximum(
         cfg.beta_deg - error_deg - cfg.normal_tolerance_deg, 0.0), 89.0)
+    mu = math.tan(math.radians(cfg.beta_deg))
     if contacts.shape[1] == 2:
         robust = pair_closure(contacts, normals, robust_deg)
-    else:
-        robust = (focus_closure(contacts, normals, focus, robust_deg) if focus is not None
-                  else np.zeros(len(contacts), dtype=bool))
-        unsure = np.flatnonzero(~robust)
-        robust[unsure] = forceclosure.is_force_closure(
-            contacts[unsure], normals[unsure], np.tan(np.radians(robust_deg[unsure])),
-            center, scale)
+        out = np.zeros(len(contacts))
+        out[robust] = forceclosure.epsilon(contacts.compress(robust, axis=0),
+                                           normals.compress(robust, axis=0), mu, center, scale)
+        return out
+    robust = (focus_closure(contacts, normals, focus, robust_deg) if focus is not None
+              else np.zeros(len(contacts), dtype=bool))
+    unsure = (~robust).nonzero()[0]
+    # The wrenches of both questions at once: the uncertified grasps with the narrowed cones,
+    # then every grasp with the nominal ones; the hull test takes each set it needs.
+    wrenches = forceclosure.wrench_columns(
+        np.concatenate([contacts.take(unsure, axis=0), contacts]),
+        np.concatenate([normals.take(unsure, axis=0), normals]),
+        np.concatenate([np.tan(np.radians(robust_deg.take(unsure, axis=0))),
+                        np.full(robust_deg.shape, mu)]), center, scale)
+    if len(unsure):
+        robust[unsure] = forceclosure.hull_epsilon_columns(
+            wrenches[:, :, :len(unsure)]) > forceclosure.MIN_EPSILON
+    keep = robust.nonzero()[0]
     out = np.zeros(len(contacts))
-    out[robust] = forceclosure.epsilon(contacts[robust], normals[robust],
-                                       math.tan(math.radians(cfg.beta_deg)), center, scale)
+    out[keep] = forceclosure.hull_epsilon_columns(wrenches.take(keep + len(unsure), axis=2))
     return out
 
 
 def _within(direction: Array, normal: Array, half_angle_deg: Array) -> BoolArray:
     """Whether each direction lies strictly inside the cone of that half-angle about normal."""
-    length = np.sqrt(np.sum(direction * direction, axis=-1))
-    cos = np.sum(direction * normal, axis=-1) / np.where(length > 0, length, 1.0)
+    dx, dy = direction[..., 0], direction[..., 1]
+    length = np.sqrt(dx * dx + dy * dy)
+    cos = (dx * normal[..., 0] + dy * normal[..., 1]) / np.where(length > 0, length, 1.0)
     return np.asarray((length > 0) & (half_angle_deg > 0)
                       & (cos > np.cos(np.radians(half_angle_deg))))
 
@@ -130,13 +156,17 @@ def pair_closure(contacts: Array, normals: Array, half_angle_deg: Array) -> Bool
     of the gap at both (expansion)."""
     line = contacts[:, 1] - contacts[:, 0]
     length = np.sqrt(dot2(line, line))
-    cos0 = dot2(line, normals[:, 0]) / np.where(length > 0, length, 1.0)
-    cos1 = -dot2(line, normals[:, 1]) / np.where(length > 0, length, 1.0)
+    safe = np.where(length > 0, length, 1.0)
+    cos0 = dot2(line, normals[:, 0]) / safe
+    cos1 = -dot2(line, normals[:, 1]) / safe
     lim = np.cos(np.radians(half_angle_deg))
     ok = (length > 0) & (half_angle_deg[:, 0] > 0) & (half_angle_deg[:, 1] > 0)
     squeeze = (cos0 > lim[:, 0]) & (cos1 > lim[:, 1])
     expand = (-cos0 > lim[:, 0]) & (-cos1 > lim[:, 1])
     return np.asarray(ok & (squeeze | expand))
+
+
+_NEXT = np.array([1, 2, 0], dtype=np.intp)
 
 
 def focus_closure(contacts: Array, normals: Array, focus: Array,
@@ -147,10 +177,9 @@ def focus_closure(contacts: Array, normals: Array, focus: Array,
     balance with positive weights, and with distinct contacts their cone edges span the
     wrench space, so the origin is interior to the primitive wrenches' hull."""
     toward = focus[:, None, :] - contacts  # (B, 3, 2)
-    inside = np.all(_within(toward, normals, half_angle_deg), axis=1)
-    c = contacts
-    e = np.roll(c, -1, axis=1) - c
-    f = focus[:, None, :] - c
-    side = e[..., 0] * f[..., 1] - e[..., 1] * f[..., 0]  # (B, 3)
-    strictly = np.all(side > 0, axis=1) | np.all(side < 0, axis=1)
-    return np.asarray(inside & strictly)
+    w = _within(toward, normals, half_angle_deg)
+    e = contacts.take(_NEXT, axis=1) - contacts
+    s = e[..., 0] * toward[..., 1] - e[..., 1] * toward[..., 0]  # (B, 3)
+    s0, s1, s2 = s[:, 0], s[:, 1], s[:, 2]
+    strictly = (((s0 > 0) & (s1 > 0) & (s2 > 0)) | ((s0 < 0) & (s1 < 0) & (s2 < 0)))
+    return np.asarray(w[:, 0] & w[:, 1] & w[:, 2] & strictly)

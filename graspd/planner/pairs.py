@@ -45,41 +45,48 @@ IntArray = NDArray[np.intp]
 
 
 def find_pairs(regions: Sequence[Region], obj: SceneObject, cfg: PlannerConfig,
-               rejections: Counter[str] | None = None) -> list[Pair]:
-    """The force-closure two-finger grasps on the regions of one object."""
+               rejections: Counter[str] | None = None,
+               arrays: RegionArrays | None = None) -> list[Pair]:
+    """The force-closure two-finger grasps on the regions of one object.
+
+    ``arrays``: the regions already stacked (``region_arrays(regions)``), if the caller has
+    them.
+    """
     rej = rejections if rejections is not None else Counter()
-    if len(regions) < 2:
+    n_reg = len(regions)
+    if n_reg < 2:
         return []
-    g = region_arrays(regions)
-    i, j = pair_indices(len(regions))
+    g = arrays if arrays is not None else region_arrays(regions)
+    i, j = pair_indices(n_reg)
     beta = math.radians(cfg.beta_deg)
 
-    opposed = dot2(g.normal[i], g.normal[j]) <= -math.cos(2 * beta)
-    rej["normals not opposed"] += int(np.count_nonzero(~opposed))
-    i, j = i[opposed], j[opposed]
+    nx, ny = g.normal[:, 0], g.normal[:, 1]
+    dots = np.multiply.outer(nx, nx) + np.multiply.outer(ny, ny)  # n_i . n_j, (R, R)
+    opposed = dots.take(i * n_reg + j) <= -math.cos(2 * beta)
+    rej["normals not opposed"] += len(opposed) - int(np.count_nonzero(opposed))
+    i, j = i.compress(opposed), j.compress(opposed)
 
-    lo_j, hi_j = _projection_overlap(g, i, j)  # region i projected onto region j
-    lo_i, hi_i = _projection_overlap(g, j, i)
+    # Region i projected onto region j and j onto i, in one batch.
+    lo, hi = _projection_overlap(g, np.concatenate([i, j]), np.concatenate([j, i]))
+    n = len(i)
+    lo_j, lo_i, hi_j, hi_i = lo[:n], lo[n:], hi[:n], hi[n:]
     facing = (hi_j > lo_j) & (hi_i > lo_i)
-    rej["no mutual projection"] += int(np.count_nonzero(~facing))
-    i, j = i[facing], j[facing]
-    ui, uj = 0.5 * (lo_i + hi_i)[facing], 0.5 * (lo_j + hi_j)[facing]
-    ci = g.start[i] + ui[:, None] * g.direction[i]
-    cj = g.start[j] + uj[:, None] * g.direction[j]
-
-    contacts = np.stack([ci, cj], axis=1)
-    normals = np.stack([g.normal[i], g.normal[j]], axis=1)
-    error = np.stack([g.normal_error_at(i, ui), g.normal_error_at(j, uj)], axis=1)
-    eps = verified_epsilon(contacts, normals, error, obj, cfg)
+    rej["no mutual projection"] += n - int(np.count_nonzero(facing))
+    ij = np.array([i.compress(facing), j.compress(facing)]).T  # (P, 2)
+    u = np.array([(0.5 * (lo_i + hi_i)).compress(facing), (0.5 * (lo_j + hi_j)).compress(facing)]).T
+    contacts = g.start.take(ij, axis=0) + u[..., None] * g.direction.take(ij, axis=0)
+    normals = g.normal.take(ij, axis=0)
+    eps = verified_epsilon(contacts, normals, g.normal_error_at(ij, u), obj, cfg)
     closed = eps > forceclosure.MIN_EPSILON
-    rej["not force closure"] += int(np.count_nonzero(~closed))
+    rej["not force closure"] += len(closed) - int(np.count_nonzero(closed))
 
-    toward = dot2(cj - ci, g.normal[i] - g.normal[j])
-    ids = [r.id for r in regions]
-    return [Pair(obj.id, (ids[a], ids[b]), c, "squeeze" if t > 0 else "expand", e)
-            for a, b, c, t, e in zip(i[closed].tolist(), j[closed].tolist(),
-                                     list(contacts[closed]), toward[closed].tolist(),
-                                     eps[closed].tolist(), strict=True)]
+    toward = dot2(contacts[:, 1] - contacts[:, 0], normals[:, 0] - normals[:, 1])
+    ids = np.array([r.id for r in regions])
+    return [Pair(obj.id, (a, b), c, "squeeze" if t > 0 else "expand", e)
+            for (a, b), c, t, e in zip(ids.take(ij.compress(closed, axis=0)).tolist(),
+                                       list(contacts.compress(closed, axis=0)),
+                                       toward.compress(closed).tolist(),
+                                       eps.compress(closed).tolist(), strict=True)]
 
 
 def _projection_overlap(g: RegionArrays, src: IntArray, dst: IntArray) -> tuple[Array, Array]:
@@ -88,13 +95,14 @@ def _projection_overlap(g: RegionArrays, src: IntArray, dst: IntArray) -> tuple[
     Returns the feasible region on dst as arc-length bounds [lo, hi] from dst's start
     (hi <= lo when the projection misses dst). Requires n_src · n_dst < 0.
     """
-    n_s, n_d, s_d, d_d = g.normal[src], g.normal[dst], g.start[dst], g.direction[dst]
+    n_s, n_d = g.normal.take(src, axis=0), g.normal.take(dst, axis=0)
+    s_d, d_d = g.start.take(dst, axis=0), g.direction.take(dst, axis=0)
     denom = dot2(n_s, n_d)
     u = []
-    for p in (g.start[src], g.end[src]):
+    for p in (g.start.take(src, axis=0), g.end.take(src, axis=0)):
         t = dot2(s_d - p, n_d) / denom
         q = p + t[:, None] * n_s
         u.append(dot2(q - s_d, d_d))
     lo = np.maximum(np.minimum(u[0], u[1]), 0.0)
-    hi = np.minimum(np.maximum(u[0], u[1]), g.length[dst])
+    hi = np.minimum(np.maximum(u[0], u[1]), g.length.take(dst))
     return lo, hi

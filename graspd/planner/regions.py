@@ -18,7 +18,8 @@ For every contour (all contours of all objects go through as one batch of rings)
    by bin along the piece, for the robust force-closure test.
 
 Everything is array arithmetic over all samples at once (prefix sums for the least-squares
-fits); the only Python loop is over the rare pieces an S-bend leaves still too spread.
+fits); the only Python loops are over the rings (a few slice copies to rotate each) and over
+the rare pieces an S-bend leaves still too spread.
 """
 
 from __future__ import annotations
@@ -34,12 +35,15 @@ from numpy.typing import NDArray
 from graspd.config import PlannerConfig
 from graspd.plan import Region, SceneObject
 from graspd.planner.curvature import curvature_rings
-from graspd.planner.geometry import dot2
+from graspd.planner.geometry import RegionArrays, dot2
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
 ERROR_BINS = 16  # resolution of Region.normal_error_deg along the region
+_BIG = np.iinfo(np.intp).max
+_TO_NORMAL = np.array([-1.0, 1.0])  # d -> n = (-d_y, d_x)
+_TO_DIRECTION = np.array([1.0, -1.0])  # n -> d = (n_y, -n_x), as region_arrays
 
 
 @dataclass(frozen=True)
@@ -66,45 +70,46 @@ def contour_segments(contours: Sequence[Array], cfg: PlannerConfig,
     rej["contour has no flat stretch"] += int(np.count_nonzero(n_flat == 0))
     cyclic_ring = n_flat == rings.size
     # Rotate each ring to start at a non-flat sample, so no run crosses a ring's start.
-    local = np.arange(len(flat)) - rings.start[rings.ring]
-    big = np.iinfo(np.intp).max
-    shift = np.minimum.reduceat(np.where(flat, big, local), rings.start)
-    shift = np.where(cyclic_ring, 0, shift)
-    order = rings.cyclic(np.arange(len(flat)), shift[rings.ring])
-    q, flat = rings.points[order], flat[order]
-    first = np.zeros(len(flat), dtype=bool)
-    first[rings.start] = True
-    last = np.roll(first, -1)
-    run_lo = np.flatnonzero(flat & (first | ~np.roll(flat, 1)))
-    run_hi = np.flatnonzero(flat & (last | ~np.roll(flat, -1))) + 1
-    if len(run_lo) == 0:
+    first_bent = np.minimum.reduceat(np.where(flat, _BIG, np.arange(len(flat))), rings.start)
+    shift = np.where(cyclic_ring, 0, first_bent - rings.start).tolist()
+    q, flat = rings.rolled(rings.points, shift), rings.rolled(flat, shift)
+    # Runs of flat samples, not continued across a ring's start.
+    before, after = np.empty_like(flat), np.empty_like(flat)
+    before[1:], after[:-1] = flat[:-1], flat[1:]
+    before[rings.start] = after[rings.start - 1] = False
+    a = (flat > before).nonzero()[0]
+    if len(a) == 0:
         return _empty()
+    b = (flat > after).nonzero()[0] + 1
 
     # Tangent directions of all run samples at once: chords clipped to their run, except on
     # a ring that is one cyclic run.
-    a, b = run_lo.astype(np.intp), run_hi.astype(np.intp)
     idx, run = _ranges(a, b)
-    k = rings.k[rings.ring[idx]]
-    ahead, back = np.minimum(idx + k, b[run] - 1), np.maximum(idx - k, a[run])
-    around = cyclic_ring[rings.ring[idx]]
-    ahead = np.where(around, rings.cyclic(idx, k), ahead)
-    back = np.where(around, rings.cyclic(idx, -k), back)
-    chord = q[ahead] - q[back]
-    phi = np.degrees(np.unwrap(np.arctan2(chord[:, 1], chord[:, 0])))
-    run_first = np.cumsum(b - a) - (b - a)
+    count = b - a
+    k = rings.k.take(rings.ring.take(a)).repeat(count)  # a run stays on its ring
+    ahead, back = np.minimum(idx + k, (b - 1).repeat(count)), np.maximum(idx - k, a.repeat(count))
+    if cyclic_ring.any():
+        around = cyclic_ring.take(rings.ring.take(idx))
+        ahead = np.where(around, rings.cyclic(idx, k), ahead)
+        back = np.where(around, rings.cyclic(idx, -k), back)
+    chord = q.take(ahead, axis=0) - q.take(back, axis=0)
+    phi = np.degrees(_unwrap(np.arctan2(chord[:, 1], chord[:, 0])))
+    run_first = count.cumsum() - count
     spread = np.maximum.reduceat(phi, run_first) - np.minimum.reduceat(phi, run_first)
-    lo, hi = _split_runs(phi, run_first, b - a, spread, cfg.max_turn_deg)
-    shift_to_samples = (a - run_first)[run[lo]]  # phi positions -> sample indices
+    lo, hi = _split_runs(phi, run_first, count, run, spread, cfg.max_turn_deg)
+    shift_to_samples = (a - run_first).take(run.take(lo))  # phi positions -> sample indices
     pa, pb = lo + shift_to_samples, hi + shift_to_samples
 
     start, end, direction = _fit_segments(q, pa, pb)
     length = dot2(end - start, direction)
-    normal = direction[:, ::-1] * np.array([-1.0, 1.0])  # (-d_y, d_x)
-    error = _normal_error(q, pa, pb, start, direction, length, rings.k[rings.ring[pa]])
+    normal = direction[:, ::-1] * _TO_NORMAL  # (-d_y, d_x)
+    error = _normal_error(q, idx, pa, pb, start, direction, length,
+                          rings.k.take(rings.ring.take(pa)))
     keep = length >= cfg.min_region_mm
-    rej["shorter than min_region_mm"] += int(np.count_nonzero(~keep))
-    return Segments(start[keep], end[keep], normal[keep], length[keep], error[keep],
-                    rings.ring[pa][keep])
+    rej["shorter than min_region_mm"] += len(keep) - int(np.count_nonzero(keep))
+    return Segments(start.compress(keep, axis=0), end.compress(keep, axis=0),
+                    normal.compress(keep, axis=0), length.compress(keep),
+                    error.compress(keep, axis=0), rings.ring.take(pa).compress(keep))
 
 
 def find_regions(obj: SceneObject, cfg: PlannerConfig, first_id: int = 0,
@@ -119,26 +124,40 @@ def find_regions_all(objects: Sequence[SceneObject], cfg: PlannerConfig, first_i
 
     Returns them per object id. At most ``max_regions`` per object are kept, the longest.
     """
+    return {oid: found for oid, (found, _) in
+            stacked_regions(objects, cfg, first_id, rejections).items()}
+
+
+def stacked_regions(objects: Sequence[SceneObject], cfg: PlannerConfig, first_id: int = 0,
+                    rejections: Counter[str] | None = None
+                    ) -> dict[int, tuple[list[Region], RegionArrays]]:
+    """``find_regions_all``, each object's regions with them stacked as ``region_arrays``
+    gives them (for the pair and triplet stages)."""
     rej = rejections if rejections is not None else Counter()
     owners = [(obj, c) for obj in objects for c in obj.contours]
     seg = contour_segments([c.points_mm for _, c in owners], cfg, rej)
-    per_object: dict[int, list[Region]] = {obj.id: [] for obj in objects}
     ring_object = np.array([obj.id for obj, _ in owners], dtype=np.intp)
+    ring_contour = [c.id for _, c in owners]
+    seg_object = ring_object.take(seg.ring)
+    per_object: dict[int, tuple[list[Region], RegionArrays]] = {}
     next_id = first_id
     for obj in objects:
-        mine = np.flatnonzero(ring_object[seg.ring] == obj.id)
+        mine = (seg_object == obj.id).nonzero()[0]
         if len(mine) > cfg.max_regions:
             rej["over max_regions"] += len(mine) - cfg.max_regions
-            longest = np.argsort(-seg.length[mine], kind="stable")[:cfg.max_regions]
-            mine = np.sort(mine[longest])
-        for i in mine.tolist():
-            contour = owners[int(seg.ring[i])][1]
-            per_object[obj.id].append(Region(
-                id=next_id, object=obj.id, contour=contour.id,
-                start_mm=seg.start[i], end_mm=seg.end[i], normal=seg.normal[i],
-                length_mm=float(seg.length[i]),
-                normal_error_deg=tuple(seg.normal_error_deg[i].tolist())))
-            next_id += 1
+            longest = np.argsort(-seg.length.take(mine), kind="stable")[:cfg.max_regions]
+            mine = np.sort(mine.take(longest))
+        start, end = seg.start.take(mine, axis=0), seg.end.take(mine, axis=0)
+        normal, length = seg.normal.take(mine, axis=0), seg.length.take(mine)
+        error = seg.normal_error_deg.take(mine, axis=0)
+        found = [Region(id=rid, object=obj.id, contour=ring_contour[ring], start_mm=s, end_mm=e,
+                        normal=n, length_mm=ln, normal_error_deg=tuple(err))
+                 for rid, ring, s, e, n, ln, err in zip(
+                     range(next_id, next_id + len(mine)), seg.ring.take(mine).tolist(),
+                     start, end, normal, length.tolist(), error.tolist(), strict=True)]
+        per_object[obj.id] = found, RegionArrays(start, end, normal[:, ::-1] * _TO_DIRECTION,
+                                                  normal, length, error)
+        next_id += len(mine)
     return per_object
 
 
@@ -150,15 +169,34 @@ def _empty() -> Segments:
 def _ranges(a: IntArray, b: IntArray) -> tuple[IntArray, IntArray]:
     """The concatenated index ranges [a_i, b_i), and for each index the range it is in."""
     counts = b - a
-    which = np.repeat(np.arange(len(a)), counts)
-    idx = np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts, counts) + a[which]
-    return idx.astype(np.intp), which.astype(np.intp)
+    idx = np.arange(int(counts.sum()), dtype=np.intp) + (a - (counts.cumsum() - counts)).repeat(
+        counts)
+    return idx, np.arange(len(a), dtype=np.intp).repeat(counts)
 
 
-def _split_runs(phi: Array, first: IntArray, length: IntArray, spread: Array,
-                max_turn_deg: float) -> tuple[IntArray, IntArray]:
-    """Cut every run (phi[first:first + length], runs contiguous) into pieces whose tangent
-    spread is at most max_turn_deg; returns the pieces' [lo, hi) positions in phi, in order.
+def _unwrap(p: Array) -> Array:
+    """``np.unwrap(p)`` (radians), with the same arithmetic, faster when jumps are few: only
+    the steps of at least pi get a correction."""
+    dd = p[1:] - p[:-1]
+    jumps = (np.abs(dd) >= np.pi).nonzero()[0]
+    out = p.copy()
+    if len(jumps) == 0:
+        out[1:] += 0.0  # as np.unwrap: p + 0 (a -0.0 becomes 0.0)
+        return out
+    d = dd.take(jumps)
+    dmod = np.mod(d + np.pi, 2 * np.pi) - np.pi
+    dmod[(dmod == -np.pi) & (d > 0)] = np.pi
+    correct = np.zeros(len(dd))
+    correct[jumps] = dmod - d
+    out[1:] += correct.cumsum()
+    return out
+
+
+def _split_runs(phi: Array, first: IntArray, length: IntArray, run_of: IntArray,
+                spread: Array, max_turn_deg: float) -> tuple[IntArray, IntArray]:
+    """Cut every run (phi[first:first + length], runs contiguous; ``run_of`` the run of each
+    position) into pieces whose tangent spread is at most max_turn_deg; returns the pieces'
+    [lo, hi) positions in phi, in order.
 
     A run spreading over S degrees is cut where its tangent progress (how far the directions
     seen so far spread: a non-decreasing function from 0 to S) reaches S * i / n, with
@@ -166,26 +204,26 @@ def _split_runs(phi: Array, first: IntArray, length: IntArray, spread: Array,
     over the whole array, each run lifted above (or pushed below) the previous ones; a piece
     still spreading too far (an S-bend) is cut again by ``_split``.
     """
-    if not np.any(spread > max_turn_deg):
+    if not (spread > max_turn_deg).any():
         return first, first + length
-    run_of = np.repeat(np.arange(len(first)), length)
     big = float(phi.max() - phi.min()) + 1.0
     lift = run_of * big
     progress = (np.maximum.accumulate(phi + lift) - np.minimum.accumulate(phi - lift)
                 - 2.0 * lift)
     parts = np.maximum(1, np.ceil(spread / max_turn_deg - 1e-12)).astype(np.intp)
     # Targets spread * i / parts, i = 1 .. parts - 1, searched in a key rising run by run.
-    owner = np.repeat(np.arange(len(first)), parts - 1)
-    step = np.arange(int((parts - 1).sum())) - np.repeat(np.cumsum(parts - 1) - (parts - 1),
-                                                          parts - 1) + 1
+    extra_cuts = parts - 1
+    owner = np.arange(len(first)).repeat(extra_cuts)
+    step = np.arange(len(owner)) - (extra_cuts.cumsum() - extra_cuts).repeat(extra_cuts) + 1
     rise = float(spread.max()) + 1.0
-    targets = spread[owner] * step / parts[owner] + owner * rise
-    cuts = np.searchsorted(progress + run_of * rise, targets, side="left")
-    starts = np.sort(np.concatenate([first, cuts]))
-    starts = starts[np.concatenate([[True], np.diff(starts) > 0])]
-    ends = np.append(starts[1:], len(phi))
+    targets = spread.take(owner) * step / parts.take(owner) + owner * rise
+    cuts = (progress + run_of * rise).searchsorted(targets, side="left")
+    starts = np.concatenate([first, cuts])
+    starts.sort()
+    starts = starts.compress(np.concatenate([[True], starts[1:] > starts[:-1]]))
+    ends = np.concatenate([starts[1:], [len(phi)]])
     piece_spread = np.maximum.reduceat(phi, starts) - np.minimum.reduceat(phi, starts)
-    again = np.flatnonzero((piece_spread > max_turn_deg) & (ends - starts >= 2))
+    again = ((piece_spread > max_turn_deg) & (ends - starts >= 2)).nonzero()[0]
     if len(again) == 0:
         return starts, ends
     keep = np.ones(len(starts), dtype=bool)
@@ -193,10 +231,10 @@ def _split_runs(phi: Array, first: IntArray, length: IntArray, spread: Array,
     extra: list[tuple[int, int]] = []
     for p in again.tolist():
         _split(phi, int(starts[p]), int(ends[p]), max_turn_deg, extra, offset=0)
-    lo = np.concatenate([starts[keep], np.array([e[0] for e in extra], dtype=np.intp)])
-    hi = np.concatenate([ends[keep], np.array([e[1] for e in extra], dtype=np.intp)])
-    order = np.argsort(lo, kind="stable")
-    return lo[order], hi[order]
+    lo = np.concatenate([starts.compress(keep), np.array([e[0] for e in extra], dtype=np.intp)])
+    hi = np.concatenate([ends.compress(keep), np.array([e[1] for e in extra], dtype=np.intp)])
+    order = lo.argsort(kind="stable")
+    return lo.take(order), hi.take(order)
 
 
 def _split(phi: Array, lo: int, hi: int, max_turn_deg: float,
@@ -218,15 +256,16 @@ def _split(phi: Array, lo: int, hi: int, max_turn_deg: float,
             out.append((lo + offset, hi + offset))
             continue
         n = math.ceil(spread / max_turn_deg)
-        cuts = np.searchsorted(progress, spread * np.arange(1, n) / n, side="left")
-        bounds = np.concatenate([[0], cuts, [hi - lo]])  # sorted; drop repeated cuts
-        bounds = bounds[np.concatenate([[True], np.diff(bounds) > 0])]
+        cuts = progress.searchsorted([spread * i / n for i in range(1, n)], side="left")
+        bounds = [0]
+        for cut in [*cuts.tolist(), hi - lo]:  # sorted; drop repeated cuts
+            if cut > bounds[-1]:
+                bounds.append(cut)
         if len(bounds) <= 2:  # no progress: cut where the spread first exceeds the limit
-            bounds = np.array([0, int(np.argmax(progress > max_turn_deg)), hi - lo])
+            bounds = [0, int((progress > max_turn_deg).argmax()), hi - lo]
         firsts = bounds[:-1]
         piece_spread = np.maximum.reduceat(seg, firsts) - np.minimum.reduceat(seg, firsts)
-        for s, e, sp in zip(firsts.tolist(), bounds[1:].tolist(), piece_spread.tolist(),
-                            strict=True):
+        for s, e, sp in zip(firsts, bounds[1:], piece_spread.tolist(), strict=True):
             if sp <= max_turn_deg or e - s < 2:
                 out.append((lo + s + offset, lo + e + offset))
             else:
@@ -235,19 +274,29 @@ def _split(phi: Array, lo: int, hi: int, max_turn_deg: float,
 
 def _fit_segments(q: Array, a: IntArray, b: IntArray) -> tuple[Array, Array, Array]:
     """Least-squares segments of the sample ranges [a, b): (start, end, unit direction)."""
-    c0 = q.mean(axis=0)
-    x, y = (q - c0).T
-    sums = np.zeros((len(q) + 1, 5))
-    np.cumsum(np.stack([x, y, x * x, y * y, x * y], axis=1), axis=0, out=sums[1:])
-    sx, sy, sxx, syy, sxy = (sums[b] - sums[a]).T
+    # The mean as q.mean(axis=0) sums it (in order), then every moment's prefix sums.
+    c0 = np.array([q[:, 0].cumsum()[-1], q[:, 1].cumsum()[-1]]) / len(q)
+    qc = q - c0
+    x, y = qc[:, 0], qc[:, 1]
+    terms = np.empty((5, len(q)))
+    terms[0], terms[1] = x, y
+    np.multiply(x, x, out=terms[2])
+    np.multiply(y, y, out=terms[3])
+    np.multiply(x, y, out=terms[4])
+    sums = np.zeros((5, len(q) + 1))
+    np.cumsum(terms, axis=1, out=sums[:, 1:])
+    sx, sy, sxx, syy, sxy = sums.take(b, axis=1) - sums.take(a, axis=1)
     n = (b - a).astype(float)
     mx, my = sx / n, sy / n
     cxx, cyy, cxy = sxx / n - mx * mx, syy / n - my * my, sxy / n - mx * my
     theta = 0.5 * np.arctan2(2.0 * cxy, cxx - cyy)
-    d = np.column_stack([np.cos(theta), np.sin(theta)])
-    first, last = q[a] - c0, q[b - 1] - c0
+    d = np.empty((len(theta), 2))
+    np.cos(theta, out=d[:, 0])
+    np.sin(theta, out=d[:, 1])
+    first, last = qc.take(a, axis=0), qc.take(b - 1, axis=0)
     d *= np.where(dot2(last - first, d) < 0, -1.0, 1.0)[:, None]
-    centre = np.column_stack([mx, my])
+    centre = np.empty((len(mx), 2))
+    centre[:, 0], centre[:, 1] = mx, my
     u0 = dot2(first - centre, d)
     u1 = dot2(last - centre, d)
     start = c0 + centre + u0[:, None] * d
@@ -255,29 +304,33 @@ def _fit_segments(q: Array, a: IntArray, b: IntArray) -> tuple[Array, Array, Arr
     return start, end, d
 
 
-def _normal_error(q: Array, a: IntArray, b: IntArray, start: Array, d: Array,
+def _normal_error(q: Array, idx: IntArray, a: IntArray, b: IntArray, start: Array, d: Array,
                   length: Array, k: IntArray) -> Array:
     """Per piece and bin of arc length, the largest angle (degrees) between the local contour
     direction and the segment's, (R, ERROR_BINS); an empty bin takes the piece's maximum.
 
-    The local direction at a sample is the chord from k samples back to k ahead, clipped to
-    the piece, so it never looks across the corners that bound the region.
+    ``idx``: the samples of the pieces [a, b), in order (the pieces are contiguous). The local
+    direction at a sample is the chord from k samples back to k ahead, clipped to the piece,
+    so it never looks across the corners that bound the region.
     """
-    idx, piece = _ranges(a, b)
-    kp = k[piece]
-    chord = q[np.minimum(idx + kp, b[piece] - 1)] - q[np.maximum(idx - kp, a[piece])]
-    dp = d[piece]
+    count = b - a
+    piece = np.arange(len(a), dtype=np.intp).repeat(count)
+    kp = k.repeat(count)
+    chord = (q.take(np.minimum(idx + kp, (b - 1).repeat(count)), axis=0)
+             - q.take(np.maximum(idx - kp, a.repeat(count)), axis=0))
+    dp = d.take(piece, axis=0)
     dev = np.abs(np.degrees(np.arctan2(dp[:, 0] * chord[:, 1] - dp[:, 1] * chord[:, 0],
                                        dot2(dp, chord))))
-    u = dot2(q[idx] - start[piece], dp)
-    frac = u / np.maximum(length[piece], 1e-12)
+    u = dot2(q.take(idx, axis=0) - start.take(piece, axis=0), dp)
+    frac = u / np.maximum(length, 1e-12).take(piece)
     key = piece * ERROR_BINS + np.minimum(np.maximum((frac * ERROR_BINS).astype(np.intp), 0),
                                           ERROR_BINS - 1)
     # Samples of one bin are (nearly always) consecutive: reduce each run of equal keys,
     # then fold the few repeated keys.
-    starts = np.flatnonzero(np.concatenate([[True], key[1:] != key[:-1]]))
-    flat_error = np.full(len(a) * ERROR_BINS, -1.0)
-    np.maximum.at(flat_error, key[starts], np.maximum.reduceat(dev, starts))
+    starts = np.concatenate([[True], key[1:] != key[:-1]]).nonzero()[0]
+    flat_error = np.empty(len(a) * ERROR_BINS)
+    flat_error.fill(-1.0)
+    np.maximum.at(flat_error, key.take(starts), np.maximum.reduceat(dev, starts))
     error = flat_error.reshape(len(a), ERROR_BINS)
     whole = error.max(axis=1, keepdims=True)
     return np.where(error < 0, np.maximum(whole, 0.0), error)

@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 from graspd.config import PlannerConfig
 from graspd.plan import Region, SceneObject, Triplet
 from graspd.planner import forceclosure, halfplanes
-from graspd.planner.geometry import pair_indices, region_arrays, verified_epsilon
+from graspd.planner.geometry import RegionArrays, region_arrays, verified_epsilon
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -58,67 +58,79 @@ def triplet_indices(n: int) -> tuple[IntArray, IntArray, IntArray]:
     return ii.astype(np.intp), jj.astype(np.intp), kk.astype(np.intp)
 
 
+@lru_cache(maxsize=64)
+def _triplet_tables(n: int) -> tuple[IntArray, IntArray]:
+    """The triples i < j < k of ``triplet_indices`` as rows (C, 3), and the flat indices
+    into an (n, n) matrix of their pairs (j, k), (k, i), (i, j), as rows (3, C)."""
+    i, j, k = triplet_indices(n)
+    return np.stack([i, j, k], axis=1), np.stack([j * n + k, k * n + i, i * n + j])
+
+
 def interior_projections(start: Array, end: Array, direction: Array, normal: Array,
                          beta_deg: float) -> tuple[Array, Array]:
     """Each region's interior projection as three half-planes a . x <= b: (R, 3, 2), (R, 3)."""
     beta = math.radians(beta_deg)
     cb, sb = math.cos(beta), math.sin(beta)
-    m_start = direction * cb + normal * sb  # inward normal of the cone edge at the start
-    m_end = -direction * cb + normal * sb
-    a = -np.stack([normal, m_start, m_end], axis=1)
-    through = np.stack([start, start, end], axis=1)
-    return a, np.einsum("rhk,rhk->rh", a, through)
+    a = np.empty((len(start), 3, 2))
+    np.negative(normal, out=a[:, 0])
+    a[:, 1] = -(direction * cb + normal * sb)  # inward normal of the cone edge at the start
+    a[:, 2] = -(-direction * cb + normal * sb)  # and at the end
+    through = np.array([start, start, end]).transpose(1, 0, 2)
+    return a, np.add.reduce(a * through, axis=2)
 
 
 def find_triplets(regions: Sequence[Region], obj: SceneObject, cfg: PlannerConfig,
-                  rejections: Counter[str] | None = None) -> list[Triplet]:
-    """The force-closure three-finger grasps on the regions of one object."""
+                  rejections: Counter[str] | None = None,
+                  arrays: RegionArrays | None = None) -> list[Triplet]:
+    """The force-closure three-finger grasps on the regions of one object.
+
+    ``arrays``: the regions already stacked (``region_arrays(regions)``), if the caller has
+    them.
+    """
     rej = rejections if rejections is not None else Counter()
     n_reg = len(regions)
     if n_reg < 3:
         return []
-    g = region_arrays(regions)
+    g = arrays if arrays is not None else region_arrays(regions)
     origin = np.asarray(obj.centroid_mm, dtype=float)
     start = g.start - origin  # local frame: well-conditioned areas
-    i, j, k = triplet_indices(n_reg)
+    rows, pairs = _triplet_tables(n_reg)
 
-    # 1. Positive spanning with the margin: w_i = n_j x n_k (sum_i w_i n_i = 0) all positive.
+    # 1. Positive spanning with the margin: w_i = n_j x n_k (sum_i w_i n_i = 0) all of one
+    # sign and at least sin(margin) in size.
     nx, ny = g.normal[:, 0], g.normal[:, 1]
-    cross = nx[:, None] * ny[None, :] - ny[:, None] * nx[None, :]  # (R, R)
-    w0, w1, w2 = cross[j, k], cross[k, i], cross[i, j]
-    sign = np.where(w2 < 0, -1.0, 1.0)
+    cross = np.multiply.outer(nx, ny) - np.multiply.outer(ny, nx)  # (R, R)
+    w = cross.take(pairs)  # (3, C): w0, w1, w2
     floor = max(math.sin(math.radians(cfg.span_margin_deg)), 1e-12)
-    spans = (w0 * sign >= floor) & (w1 * sign >= floor) & (w2 * sign >= floor)
-    rej["not positively spanning"] += int(np.count_nonzero(~spans))
-    i, j, k = i[spans], j[spans], k[spans]
+    spans = (w.min(axis=0) >= floor) | (w.max(axis=0) <= -floor)
 
     # 2. Interior projections: pairwise pre-filter, then the nine half-planes of each triplet,
     # all from one table of the 3R lines (``halfplanes.LineTable``).
     a, b = interior_projections(start, g.end - origin, g.direction, g.normal, cfg.beta_deg)
     table = halfplanes.LineTable(a.reshape(-1, 2), b.reshape(-1), group_size=3)
-    pi, pj = pair_indices(n_reg)
-    meets = np.zeros((n_reg, n_reg), dtype=bool)
-    pair_groups = np.stack([pi, pj], axis=1)
-    meets[pi, pj] = table.has_edge(table.lines_of(pair_groups), pair_groups)
-    pairwise = meets[i, j] & meets[i, k] & meets[j, k]
-    idx = np.stack([i[pairwise], j[pairwise], k[pairwise]], axis=1)
+    meets = table.pair_meets().take(pairs)  # symmetric
+    pairwise = spans & meets[0] & meets[1] & meets[2]
+    idx = rows.compress(pairwise, axis=0)
     area, focus = table.area_centroid(table.lines_of(idx), idx)
     good = area > MIN_AREA_MM2
-    rej["empty intersection"] += int(np.count_nonzero(~pairwise) + np.count_nonzero(~good))
-    idx, focus = idx[good], focus[good]
+    n_spans = int(np.count_nonzero(spans))
+    rej["not positively spanning"] += len(rows) - n_spans
+    rej["empty intersection"] += n_spans - int(np.count_nonzero(good))
+    idx, focus = idx.compress(good, axis=0), focus.compress(good, axis=0)
 
     # Contacts: the focus projected on each region, clamped to the segment.
-    sd, dd, ln = start[idx], g.direction[idx], g.length[idx]
+    sd, dd = start.take(idx, axis=0), g.direction.take(idx, axis=0)
     rel = focus[:, None, :] - sd
-    u = np.minimum(np.maximum(rel[..., 0] * dd[..., 0] + rel[..., 1] * dd[..., 1], 0.0), ln)
+    u = np.minimum(np.maximum((rel * dd).sum(axis=2), 0.0), g.length.take(idx))
     contacts = sd + u[..., None] * dd + origin
     focus = focus + origin
-    eps = verified_epsilon(contacts, g.normal[idx], g.normal_error_at(idx, u), obj, cfg,
-                           focus=focus)
+    eps = verified_epsilon(contacts, g.normal.take(idx, axis=0), g.normal_error_at(idx, u),
+                           obj, cfg, focus=focus)
     closed = eps > forceclosure.MIN_EPSILON
-    rej["not force closure"] += int(np.count_nonzero(~closed))
+    rej["not force closure"] += len(closed) - int(np.count_nonzero(closed))
 
     ids = np.array([r.id for r in regions])
     return [Triplet(obj.id, (r0, r1, r2), c, f, e) for (r0, r1, r2), c, f, e in zip(
-        ids[idx[closed]].tolist(), list(contacts[closed]), list(focus[closed]),
-        eps[closed].tolist(), strict=True)]
+        ids.take(idx.compress(closed, axis=0)).tolist(), list(contacts.compress(closed, axis=0)),
+        list(focus.compress(closed, axis=0)), eps.compress(closed).tolist(), strict=True)]
+

@@ -95,8 +95,8 @@ def find_objects(image: NDArray[np.generic], vcfg: VisionConfig, cal: Calibratio
             child = links[child, 0]
         n_obj += 1
     if rings:
-        result.objects = _build_objects(rings, seg.signal, seg.level, vcfg, cal, w, h,
-                                        result.rejections)
+        result.objects = _build_objects(rings, seg.frame, seg.inverted, seg.level, vcfg, cal,
+                                        w, h, result.rejections)
     return result
 
 
@@ -108,12 +108,25 @@ def _area_bound_px(chain: NDArray[Any]) -> float:
 def _max_scale(cal: Calibration, w: int, h: int) -> float:
     """The largest local mm-per-pixel over the image corners and centre."""
     base = np.array([[0, 0], [w, 0], [0, h], [w, h], [w / 2, h / 2]], dtype=float)
-    p, px, py = (cal.px_to_mm(base + d) for d in ((0, 0), (1, 0), (0, 1)))
+    p, px, py = cal.px_to_mm(np.concatenate([base, base + (1, 0), base + (0, 1)])).reshape(3, 5, 2)
     jx, jy = px - p, py - p
     return float(np.sqrt(np.abs(jx[:, 0] * jy[:, 1] - jx[:, 1] * jy[:, 0])).max())
 
 
-def _bilinear(flat: NDArray[np.float32], w: int, h: int, qx: Array, qy: Array) -> Array:
+# Sample offsets along the normal, (S, 1): the search runs over the first axis so that every
+# array below is (samples, points), each row contiguous.
+_OFFSETS = np.arange(-SEARCH_PX, SEARCH_PX + STEP_PX / 2, STEP_PX)[:, None]
+
+
+def _sample(flat: NDArray[Any], at: Index, inverted: bool) -> NDArray[np.float32]:
+    """Values of the raveled frame at flat indices, as float32 (the signal's grey levels);
+    ``inverted``: of the inverted frame (255 - v for uint8)."""
+    v = flat.take(at)
+    return np.asarray(np.bitwise_not(v) if inverted else v, dtype=np.float32)
+
+
+def _bilinear(flat: NDArray[Any], w: int, h: int, qx: Array, qy: Array,
+              inverted: bool = False) -> Array:
     """Bilinear samples of a raveled (h, w) image at array coordinates (centres at integers)."""
     qx = np.clip(qx, 0.0, w - 1.0)
     qy = np.clip(qy, 0.0, h - 1.0)
@@ -121,59 +134,57 @@ def _bilinear(flat: NDArray[np.float32], w: int, h: int, qx: Array, qy: Array) -
     y0 = np.minimum(qy.astype(np.intp), h - 2)
     fx, fy = qx - x0, qy - y0
     i = y0 * w + x0
-    v00, v01 = flat.take(i), flat.take(i + 1)
-    v10, v11 = flat.take(i + w), flat.take(i + w + 1)
+    v00, v01 = _sample(flat, i, inverted), _sample(flat, i + 1, inverted)
+    v10, v11 = _sample(flat, i + w, inverted), _sample(flat, i + (w + 1), inverted)
     return np.asarray((v00 + (v01 - v00) * fx) * (1.0 - fy) + (v10 + (v11 - v10) * fx) * fy)
 
 
 def refine_edges(signal: NDArray[np.generic], level: float, chain: Index, nxt: Index,
-                 prv: Index, inward: Array) -> Array:
+                 prv: Index, inward: Array, inverted: bool = False) -> Array:
     """Move traced boundary pixels onto the ``level`` crossing of ``signal`` (material high).
 
     ``chain`` holds (column, row) pixel indices, ``inward`` a per-point sign (+1 when the
     material is left of the traced direction) used where the grey gradient is unusable.
-    Returns points in the image frame (origin at the top-left pixel *corner*).
+    ``inverted``: the signal is ``signal`` inverted (dark objects on a uint8 frame), which is
+    sampled where needed instead of inverting the whole frame. Returns points in the image
+    frame (origin at the top-left pixel *corner*).
     """
     h, w = signal.shape
-    flat = np.asarray(signal, dtype=np.float32).ravel()
+    flat = np.asarray(signal).ravel()
     x, y = chain[:, 0], chain[:, 1]
     c = y * w + x
     left = np.where(x > 0, -1, 0)
     right = np.where(x < w - 1, 1, 0)
-    up = np.where(y > 0, -w, 0)
-    down = np.where(y < h - 1, w, 0)
-
-    def at(i: Index) -> NDArray[np.float32]:
-        return np.asarray(flat.take(i))
-
-    gx = (at(c + up + right) + 2 * at(c + right) + at(c + down + right)
-          - at(c + up + left) - 2 * at(c + left) - at(c + down + left))
-    gy = (at(c + down + left) + 2 * at(c + down) + at(c + down + right)
-          - at(c + up + left) - 2 * at(c + up) - at(c + up + right))
-    tan = (chain[nxt] - chain[prv]).astype(float)
+    up = c + np.where(y > 0, -w, 0)
+    down = c + np.where(y < h - 1, w, 0)
+    # The 3 x 3 neighbourhood (clamped at the border) for the Sobel gradient, in one look-up.
+    ur, r, dr, ul, lf, dl, d_, u_ = _sample(flat, np.stack(
+        [up + right, c + right, down + right, up + left, c + left, down + left, down, up]),
+        inverted)
+    gx = ur + 2 * r + dr - ul - 2 * lf - dl
+    gy = dl + 2 * d_ + dr - ul - 2 * u_ - ur
+    tan = (chain.take(nxt, axis=0) - chain.take(prv, axis=0)).astype(float)
     geo = inward[:, None] * np.stack([-tan[:, 1], tan[:, 0]], axis=1)
     geo /= np.maximum(np.hypot(geo[:, 0], geo[:, 1]), 1e-12)[:, None]
     g = np.stack([gx, gy], axis=1).astype(float)
     gn = np.hypot(g[:, 0], g[:, 1])
     use_grad = (gn > 1e-9) & (np.einsum("ij,ij->i", g, geo) > 0)
     n = np.where(use_grad[:, None], g / np.maximum(gn, 1e-12)[:, None], geo)
-    offs = np.arange(-SEARCH_PX, SEARCH_PX + STEP_PX / 2, STEP_PX)
-    qx = x[:, None] + offs[None, :] * n[:, :1]
-    qy = y[:, None] + offs[None, :] * n[:, 1:]
-    d = _bilinear(flat, w, h, qx, qy) - level
-    a, b = d[:, :-1], d[:, 1:]
+    qx = x + _OFFSETS * n[:, 0]  # (S, N)
+    qy = y + _OFFSETS * n[:, 1]
+    d = _bilinear(flat, w, h, qx, qy, inverted) - level
+    a, b = d[:-1], d[1:]
     rising = (a <= 0) & (b > 0)
     with np.errstate(divide="ignore", invalid="ignore"):
-        tc = offs[None, :-1] + STEP_PX * (a / (a - b))
+        tc = _OFFSETS[:-1] + STEP_PX * (a / (a - b))
     cost = np.where(rising, np.abs(tc - EXPECTED_PX), np.inf)
-    k = np.argmin(cost, axis=1)
-    rows = np.arange(len(k))
-    t = np.where(np.isfinite(cost[rows, k]), tc[rows, k], 0.0)
+    best = np.argmin(cost, axis=0) * len(chain) + np.arange(len(chain))
+    t = np.where(np.isfinite(cost.take(best)), tc.take(best), 0.0)
     return np.asarray(chain + t[:, None] * n + 0.5)
 
 
-def _build_objects(rings: list[_Ring], signal: NDArray[np.generic], level: float,
-                   vcfg: VisionConfig, cal: Calibration, w: int, h: int,
+def _build_objects(rings: list[_Ring], frame: NDArray[np.generic], inverted: bool,
+                   level: float, vcfg: VisionConfig, cal: Calibration, w: int, h: int,
                    rejections: Counter[str]) -> list[SceneObject]:
     """Refine every ring at once, measure in millimetres, and assemble the objects."""
     chain = np.concatenate([r.chain for r in rings]).astype(np.intp)
@@ -183,17 +194,19 @@ def _build_objects(rings: list[_Ring], signal: NDArray[np.generic], level: float
         traced_area = ring_sums(chain.astype(float), nxt, starts)[:, 0]
         want = np.array([-1.0 if r.hole else 1.0 for r in rings])
         inward = np.repeat(np.sign(traced_area) * want, lengths)
-        px = refine_edges(signal, level, chain, nxt, prv, inward)
+        px = refine_edges(frame, level, chain, nxt, prv, inward, inverted)
         # Drop points that refinement made coincide with their predecessor.
-        keep = np.hypot(*(px - px[prv]).T) > 1e-3
+        step = px - px.take(prv, axis=0)
+        keep = np.hypot(step[:, 0], step[:, 1]) > 1e-3
         keep[starts] = True
-        px = px[keep]
+        px = px.compress(keep, axis=0)
         lengths = np.add.reduceat(keep.astype(np.intp), starts)
         starts, nxt, prv = cyclic(lengths)
     else:
         px = chain.astype(float) + 0.5
     mm = cal.px_to_mm(px)
-    ref = mm.mean(axis=0)
+    # The mean as mm.mean(axis=0) sums it (in order), faster.
+    ref = np.array([np.cumsum(mm[:, 0])[-1], np.cumsum(mm[:, 1])[-1]]) / len(mm)
     sums = ring_sums(mm - ref, nxt, starts)
     want_positive = np.array([not r.hole for r in rings])
     flip = (sums[:, 0] > 0) != want_positive

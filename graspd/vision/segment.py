@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import cv2
@@ -40,11 +41,22 @@ class Binarisation:
     """Material mask, and the signal and level that contour refinement interpolates."""
 
     mask: Grey  # 255 = material (thresholded on the blurred frame), after the opening
-    signal: Grey  # material high, *not* blurred: edges stay sharp
+    frame: Grey  # the grey frame segmented (after any flattening), *not* blurred
     level: float  # the edge level in signal units (material is above it)
     polarity: str  # "dark" or "light": the objects' shade
     contrast: float  # difference of the class means, grey levels
     notes: tuple[str, ...] = ()
+
+    @property
+    def inverted(self) -> bool:
+        """Whether the signal is the frame inverted (dark objects): 255 - grey."""
+        return self.polarity == "dark"
+
+    @cached_property
+    def signal(self) -> Grey:
+        """Material high, *not* blurred (edges stay sharp). Contour refinement samples the
+        frame itself (``inverted`` says how), so the whole image is inverted only on demand."""
+        return np.asarray(cv2.bitwise_not(self.frame), np.uint8) if self.inverted else self.frame
 
     @property
     def blank(self) -> bool:
@@ -75,12 +87,11 @@ def binarise(grey: Grey, vcfg: VisionConfig) -> Binarisation:
     contrast = m_hi - m_lo if np.isfinite(m_lo) and np.isfinite(m_hi) else 0.0
     level = split if vcfg.threshold == "fixed" else 0.5 * (m_lo + m_hi)
     dark = polarity == "dark"
-    signal = np.asarray(cv2.bitwise_not(raw), np.uint8) if dark else raw  # material high
-    sig_level = 255.0 - level if dark else level
+    sig_level = 255.0 - level if dark else level  # in the signal: material high
     if contrast < vcfg.min_contrast_grey:
         notes.append(f"vision: blank frame (contrast {contrast:.1f} grey levels is below "
                      f"vision.min_contrast_grey = {vcfg.min_contrast_grey:g})")
-        return Binarisation(np.zeros(grey.shape, np.uint8), signal, sig_level, polarity,
+        return Binarisation(np.zeros(grey.shape, np.uint8), raw, sig_level, polarity,
                             contrast, tuple(notes))
     # Material: v > level, or v < level (for integer v: v <= ceil(level) - 1) for dark objects.
     if dark:
@@ -91,7 +102,7 @@ def binarise(grey: Grey, vcfg: VisionConfig) -> Binarisation:
         r = vcfg.open_px
         kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
         mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, kernel)
-    return Binarisation(np.asarray(mask, np.uint8), signal, float(sig_level), polarity,
+    return Binarisation(np.asarray(mask, np.uint8), raw, float(sig_level), polarity,
                         float(contrast), tuple(notes))
 
 
