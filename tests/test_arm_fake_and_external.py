@@ -103,7 +103,9 @@ async def test_external_arm_reports_controller_faults_and_refusals() -> None:
         with pytest.raises(ArmError, match="move refused: arm: move did not finish"):
             await arm.move_to(Pose(1000.0, 0.0, 0.0), deadline_s=0.05)
         move = asyncio.create_task(arm.move_to(Pose(0.0, 0.0, 0.0), deadline_s=5.0))
-        await asyncio.sleep(0.05)
+        async with asyncio.timeout(5.0):  # the controller has the move: it faults mid-move
+            while sum(r.get("op") == "move" for r in ctl.requests) < 2:
+                await asyncio.sleep(0.005)
         await ctl.fault("protective stop")
         with pytest.raises(ArmError, match="controller fault: protective stop"):
             await move
@@ -138,5 +140,5 @@ def test_addresses() -> None:
     assert parse_address("tcp:127.0.0.1:5555") == ("tcp", ("127.0.0.1", 5555))
     assert parse_address("tcp:[::1]:80") == ("tcp", ("::1", 80))
     for bad in ("udp:1:2", "tcp:host", "tcp:host:0", "unix:", "nothing"):
-        with pytest.raises(ArmError):
+        with pytest.raises(ArmError, match="is not unix:PATH or tcp:HOST:PORT"):
             parse_address(bad)

@@ -122,10 +122,19 @@ def test_baud_switch_like_bhs() -> None:
         sync(port)
         assert command(port, "PSET BAUD 96").endswith(b"\n\r=> ")
         port.baudrate = 9600
-        time.sleep(0.05)
-        port.reset_input_buffer()
-        port.write(b"\r")
-        assert read_to_prompt(port).endswith(b"\n\r=> ")
+        # BHS: wait, flush, a bare CR. A CR that reaches the fake before it has switched is
+        # noise at the wrong rate and gets no answer: poll with more CRs instead of one long
+        # wait (bounded: 20 x 0.25 s).
+        port.timeout = 0.25
+        for _ in range(20):
+            port.reset_input_buffer()
+            port.write(b"\r")
+            if port.read_until(b"=> ").endswith(b"\n\r=> "):
+                break
+        else:
+            raise AssertionError("no prompt at 9600 baud after PSET BAUD 96")
+        port.timeout = 2.0
+        assert sync(port) == b"\r\n\r=> "  # drops a late answer to an earlier CR, if any
         assert kh_values(command(port, "PGET BAUD")) == [96]
         port.baudrate = BAUD  # the old rate: nothing intelligible comes back
         port.reset_input_buffer()

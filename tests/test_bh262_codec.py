@@ -1,6 +1,8 @@
 """BH8-262 codec: golden bytes from the reference, the reply parser, RealTime blocks, fuzzing."""
 
 import contextlib
+import re
+from collections.abc import Callable
 
 import pytest
 from hypothesis import given, settings
@@ -33,15 +35,18 @@ def test_golden_command_bytes(encoded: bytes, golden: bytes) -> None:
     assert encoded == golden
 
 
-@pytest.mark.parametrize("bad", [
-    lambda: codec.encode_command("FLY"), lambda: codec.encode_fget([5], "P"),
-    lambda: codec.encode_fget([1], "p q"), lambda: codec.encode_fset([1], {}),
-    lambda: codec.encode_fset([1], {"MCV": 1.5}),  # type: ignore[dict-item]
-    lambda: codec.motor_prefix([]),
+@pytest.mark.parametrize(("bad", "message"), [
+    (lambda: codec.encode_command("FLY"), "unknown BH8-262 command 'FLY'"),
+    (lambda: codec.encode_fget([5], "P"), "motor must be 1..4, not 5"),
+    (lambda: codec.encode_fget([1], "p q"), "bad property name 'p q'"),
+    (lambda: codec.encode_fset([1], {}), "needs at least one property"),
+    (lambda: codec.encode_fset([1], {"MCV": 1.5}),  # type: ignore[dict-item]
+     "integers, not 1.5"),
+    (lambda: codec.motor_prefix([]), "no motor selected"),
 ])
-def test_bad_commands_are_value_errors(bad: object) -> None:
-    with pytest.raises(ValueError):
-        bad()  # type: ignore[operator]
+def test_bad_commands_are_value_errors(bad: Callable[[], object], message: str) -> None:
+    with pytest.raises(ValueError, match=re.escape(message)):
+        bad()
 
 
 def test_prefix_parsing_round_trips_and_understands_g_and_s() -> None:
@@ -88,15 +93,15 @@ def test_leftover_bytes_after_the_prompt_are_kept() -> None:
     assert p.feed(b"T\r\n\r=> T\r") and p.leftover == b"T\r"
 
 
-@pytest.mark.parametrize("wire", [
-    b"1FGXT P",  # wrong echo
-    b"1FGET P\r\n\r\xff\n\r=> ",  # non-ASCII
-    b"1FGET P\r\n\rERR x\n\r=> ",  # malformed error
+@pytest.mark.parametrize(("wire", "message"), [
+    (b"1FGXT P", "echo mismatch after b'1FG'"),  # wrong echo
+    (b"1FGET P\r\n\r\xff\n\r=> ", "unexpected byte"),  # non-ASCII
+    (b"1FGET P\r\n\rERR x\n\r=> ", "malformed error"),
 ])
-def test_protocol_errors(wire: bytes) -> None:
+def test_protocol_errors(wire: bytes, message: str) -> None:
     p = codec.ReplyParser()
     p.expect_reply(b"1FGET P\r")
-    with pytest.raises(ProtocolError):
+    with pytest.raises(ProtocolError, match=re.escape(message)):
         p.feed(wire)
     assert not p.busy
 
@@ -104,7 +109,7 @@ def test_protocol_errors(wire: bytes) -> None:
 def test_values_that_are_not_integers() -> None:
     reply = parse_one(b"FGET P\r", b"FGET P\r\n\rhello\n\r=> ")
     assert isinstance(reply, codec.Reply)
-    with pytest.raises(ProtocolError):
+    with pytest.raises(ProtocolError, match="not integers"):
         reply.values()
 
 
@@ -167,7 +172,7 @@ def test_realtime_parser_events() -> None:
     p.expect_block(9)
     assert p.feed(b"\n\rERR 7\n\r=> ") == [codec.Reply(b"", (), 7)]
     p.expect_block(2)
-    with pytest.raises(ProtocolError):
+    with pytest.raises(ProtocolError, match="expected '\\*'"):
         p.feed(b"?")
 
 

@@ -112,12 +112,13 @@ async def test_properties_and_hold() -> None:
         assert await r.hand.get_property(Motor.F2, "MCV") == 77
         assert r.sim.get(2, "MCV") == 77
         assert await r.hand.get_property(None, "BAUD") == 96
-        with pytest.raises(HandFaultError, match="ERR"):
+        with pytest.raises(HandFaultError, match="refused '1FSET MCV 5': ERR"):
             await r.hand.set_property(Motor.F1, "MCV", 5)  # below 16: the hand refuses
-        with pytest.raises(HandFaultError):
+        with pytest.raises(HandFaultError, match="refused '1FSET P 5': ERR"):
             await r.hand.set_property(Motor.F1, "P", 5)  # read-only
-        with pytest.raises(InputError):
+        with pytest.raises(InputError, match="bad property name 'bad name'"):
             await r.hand.get_property(Motor.F1, "bad name")
+        assert r.sim.get(1, "MCV") == 100  # the refused writes changed nothing
         await r.hand.hold(True)
         assert all(r.sim.get(m, "HOLD") == 1 and r.sim.mode(m) == 3 for m in FINGERS)
         await r.hand.hold(False)
@@ -127,11 +128,11 @@ async def test_properties_and_hold() -> None:
 
 async def test_bad_close_parameters_change_nothing() -> None:
     async with rig() as r:
-        with pytest.raises(InputError):
+        with pytest.raises(InputError, match="velocity 5000 deg/s outside"):
             await r.hand.close_until_contact(CloseParams({Motor.F1: 5000.0}, 60, 50, 1.0))
-        with pytest.raises(InputError):
+        with pytest.raises(InputError, match="for fingers only"):
             await r.hand.close_until_contact(CloseParams({Motor.SPREAD: 40.0}, 60, 50, 1.0))
-        with pytest.raises(InputError):
+        with pytest.raises(InputError, match="strain threshold 300 outside"):
             await r.hand.close_until_contact(CloseParams({Motor.F1: 40.0}, 300, 50, 1.0))
         assert r.sim.get(1, "MCV") == 100 and r.sim.get(1, "HSG") == 256
 
@@ -152,14 +153,15 @@ async def test_dropped_reply_times_out_and_stops_the_hand() -> None:
 
 async def test_dropped_reply_during_motion_terminates_the_move() -> None:
     async with rig(speed=1.0) as r:
-        await r.hand.preshape(0.0, {m: 60.0 for m in FINGERS}, 5.0)  # ~0.75 s of motion
+        await r.hand.preshape(0.0, {m: 80.0 for m in FINGERS}, 5.0)  # ~1 s of motion
         r.inject("drop@N")
         with pytest.raises(HandTimeoutError, match="open"):
-            await r.hand.open(0.2)  # opening takes ~0.75 s: the deadline comes first
+            # opening takes ~1 s: the 0.1 s deadline and the T after it come long before
+            await r.hand.open(0.1)
         assert r.sim.all_stopped()
         for m in FINGERS:  # T stopped every finger part-way
             assert r.sim.stop_reason(m) == "terminated"
-            assert 0.0 < r.sim.position_deg(m) < 60.0
+            assert 0.0 < r.sim.position_deg(m) < 80.0
 
 
 async def test_delayed_reply_beyond_the_deadline_times_out() -> None:
@@ -168,15 +170,15 @@ async def test_delayed_reply_beyond_the_deadline_times_out() -> None:
         with pytest.raises(HandTimeoutError, match="FGET P"):
             await r.hand.read_positions()
         assert r.sim.all_stopped()
-        # a delay within the deadline is fine
-        r.inject("delay_ms=100@N", offset=2)  # +1 is the resync CR before it
+        # a delay within the 0.3 s deadline is fine
+        r.inject("delay_ms=30@N", offset=2)  # +1 is the resync CR before it
         assert (await r.hand.read_positions())[Motor.F1] == 0.0
 
 
 async def test_garbage_is_a_protocol_error() -> None:
     async with rig() as r:
         r.inject("garbage@N")
-        with pytest.raises(ProtocolError):
+        with pytest.raises(ProtocolError, match="bad reply to '123FGET SG'"):
             await r.hand.read_strain()
         assert r.sim.all_stopped()
         assert await r.hand.read_strain() == {Motor.F1: 0, Motor.F2: 0, Motor.F3: 0}
@@ -224,8 +226,9 @@ async def test_stop_during_a_blocking_close_terminates_it() -> None:
     async with rig(speed=1.0, exchange_timeout_s=0.5) as r:
         task = asyncio.create_task(r.hand.close_until_contact(
             CloseParams({m: 20.0 for m in FINGERS}, 60, 50, 10.0)))
-        while not r.sim.is_moving(1):
-            await asyncio.sleep(0.01)
+        async with asyncio.timeout(5.0):
+            while not r.sim.is_moving(1):
+                await asyncio.sleep(0.01)
         await r.hand.stop()
         result = await asyncio.wait_for(task, 5.0)
         assert r.sim.all_stopped()

@@ -118,7 +118,7 @@ def test_property_table_vers_132_and_monitor() -> None:
     assert c.motor_table(175) is c.MOTOR_TABLE
     assert c.motor_table(141) is c.MOTOR_TABLE_NO_TACT and not c.MOTOR_TABLE_NO_TACT.has("TACT")
     assert c.motor_table(131) is None
-    with pytest.raises(ProtocolError):
+    with pytest.raises(ProtocolError, match="no property 'NOPE'"):
         T.id_of("NOPE")
 
 
@@ -149,7 +149,7 @@ def test_tactile_golden_layout() -> None:
     decoded = [c.decode_tactile_frame(f) for f in reversed(frames)]
     assert decoded[0].values == (0x114, 0x115, 0x116, 0x117)
     assert c.assemble_tactile(decoded) == tuple(cells)
-    with pytest.raises(ProtocolError):
+    with pytest.raises(ProtocolError, match="a frame is missing"):
         c.assemble_tactile(decoded[1:])
 
 
@@ -192,10 +192,12 @@ def test_id_roundtrip(frm: int, to: int, grp: bool) -> None:
 
 
 def test_encoders_reject_unrepresentable_values() -> None:
-    for bad in (lambda: c.encode_set(5, 70000, False), lambda: c.encode_set(128, 0, False),
-                lambda: c.encode_packed_position(1 << 21), lambda: c.encode_get(200),
-                lambda: c.encode_tactile([4096] * 24)):
-        with pytest.raises(ProtocolError):
+    for bad, message in ((lambda: c.encode_set(5, 70000, False), "70000 does not fit a 16-bit"),
+                         (lambda: c.encode_set(128, 0, False), "id 128 is not 0..127"),
+                         (lambda: c.encode_packed_position(1 << 21), "does not fit 22 bits"),
+                         (lambda: c.encode_get(200), "id 200 is not 0..127"),
+                         (lambda: c.encode_tactile([4096] * 24), "must be 0..4095")):
+        with pytest.raises(ProtocolError, match=message):
             bad()
 
 

@@ -88,6 +88,13 @@ def box_world() -> World:
     return World([sample_object("box")])
 
 
+async def until(condition: Callable[[], bool], timeout_s: float = 5.0) -> None:
+    """Poll ``condition`` (bounded: a test that waits forever is a hung CI job)."""
+    async with asyncio.timeout(timeout_s):
+        while not condition():
+            await asyncio.sleep(0.005)
+
+
 CLOSE = CloseParams({m: 60.0 for m in FINGERS}, THRESHOLD, 50, 5.0)
 
 
@@ -155,11 +162,17 @@ async def test_full_cycle_against_the_fake_hand_process() -> None:
         assert proc.stdout is not None
         path = (await asyncio.wait_for(proc.stdout.readline(), 60.0)).decode().strip()
         await cycle_and_disconnect(
-            slcan_hand(path, can_wake_time_s=1.0, exchange_timeout_s=0.5), None)
+            slcan_hand(path, can_wake_time_s=1.0, can_wake_window_s=2.0,
+                       exchange_timeout_s=0.5), None)  # the process's pucks wake in 1 s
     finally:
         if proc.returncode is None:
             proc.terminate()
-        assert await asyncio.wait_for(proc.wait(), 10.0) == 0
+        try:
+            await asyncio.wait_for(proc.wait(), 10.0)
+        except TimeoutError:  # never leave the fake behind
+            proc.kill()
+            await proc.wait()
+    assert proc.returncode == 0  # a clean exit on SIGTERM
 
 
 async def test_host_id_6(rig_factory: Callable[..., Rig]) -> None:
@@ -201,9 +214,9 @@ async def test_preshape_rejects_out_of_range_and_moves_nothing(
     before = rig.sim.snapshot()
     with pytest.raises(HandFaultError, match="outside its range"):
         await rig.hand.preshape(10.0, {Motor.F1: 170.0}, 5.0)
-    with pytest.raises(HandFaultError):
+    with pytest.raises(HandFaultError, match=r"for fingers F1\.\.F3 only"):
         await rig.hand.close_until_contact(CloseParams({Motor.SPREAD: 10.0}, 0, 50, 1.0))
-    with pytest.raises(HandFaultError):
+    with pytest.raises(HandFaultError, match=r"tstop_ms must be 1\.\.32767"):
         await rig.hand.close_until_contact(CloseParams({Motor.F1: 10.0}, 0, 0, 1.0))
     after = rig.sim.snapshot()
     assert [m.p for m in after.motors] == [m.p for m in before.motors]
@@ -237,8 +250,7 @@ async def test_stop_reaches_the_pucks_while_a_close_runs(rig_factory: Callable[.
     rig = await ready(rig_factory)
     task = asyncio.create_task(rig.hand.close_until_contact(
         CloseParams({m: 10.0 for m in FINGERS}, 0, 50, 5.0)))
-    while not any(rig.sim.is_moving(m) for m in FINGERS):
-        await asyncio.sleep(0.005)
+    await until(lambda: any(rig.sim.is_moving(m) for m in FINGERS))
     await rig.hand.stop()
     results = await task
     assert rig.sim.all_stopped()
@@ -252,9 +264,9 @@ async def test_properties_by_name(rig_factory: Callable[..., Rig]) -> None:
     # before initialisation the pucks are asleep: the Monitor table answers
     assert await rig.hand.get_property(Motor.F2, "STAT") == codec.Stat.RESET
     assert await rig.hand.get_property(Motor.F2, "LOCK") == 0
-    with pytest.raises(ProtocolError):
+    with pytest.raises(ProtocolError, match="no property 'TSTOP' in the monitor table"):
         await rig.hand.get_property(Motor.F2, "TSTOP")
-    with pytest.raises(HandFaultError):
+    with pytest.raises(HandFaultError, match="not initialized"):
         await rig.hand.read_positions()
     await rig.hand.initialize(5.0)
     assert await rig.hand.get_property(Motor.F1, "VERS") >= 175
@@ -265,16 +277,16 @@ async def test_properties_by_name(rig_factory: Callable[..., Rig]) -> None:
     assert rig.sim.get(3, "DP") == 123456
     await rig.hand.set_property(None, "TSTOP", 77)
     assert [rig.sim.get(m, "TSTOP") for m in (1, 2, 3, 4)] == [77] * 4
-    await rig.hand.set_property(Motor.F2, "M", 45000)
-    while rig.sim.is_moving(2):
-        await asyncio.sleep(0.005)
+    await rig.hand.set_property(Motor.F2, "M", 45000)  # a SET: no reply to wait for
+    await until(lambda: rig.sim.get(2, "P") == 45000 and not rig.sim.is_moving(2))
     assert await rig.hand.get_property(Motor.F2, "P") == 45000
     assert 20.0 <= await rig.hand.read_temperature() < 65.0
-    with pytest.raises(ProtocolError):
+    with pytest.raises(ProtocolError, match="1048576 does not fit a 16-bit property"):
         await rig.hand.set_property(Motor.F1, "TSTOP", 1 << 20)
-    with pytest.raises(ProtocolError):
+    assert rig.sim.get(1, "TSTOP") == 77  # unchanged
+    with pytest.raises(ProtocolError, match="no property 'NOSUCH'"):
         await rig.hand.get_property(Motor.F1, "NOSUCH")
-    with pytest.raises(HandFaultError):
+    with pytest.raises(HandFaultError, match="name a motor"):
         await rig.hand.get_property(None, "TEMP")
 
 
@@ -295,7 +307,7 @@ async def test_from_config_opens_the_configured_interface() -> None:
     bad = CanHand.from_config(config(can_interface="no-such-interface"))
     with pytest.raises(CommunicationError, match="cannot open"):
         await bad.connect()
-    with pytest.raises(CommunicationError):
+    with pytest.raises(CommunicationError, match="not connected"):
         await bad.stop()
 
 
@@ -424,8 +436,10 @@ async def test_link_is_usable_after_a_late_reply(rig_factory: Callable[..., Rig]
     to the next request, and nothing was retried."""
     rig = await ready(rig_factory)
     rig.inject("delay_ms=300", 1)
-    with pytest.raises(HandTimeoutError):
+    with pytest.raises(HandTimeoutError, match="no reply from puck 11"):
         await rig.hand.get_property(Motor.F1, "TSTOP")
+    # Usually the late TSTOP reply lands before the next GET (a stale frame to drop); on a
+    # slow machine it lands during it (a wrong answer to refuse): both must give MV 200.
     await asyncio.sleep(0.35)
     assert await rig.hand.get_property(Motor.F1, "MV") == 200
     assert await rig.hand.get_property(Motor.F1, "TSTOP") == 50
@@ -437,7 +451,7 @@ async def test_not_connected(rig_factory: Callable[..., Rig]) -> None:
         await rig.hand.read_positions()
     await rig.hand.connect()
     await rig.hand.disconnect()
-    with pytest.raises(CommunicationError):
+    with pytest.raises(CommunicationError, match="not connected"):
         await rig.hand.get_property(Motor.F1, "STAT")
 
 
@@ -476,8 +490,7 @@ async def test_cancelled_motion_leaves_the_hand_stopped(rig_factory: Callable[..
     rig = await ready(rig_factory)
     task = asyncio.create_task(rig.hand.close_until_contact(
         CloseParams({m: 10.0 for m in FINGERS}, 0, 50, 5.0)))
-    while not any(rig.sim.is_moving(m) for m in FINGERS):
-        await asyncio.sleep(0.005)
+    await until(lambda: any(rig.sim.is_moving(m) for m in FINGERS))
     task.cancel()
     with pytest.raises(asyncio.CancelledError):
         await task

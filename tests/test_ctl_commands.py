@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import sys
 from pathlib import Path
 
 import pytest
@@ -73,7 +74,7 @@ async def test_refusals_name_the_reason(capsys: pytest.CaptureFixture[str]) -> N
         code, out, _ = await graspctl(capsys, *sock, "reset")
         assert code == 0 and out == "reset: state IDLE\n"
         code, out, _ = await graspctl(capsys, *sock, "get", "TSTOP", "--motor", "2")
-        assert code == 0 and int(out) >= 0
+        assert code == 0 and int(out) == svc.hand.sim.get(2, "TSTOP")  # type: ignore[attr-defined]
         code, _, err = await graspctl(capsys, *sock, "raw", '{"method": "fly"}')
         assert code == 1 and "(METHOD_NOT_FOUND)" in err
 
@@ -81,7 +82,7 @@ async def test_refusals_name_the_reason(capsys: pytest.CaptureFixture[str]) -> N
 async def test_watch_prints_live_state_changes() -> None:
     async with daemon("bh8-262") as (svc, c):
         proc = await asyncio.create_subprocess_exec(
-            "/work/venv/bin/graspctl", "--socket", str(svc.socket), "watch",
+            sys.executable, "-m", "graspd.ctl", "--socket", str(svc.socket), "watch",
             stdout=asyncio.subprocess.PIPE)
         try:
             assert proc.stdout is not None
@@ -94,4 +95,8 @@ async def test_watch_prints_live_state_changes() -> None:
             assert b"state IDLE -> ESTOP (E-stop by pid" in line
         finally:
             proc.terminate()
-            await proc.wait()
+            try:
+                await asyncio.wait_for(proc.wait(), 10.0)
+            except TimeoutError:
+                proc.kill()
+                await proc.wait()

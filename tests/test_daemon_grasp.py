@@ -48,7 +48,9 @@ async def test_full_grasp_over_the_socket(model: str) -> None:
         done = notes[-1]
         assert done["verdict"] == "held", done["reason"]
         closing = next(s for s in done["steps"] if s["state"] == "CLOSING")
-        for f in closing["detail"]["fingers"].values():
+        fingers = closing["detail"]["fingers"]
+        assert set(fingers) == {"F1", "F2", "F3"}
+        for f in fingers.values():
             assert abs(f["error_mm"]) < 5.0 and f["reason"] in ("contact", "stall")
         assert svc.world is not None and svc.world.objects[0].z_mm > 0  # lifted for real
         release = await c.call("open")
@@ -66,21 +68,23 @@ async def test_estop_during_the_close_latches_until_reset() -> None:
         started = await c.call("execute", {})
         await wait_state(c, "CLOSING")
         other = await RpcClient.connect(svc.socket)  # E-stop comes from another peer
-        r = await other.call("estop")
-        assert r["state"] == "ESTOP" and "in CLOSING" in r["reason"]
-        notes = await action_notes(c, started["action"])
-        assert notes[-1]["verdict"] == "aborted"
-        sim = svc.hand.sim  # type: ignore[attr-defined]
-        assert sim.all_stopped()
-        with pytest.raises(RemoteError) as e:
-            await c.call("execute", {})
-        assert e.value.code == Code.ESTOP_LATCHED
-        with pytest.raises(RemoteError) as e:
-            await c.call("open")
-        assert e.value.code == Code.ESTOP_LATCHED
-        r = await other.call("reset")
-        assert r["state"] == "IDLE"
-        await other.close()
+        try:
+            r = await other.call("estop")
+            assert r["state"] == "ESTOP" and "in CLOSING" in r["reason"]
+            notes = await action_notes(c, started["action"])
+            assert notes[-1]["verdict"] == "aborted"
+            sim = svc.hand.sim  # type: ignore[attr-defined]
+            assert sim.all_stopped()
+            with pytest.raises(RemoteError) as e:
+                await c.call("execute", {})
+            assert e.value.code == Code.ESTOP_LATCHED
+            with pytest.raises(RemoteError) as e:
+                await c.call("open")
+            assert e.value.code == Code.ESTOP_LATCHED
+            r = await other.call("reset")
+            assert r["state"] == "IDLE"
+        finally:
+            await other.close()
 
 
 @pytest.mark.parametrize("model", ["bh8-262", "bh8-280"])

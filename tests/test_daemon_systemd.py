@@ -156,8 +156,11 @@ async def status(path: Path) -> dict[str, Any]:
     return await call(path, "status")
 
 
-def test_unit_file_is_what_systemd_needs(tmp_path: Path) -> None:
-    unit = (Path(__file__).parent.parent / "systemd" / "graspd.service").read_text()
+UNIT = Path(__file__).parent.parent / "systemd" / "graspd.service"
+
+
+def test_unit_file_is_what_systemd_needs() -> None:
+    unit = UNIT.read_text()
     directives = {ln.split("=", 1)[0]: ln.split("=", 1)[1] for ln in unit.splitlines()
                   if "=" in ln and not ln.startswith("#")}
     assert directives["Type"] == "notify" and directives["NotifyAccess"] == "main"
@@ -170,9 +173,13 @@ def test_unit_file_is_what_systemd_needs(tmp_path: Path) -> None:
     assert "AF_CAN" in directives["RestrictAddressFamilies"]
     assert {"char-ttyS rw", "char-ttyUSB rw", "char-video4linux rw"} <= {
         ln.split("=", 1)[1] for ln in unit.splitlines() if ln.startswith("DeviceAllow=")}
+
+
+@pytest.mark.skipif(shutil.which("systemd-analyze") is None, reason="no systemd-analyze here")
+def test_unit_file_verifies_with_systemd_analyze(tmp_path: Path) -> None:
     analyze = shutil.which("systemd-analyze")
-    if analyze is None:
-        return
+    assert analyze is not None
+    unit = UNIT.read_text()
     venv_bin = Path(sys.executable).parent
     local = tmp_path / "graspd.service"
     local.write_text(unit.replace("/opt/graspd/.venv/bin", str(venv_bin)))

@@ -133,7 +133,9 @@ async def test_estop_during_the_close_latches() -> None:
     rig.hand.close_delay_s = 1.0
     action = rig.ex.execute(Target(box_configuration(), rank=0))
     await rig.until(State.CLOSING)
-    await asyncio.sleep(0.05)
+    async with asyncio.timeout(3.0):  # the hand's (1 s long) close has begun
+        while "close" not in rig.hand.calls:
+            await asyncio.sleep(0.002)
     stops = rig.hand.stops
     await rig.ex.estop("test")
     assert rig.ex.state is State.ESTOP
@@ -219,13 +221,15 @@ async def test_health_check_notices_a_lost_hand_while_idle() -> None:
 
 async def test_estop_during_initialisation_wins() -> None:
     rig = Rig()
+    initialising = asyncio.Event()
 
     async def slow_init(deadline_s: float) -> None:
+        initialising.set()
         await asyncio.sleep(0.5)
 
     rig.hand.initialize = slow_init  # type: ignore[method-assign]
     start = asyncio.create_task(rig.ex.start())
-    await asyncio.sleep(0.05)
+    await asyncio.wait_for(initialising.wait(), 5.0)  # the hand is in its (slow) HI
     await rig.ex.estop("test")
     assert not await start
     assert rig.ex.state is State.ESTOP

@@ -4,6 +4,7 @@ hand-decoded replies (no graspd codec on the client side)."""
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Iterator
 
@@ -94,9 +95,42 @@ class Client:
         return self.bus.recv(timeout=timeout_s) is None
 
 
+class PausableClock:
+    """Simulated time at ``speed`` x real time that a test can hold still (a move in progress
+    stays in progress however slowly the test's frames travel)."""
+
+    def __init__(self, speed: float) -> None:
+        self.speed = speed
+        self._lock = threading.Lock()
+        self._base = 0.0
+        self._since: float | None = time.monotonic()
+
+    def __call__(self) -> float:
+        with self._lock:
+            return self._now()
+
+    def _now(self) -> float:
+        if self._since is None:
+            return self._base
+        return self._base + (time.monotonic() - self._since) * self.speed
+
+    def pause(self) -> None:
+        with self._lock:
+            self._base, self._since = self._now(), None
+
+    def resume(self) -> None:
+        with self._lock:
+            self._since = time.monotonic()
+
+
 @pytest.fixture
-def fake() -> Iterator[tuple[VirtualFake, HandSim]]:
-    sim = HandSim("bh8-280", clock=ScaledClock(10.0))
+def clock() -> PausableClock:
+    return PausableClock(10.0)
+
+
+@pytest.fixture
+def fake(clock: PausableClock) -> Iterator[tuple[VirtualFake, HandSim]]:
+    sim = HandSim("bh8-280", clock=clock)
     f = VirtualFake(sim, wake_time_s=WAKE_S)
     yield f, sim
     f.close()
@@ -109,13 +143,30 @@ def client(fake: tuple[VirtualFake, HandSim]) -> Iterator[Client]:
     bus.shutdown()
 
 
+def wait_awake(client: Client, timeout_s: float = 10.0) -> list[int]:
+    """After SET STAT 2: the pucks are silent for WAKE_S, then GET STAT of each until it is
+    answered (a GET while the transceiver restarts gets no reply). Returns the STATs. A poll,
+    not one sleep: on a loaded machine the fake may take longer than WAKE_S."""
+    time.sleep(WAKE_S)  # known silent: no point asking before
+    end = time.monotonic() + timeout_s
+    stats = []
+    for puck in HAND:
+        while True:
+            assert time.monotonic() < end, f"puck {puck} did not answer after SET STAT 2"
+            client.bus.send(get_msg(puck, STAT))
+            msg = next(iter(client.recv_all(1)), None)
+            if msg is not None:
+                assert msg.arbitration_id == 0x400 | (puck << 5) | 6
+                stats.append(value_of(msg.data))
+                break
+    return stats
+
+
 def wake(client: Client) -> None:
-    """pyHand: SET STAT 2 to the whole bus, sleep, flush."""
+    """pyHand's wake-up (SET STAT 2 to the whole bus), then wait until every puck answers."""
     client.bus.send(can.Message(arbitration_id=0x400, data=[0x85, 0x00, 0x02, 0x00],
                                 is_extended_id=False))
-    time.sleep(WAKE_S + 0.05)
-    while client.bus.recv(timeout=0) is not None:
-        pass
+    assert wait_awake(client) == [2, 2, 2, 2]
 
 
 def test_monitor_then_wake(client: Client) -> None:
@@ -128,8 +179,7 @@ def test_monitor_then_wake(client: Client) -> None:
                                 is_extended_id=False))
     client.bus.send(get_msg(12, STAT))
     assert client.quiet(WAKE_S / 2)  # silent while the transceivers restart
-    time.sleep(WAKE_S)
-    assert [client.get(p, STAT) for p in HAND] == [2, 2, 2, 2]
+    assert wait_awake(client) == [2, 2, 2, 2]
     assert all(client.get(p, VERS) >= 175 for p in HAND)
     assert [client.get(p, ROLE) & 0x1F for p in HAND] == [5, 5, 5, 5]
     assert client.get(11, ROLE) & 0x0800  # fingers have strain gauges
@@ -147,8 +197,8 @@ def test_both_hosts_and_both_groups(client: Client) -> None:
         11: 50, 12: 50, 13: 50, 14: 150}
 
 
-def test_libbarrett_style_init_and_moves(client: Client, fake: tuple[VirtualFake, HandSim]
-                                         ) -> None:
+def test_libbarrett_style_init_and_moves(client: Client, fake: tuple[VirtualFake, HandSim],
+                                         clock: PausableClock) -> None:
     wake(client)
     hold = {p: value_of(d) for p, d in client.group_get(HOLD).items()}
     assert hold == {11: 0, 12: 0, 13: 0, 14: 1}
@@ -168,11 +218,14 @@ def test_libbarrett_style_init_and_moves(client: Client, fake: tuple[VirtualFake
     wait_done((11, 12, 13))
     client.bus.send(set_msg(14, CMD, CMD_HI))
     wait_done((14,))
-    # SET M = 45000 to F2 (32-bit, 6 bytes); 17975 to the spread
+    # SET M = 45000 to F2 (32-bit, 6 bytes); 17975 to the spread. Simulated time is held
+    # while the moves are checked as running (they take ~25 ms of real time at 10x).
+    clock.pause()
     client.bus.send(set_msg(12, M, 45000, wide=True))
     client.bus.send(set_msg(14, M, 17975, wide=True))
     modes = {p: value_of(d) for p, d in client.group_get(MODE).items()}
-    assert modes[12] == 5 and modes[14] == 5  # trapezoid running: not done
+    assert modes == {11: 0, 12: 5, 13: 0, 14: 5}  # both trapezoids running, F1 and F3 idle
+    clock.resume()
     wait_done(HAND)
     positions = client.group_get(P)
     assert {p: position_of(d) for p, d in positions.items()} == {

@@ -23,9 +23,16 @@ def start(*args: str) -> tuple[subprocess.Popen[str], str]:
     return proc, path
 
 
-def stop(proc: subprocess.Popen[str]) -> int:
+def stop(proc: subprocess.Popen[str]) -> int | None:
+    """SIGTERM and its exit status; None (after a kill, so nothing is left behind) if it
+    does not exit within 10 s."""
     proc.send_signal(signal.SIGTERM)
-    return proc.wait(timeout=10)
+    try:
+        return proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+        return None
 
 
 def test_bh262_process_serves_pyserial() -> None:
@@ -53,7 +60,8 @@ def test_bh280_process_serves_slcan() -> None:
     proc, path = start("--model", "bh8-280")
     try:
         assert Path(path).exists()
-        bus = can.Bus(interface="slcan", channel=path, bitrate=1000000)
+        # no 2 s sleep after opening (python-can's default, for real adapters): the pty is ready
+        bus = can.Bus(interface="slcan", channel=path, bitrate=1000000, sleep_after_open=0)
         try:
             bus.send(can.Message(arbitration_id=0x00B, data=[5], is_extended_id=False))
             reply = bus.recv(timeout=2.0)

@@ -94,9 +94,12 @@ async def test_scene_renders_the_world_from_above() -> None:
         # The box spans x 0..200, y 20..100 mm = px at 1 mm/px.
         assert f.image[60, 100] < 100 and f.image[10, 100] > 150 and f.image[110, 100] > 150
         world.clear_objects()
+        # f2 is the latest frame after the clear (it may have been grabbed before it), f3 is
+        # delivered after the clear, so f4 was grabbed after it: surely without the box.
         f2 = await src.wait_frame(newer_than=f.id)
-        f3 = await src.wait_frame(newer_than=f2.id)  # surely rendered after the clear
-        assert f3.image[60, 100] > 150
+        f3 = await src.wait_frame(newer_than=f2.id)
+        f4 = await src.wait_frame(newer_than=f3.id)
+        assert f4.image[60, 100] > 150
     finally:
         src.stop()
 

@@ -207,6 +207,7 @@ def test_wrist_search_matches_dense_brute_force() -> None:
                   forces_in_cones=False)
     norms = scene.norms(0, cfg.barrett.eta_mm)
     dense = np.radians(np.linspace(-180, 180, 72001))
+    compared = 0
     for _ in range(6):
         f1, f2, f3 = sorted(int(f) for f in rng.choice(7, 3, replace=False))
         chosen = (regions[f1], regions[f2], regions[f3])
@@ -243,6 +244,8 @@ def test_wrist_search_matches_dense_brute_force() -> None:
                                    g[0].extensions_mm, g[0].focus_mm,
                                    np.array(obj.centroid_mm)))
             assert gq <= q[ok].min() + 1e-9
+            compared += 1
+    assert compared >= 6  # of the 18 triplet-thumb cases, not all skipped as infeasible
 
 
 def test_friction_cone_bound_discards_spread_out_pushes() -> None:

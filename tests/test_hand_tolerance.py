@@ -73,6 +73,7 @@ def test_force_closure_limited_tolerance_matches_direct_shifting() -> None:
     trip = triplet_on(hexagon, chosen, contacts, contacts.mean(axis=0))
     assert trip.epsilon > 0
     confs, _ = configure([hexagon], regions, [], [trip], cfg)
+    assert len(confs) == 3  # each face may take the thumb (200 mm across flats: it fits)
     by_id = {r.id: r for r in regions}
     for c in confs:
         tol = c.tolerance_mm

@@ -59,5 +59,5 @@ def test_count_scales_per_model() -> None:
     assert s280.to_deg(2, 195000) == pytest.approx(137.1, abs=0.1)
     assert CountScale.for_model("bh8-280", 2048).finger_counts_per_deg == pytest.approx(
         2048 * 125 / 360)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="unknown hand model 'bh8-999'"):
         CountScale.for_model("bh8-999")

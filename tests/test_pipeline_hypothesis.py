@@ -48,19 +48,29 @@ def true_normals(poly: np.ndarray, contacts: np.ndarray) -> np.ndarray:
     return np.stack([-u[:, 1], u[:, 0]], axis=1)
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(polygons())
-def test_every_grasp_is_force_closure_with_the_true_normals(poly: np.ndarray) -> None:
-    cfg = Config()
-    cfg = dataclasses.replace(cfg, calibration=dataclasses.replace(cfg.calibration,
-                                                                   mm_per_px=MM_PER_PX))
-    img = render_polygons([[poly]], Calibration.from_scale(MM_PER_PX), 640, 480)
-    plan = plan_image(img, cfg)
-    mu = math.tan(math.radians(cfg.planner.beta_deg))
-    grasps: list[Pair | Triplet] = [*plan.pairs, *plan.triplets]
-    for grasp in grasps:
-        normals = true_normals(poly, grasp.contacts_mm)
-        eps = forceclosure.epsilon(grasp.contacts_mm[None], normals[None], mu, CENTER, 30.0)
-        assert eps[0] > forceclosure.MIN_EPSILON, (grasp, poly.tolist())
-    ids = [r.id for r in plan.regions]
-    assert len(ids) == len(set(ids))
+def test_every_grasp_is_force_closure_with_the_true_normals() -> None:
+    checked: list[int] = []  # grasps checked per example: the loop below must not be vacuous
+
+    @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow],
+              database=None)
+    @given(polygons())
+    def each(poly: np.ndarray) -> None:
+        cfg = Config()
+        cfg = dataclasses.replace(cfg, calibration=dataclasses.replace(cfg.calibration,
+                                                                       mm_per_px=MM_PER_PX))
+        img = render_polygons([[poly]], Calibration.from_scale(MM_PER_PX), 640, 480)
+        plan = plan_image(img, cfg)
+        mu = math.tan(math.radians(cfg.planner.beta_deg))
+        grasps: list[Pair | Triplet] = [*plan.pairs, *plan.triplets]
+        for grasp in grasps:
+            normals = true_normals(poly, grasp.contacts_mm)
+            eps = forceclosure.epsilon(grasp.contacts_mm[None], normals[None], mu, CENTER, 30.0)
+            assert eps[0] > forceclosure.MIN_EPSILON, (grasp, poly.tolist())
+        ids = [r.id for r in plan.regions]
+        assert len(ids) == len(set(ids))
+        checked.append(len(grasps))
+
+    each()
+    # Polygons of 3 to 12 sides, 30 to 120 mm across: most have grasps (a triangle has its
+    # triplet); a run where few do would check nothing and pass.
+    assert sum(n > 0 for n in checked) >= len(checked) // 2, checked

@@ -42,6 +42,8 @@ def near(canvas: np.ndarray, px: np.ndarray, colour: tuple[int, int, int], r: in
 
 def test_layers_are_drawn_at_their_places() -> None:
     img, plan = hexagon_plan()
+    # a 90 mm hexagon: six faces, three opposite pairs, two alternate-face triplets
+    assert (len(plan.regions), len(plan.pairs), len(plan.triplets)) == (6, 3, 2)
     canvas = draw_plan(img, plan, max_configurations=0)
     assert canvas.shape == (480, 640, 3) and canvas.dtype == np.uint8
     cal = plan.calibration

@@ -109,7 +109,7 @@ def test_tilted_faces_within_two_beta_are_paired_and_verified() -> None:
     upper = segment(1, [40, 30 + 40 * math.tan(tilt)], [0, 30])
     obj = make_object(rectangle(40, 32, (20, 16)))
     pairs = find_pairs([lower, upper], obj, CFG)
-    assert len(pairs) == 1
+    assert len(pairs) == 1 and pairs[0].epsilon > 0  # in force closure, as argued above
     normals = np.array([[lower.normal, upper.normal]])
     assert forceclosure.epsilon(pairs[0].contacts_mm[None], normals,
                                 math.tan(math.radians(CFG.beta_deg)),

@@ -21,8 +21,9 @@ HOLES = {"nut": 1, "scissors": 2, "ring": 1}
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _crossing_edges(ring: np.ndarray) -> int:
-    """How many pairs of non-adjacent edges of a closed polygon properly cross."""
+def _crossing_edges(ring: np.ndarray, block: int = 256) -> int:
+    """How many pairs of non-adjacent edges of a closed polygon properly cross (all pairs,
+    in blocks of rows so that a traced outline of 1400 points stays small in memory)."""
     a, b = ring, np.roll(ring, -1, axis=0)
     d = b - a
     n = len(ring)
@@ -30,15 +31,26 @@ def _crossing_edges(ring: np.ndarray) -> int:
     def cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
         return np.asarray(u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0])
 
-    den = cross(d[:, None], d[None, :])
-    w = a[None, :] - a[:, None]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = cross(w, d[None, :]) / den
-        u = cross(w, d[:, None]) / den
-    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-    adjacent = (np.abs(i - j) <= 1) | (np.abs(i - j) == n - 1)
-    hit = (t > 0) & (t < 1) & (u > 0) & (u < 1) & ~adjacent & (np.abs(den) > 1e-12)
-    return int(hit.sum()) // 2
+    hits = 0
+    for lo in range(0, n, block):
+        rows = np.arange(lo, min(n, lo + block))
+        den = cross(d[rows, None], d[None, :])
+        w = a[None, :] - a[rows, None]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = cross(w, d[None, :]) / den
+            u = cross(w, d[rows, None]) / den
+        i, j = np.meshgrid(rows, np.arange(n), indexing="ij")
+        adjacent = (np.abs(i - j) <= 1) | (np.abs(i - j) == n - 1)
+        hit = (t > 0) & (t < 1) & (u > 0) & (u < 1) & ~adjacent & (np.abs(den) > 1e-12)
+        hits += int(hit.sum())
+    return hits // 2
+
+
+def test_crossing_count_finds_a_bow_tie() -> None:
+    square = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]])
+    assert _crossing_edges(square) == 0
+    assert _crossing_edges(square[[0, 1, 3, 2]]) == 1  # edges 1-2 and 3-0 cross
+    assert _crossing_edges(square[[0, 1, 3, 2]], block=1) == 1
 
 
 def test_bundled_images_equal_a_fresh_render() -> None:
@@ -65,8 +77,7 @@ def test_sample_shapes_are_simple_oriented_and_hand_sized(name: str) -> None:
         assert signed_area(obj[0]) > 0
         assert all(signed_area(h) < 0 for h in obj[1:])
         for ring in obj:
-            if len(ring) <= 400:  # the hand-written and regular ones; traced ones are simple
-                assert _crossing_edges(ring) == 0
+            assert _crossing_edges(ring) == 0
         span = obj[0].max(axis=0) - obj[0].min(axis=0)
         if name in PAPER_OBJECTS:
             assert 60.0 <= span.max() <= 160.0
@@ -98,5 +109,5 @@ def test_vision_finds_each_sample(name: str) -> None:
 def test_unknown_sample_is_an_input_error() -> None:
     with pytest.raises(InputError, match="no sample 'teapot'; one of nut"):
         get_sample("teapot")
-    with pytest.raises(InputError):
+    with pytest.raises(InputError, match="no sample 'teapot'"):
         load_sample("teapot")

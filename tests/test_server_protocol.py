@@ -8,7 +8,7 @@ import json
 import os
 import socket
 import stat
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +29,7 @@ class Dummy:
         self.peers: list[Peer] = []
         self.release = asyncio.Event()
         self.estops = 0
+        self.slow_running = 0  # slow handlers entered and not yet released
 
     def methods(self) -> dict[str, Method]:
         async def status(call: Call, params: dict[str, Any]) -> Any:
@@ -38,7 +39,9 @@ class Dummy:
             return params
 
         async def slow(call: Call, params: dict[str, Any]) -> Any:
+            self.slow_running += 1
             await self.release.wait()
+            self.slow_running -= 1
             return "released"
 
         async def estop(call: Call, params: dict[str, Any]) -> Any:
@@ -87,6 +90,13 @@ async def served() -> AsyncIterator[tuple[ControlServer, Dummy, Path]]:
             yield srv, dummy, path
         finally:
             await srv.close()
+
+
+async def until(condition: Callable[[], bool], timeout_s: float = 10.0) -> None:
+    """Poll ``condition`` (bounded) instead of sleeping for a guessed time."""
+    async with asyncio.timeout(timeout_s):
+        while not condition():
+            await asyncio.sleep(0.005)
 
 
 async def _reply(c: RpcClient) -> dict[str, Any]:
@@ -214,7 +224,7 @@ async def test_estop_is_served_while_a_slow_request_runs(served: Any) -> None:
     _, dummy, path = served
     c = await RpcClient.connect(path)
     slow = asyncio.create_task(c.call("slow"))
-    await asyncio.sleep(0.05)
+    await until(lambda: dummy.slow_running == 1)  # the server is inside the slow handler
     assert (await c.call("estop"))["state"] == "ESTOP"
     assert not slow.done()
     dummy.release.set()
@@ -226,7 +236,7 @@ async def test_requests_in_flight_are_bounded(served: Any) -> None:
     _, dummy, path = served
     c = await RpcClient.connect(path)
     slows = [asyncio.create_task(c.call("slow")) for _ in range(4)]
-    await asyncio.sleep(0.05)
+    await until(lambda: dummy.slow_running == 4)  # all four are in flight in the server
     with pytest.raises(RemoteError) as e:
         await c.call("status")
     assert e.value.code == Code.BUSY
@@ -268,40 +278,39 @@ async def test_subscriptions_and_publish(served: Any) -> None:
 
 async def test_a_client_that_never_reads_is_dropped(served: Any) -> None:
     srv, _, path = served
-    sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
-    sock.connect(str(path))
-    sock.sendall(jsonrpc.encode(jsonrpc.request(1, "subscribe", {"topics": ["plan"]})))
-    reader = await RpcClient.connect(path)
-    await asyncio.sleep(0.1)
-    blob = {"data": "x" * 8000}
-    for _ in range(200):  # ~1.6 MB: far beyond the socket buffers and the 16-message queue
-        srv.publish("plan", "plan", blob)
-        await asyncio.sleep(0)
-    for _ in range(100):
-        if len(srv.clients) == 1:
-            break
-        await asyncio.sleep(0.02)
-    assert [c.id for c in srv.clients] == [2]  # only the reading client is left
-    assert (await reader.call("status"))["state"] == "IDLE"
-    sock.close()
-    await reader.close()
+    with non_reader(path) as sock:
+        sock.sendall(jsonrpc.encode(jsonrpc.request(1, "subscribe", {"topics": ["plan"]})))
+        reader = await RpcClient.connect(path)
+        await until(lambda: any("plan" in c.topics for c in srv.clients))  # subscribed
+        blob = {"data": "x" * 8000}
+        for _ in range(200):  # ~1.6 MB: far beyond the socket buffers and the 16-message queue
+            srv.publish("plan", "plan", blob)
+            await asyncio.sleep(0)
+        await until(lambda: len(srv.clients) == 1)
+        assert [c.id for c in srv.clients] == [2]  # only the reading client is left
+        assert (await reader.call("status"))["state"] == "IDLE"
+        await reader.close()
 
 
 async def test_a_blocked_write_times_out(served: Any) -> None:
     srv, _, path = served
+    with non_reader(path) as sock:
+        sock.sendall(jsonrpc.encode(jsonrpc.request(1, "subscribe", {"topics": ["plan"]})))
+        await until(lambda: any("plan" in c.topics for c in srv.clients))  # subscribed
+        assert srv.publish("plan", "plan", {"data": "x" * 2_000_000}) == 1  # queue not full
+        await until(lambda: not srv.clients)  # dropped after the 0.3 s write timeout
+
+
+@contextlib.contextmanager
+def non_reader(path: Path) -> Iterator[socket.socket]:
+    """A raw client with a tiny receive buffer that never reads (closed however it ends)."""
     sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
-    sock.connect(str(path))
-    sock.sendall(jsonrpc.encode(jsonrpc.request(1, "subscribe", {"topics": ["plan"]})))
-    await asyncio.sleep(0.1)
-    srv.publish("plan", "plan", {"data": "x" * 2_000_000})  # one message, queue not full
-    for _ in range(100):
-        if not srv.clients:
-            break
-        await asyncio.sleep(0.02)
-    assert srv.clients == []
-    sock.close()
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        sock.connect(str(path))
+        yield sock
+    finally:
+        sock.close()
 
 
 async def test_fifty_concurrent_clients_are_all_served(served: Any) -> None:

@@ -249,11 +249,11 @@ def test_lifting_holds_the_squeezed_box_and_opening_drops_it() -> None:
 
 def test_properties_unknown_and_out_of_range() -> None:
     sim, _ = make()
-    with pytest.raises(KeyError):
+    with pytest.raises(KeyError, match="NOPE"):
         sim.get(1, "NOPE")
-    with pytest.raises(ValueError):
-        sim.set(1, "MCV", 5)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"MCV = 5 outside 16\.\.4080"):
+        sim.set(1, "MCV", 5)  # the 262's MCV range (reference section 1.7)
+    with pytest.raises(ValueError, match=r"motor must be 1\.\.4, not 5"):
         sim.get(5, "P")
     assert sim.read_only("P") and not sim.read_only("MCV")
     assert "JP" not in sim.names(1) and "BS" in sim.names(1)

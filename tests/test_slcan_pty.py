@@ -55,7 +55,7 @@ def test_frame_formatting_roundtrip() -> None:
     assert format_frame(msg) == b"t563380AFC8"
     back = parse_frame(format_frame(msg).decode())
     assert (back.arbitration_id, bytes(back.data)) == (0x563, bytes.fromhex("80AFC8"))
-    with pytest.raises(ProtocolError):
+    with pytest.raises(ProtocolError, match="frame length 3 does not match"):
         parse_frame("t5633")
 
 
@@ -92,7 +92,17 @@ def test_python_can_slcan_talks_to_the_pucks(pty_fake: tuple[str, HandSim]) -> N
         (msg,) = recv_n(bus, 1)
         assert (msg.arbitration_id, bytes(msg.data)) == (0x566, bytes.fromhex("85000000"))
         bus.send(can.Message(arbitration_id=0x400, data=[0x85, 0, 2, 0], is_extended_id=False))
-        time.sleep(0.1)
+        # Silent while the transceivers restart (0.05 s); then ask the spread, the last puck
+        # woken, until it answers STAT 2, rather than trusting one guessed sleep.
+        time.sleep(0.05)
+        end = time.monotonic() + 10.0
+        while True:
+            assert time.monotonic() < end, "the pucks did not wake"
+            bus.send(can.Message(arbitration_id=0x00E, data=[5], is_extended_id=False))
+            if (awake := recv_n(bus, 1, 0.5)):
+                assert (awake[0].arbitration_id, bytes(awake[0].data)) == (
+                    0x5C6, bytes.fromhex("85000200"))
+                break
         bus.send(can.Message(arbitration_id=0x405, data=[48], is_extended_id=False))
         replies = recv_n(bus, 4)
         assert sorted(m.arbitration_id for m in replies) == [0x563, 0x583, 0x5A3, 0x5C3]
