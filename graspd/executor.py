@@ -48,7 +48,7 @@ from graspd import logs
 from graspd.arm import Arm, ArmError, Pose
 from graspd.config import ArmConfig, ExecutorConfig, HandConfig
 from graspd.drivers.api import FINGERS, CloseParams, FingerResult, Hand, Motor, StopReason
-from graspd.errors import CommunicationError, GraspdError, HandError
+from graspd.errors import CommunicationError, GraspdError, HandError, InputError
 from graspd.plan import Configuration
 
 log = logs.get("executor")
@@ -536,7 +536,7 @@ class Executor:
                 await coro
         except asyncio.CancelledError:
             raise  # estop / stop / shutdown: they report
-        except (HandError, ArmError, StepFailed, TimeoutError) as err:
+        except (HandError, InputError, ArmError, StepFailed, TimeoutError) as err:
             await self._fault(_why(err))
         except Exception as err:  # a bug must still leave the hand stopped
             log.exception("executor_bug")

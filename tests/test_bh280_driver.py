@@ -26,6 +26,7 @@ from graspd.errors import (
     CommunicationError,
     HandFaultError,
     HandTimeoutError,
+    InputError,
     ProtocolError,
 )
 from graspd.kinematics import LinkModel
@@ -212,11 +213,11 @@ async def test_preshape_rejects_out_of_range_and_moves_nothing(
     rig = await ready(rig_factory)
     await rig.hand.preshape(45.0, {}, 5.0)
     before = rig.sim.snapshot()
-    with pytest.raises(HandFaultError, match="outside its range"):
+    with pytest.raises(InputError, match="outside its range"):
         await rig.hand.preshape(10.0, {Motor.F1: 170.0}, 5.0)
-    with pytest.raises(HandFaultError, match=r"for fingers F1\.\.F3 only"):
+    with pytest.raises(InputError, match=r"for fingers F1\.\.F3 only"):
         await rig.hand.close_until_contact(CloseParams({Motor.SPREAD: 10.0}, 0, 50, 1.0))
-    with pytest.raises(HandFaultError, match=r"tstop_ms must be 1\.\.32767"):
+    with pytest.raises(InputError, match=r"tstop_ms must be 1\.\.32767"):
         await rig.hand.close_until_contact(CloseParams({Motor.F1: 10.0}, 0, 0, 1.0))
     after = rig.sim.snapshot()
     assert [m.p for m in after.motors] == [m.p for m in before.motors]

@@ -62,7 +62,9 @@ class Hand(abc.ABC):
     """An initialised-or-not Barrett Hand behind some transport.
 
     Implementations: ``bh262.SerialHand`` (RS-232 supervisory ASCII) and ``bh280.CanHand``
-    (Puck CAN frames). Every method raises only :class:`graspd.errors.HandError` subclasses.
+    (Puck CAN frames). Every method raises :class:`graspd.errors.HandError` subclasses for
+    anything the link or the hand does, and :class:`graspd.errors.InputError` for an argument
+    out of range, in which case nothing was sent.
     """
 
     model: str  # "bh8-262" or "bh8-280"

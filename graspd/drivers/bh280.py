@@ -57,7 +57,13 @@ from graspd.drivers.api import (
     StopReason,
 )
 from graspd.drivers.bh280_link import PuckLink, check_ids
-from graspd.errors import CommunicationError, HandError, HandFaultError, HandTimeoutError
+from graspd.errors import (
+    CommunicationError,
+    HandError,
+    HandFaultError,
+    HandTimeoutError,
+    InputError,
+)
 from graspd.kinematics import CountScale
 
 R = TypeVar("R")
@@ -338,7 +344,7 @@ class CanHand(Hand):
         counts = self._to_counts(puck, deg)
         lo, hi = min(ot, ct), max(ot, ct)
         if not math.isfinite(deg) or not lo <= counts <= hi:
-            raise HandFaultError(
+            raise InputError(
                 f"{motor.name} target {deg:.1f} deg is outside its range "
                 f"{self._to_deg(puck, lo):.1f}..{self._to_deg(puck, hi):.1f} deg; nothing moved")
         return counts
@@ -374,11 +380,11 @@ class CanHand(Hand):
         self._require_initialized()
         fingers = [m for m in FINGERS if m in params.velocity_deg_s]
         if set(params.velocity_deg_s) - set(FINGERS) or not fingers:
-            raise HandFaultError("close: velocities must be given for fingers F1..F3 only")
+            raise InputError("close: velocities must be given for fingers F1..F3 only")
         if params.tstop_ms <= 0 or params.tstop_ms > 32767:
-            raise HandFaultError("close: tstop_ms must be 1..32767 (0 disables the stall stop)")
+            raise InputError("close: tstop_ms must be 1..32767 (0 disables the stall stop)")
         if not 0 <= params.strain_threshold <= 4095:
-            raise HandFaultError("close: strain_threshold must be 0..4095")
+            raise InputError("close: strain_threshold must be 0..4095")
         mv: dict[int, int] = {}
         for m in fingers:
             v = params.velocity_deg_s[m]
