@@ -5,6 +5,8 @@ solves the kinematics; the stages here are hand-independent: quality (FL, FE, CD
 reachability (discarding), positioning tolerance and ranking. Every candidate (a pair or
 triplet with one thumb assignment: two per pair, three per triplet for the Barrett Hand) that
 does not end up ranked is counted once in the returned Counter under its first failing reason.
+The solutions travel as one ``GraspSet`` (columns, not objects), and Configurations are only
+built for what is returned (the discarded ones too with ``keep_all``).
 """
 
 from __future__ import annotations
@@ -19,9 +21,9 @@ import numpy as np
 from graspd.config import Config
 from graspd.errors import InputError
 from graspd.plan import Configuration, Pair, Region, SceneObject, Triplet
-from graspd.planner.hands import Grasp, HandModel, Scene, make_hand
-from graspd.planner.quality import criteria, desired_directions
-from graspd.planner.ranking import rank
+from graspd.planner.hands import GraspSet, HandModel, Scene, make_hand
+from graspd.planner.quality import Array, criteria, normalised_sum, unit
+from graspd.planner.ranking import discarded_key, usable_key
 from graspd.planner.reachability import Obstacles, reachability
 from graspd.planner.tolerance import positioning_tolerance
 
@@ -31,7 +33,7 @@ class StageCounts:
     """How many candidates survive each filter (for reports and benchmarks)."""
 
     candidates: int = 0
-    with_geometry: int = 0
+    with_geometry: int = 0  # solutions built (infeasible ones with a geometry only with keep_all)
     feasible: int = 0
     reachable: int = 0
     timings_ms: dict[str, float] = field(default_factory=dict)
@@ -52,30 +54,32 @@ def configure(objects: Sequence[SceneObject], regions: Sequence[Region], pairs: 
     _check_references(pairs, triplets, scene)
     counts = counts if counts is not None else StageCounts()
     t0 = time.perf_counter()
-    pair_grasps, rejected = hand.from_pairs(list(enumerate(pairs)), scene)
-    trip_grasps, rej_t = hand.from_triplets(list(enumerate(triplets)), scene)
+    # Infeasible solutions are only built when they are returned (keep_all).
+    pair_grasps, rejected = hand.from_pairs(list(enumerate(pairs)), scene, infeasible=keep_all)
+    trip_grasps, rej_t = hand.from_triplets(list(enumerate(triplets)), scene,
+                                            infeasible=keep_all)
     rejected.update(rej_t)
-    grasps = pair_grasps + trip_grasps
+    grasps = GraspSet.join([pair_grasps, trip_grasps])
     t1 = time.perf_counter()
     hm = cfg.hand_model
-    feasible = [i for i, g in enumerate(grasps) if g.feasible]
-    reach: list[str | None] = [g.reason for g in grasps]  # infeasible: not tried
-    found = reachability([grasps[i] for i in feasible], scene.regions, hand.tip,
+    feasible = np.nonzero(grasps.feasible)[0]
+    reach: list[str | None] = list(grasps.reason)  # infeasible: not tried
+    found = reachability(grasps.take(feasible), scene.table, hand.tip,
                          hand.preshape_clearance_mm, hm.contact_margin_mm, Obstacles.of(objects))
-    for i, why in zip(feasible, found, strict=True):
+    for i, why in zip(feasible.tolist(), found, strict=True):
         reach[i] = why
         if why is not None:
             rejected[why] += 1
     t2 = time.perf_counter()
-    usable = [i for i in feasible if reach[i] is None]
+    usable = np.array([i for i in feasible.tolist() if reach[i] is None], dtype=np.intp)
     tol = np.zeros(len(grasps))
     tol[usable] = positioning_tolerance(
-        [grasps[i] for i in usable], scene.regions, scene.objects, cfg.planner.beta_deg,
+        grasps.take(usable), scene.table, scene.objects, cfg.planner.beta_deg,
         hm.tolerance_directions, hm.tolerance_max_mm, hm.tolerance_resolution_mm)
     t3 = time.perf_counter()
-    configs = [_configuration(g, why, float(t), hand, scene, pairs, triplets)
-               for g, why, t in zip(grasps, reach, tol, strict=True)]
-    ranked = rank(configs)
+    built = np.arange(len(grasps)) if keep_all else usable
+    ranked = _configurations(grasps.take(built), [reach[i] for i in built.tolist()], tol[built],
+                             hand, scene, pairs, triplets)
     counts.candidates = len(usable) + sum(rejected.values())  # each one ranked or counted
     counts.with_geometry = len(grasps)
     counts.feasible = len(feasible)
@@ -83,8 +87,6 @@ def configure(objects: Sequence[SceneObject], regions: Sequence[Region], pairs: 
     counts.timings_ms.update({"kinematics": 1e3 * (t1 - t0), "reachability": 1e3 * (t2 - t1),
                               "tolerance": 1e3 * (t3 - t2),
                               "total": 1e3 * (time.perf_counter() - t0)})
-    if not keep_all:
-        ranked = [c for c in ranked if c.rank > 0]
     return ranked, rejected
 
 
@@ -99,20 +101,60 @@ def _check_references(pairs: Sequence[Pair], triplets: Sequence[Triplet], scene:
                 raise InputError(f"{kind} {i} refers to unknown region {r}")
 
 
-def _configuration(g: Grasp, why: str | None, tolerance_mm: float, hand: HandModel,
-                   scene: Scene, pairs: Sequence[Pair], triplets: Sequence[Triplet]
-                   ) -> Configuration:
-    src = pairs[g.index] if g.source == "pair" else triplets[g.index]
-    desired = desired_directions(src)[list(g.finger_source)]
-    fl, fe, cd = criteria(-g.closing, desired, g.extensions_mm, g.focus_mm,
-                          np.asarray(scene.objects[g.object].centroid_mm))
-    q = scene.norms(g.object, hand.eta_mm).q(fl, fe, cd)
-    reachable = g.feasible and why is None  # an infeasible one is not tried
-    return Configuration(
-        object=g.object, source=g.source, index=g.index, thumb=g.thumb,
-        spread_deg=float(g.spread_deg), extensions_mm=tuple(float(d) for d in g.extensions_mm),
-        wrist_x_mm=float(g.wrist_mm[0]), wrist_y_mm=float(g.wrist_mm[1]),
-        theta_deg=float(g.theta_deg), contacts_mm=np.asarray(g.contacts_mm, dtype=float),
-        focus_mm=np.asarray(g.focus_mm, dtype=float), FL=float(fl), FE=float(fe), CD=float(cd),
-        Q=float(q), feasible=g.feasible, reachable=reachable, tolerance_mm=tolerance_mm,
-        hand=hand.name, reason=g.reason if not g.feasible else why)
+def _configurations(g: GraspSet, reach: list[str | None], tolerance_mm: Array,
+                    hand: HandModel, scene: Scene, pairs: Sequence[Pair],
+                    triplets: Sequence[Triplet]) -> list[Configuration]:
+    """The Configurations of grasps ``g`` (quality in one batch), ranked: usable ones 1..n by
+    Q, then the discarded ones (rank 0)."""
+    B = len(g)
+    if B == 0:
+        return []
+    # The desired push at each finger's source contact (as quality.desired_directions):
+    # toward the other contact (a pair; away for an expansion), toward the focus (a triplet).
+    desired = np.zeros(g.contacts_mm.shape)
+    rows = np.nonzero(g.pair)[0]
+    if rows.size:
+        used, at = np.unique(g.source_index[rows], return_inverse=True)
+        ps = [pairs[i] for i in used.tolist()]
+        c = np.array([p.contacts_mm for p in ps], dtype=float)
+        sign = np.array([1.0 if p.kind == "squeeze" else -1.0 for p in ps])
+        d = unit(c[:, ::-1] - c) * sign[:, None, None]
+        desired[rows] = d[at[:, None], g.finger_source[rows]]
+    rows = np.nonzero(~g.pair)[0]
+    if rows.size:
+        used, at = np.unique(g.source_index[rows], return_inverse=True)
+        ts = [triplets[i] for i in used.tolist()]
+        c = np.array([t.contacts_mm for t in ts], dtype=float)
+        d = unit(np.array([t.focus_mm for t in ts], dtype=float)[:, None, :] - c)
+        desired[rows] = d[at[:, None], g.finger_source[rows]]
+    obj, which = np.unique(g.object, return_inverse=True)
+    norms = [scene.norms(int(o), hand.eta_mm) for o in obj]
+    centroid = np.array([scene.objects[int(o)].centroid_mm for o in obj],
+                        dtype=float).reshape(-1, 2)[which]
+    fl, fe, cd = criteria(-g.closing, desired, g.extensions_mm, g.focus_mm, centroid)
+    q = normalised_sum(fl, fe, cd, np.array([n.fl_rad2 for n in norms])[which],
+                       np.array([n.fe_mm2 for n in norms])[which],
+                       np.array([n.cd_mm for n in norms])[which])
+    feasible = g.feasible.tolist()
+    usable = [f and why is None for f, why in zip(feasible, reach, strict=True)]
+    source = ["pair" if p else "triplet" for p in g.pair.tolist()]
+    objs, index, thumb = g.object.tolist(), g.source_index.tolist(), g.thumb.tolist()
+    qs, tols = q.tolist(), tolerance_mm.tolist()
+    keys = [(0,) + usable_key(qs[i], tols[i], objs[i], source[i], index[i], thumb[i])
+            if usable[i] else
+            (1,) + discarded_key(feasible[i], qs[i], objs[i], source[i], index[i], thumb[i])
+            for i in range(B)]
+    order = sorted(range(B), key=keys.__getitem__)
+    ext, fls, fes, cds = g.extensions_mm.tolist(), fl.tolist(), fe.tolist(), cd.tolist()
+    spread, theta, wrist = g.spread_deg.tolist(), g.theta_deg.tolist(), g.wrist_mm.tolist()
+    out = []
+    for r, i in enumerate(order):
+        out.append(Configuration(
+            object=objs[i], source="pair" if g.pair[i] else "triplet", index=index[i],
+            thumb=thumb[i], spread_deg=spread[i], extensions_mm=tuple(ext[i]),
+            wrist_x_mm=wrist[i][0], wrist_y_mm=wrist[i][1], theta_deg=theta[i],
+            contacts_mm=g.contacts_mm[i], focus_mm=g.focus_mm[i], FL=fls[i], FE=fes[i],
+            CD=cds[i], Q=qs[i], feasible=feasible[i], reachable=usable[i],
+            tolerance_mm=tols[i], rank=r + 1 if usable[i] else 0, hand=hand.name,
+            reason=g.reason[i] if not feasible[i] else reach[i]))
+    return out

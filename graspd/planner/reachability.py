@@ -28,7 +28,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspd.plan import Region, SceneObject
-from graspd.planner.hands.base import Grasp, Reason, TipShape, cross2
+from graspd.planner.hands.base import (
+    Grasp,
+    GraspSet,
+    Reason,
+    RegionTable,
+    TipShape,
+    by_fingers,
+    cross2,
+)
 from graspd.planner.quality import Array
 
 _CLEAR_TOL_MM = 1e-6
@@ -92,19 +100,35 @@ def inside_material(points: Array, obs: Obstacles) -> NDArray[np.bool_]:
 
 def point_segment_distance(p: Array, a: Array, b: Array) -> Array:
     """Distance from points to segments [a, b]; all (..., 2), broadcast."""
-    ab = b - a
-    den = np.einsum("...k,...k->...", ab, ab)
-    t = np.clip(np.einsum("...k,...k->...", p - a, ab) / np.where(den > 0, den, 1.0), 0.0, 1.0)
-    return np.asarray(np.linalg.norm(p - (a + t[..., None] * ab), axis=-1))
+    return _point_segment(p[..., 0], p[..., 1], a[..., 0], a[..., 1], b[..., 0], b[..., 1])
+
+
+def _point_segment(px: Array, py: Array, ax: Array, ay: Array, bx: Array, by: Array
+                   ) -> Array:
+    abx, aby = bx - ax, by - ay
+    den = abx * abx + aby * aby
+    t = np.clip(((px - ax) * abx + (py - ay) * aby) / np.where(den > 0, den, 1.0), 0.0, 1.0)
+    return np.asarray(np.hypot(px - (ax + t * abx), py - (ay + t * aby)))
 
 
 def segment_distance(p0: Array, p1: Array, q0: Array, q1: Array) -> Array:
     """Distance between segments [p0, p1] and [q0, q1] (0 when they cross); broadcast."""
+    return _segments(p0[..., 0], p0[..., 1], p1[..., 0], p1[..., 1], q0[..., 0], q0[..., 1],
+                     q1[..., 0], q1[..., 1])
+
+
+def _segments(p0x: Array, p0y: Array, p1x: Array, p1y: Array, q0x: Array, q0y: Array,
+              q1x: Array, q1y: Array) -> Array:
     d = np.minimum(
-        np.minimum(point_segment_distance(p0, q0, q1), point_segment_distance(p1, q0, q1)),
-        np.minimum(point_segment_distance(q0, p0, p1), point_segment_distance(q1, p0, p1)))
-    o1, o2 = cross2(p1 - p0, q0 - p0), cross2(p1 - p0, q1 - p0)
-    o3, o4 = cross2(q1 - q0, p0 - q0), cross2(q1 - q0, p1 - q0)
+        np.minimum(_point_segment(p0x, p0y, q0x, q0y, q1x, q1y),
+                   _point_segment(p1x, p1y, q0x, q0y, q1x, q1y)),
+        np.minimum(_point_segment(q0x, q0y, p0x, p0y, p1x, p1y),
+                   _point_segment(q1x, q1y, p0x, p0y, p1x, p1y)))
+    px, py, qx, qy = p1x - p0x, p1y - p0y, q1x - q0x, q1y - q0y
+    o1 = px * (q0y - p0y) - py * (q0x - p0x)
+    o2 = px * (q1y - p0y) - py * (q1x - p0x)
+    o3 = qx * (p0y - q0y) - qy * (p0x - q0x)
+    o4 = qx * (p1y - q0y) - qy * (p1x - q0x)
     return np.asarray(np.where((o1 * o2 < 0) & (o3 * o4 < 0), 0.0, d))
 
 
@@ -127,84 +151,92 @@ def sweep_clearance(starts: Array, ends: Array, sides: Array, half_width_mm: flo
         corners = np.stack([starts, ends], axis=1)
     lo = corners.min(axis=1) - reach_mm
     hi = corners.max(axis=1) + reach_mm
-    near = np.all((obs.hi[None] >= lo[:, None]) & (obs.lo[None] <= hi[:, None]), axis=-1)
+    near = ((obs.hi[:, 0][None, :] >= lo[:, 0:1]) & (obs.lo[:, 0][None, :] <= hi[:, 0:1])
+            & (obs.hi[:, 1][None, :] >= lo[:, 1:2]) & (obs.lo[:, 1][None, :] <= hi[:, 1:2]))
     kk, ee = np.nonzero(near)
     if not kk.size:
         return out
-    q0, q1 = obs.edges[ee, 0], obs.edges[ee, 1]
+    q = obs.edges[ee]
+    q0x, q0y, q1x, q1y = q[:, 0, 0], q[:, 0, 1], q[:, 1, 0], q[:, 1, 1]
     c = corners[kk]
     n = corners.shape[1]
-    dist = np.min(np.stack([segment_distance(c[:, i], c[:, (i + 1) % n], q0, q1)
-                            for i in range(n - 1 if n == 2 else n)]), axis=0)
+    dist = _segments(c[:, 0, 0], c[:, 0, 1], c[:, 1, 0], c[:, 1, 1], q0x, q0y, q1x, q1y)
+    for i in range(1, n if n > 2 else 1):  # the parallelogram's other sides
+        j = (i + 1) % n
+        dist = np.minimum(dist, _segments(c[:, i, 0], c[:, i, 1], c[:, j, 0], c[:, j, 1],
+                                          q0x, q0y, q1x, q1y))
     if half_width_mm > 0:  # an edge wholly inside the parallelogram is at distance 0
         o, a, b = c[:, 0], c[:, 1] - c[:, 0], c[:, 3] - c[:, 0]
         det = cross2(a, b)
         ok = np.abs(det) > 1e-12
         det = np.where(ok, det, 1.0)
-        rel = q0 - o
+        rel = q[:, 0] - o
         alpha, beta = cross2(rel, b) / det, cross2(a, rel) / det
         inside = ok & (alpha > 0) & (alpha < 1) & (beta > 0) & (beta < 1)
         dist = np.where(inside, 0.0, dist)
-    np.minimum.at(out, kk, dist)
+    first = np.r_[True, kk[1:] != kk[:-1]]  # kk is sorted: one run per footprint
+    out[kk[first]] = np.minimum.reduceat(dist, np.nonzero(first)[0])
     return out
 
 
 @dataclass(frozen=True)
 class FingerPaths:
-    """Per finger of a batch of grasps: preshape, touching position and the closing sweep."""
+    """Per finger of a batch of grasps (B, F): preshape, touching position, closing sweep."""
 
-    grasp: Array  # (K,) index of the grasp each finger belongs to
-    start: Array  # (K, 2) tip centre at the preshape
-    end: Array  # (K, 2) tip centre where the closing check stops (touch + margin)
-    touch: Array  # (K, 2) tip centre touching the contact
-    side: Array  # (K, 2) unit across the closing line
+    start: Array  # (B, F, 2) tip centre at the preshape
+    end: Array  # (B, F, 2) tip centre where the closing check stops (touch + margin)
+    touch: Array  # (B, F, 2) tip centre touching the contact
+    side: Array  # (B, F, 2) unit across the closing line
 
 
-def finger_paths(grasps: Sequence[Grasp], regions: Mapping[int, Region], tip: TipShape,
-                 clearance_mm: float, margin_mm: float) -> FingerPaths:
+def finger_paths(grasps: GraspSet, regions: RegionTable, tip: TipShape, clearance_mm: float,
+                 margin_mm: float) -> FingerPaths:
     """The preshape, closing and touching positions of every finger of ``grasps``."""
-    if not grasps:
-        z = np.zeros((0, 2))
-        return FingerPaths(np.zeros(0, dtype=np.intp), z, z, z, z)
-    gi = np.concatenate([np.full(len(g.contacts_mm), i) for i, g in enumerate(grasps)])
-    c = np.concatenate([g.contacts_mm for g in grasps])
-    k = np.concatenate([g.closing for g in grasps])
-    n = np.array([regions[r].normal for g in grasps for r in g.finger_regions], dtype=float)
+    c, k = grasps.contacts_mm, grasps.closing
+    n = regions.normal[regions.rows(grasps.finger_regions)]
     push = -k
-    cos_g = np.maximum(np.einsum("kd,kd->k", push, n), 1e-6)
+    cos_g = np.maximum(push[..., 0] * n[..., 0] + push[..., 1] * n[..., 1], 1e-6)
     sin_g = np.abs(cross2(push, n))
-    s_touch = (tip.radius_mm + tip.half_width_mm * sin_g) / cos_g
-    side = np.stack([-k[:, 1], k[:, 0]], axis=1)
-    return FingerPaths(grasp=gi, start=c + (s_touch + clearance_mm)[:, None] * k,
-                       end=c + (s_touch + margin_mm)[:, None] * k,
-                       touch=c + s_touch[:, None] * k, side=side)
+    s_touch = ((tip.radius_mm + tip.half_width_mm * sin_g) / cos_g)[..., None]
+    side = np.stack([-k[..., 1], k[..., 0]], axis=-1)
+    return FingerPaths(start=c + (s_touch + clearance_mm) * k, end=c + (s_touch + margin_mm) * k,
+                       touch=c + s_touch * k, side=side)
 
 
-def reachability(grasps: Sequence[Grasp], regions: Mapping[int, Region], tip: TipShape,
-                 clearance_mm: float, margin_mm: float, obs: Obstacles) -> list[str | None]:
+def reachability(grasps: Sequence[Grasp], regions: Mapping[int, Region] | RegionTable,
+                 tip: TipShape, clearance_mm: float, margin_mm: float, obs: Obstacles
+                 ) -> list[str | None]:
     """For each grasp None when reachable, else the first failing check's reason."""
-    fp = finger_paths(grasps, regions, tip, clearance_mm, margin_mm)
-    r, b = tip.radius_mm, tip.half_width_mm
-    need = r - _CLEAR_TOL_MM
-    pre = (sweep_clearance(fp.start, fp.start, fp.side, b, r, obs) < need) | inside_material(
-        fp.start, obs)
-    path = sweep_clearance(fp.start, fp.end, fp.side, b, r, obs) < need
-    out: list[str | None] = []
-    for i in range(len(grasps)):
-        sel = np.nonzero(fp.grasp == i)[0]
-        if np.any(pre[sel]):
-            out.append(Reason.PRESHAPE)
-        elif np.any(path[sel]):
-            out.append(Reason.CLOSING)
-        elif _tips_overlap(fp.touch[sel], fp.side[sel], b, r):
-            out.append(Reason.TIPS)
-        else:
-            out.append(None)
+    table = regions if isinstance(regions, RegionTable) else RegionTable.of(regions)
+    out: list[str | None] = [None] * len(grasps)
+    for pos, group in by_fingers(grasps):
+        for p, why in zip(pos.tolist(), _reach(group, table, tip, clearance_mm, margin_mm, obs),
+                          strict=True):
+            out[p] = why
     return out
 
 
-def _tips_overlap(touch: Array, side: Array, half_width_mm: float, radius_mm: float) -> bool:
-    i, j = np.triu_indices(len(touch), 1)
-    a0, a1 = touch[i] - half_width_mm * side[i], touch[i] + half_width_mm * side[i]
-    b0, b1 = touch[j] - half_width_mm * side[j], touch[j] + half_width_mm * side[j]
-    return bool(np.any(segment_distance(a0, a1, b0, b1) < 2 * radius_mm - _CLEAR_TOL_MM))
+def _reach(grasps: GraspSet, regions: RegionTable, tip: TipShape, clearance_mm: float,
+           margin_mm: float, obs: Obstacles) -> list[str | None]:
+    fp = finger_paths(grasps, regions, tip, clearance_mm, margin_mm)
+    B, F = grasps.extensions_mm.shape
+    r, b = tip.radius_mm, tip.half_width_mm
+    need = r - _CLEAR_TOL_MM
+    start, end, side = (x.reshape(-1, 2) for x in (fp.start, fp.end, fp.side))
+    pre = (sweep_clearance(start, start, side, b, r, obs) < need) | inside_material(start, obs)
+    path = sweep_clearance(start, end, side, b, r, obs) < need
+    tips = _tips_overlap(fp.touch, fp.side, b, r)
+    pre_any: list[bool] = np.any(pre.reshape(B, F), axis=1).tolist()
+    path_any: list[bool] = np.any(path.reshape(B, F), axis=1).tolist()
+    return [Reason.PRESHAPE if p else Reason.CLOSING if q else Reason.TIPS if t else None
+            for p, q, t in zip(pre_any, path_any, tips.tolist(), strict=True)]
+
+
+def _tips_overlap(touch: Array, side: Array, half_width_mm: float, radius_mm: float
+                  ) -> NDArray[np.bool_]:
+    """Per grasp (touch, side (B, F, 2)): whether two fingertips at their contacts overlap."""
+    i, j = np.triu_indices(touch.shape[1], 1)
+    a0, a1 = touch[:, i] - half_width_mm * side[:, i], touch[:, i] + half_width_mm * side[:, i]
+    b0, b1 = touch[:, j] - half_width_mm * side[:, j], touch[:, j] + half_width_mm * side[:, j]
+    return np.asarray(np.any(segment_distance(a0, a1, b0, b1) < 2 * radius_mm - _CLEAR_TOL_MM,
+                             axis=1))

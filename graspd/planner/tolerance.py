@@ -11,10 +11,15 @@ largest |e| for which that holds in every sampled direction.
 
 Per direction, landing is linear in |e|, so the largest magnitude at which every finger still
 lands on its segment is exact (a ratio). Force closure is then sampled at a few magnitudes up
-to that limit and, at its first failure, bisected down to ``resolution_mm``; all
-configurations and directions go to the checker as one batch. A force-closure failure
-strictly between two samples that recovers before the next one would be missed (the contacts
-slide slowly along flat regions with fixed normals, so that needs a very thin feature).
+to that limit and, at its first failure, bisected down to ``resolution_mm``. A sample need not
+be checked when an earlier check certifies it: a shift by m moves each primitive wrench by at
+most m |rate| / scale, so the Ferrari-Canny epsilon (the distance from the origin to the hull
+boundary) drops by at most that much. And only directions whose failure can come before every
+other direction's bound are bisected (the tolerance is the minimum over directions), with the
+same steps as if all were, so the values are the same. All checks of a round go to the checker
+as one batch. A force-closure failure strictly between two samples that recovers before the
+next one would be missed (the contacts slide slowly along flat regions with fixed normals, so
+that needs a very thin feature).
 """
 
 from __future__ import annotations
@@ -26,43 +31,40 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspd.plan import Region, SceneObject
-from graspd.planner.forceclosure import is_force_closure
-from graspd.planner.hands.base import Grasp, cross2
+from graspd.planner.forceclosure import MIN_EPSILON, epsilon
+from graspd.planner.hands.base import Grasp, GraspSet, IntArray, RegionTable, by_fingers, cross2
 from graspd.planner.quality import Array
 
 _FC_SAMPLES = 6  # force-closure samples per direction, up to the landing limit
+_CERT_MARGIN = 1e-6  # epsilon kept in hand when certifying shifts (the checker's round-off)
 
 
-def positioning_tolerance(grasps: Sequence[Grasp], regions: Mapping[int, Region],
+def positioning_tolerance(grasps: Sequence[Grasp], regions: Mapping[int, Region] | RegionTable,
                           objects: Mapping[int, SceneObject], beta_deg: float, directions: int,
                           max_mm: float, resolution_mm: float) -> Array:
     """``tolerance_mm`` of each grasp, (B,); grasps with different finger counts are fine."""
+    table = regions if isinstance(regions, RegionTable) else RegionTable.of(regions)
     out = np.zeros(len(grasps))
-    by_fingers: dict[int, list[int]] = {}
-    for i, g in enumerate(grasps):
-        by_fingers.setdefault(len(g.contacts_mm), []).append(i)
-    for idx in by_fingers.values():
-        out[idx] = _tolerance([grasps[i] for i in idx], regions, objects, beta_deg, directions,
-                              max_mm, resolution_mm)
+    for pos, group in by_fingers(grasps):
+        out[pos] = _tolerance(group, table, objects, beta_deg, directions, max_mm,
+                              resolution_mm)
     return out
 
 
-def _tolerance(grasps: Sequence[Grasp], regions: Mapping[int, Region],
-               objects: Mapping[int, SceneObject], beta_deg: float, directions: int,
-               max_mm: float, resolution_mm: float) -> Array:
-    contacts = np.array([g.contacts_mm for g in grasps], dtype=float)  # (B, F, 2)
-    closing = np.array([g.closing for g in grasps], dtype=float)
-    regs = [[regions[r] for r in g.finger_regions] for g in grasps]
-    starts = np.array([[r.start_mm for r in rs] for rs in regs], dtype=float)
-    ends = np.array([[r.end_mm for r in rs] for rs in regs], dtype=float)
-    lengths = np.array([[r.length_mm for r in rs] for rs in regs], dtype=float)
-    normals = np.array([[r.normal for r in rs] for rs in regs], dtype=float)
-    centre = np.array([objects[g.object].centroid_mm for g in grasps], dtype=float)
-    scale = np.array([max(float(np.mean(objects[g.object].semi_axes_mm)), 1e-9) for g in grasps])
+def _tolerance(grasps: GraspSet, regions: RegionTable, objects: Mapping[int, SceneObject],
+               beta_deg: float, directions: int, max_mm: float, resolution_mm: float) -> Array:
+    contacts, closing = grasps.contacts_mm, grasps.closing  # (B, F, 2)
+    rows = regions.rows(grasps.finger_regions)
+    starts, ends = regions.start_mm[rows], regions.end_mm[rows]
+    lengths, normals = regions.length_mm[rows], regions.normal[rows]
+    obj, which = np.unique(grasps.object, return_inverse=True)
+    centre = np.array([objects[int(o)].centroid_mm for o in obj], dtype=float).reshape(-1, 2)
+    scale = np.array([max(float(np.mean(objects[int(o)].semi_axes_mm)), 1e-9) for o in obj])
+    centre, scale = centre[which], scale[which]
     mu = math.tan(math.radians(beta_deg))
     ang = 2 * math.pi * np.arange(directions) / directions
     dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)  # (D, 2)
-    B, F, _ = contacts.shape
+    B = contacts.shape[0]
     seg = ends - starts
     t = seg / np.where(lengths > 0, lengths, 1.0)[..., None]  # (B, F, 2) region directions
     den = cross2(t, closing)
@@ -77,30 +79,65 @@ def _tolerance(grasps: Sequence[Grasp], regions: Mapping[int, Region],
     room = np.where(on[:, None], np.maximum(room, 0.0), 0.0)
     m_land = np.minimum(np.min(room, axis=-1), max_mm)  # (B, D)
 
-    def force_closure(m: Array) -> NDArray[np.bool_]:
-        """m: (B, D, J) magnitudes within the landing limit -> (B, D, J) force closure."""
-        lam = lam0[:, None, None] + m[..., None] * rate[:, :, None]  # (B, D, J, F)
-        hit = starts[:, None, None] + lam[..., None] * t[:, None, None]
-        J = m.shape[2]
-        nb = np.broadcast_to(normals[:, None, None], hit.shape).reshape(-1, F, 2)
-        rep = directions * J
-        fc = is_force_closure(hit.reshape(-1, F, 2), nb, mu, np.repeat(centre, rep, axis=0),
-                              np.repeat(scale, rep))
-        return np.asarray(fc.reshape(B, directions, J))
+    def eps_at(b: IntArray, d: IntArray, m: Array) -> Array:
+        """Ferrari-Canny epsilon of grasp b shifted by m along direction d (flat arrays)."""
+        lam = lam0[b] + m[:, None] * rate[b, d]  # (N, F)
+        hit = starts[b] + lam[..., None] * t[b]
+        return np.asarray(epsilon(hit, normals[b], mu, centre[b], scale[b]))
+
+    def force_closure(b: IntArray, d: IntArray, m: Array) -> NDArray[np.bool_]:
+        return eps_at(b, d, m) > MIN_EPSILON  # as is_force_closure
 
     frac = np.arange(_FC_SAMPLES + 1) / _FC_SAMPLES
     samples = m_land[..., None] * frac  # (B, D, S + 1)
-    fails = ~force_closure(samples)
-    any_fail = np.any(fails, axis=-1)
-    first = np.argmax(fails, axis=-1)  # (B, D) first failing sample, when any
+    # The first failing sample of each direction. Sample 0 is the unshifted grasp, the same
+    # in every direction. A shift by m moves each primitive wrench by at most
+    # m |rate| / scale (only its torque changes), so epsilon drops at most by that much:
+    # samples within that reach of a checked one hold without a check.
+    eps0 = eps_at(np.arange(B), np.zeros(B, dtype=np.intp), np.zeros(B))
+    speed = np.max(np.abs(rate), axis=-1) / scale[:, None]  # (B, D)
+    first = np.where(eps0 > MIN_EPSILON, -1, 0)[:, None].repeat(directions, axis=1)
+    cert = _certified(np.broadcast_to(eps0[:, None], speed.shape), np.zeros(speed.shape), speed)
+    cursor = np.ones((B, directions), dtype=np.intp)
+    later = np.arange(1, _FC_SAMPLES + 1)
+    while True:
+        todo = ((samples[..., 1:] > cert[..., None]) & (later >= cursor[..., None])
+                & (first < 0)[..., None])
+        pb, pd = np.nonzero(todo.any(axis=-1))
+        if pb.size == 0:
+            break
+        pj = np.argmax(todo[pb, pd], axis=-1) + 1
+        m = samples[pb, pd, pj]
+        e = eps_at(pb, pd, m)
+        bad = e <= MIN_EPSILON
+        first[pb[bad], pd[bad]] = pj[bad]
+        cert[pb, pd] = np.where(bad, cert[pb, pd], _certified(e, m, speed[pb, pd]))
+        cursor[pb, pd] = pj + 1
+    any_fail = first >= 0
+    first = np.maximum(first, 0)
     lo = np.take_along_axis(samples, np.maximum(first - 1, 0)[..., None], -1)[..., 0]
     hi = np.take_along_axis(samples, first[..., None], -1)[..., 0]
     active = any_fail & (first > 0)
     width = float(np.max(hi - lo, initial=0.0))
+    # Only a direction whose failure can come before every other direction's bound can set
+    # the minimum: bisect just those (the same steps, so the same values).
+    bound = np.min(np.where(any_fail, np.where(first == 0, 0.0, hi), m_land), axis=1)
+    ab, ad = np.nonzero(active & (lo < bound[:, None]))
+    a_lo, a_hi = lo[ab, ad], hi[ab, ad]
     for _ in range(max(0, math.ceil(math.log2(max(width, resolution_mm) / resolution_mm)))):
-        mid = 0.5 * (lo + hi)
-        ok = force_closure(mid[..., None])[..., 0]
-        lo = np.where(active & ok, mid, lo)
-        hi = np.where(active & ~ok, mid, hi)
+        mid = 0.5 * (a_lo + a_hi)
+        ok = force_closure(ab, ad, mid)
+        a_lo = np.where(ok, mid, a_lo)
+        a_hi = np.where(ok, a_hi, mid)
+    lo[ab, ad] = a_lo
     per_dir = np.where(any_fail, np.where(first == 0, 0.0, lo), m_land)
     return np.asarray(np.min(per_dir, axis=1))
+
+
+def _certified(eps: Array, m: Array, speed: Array) -> Array:
+    """Up to which shift force closure is certain, from epsilon at shift m (margin for the
+    checker's round-off)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        reach = (eps - MIN_EPSILON - _CERT_MARGIN) / speed
+    return np.asarray(np.where(eps > MIN_EPSILON + _CERT_MARGIN,
+                               m + np.where(speed > 0, reach, np.inf), -np.inf))

@@ -7,7 +7,7 @@ from collections.abc import Callable
 from graspd.config import Config
 from graspd.errors import ConfigError
 from graspd.planner.hands.barrett import BarrettHand
-from graspd.planner.hands.base import Grasp, HandModel, Reason, Scene, TipShape
+from graspd.planner.hands.base import Grasp, GraspSet, HandModel, Reason, Scene, TipShape
 from graspd.planner.hands.parallel_jaw import ParallelJaw
 
 HAND_MODELS: dict[str, Callable[[Config], HandModel]] = {
@@ -25,5 +25,5 @@ def make_hand(cfg: Config) -> HandModel:
     return factory(cfg)
 
 
-__all__ = ["HAND_MODELS", "BarrettHand", "Grasp", "HandModel", "ParallelJaw", "Reason", "Scene",
-           "TipShape", "make_hand"]
+__all__ = ["HAND_MODELS", "BarrettHand", "Grasp", "GraspSet", "HandModel", "ParallelJaw", "Reason",
+           "Scene", "TipShape", "make_hand"]

@@ -20,7 +20,8 @@ tan phi = a1/b1 = a2/b2 with b1 = b2 + h, so tan phi = (a1 - a2)/h, and then
 a1 = a2 with h != 0 puts the palm at infinity (phi = 0 or 180): infeasible. a1 = a2 with
 h = 0 (c3 equidistant from the other two: the isosceles case) leaves the palm free along the
 symmetry axis, the only valid thumb axis there (paper); that family is searched over phi.
-Everything else is a 1-D search over theta (``search.minimise_feasible``) of Q subject to
+Everything else is a 1-D search over theta (``search.search``, around the orientations
+``tripods.orientation_runs`` shows can be feasible at all) of Q subject to
 phi and every d within bounds and the contacts on opposite sides of the axis (the paper's
 feasibility) and, unless ``hand_model.forces_in_cones`` is off, every finger's push inside its
 contact's friction cone: a push outside it slips, and without that bound the Q-optimal
@@ -38,11 +39,12 @@ phi = 0 the finger lines never meet the thumb axis; the configuration focus is t
 the centre of the grip.
 """
 
+
 from __future__ import annotations
 
 import math
 from collections import Counter
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,7 +52,7 @@ import numpy as np
 from graspd.config import BarrettConfig
 from graspd.plan import Pair, Triplet
 from graspd.planner.hands.base import (
-    Grasp,
+    GraspSet,
     HandModel,
     Reason,
     Scene,
@@ -58,17 +60,22 @@ from graspd.planner.hands.base import (
     fits_on_region,
     line_meets_region,
 )
-from graspd.planner.hands.search import IntArray, minimise_feasible
-from graspd.planner.quality import (
-    Array,
-    criteria,
-    desired_directions,
-    normalised_sum,
-    unit,
+from graspd.planner.hands.search import (
+    IntArray,
+    minimise_feasible,
+    search,
 )
+from graspd.planner.hands.tripods import (
+    TWO_PI,
+    HandBounds,
+    TripodEvaluator,
+    TripodRows,
+    diagnose,
+    orientation_runs,
+    tripod_rows,
+)
+from graspd.planner.quality import Array, criteria, normalised_sum, unit
 
-_POLE_RATIO = 1.5  # geometric ratio of the extra samples crowding onto a pole
-_POLE_MIN_RAD = 1e-8  # the closest of them
 _DIAGNOSE_STEPS = 3  # rejection reasons are looked for on a grid this many steps coarser
 _ISOSCELES_REL = 1e-9  # |c3c1| and |c3c2| equal to this relative precision: the isosceles case
 
@@ -174,24 +181,6 @@ def solve_isosceles(c3: Array, ca: Array, cb: Array, theta_rad: Array, phi: Arra
     return _complete(c3, u, v, a_is_f1, a, a, p, np.sin(phi), np.cos(phi), w)
 
 
-@dataclass(frozen=True)
-class _Problems:
-    """One row per (triplet, thumb choice): thumb contact c3, finger contacts a and b."""
-
-    triplet: IntArray  # index into the triplet list given to from_triplets
-    thumb: IntArray
-    ia: IntArray
-    ib: IntArray
-    c3: Array
-    ca: Array
-    cb: Array
-    desired: Array  # (P, 3, 2) desired push direction at each source contact
-    normals: Array  # (P, 3, 2) inward normal of each source contact's region
-    centroid: Array  # (P, 2)
-    n_fl: Array
-    n_cd: Array
-    cone_cos: float | None  # cos of the friction-cone half-angle, when pushes must stay inside
-
 
 @dataclass(frozen=True)
 class _Slacks:
@@ -202,28 +191,10 @@ class _Slacks:
     cone: Array
 
 
-def _pole_samples(pr: _Problems, step: float) -> Array:
-    """(P, K) orientations crowding geometrically onto each problem's two poles.
-
-    At the poles the thumb axis passes through the midpoint of the finger contacts (a1 = a2),
-    phi goes to 0 or 180 and the extensions sweep through their whole range within a tiny
-    fraction of a degree: the feasible orientations there are slivers no uniform grid sees.
-    Offsets step * ratio**-k on both sides resolve them down to _POLE_MIN_RAD.
-    """
-    mid = (pr.ca + pr.cb) / 2 - pr.c3
-    pole = np.arctan2(mid[:, 1], mid[:, 0])
-    k = math.ceil(math.log(step / _POLE_MIN_RAD) / math.log(_POLE_RATIO))
-    offsets = step * _POLE_RATIO ** -np.arange(1, k + 1)
-    offsets = np.concatenate([offsets, -offsets, [0.0]])
-    poles = np.stack([pole, pole + math.pi], axis=1)  # (P, 2)
-    shifted = poles[:, :, None] + offsets[None, None, :]
-    return np.asarray(shifted.reshape(len(pole), 2 * offsets.size))
-
-
-def _sources(pr: _Problems, ids: IntArray, tp: Tripod) -> IntArray:
+def _sources(rows: TripodRows, ids: IntArray, tp: Tripod) -> IntArray:
     """(M, 3): which source contact F1, F2 and F3 take in each solution."""
-    return np.stack([np.where(tp.a_is_f1, pr.ia[ids], pr.ib[ids]),
-                     np.where(tp.a_is_f1, pr.ib[ids], pr.ia[ids]), pr.thumb[ids]], axis=1)
+    return np.stack([np.where(tp.a_is_f1, rows.ia[ids], rows.ib[ids]),
+                     np.where(tp.a_is_f1, rows.ib[ids], rows.ia[ids]), rows.thumb[ids]], axis=1)
 
 
 class BarrettHand(HandModel):
@@ -237,6 +208,9 @@ class BarrettHand(HandModel):
         self.w = cfg.wrist_width_mm
         self.phi_lo = math.radians(cfg.spread_min_deg)
         self.phi_hi = math.radians(cfg.spread_max_deg)
+        self.bounds = HandBounds(w=self.w, eta=cfg.eta_mm, phi_lo=self.phi_lo,
+                                 phi_hi=self.phi_hi, d_lo=cfg.extension_min_mm,
+                                 d_hi=cfg.extension_max_mm)
 
     @property
     def tip(self) -> TipShape:
@@ -260,166 +234,114 @@ class BarrettHand(HandModel):
 
     # -- feasibility --------------------------------------------------------------------
 
-    def _slacks(self, tp: Tripod, pr: _Problems, ids: IntArray) -> _Slacks:
-        """Normalised slack of every bound (> 0 inside) for solutions of problems ``ids``."""
+    def _slacks(self, tp: Tripod, rows: TripodRows, ids: IntArray) -> _Slacks:
+        """Normalised slack of every bound (> 0 inside) for solutions of rows ``ids``."""
         eta = self.cfg.eta_mm
         cone = np.ones(len(ids))  # off: always inside (a cos difference is at most 1)
-        if pr.cone_cos is not None:  # cos(push, normal) - cos(beta): > 0 inside the cone
-            normals = pr.normals[ids[:, None], _sources(pr, ids, tp)]
-            cone = np.min(np.einsum("mfk,mfk->mf", -tp.closing(), normals), axis=-1) - pr.cone_cos
+        if rows.cone_cos is not None:  # cos(push, normal) - cos(beta): > 0 inside the cone
+            normals = rows.normals[ids[:, None], _sources(rows, ids, tp)]
+            cone = (np.min(np.einsum("mfk,mfk->mf", -tp.closing(), normals), axis=-1)
+                    - rows.cone_cos)
         return _Slacks(side=tp.side_mm / eta,
                        spread=np.minimum(tp.phi - self.phi_lo, self.phi_hi - tp.phi),
                        low=np.min(tp.d - self.cfg.extension_min_mm, axis=-1) / eta,
                        high=np.min(self.cfg.extension_max_mm - tp.d, axis=-1) / eta,
                        cone=cone)
 
-    def _slack_matrix(self, tp: Tripod, pr: _Problems, ids: IntArray) -> Array:
+    def _slack_matrix(self, tp: Tripod, rows: TripodRows, ids: IntArray) -> Array:
         """(M, 5) slacks, the constraints of the wrist search."""
-        s = self._slacks(tp, pr, ids)
+        s = self._slacks(tp, rows, ids)
         return np.stack([s.side, s.spread, s.low, s.high, s.cone], axis=-1)
 
-    def _diagnose(self, tripod_at: Callable[[IntArray, Array], Tripod], pr: _Problems,
-                  ids: IntArray, step: float) -> tuple[Array, list[str]]:
-        """Why each of the problems ``ids`` has no feasible orientation, and where it came closest.
-
-        The bounds are tried in order: the contacts on opposite sides of the thumb axis, then
-        the spread and extension bounds (the hand's reach), then the friction cones. The first
-        that no orientation meets together with the earlier ones is the reason; the
-        orientation returned is the one that violates it least.
-        """
-        N = max(3, math.ceil(2 * math.pi / step))
-        theta = -math.pi + 2 * math.pi * np.arange(N) / N
-        pid = np.repeat(ids, N)
-        with np.errstate(invalid="ignore"):
-            s = self._slacks(tripod_at(pid, np.tile(theta, len(ids))), pr, pid)
-        side, spread, low, high, cone = (np.nan_to_num(x, nan=-np.inf).reshape(len(ids), N)
-                                         for x in (s.side, s.spread, s.low, s.high, s.cone))
-        reach = np.stack([spread, low, high], axis=-1)
-        reach_worst = np.where(side > 0, np.min(reach, axis=-1), -np.inf)
-        cone_worst = np.where((side > 0) & (reach_worst >= 0), cone, -np.inf)
-        names = (Reason.SPREAD, Reason.EXTENSION_LOW, Reason.EXTENSION_HIGH)
-        out_theta = np.empty(len(ids))
-        reasons = []
-        for r in range(len(ids)):
-            if not np.any(side[r] > 0):
-                b, why = int(np.argmax(side[r])), Reason.SAME_SIDE
-            elif not np.any(reach_worst[r] >= 0):
-                b = int(np.argmax(reach_worst[r]))
-                why = names[int(np.argmin(reach[r, b]))]
-            else:
-                b, why = int(np.argmax(cone_worst[r])), Reason.CONE
-            out_theta[r] = theta[b]
-            reasons.append(why)
-        return out_theta, reasons
-
-    def _check(self, d: Array, spread_rad: float) -> str | None:
-        if not self.phi_lo <= spread_rad <= self.phi_hi:
-            return Reason.SPREAD
-        if np.any(d < self.cfg.extension_min_mm):
-            return Reason.EXTENSION_LOW
-        if np.any(d > self.cfg.extension_max_mm):
-            return Reason.EXTENSION_HIGH
-        return None
+    def _check(self, d: Array, spread_rad: Array) -> list[str | None]:
+        """The first bound each solution (extensions (M, 3), spreads (M,)) violates, if any."""
+        spread = (spread_rad < self.phi_lo) | (spread_rad > self.phi_hi)
+        low = np.any(d < self.cfg.extension_min_mm, axis=1)
+        high = np.any(d > self.cfg.extension_max_mm, axis=1)
+        return [Reason.SPREAD if s else Reason.EXTENSION_LOW if lo else
+                Reason.EXTENSION_HIGH if hi else None
+                for s, lo, hi in zip(spread.tolist(), low.tolist(), high.tolist(), strict=True)]
 
     # -- pairs: the virtual finger -------------------------------------------------------
 
-    def from_pairs(self, pairs: Sequence[tuple[int, Pair]], scene: Scene
-                   ) -> tuple[list[Grasp], Counter[str]]:
-        grasps: list[Grasp] = []
+    def from_pairs(self, pairs: Sequence[tuple[int, Pair]], scene: Scene,
+                   infeasible: bool = True) -> tuple[GraspSet, Counter[str]]:
         rejected: Counter[str] = Counter()
-        r_tip = self.cfg.fingertip_radius_mm
-        for index, pair in pairs:
-            if pair.kind != "squeeze":
-                rejected[Reason.EXPANSION] += 2
-                continue
-            c = np.asarray(pair.contacts_mm, dtype=float)
-            for thumb in (0, 1):
-                other = 1 - thumb
-                ct, cv = c[thumb], c[other]
-                region = scene.regions[pair.regions[other]]
-                half = float(np.linalg.norm(cv - ct)) / 2
-                u = unit(cv - ct)
-                v = np.array([-u[1], u[0]])
-                wrist = (ct + cv) / 2
-                pivots = np.stack([wrist + self.w / 2 * v, wrist - self.w / 2 * v])
-                lam, mu = line_meets_region(pivots, np.stack([u, u]),
-                                            np.stack([region.start_mm] * 2),
-                                            np.stack([region.end_mm] * 2))
-                if not np.all(np.isfinite(lam)):
-                    rejected[Reason.NO_ROOM] += 1
-                    continue
-                d = np.array([mu[0], mu[1], half])
-                contacts = np.stack([pivots[0] + mu[0] * u, pivots[1] + mu[1] * u, ct])
-                room = fits_on_region(lam, region.length_mm, r_tip)
-                reason = None if room else Reason.NO_ROOM
-                reason = reason or self._check(d, 0.0)
-                regs = (region, region, scene.regions[pair.regions[thumb]])
-                closing = np.stack([u, u, -u])
-                if reason is None and scene.pushes_outside_cones(closing, regs):
-                    reason = Reason.CONE
-                if reason:
-                    rejected[reason] += 1
-                grasps.append(Grasp(
-                    object=pair.object, source="pair", index=index, thumb=thumb, spread_deg=0.0,
-                    extensions_mm=d, wrist_mm=wrist,
-                    theta_deg=math.degrees(math.atan2(u[1], u[0])), contacts_mm=contacts,
-                    closing=closing, focus_mm=wrist,
-                    finger_regions=(pair.regions[other], pair.regions[other],
-                                    pair.regions[thumb]),
-                    finger_source=(other, other, thumb), feasible=reason is None,
-                    reason=reason))
-        return grasps, rejected
+        sq = [(i, p) for i, p in pairs if p.kind == "squeeze"]
+        if len(sq) < len(pairs):
+            rejected[Reason.EXPANSION] += 2 * (len(pairs) - len(sq))
+        if not sq:
+            return GraspSet.empty(3), rejected
+        B = len(sq)
+        c = np.array([p.contacts_mm for _, p in sq], dtype=float).reshape(B, 2, 2)
+        regs = np.array([p.regions for _, p in sq], dtype=np.intp).reshape(B, 2)
+        n = np.repeat(np.arange(B), 2)
+        thumb = np.tile(np.arange(2), B)
+        other = 1 - thumb
+        ct, cv = c[n, thumb], c[n, other]
+        tab = scene.table
+        ro, rt = tab.rows(regs[n, other]), tab.rows(regs[n, thumb])
+        half = np.linalg.norm(cv - ct, axis=1) / 2
+        u = unit(cv - ct)
+        v = np.stack([-u[:, 1], u[:, 0]], axis=1)
+        wrist = (ct + cv) / 2
+        pivots = np.stack([wrist + self.w / 2 * v, wrist - self.w / 2 * v], axis=1)  # (R, 2, 2)
+        uu = np.stack([u, u], axis=1)
+        lam, mu = line_meets_region(pivots, uu, tab.start_mm[ro][:, None], tab.end_mm[ro][:, None])
+        has = np.all(np.isfinite(lam), axis=1)
+        if not has.all():
+            rejected[Reason.NO_ROOM] += int(np.sum(~has))
+        d = np.stack([mu[:, 0], mu[:, 1], half], axis=1)
+        closing = np.stack([u, u, -u], axis=1)
+        room = fits_on_region(lam, tab.length_mm[ro], self.cfg.fingertip_radius_mm)
+        check = self._check(d, np.zeros(d.shape[0]))
+        normals = np.stack([tab.normal[ro], tab.normal[ro], tab.normal[rt]], axis=1)
+        cone = scene.pushes_outside_cones(closing, normals)
+        reasons = [None if not h else Reason.NO_ROOM if not ok else ch if ch else
+                   Reason.CONE if co else None
+                   for h, ok, ch, co in zip(has.tolist(), room.tolist(), check, cone.tolist(),
+                                            strict=True)]
+        rejected.update(r for r, h in zip(reasons, has.tolist(), strict=True) if h and r)
+        feasible = has & np.array([r is None for r in reasons], dtype=bool)
+        keep = np.nonzero(feasible if not infeasible else has)[0]
+        contacts = np.stack([pivots[:, 0] + mu[:, :1] * u, pivots[:, 1] + mu[:, 1:] * u, ct],
+                            axis=1)
+        index = np.array([i for i, _ in sq], dtype=np.intp)[n]
+        reg_o, reg_t = regs[n, other], regs[n, thumb]
+        return GraspSet(
+            object=np.array([p.object for _, p in sq], dtype=np.intp)[n][keep],
+            pair=np.ones(keep.size, dtype=bool), source_index=index[keep], thumb=thumb[keep],
+            spread_deg=np.zeros(keep.size),
+            theta_deg=np.degrees(np.arctan2(u[keep, 1], u[keep, 0])), extensions_mm=d[keep],
+            wrist_mm=wrist[keep], contacts_mm=contacts[keep], closing=closing[keep],
+            focus_mm=wrist[keep],
+            finger_regions=np.stack([reg_o, reg_o, reg_t], axis=1)[keep],
+            finger_source=np.stack([other, other, thumb], axis=1)[keep],
+            feasible=feasible[keep], reason=tuple(reasons[k] for k in keep.tolist())), rejected
 
     # -- triplets: thumb choice and 1-D wrist search ---------------------------------------
 
-    def _problems(self, triplets: Sequence[tuple[int, Triplet]], scene: Scene) -> _Problems:
-        rows: list[tuple[int, int, int, int]] = []
-        for k in range(len(triplets)):
-            for j in range(3):
-                ia, ib = (i for i in range(3) if i != j)
-                rows.append((k, j, ia, ib))
-        arr = np.array(rows, dtype=np.intp).reshape(-1, 4)
-        contacts = np.array([t.contacts_mm for _, t in triplets], dtype=float).reshape(-1, 3, 2)
-        desired = np.array([desired_directions(t) for _, t in triplets]).reshape(-1, 3, 2)
-        normals = np.array([[scene.regions[r].normal for r in t.regions] for _, t in triplets],
-                           dtype=float).reshape(-1, 3, 2)
-        norms = [scene.norms(t.object, self.cfg.eta_mm) for _, t in triplets]
-        cent = np.array([scene.objects[t.object].centroid_mm for _, t in triplets],
-                        dtype=float).reshape(-1, 2)
-        n = arr[:, 0]
-        return _Problems(
-            triplet=n, thumb=arr[:, 1], ia=arr[:, 2], ib=arr[:, 3],
-            c3=contacts[n, arr[:, 1]], ca=contacts[n, arr[:, 2]], cb=contacts[n, arr[:, 3]],
-            desired=desired[n], normals=normals[n], centroid=cent[n],
-            cone_cos=math.cos(math.radians(scene.beta_deg)) if scene.forces_in_cones else None,
-            n_fl=np.array([norms[i].fl_rad2 for i in n]),
-            n_cd=np.array([norms[i].cd_mm for i in n]))
-
-    def _score(self, pr: _Problems, ids: IntArray, tp: Tripod) -> Array:
-        desired = pr.desired[ids[:, None], _sources(pr, ids, tp)]
+    def _score(self, rows: TripodRows, ids: IntArray, tp: Tripod) -> Array:
+        desired = rows.desired[ids[:, None], _sources(rows, ids, tp)]
         with np.errstate(invalid="ignore"):
-            fl, fe, cd = criteria(-tp.closing(), desired, tp.d, tp.focus, pr.centroid[ids])
-        return normalised_sum(fl, fe, cd, pr.n_fl[ids], self.cfg.eta_mm**2, pr.n_cd[ids])
+            fl, fe, cd = criteria(-tp.closing(), desired, tp.d, tp.focus, rows.centroid[ids])
+        return normalised_sum(fl, fe, cd, rows.n_fl[ids], self.cfg.eta_mm**2, rows.n_cd[ids])
 
-    def from_triplets(self, triplets: Sequence[tuple[int, Triplet]], scene: Scene
-                      ) -> tuple[list[Grasp], Counter[str]]:
-        pr = self._problems(triplets, scene)
-        P = len(pr.thumb)
+    def from_triplets(self, triplets: Sequence[tuple[int, Triplet]], scene: Scene,
+                      infeasible: bool = True) -> tuple[GraspSet, Counter[str]]:
+        rows = tripod_rows(triplets, scene, self.cfg.eta_mm)
+        P = rows.size
         w = self.w
         step = math.radians(self.cfg.theta_step_deg)
-
-        def tripod_at(ids: IntArray, theta: Array) -> Tripod:
-            return solve_tripod(pr.c3[ids], pr.ca[ids], pr.cb[ids], theta, w)
-
-        res = minimise_feasible(
-            lambda ids, theta: self._slack_matrix(tripod_at(ids, theta), pr, ids),
-            lambda ids, theta: self._score(pr, ids, tripod_at(ids, theta)),
-            P, -math.pi, math.pi, step, periodic=True, extra=_pole_samples(pr, step))
+        ev = TripodEvaluator(rows, self.bounds)
+        runs, h = orientation_runs(rows, self.bounds, step)
+        res = search(ev, P, runs, h, TWO_PI, ev.prune)
         best_q = res.f.copy()
-        best = [("theta", float(t), 0.0) for t in res.t]
+        theta = res.t.copy()
+        spread = np.full(P, np.nan)  # the isosceles family's spread, where it won
 
         # The isosceles case: both directions of the symmetry axis, the spread free.
-        ra, rb = pr.ca - pr.c3, pr.cb - pr.c3
+        ra, rb = rows.ca - rows.c3, rows.cb - rows.c3
         la, lb = np.linalg.norm(ra, axis=1), np.linalg.norm(rb, axis=1)
         iso = np.nonzero(np.abs(la - lb) <= _ISOSCELES_REL * np.maximum(la, lb))[0]
         if iso.size:
@@ -430,63 +352,58 @@ class BarrettHand(HandModel):
 
             def tripod_family(ids: IntArray, phi: Array) -> Tripod:
                 base = fam[ids]
-                return solve_isosceles(pr.c3[base], pr.ca[base], pr.cb[base],
+                return solve_isosceles(rows.c3[base], rows.ca[base], rows.cb[base],
                                        fam_theta[ids], phi, w)
 
             fres = minimise_feasible(
-                lambda ids, phi: self._slack_matrix(tripod_family(ids, phi), pr, fam[ids]),
-                lambda ids, phi: self._score(pr, fam[ids], tripod_family(ids, phi)),
+                lambda ids, phi: self._slack_matrix(tripod_family(ids, phi), rows, fam[ids]),
+                lambda ids, phi: self._score(rows, fam[ids], tripod_family(ids, phi)),
                 fam.size, self.phi_lo, self.phi_hi, step, periodic=False)
             for k in np.nonzero(fres.found)[0]:
                 p = int(fam[k])
                 if fres.f[k] < best_q[p]:
                     best_q[p] = fres.f[k]
-                    best[p] = ("iso", float(fam_theta[k]), float(fres.t[k]))
+                    theta[p], spread[p] = fam_theta[k], fres.t[k]
 
         failed = np.nonzero(~np.isfinite(best_q))[0]
-        near, why = self._diagnose(tripod_at, pr, failed, _DIAGNOSE_STEPS * step)
+        near, why = diagnose(ev, failed, _DIAGNOSE_STEPS * step)
+        theta[failed], spread[failed] = near, np.nan
         reasons: list[str | None] = [None] * P
-        theta = np.array([t for _, t, _ in best])
-        for q, t, r in zip(failed.tolist(), near, why, strict=True):
-            theta[q], reasons[q] = t, r
-        is_iso = np.array([k == "iso" for k, _, _ in best], dtype=bool)
-        is_iso[failed] = False
-        # The chosen solution of every problem, in two batch calls.
-        ids = np.arange(P)
-        tp_theta = tripod_at(ids, theta)
-        iso_ids = np.nonzero(is_iso)[0]
-        tp_iso = solve_isosceles(pr.c3[iso_ids], pr.ca[iso_ids], pr.cb[iso_ids], theta[iso_ids],
-                                 np.array([best[p][2] for p in iso_ids]), w)
-        row_of_iso = {int(p): k for k, p in enumerate(iso_ids)}
-        k_theta, k_iso = tp_theta.closing(), tp_iso.closing()
-        grasps: list[Grasp] = []
-        rejected: Counter[str] = Counter(r for r in reasons if r is not None)
-        for p in range(P):
-            if p in row_of_iso:
-                tp, row, dirs = tp_iso, row_of_iso[p], k_iso
-            else:
-                tp, row, dirs = tp_theta, p, k_theta
-            grasp = self._triplet_grasp(triplets[int(pr.triplet[p])], pr, p, tp, row, dirs[row],
-                                        reasons[p])
-            if grasp is not None:
-                grasps.append(grasp)
-        return grasps, rejected
+        for q, r in zip(failed.tolist(), why, strict=True):
+            reasons[q] = r
+        rejected: Counter[str] = Counter(why)
+        # The chosen solution of every problem built, in two batch calls.
+        built = np.arange(P) if infeasible else np.nonzero(np.isfinite(best_q))[0]
+        is_iso = np.isfinite(spread[built])
+        by_theta, by_iso = built[~is_iso], built[is_iso]
+        parts = [solve_tripod(rows.c3[by_theta], rows.ca[by_theta], rows.cb[by_theta],
+                              theta[by_theta], w),
+                 solve_isosceles(rows.c3[by_iso], rows.ca[by_iso], rows.cb[by_iso],
+                                 theta[by_iso], spread[by_iso], w)]
+        order = np.argsort(np.concatenate([by_theta, by_iso]), kind="stable")
 
-    def _triplet_grasp(self, item: tuple[int, Triplet], pr: _Problems, p: int, tp: Tripod,
-                       row: int, closing: Array, reason: str | None) -> Grasp | None:
-        """The Grasp of problem ``p`` from row ``row`` of a batch solution (None if degenerate)."""
-        index, trip = item
-        if not (np.all(np.isfinite(tp.d[row])) and np.all(np.isfinite(tp.focus[row]))):
-            return None
-        ia, ib = int(pr.ia[p]), int(pr.ib[p])
-        j = int(pr.thumb[p])
-        src = (ia, ib, j) if tp.a_is_f1[row] else (ib, ia, j)
-        contacts = np.asarray(trip.contacts_mm, dtype=float)[list(src)]
-        u = tp.u[row]
-        return Grasp(
-            object=trip.object, source="triplet", index=index, thumb=j,
-            spread_deg=math.degrees(float(tp.phi[row])), extensions_mm=tp.d[row].copy(),
-            wrist_mm=tp.wrist[row].copy(), theta_deg=math.degrees(math.atan2(u[1], u[0])),
-            contacts_mm=contacts, closing=closing, focus_mm=tp.focus[row].copy(),
-            finger_regions=tuple(trip.regions[i] for i in src), finger_source=src,
-            feasible=reason is None, reason=reason)
+        def col(name: str) -> Array:
+            return np.concatenate([getattr(tp, name) for tp in parts])[order]
+
+        d, focus, u = col("d"), col("focus"), col("u")
+        a_is_f1 = col("a_is_f1").astype(bool)
+        closing = np.concatenate([tp.closing() for tp in parts])[order]
+        ok = np.all(np.isfinite(d), axis=1) & np.all(np.isfinite(focus), axis=1)  # degenerate
+        kept = built[ok]
+        src = np.where(a_is_f1[ok, None],
+                       np.stack([rows.ia[kept], rows.ib[kept], rows.thumb[kept]], 1),
+                       np.stack([rows.ib[kept], rows.ia[kept], rows.thumb[kept]], 1))
+        tri = rows.triplet[kept]
+        t_index = np.array([i for i, _ in triplets], dtype=np.intp)
+        t_regions = np.array([t.regions for _, t in triplets], dtype=np.intp).reshape(-1, 3)
+        t_object = np.array([t.object for _, t in triplets], dtype=np.intp)
+        return GraspSet(
+            object=t_object[tri], pair=np.zeros(kept.size, dtype=bool),
+            source_index=t_index[tri], thumb=rows.thumb[kept],
+            spread_deg=np.degrees(col("phi")[ok]),
+            theta_deg=np.degrees(np.arctan2(u[ok, 1], u[ok, 0])), extensions_mm=d[ok],
+            wrist_mm=col("wrist")[ok], contacts_mm=rows.contacts[tri[:, None], src],
+            closing=closing[ok], focus_mm=focus[ok], finger_regions=t_regions[tri[:, None], src],
+            finger_source=src, feasible=np.array([reasons[p] is None for p in kept.tolist()],
+                                                 dtype=bool),
+            reason=tuple(reasons[p] for p in kept.tolist())), rejected

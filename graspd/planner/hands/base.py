@@ -16,14 +16,19 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections import Counter
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Literal
+from functools import cached_property
+from typing import Any, Literal, overload
 
 import numpy as np
+from numpy.typing import NDArray
 
 from graspd.plan import Pair, Region, SceneObject, Triplet
 from graspd.planner.quality import Array, Norms, angles_between
+
+IntArray = NDArray[np.intp]
+BoolArray = NDArray[np.bool_]
 
 ROOM_TOL_MM = 1e-9  # round-off allowed when a fingertip exactly fills its region
 
@@ -71,11 +76,13 @@ def line_meets_region(points: Array, dirs: Array, starts: Array, ends: Array
     return np.asarray(lam), np.asarray(mu)
 
 
-def fits_on_region(lam: Array, length_mm: float, inset_mm: float = 0.0) -> bool:
-    """Whether every landing point ``lam`` lies on a region at least ``inset_mm`` from its ends
-    (a fingertip that exactly fills its region is allowed its round-off)."""
-    lo, hi = inset_mm - ROOM_TOL_MM, length_mm - inset_mm + ROOM_TOL_MM
-    return bool(np.all((lam >= lo) & (lam <= hi)))
+def fits_on_region(lam: Array, length_mm: Array | float, inset_mm: float = 0.0) -> BoolArray:
+    """Whether every landing point ``lam`` (..., K) lies on its region (lengths (...,)) at
+    least ``inset_mm`` from its ends (a fingertip that exactly fills its region is allowed
+    its round-off), per row."""
+    length = np.asarray(length_mm, dtype=float)[..., None]
+    lo, hi = inset_mm - ROOM_TOL_MM, length - inset_mm + ROOM_TOL_MM
+    return np.asarray(np.all((lam >= lo) & (lam <= hi), axis=-1))
 
 
 @dataclass(frozen=True)
@@ -114,6 +121,165 @@ class Grasp:
         return np.asarray(self.contacts_mm - self.extensions_mm[:, None] * self.closing)
 
 
+@dataclass(frozen=True, eq=False)
+class GraspSet(Sequence[Grasp]):
+    """Grasps with the same number of fingers F as arrays, row i being one :class:`Grasp`.
+
+    The hand-independent stages work on these columns; indexing and iterating give Grasps.
+    """
+
+    object: IntArray  # (B,)
+    pair: BoolArray  # (B,) the source is a pair (else a triplet)
+    source_index: IntArray  # index into the pairs or the triplets (Sequence has an index())
+    thumb: IntArray
+    spread_deg: Array
+    theta_deg: Array
+    extensions_mm: Array  # (B, F)
+    wrist_mm: Array  # (B, 2)
+    contacts_mm: Array  # (B, F, 2)
+    closing: Array  # (B, F, 2)
+    focus_mm: Array  # (B, 2)
+    finger_regions: IntArray  # (B, F)
+    finger_source: IntArray  # (B, F)
+    feasible: BoolArray
+    reason: tuple[str | None, ...]
+
+    @property
+    def fingers(self) -> int:
+        return int(self.contacts_mm.shape[1])
+
+    def __len__(self) -> int:
+        return int(self.object.size)
+
+    @overload
+    def __getitem__(self, i: int) -> Grasp: ...
+
+    @overload
+    def __getitem__(self, i: slice) -> GraspSet: ...
+
+    def __getitem__(self, i: int | slice) -> Grasp | GraspSet:
+        if isinstance(i, slice):
+            return self.take(np.arange(len(self))[i])
+        if not -len(self) <= i < len(self):
+            raise IndexError(f"grasp {i} out of {len(self)}")
+        return Grasp(
+            object=int(self.object[i]), source="pair" if self.pair[i] else "triplet",
+            index=int(self.source_index[i]), thumb=int(self.thumb[i]),
+            spread_deg=float(self.spread_deg[i]), extensions_mm=self.extensions_mm[i],
+            wrist_mm=self.wrist_mm[i], theta_deg=float(self.theta_deg[i]),
+            contacts_mm=self.contacts_mm[i], closing=self.closing[i], focus_mm=self.focus_mm[i],
+            finger_regions=tuple(int(r) for r in self.finger_regions[i]),
+            finger_source=tuple(int(r) for r in self.finger_source[i]),
+            feasible=bool(self.feasible[i]), reason=self.reason[i])
+
+    def __iter__(self) -> Iterator[Grasp]:
+        return (self[i] for i in range(len(self)))
+
+    def take(self, rows: IntArray) -> GraspSet:
+        """The grasps of ``rows``, in that order."""
+        r = np.asarray(rows, dtype=np.intp)
+        reasons = self.reason
+        return GraspSet(
+            object=self.object[r], pair=self.pair[r], source_index=self.source_index[r],
+            thumb=self.thumb[r],
+            spread_deg=self.spread_deg[r], theta_deg=self.theta_deg[r],
+            extensions_mm=self.extensions_mm[r], wrist_mm=self.wrist_mm[r],
+            contacts_mm=self.contacts_mm[r], closing=self.closing[r], focus_mm=self.focus_mm[r],
+            finger_regions=self.finger_regions[r], finger_source=self.finger_source[r],
+            feasible=self.feasible[r], reason=tuple(reasons[i] for i in r.tolist()))
+
+    @staticmethod
+    def empty(fingers: int) -> GraspSet:
+        z = np.zeros(0, dtype=np.intp)
+        f = np.zeros(0)
+        return GraspSet(object=z, pair=np.zeros(0, dtype=bool), source_index=z, thumb=z,
+                        spread_deg=f, theta_deg=f, extensions_mm=np.zeros((0, fingers)),
+                        wrist_mm=np.zeros((0, 2)), contacts_mm=np.zeros((0, fingers, 2)),
+                        closing=np.zeros((0, fingers, 2)), focus_mm=np.zeros((0, 2)),
+                        finger_regions=np.zeros((0, fingers), dtype=np.intp),
+                        finger_source=np.zeros((0, fingers), dtype=np.intp),
+                        feasible=np.zeros(0, dtype=bool), reason=())
+
+    @staticmethod
+    def of(grasps: Sequence[Grasp]) -> GraspSet:
+        """Grasps (all with the same number of fingers) as one set."""
+        if isinstance(grasps, GraspSet):
+            return grasps
+        if not grasps:
+            return GraspSet.empty(0)
+        F = len(grasps[0].contacts_mm)
+
+        def col(name: str, shape: tuple[int, ...], dtype: type = float) -> NDArray[Any]:
+            return np.array([getattr(g, name) for g in grasps], dtype=dtype).reshape(shape)
+
+        B = len(grasps)
+        return GraspSet(
+            object=col("object", (B,), np.intp),
+            pair=np.array([g.source == "pair" for g in grasps], dtype=bool),
+            source_index=col("index", (B,), np.intp), thumb=col("thumb", (B,), np.intp),
+            spread_deg=col("spread_deg", (B,)), theta_deg=col("theta_deg", (B,)),
+            extensions_mm=col("extensions_mm", (B, F)), wrist_mm=col("wrist_mm", (B, 2)),
+            contacts_mm=col("contacts_mm", (B, F, 2)), closing=col("closing", (B, F, 2)),
+            focus_mm=col("focus_mm", (B, 2)), finger_regions=col("finger_regions", (B, F), np.intp),
+            finger_source=col("finger_source", (B, F), np.intp),
+            feasible=col("feasible", (B,), bool), reason=tuple(g.reason for g in grasps))
+
+    @staticmethod
+    def join(parts: Sequence[GraspSet]) -> GraspSet:
+        """The grasps of ``parts`` (all with the same number of fingers), in order."""
+        parts = [p for p in parts if len(p)] or list(parts[:1])
+        if len(parts) == 1:
+            return parts[0]
+
+        def cat(name: str) -> NDArray[Any]:
+            return np.concatenate([getattr(p, name) for p in parts])
+
+        return GraspSet(
+            object=cat("object"), pair=cat("pair"), source_index=cat("source_index"),
+            thumb=cat("thumb"),
+            spread_deg=cat("spread_deg"), theta_deg=cat("theta_deg"),
+            extensions_mm=cat("extensions_mm"), wrist_mm=cat("wrist_mm"),
+            contacts_mm=cat("contacts_mm"), closing=cat("closing"), focus_mm=cat("focus_mm"),
+            finger_regions=cat("finger_regions"), finger_source=cat("finger_source"),
+            feasible=cat("feasible"), reason=sum((p.reason for p in parts), ()))
+
+
+def by_fingers(grasps: Sequence[Grasp]) -> list[tuple[IntArray, GraspSet]]:
+    """``grasps`` split by finger count: the positions of each group and its set."""
+    if isinstance(grasps, GraspSet):
+        return [(np.arange(len(grasps)), grasps)] if len(grasps) else []
+    groups: dict[int, list[int]] = {}
+    for i, g in enumerate(grasps):
+        groups.setdefault(len(g.contacts_mm), []).append(i)
+    return [(np.array(idx, dtype=np.intp), GraspSet.of([grasps[i] for i in idx]))
+            for idx in groups.values()]
+
+
+@dataclass(frozen=True)
+class RegionTable:
+    """Regions as arrays, looked up by id (the hand-independent stages gather by id)."""
+
+    ids: IntArray  # sorted
+    start_mm: Array  # (R, 2), in the order of ids
+    end_mm: Array
+    normal: Array
+    length_mm: Array  # (R,)
+
+    @staticmethod
+    def of(regions: Mapping[int, Region]) -> RegionTable:
+        ids = np.array(sorted(regions), dtype=np.intp)
+        rs = [regions[int(i)] for i in ids]
+        return RegionTable(
+            ids=ids, start_mm=np.array([r.start_mm for r in rs], dtype=float).reshape(-1, 2),
+            end_mm=np.array([r.end_mm for r in rs], dtype=float).reshape(-1, 2),
+            normal=np.array([r.normal for r in rs], dtype=float).reshape(-1, 2),
+            length_mm=np.array([r.length_mm for r in rs], dtype=float))
+
+    def rows(self, region_ids: IntArray) -> IntArray:
+        """Row of each region id (which must be in the table)."""
+        return np.asarray(np.searchsorted(self.ids, region_ids), dtype=np.intp)
+
+
 @dataclass(frozen=True)
 class Scene:
     """What a hand model may look up while solving: regions and objects by id, friction."""
@@ -126,12 +292,21 @@ class Scene:
     def norms(self, object_id: int, eta_mm: float) -> Norms:
         return Norms.of(self.beta_deg, eta_mm, self.objects[object_id])
 
-    def pushes_outside_cones(self, closing: Array, regions: Sequence[Region]) -> bool:
-        """Whether the check is on and some finger (pushing along -k) leaves its cone."""
+    @cached_property
+    def table(self) -> RegionTable:
+        return RegionTable.of(self.regions)
+
+    def cone_cos(self) -> float | None:
+        """cos of the friction-cone half-angle when pushes must stay inside their cones."""
+        return math.cos(math.radians(self.beta_deg)) if self.forces_in_cones else None
+
+    def pushes_outside_cones(self, closing: Array, normals: Array) -> BoolArray:
+        """Per grasp (closing, normals (B, F, 2)): whether the check is on and some finger
+        (pushing along -k) leaves its contact's friction cone."""
         if not self.forces_in_cones:
-            return False
-        normals = np.array([r.normal for r in regions], dtype=float)
-        return bool(np.any(angles_between(-closing, normals) > math.radians(self.beta_deg)))
+            return np.zeros(closing.shape[0], dtype=bool)
+        return np.asarray(np.any(angles_between(-closing, normals)
+                                 > math.radians(self.beta_deg), axis=-1))
 
 
 class HandModel(ABC):
@@ -156,17 +331,18 @@ class HandModel(ABC):
         """The optimal extension: N_FE = eta^2."""
 
     @abstractmethod
-    def from_pairs(self, pairs: Sequence[tuple[int, Pair]], scene: Scene
-                   ) -> tuple[list[Grasp], Counter[str]]:
+    def from_pairs(self, pairs: Sequence[tuple[int, Pair]], scene: Scene,
+                   infeasible: bool = True) -> tuple[GraspSet, Counter[str]]:
         """Configurations for two-finger grasps ``(index, pair)``.
 
-        Returns the kinematic solutions (infeasible ones flagged with their reason, when they
-        have a geometry at all) and a count of every rejected candidate by reason.
+        Returns the kinematic solutions (with ``infeasible`` also the infeasible ones that
+        have a geometry at all, flagged with their reason) and a count of every rejected
+        candidate by reason.
         """
 
     @abstractmethod
-    def from_triplets(self, triplets: Sequence[tuple[int, Triplet]], scene: Scene
-                      ) -> tuple[list[Grasp], Counter[str]]:
+    def from_triplets(self, triplets: Sequence[tuple[int, Triplet]], scene: Scene,
+                      infeasible: bool = True) -> tuple[GraspSet, Counter[str]]:
         """Configurations for three-finger grasps; as :meth:`from_pairs`."""
 
     @abstractmethod

@@ -16,7 +16,6 @@ Triplets need three fingers: every one is rejected, with its reason.
 
 from __future__ import annotations
 
-import math
 from collections import Counter
 from collections.abc import Sequence
 
@@ -25,7 +24,7 @@ import numpy as np
 from graspd.config import ParallelJawConfig
 from graspd.plan import Pair, Triplet
 from graspd.planner.hands.base import (
-    Grasp,
+    GraspSet,
     HandModel,
     Reason,
     Scene,
@@ -36,11 +35,11 @@ from graspd.planner.hands.base import (
 from graspd.planner.quality import Array
 
 
-def jaw_directions(theta_deg: float) -> Array:
-    """Closing directions k (2, 2) of jaw 1 and jaw 2 (jaw 1 pushes along +u)."""
-    t = math.radians(theta_deg)
-    u = np.array([math.cos(t), math.sin(t)])
-    return np.stack([-u, u])
+def jaw_directions(theta_deg: float | Array) -> Array:
+    """Closing directions k (..., 2, 2) of jaw 1 and jaw 2 (jaw 1 pushes along +u)."""
+    t = np.radians(theta_deg)
+    u = np.stack([np.cos(t), np.sin(t)], axis=-1)
+    return np.stack([-u, u], axis=-2)
 
 
 class ParallelJaw(HandModel):
@@ -72,50 +71,57 @@ class ParallelJaw(HandModel):
                 "pad_thickness_mm": c.pad_thickness_mm,
                 "preshape_clearance_mm": c.preshape_clearance_mm}
 
-    def from_pairs(self, pairs: Sequence[tuple[int, Pair]], scene: Scene
-                   ) -> tuple[list[Grasp], Counter[str]]:
-        grasps: list[Grasp] = []
+    def from_pairs(self, pairs: Sequence[tuple[int, Pair]], scene: Scene,
+                   infeasible: bool = True) -> tuple[GraspSet, Counter[str]]:
         rejected: Counter[str] = Counter()
+        sq = [(i, p) for i, p in pairs if p.kind == "squeeze"]
+        if len(sq) < len(pairs):
+            rejected[Reason.EXPANSION] += len(pairs) - len(sq)
+        if not sq:
+            return GraspSet.empty(2), rejected
+        B = len(sq)
         half_w = self.cfg.finger_width_mm / 2
-        for index, pair in pairs:
-            if pair.kind != "squeeze":
-                rejected[Reason.EXPANSION] += 1
-                continue
-            c = np.asarray(pair.contacts_mm, dtype=float)
-            opening = float(np.linalg.norm(c[1] - c[0]))
-            theta_deg = math.degrees(math.atan2(c[1, 1] - c[0, 1], c[1, 0] - c[0, 0]))
-            k = jaw_directions(theta_deg)
-            u = k[1]
-            v = np.array([-u[1], u[0]])
-            reason = None
-            for j in (0, 1):  # both pad edges of both jaws must meet their region
-                region = scene.regions[pair.regions[j]]
-                edges = np.stack([c[j] + half_w * v, c[j] - half_w * v])
-                lam, _ = line_meets_region(edges, np.stack([u, u]),
-                                           np.stack([region.start_mm] * 2),
-                                           np.stack([region.end_mm] * 2))
-                if not fits_on_region(lam, region.length_mm):
-                    reason = Reason.NO_PAD_ROOM
-            open_ok = (self.cfg.opening_min_mm <= opening
-                       and opening + 2 * self.cfg.preshape_clearance_mm <= self.cfg.opening_max_mm)
-            reason = reason or (None if open_ok else Reason.OPENING)
-            regs = [scene.regions[r] for r in pair.regions]
-            if reason is None and scene.pushes_outside_cones(k, regs):
-                reason = Reason.CONE
-            if reason:
-                rejected[reason] += 1
-            wrist = (c[0] + c[1]) / 2
-            grasps.append(Grasp(
-                object=pair.object, source="pair", index=index, thumb=0, spread_deg=0.0,
-                extensions_mm=np.array([opening / 2, opening / 2]), wrist_mm=wrist,
-                theta_deg=theta_deg, contacts_mm=c.copy(), closing=k, focus_mm=wrist,
-                finger_regions=tuple(pair.regions),
-                finger_source=(0, 1), feasible=reason is None, reason=reason))
-        return grasps, rejected
+        c = np.array([p.contacts_mm for _, p in sq], dtype=float).reshape(B, 2, 2)
+        regs = np.array([p.regions for _, p in sq], dtype=np.intp).reshape(B, 2)
+        tab = scene.table
+        rr = tab.rows(regs)
+        opening = np.linalg.norm(c[:, 1] - c[:, 0], axis=1)
+        theta_deg = np.degrees(np.arctan2(c[:, 1, 1] - c[:, 0, 1], c[:, 1, 0] - c[:, 0, 0]))
+        k = jaw_directions(theta_deg)
+        u = k[:, 1]
+        v = np.stack([-u[:, 1], u[:, 0]], axis=1)
+        pads = np.ones(B, dtype=bool)
+        for j in (0, 1):  # both pad edges of both jaws must meet their region
+            edges = np.stack([c[:, j] + half_w * v, c[:, j] - half_w * v], axis=1)
+            lam, _ = line_meets_region(edges, np.stack([u, u], axis=1),
+                                       tab.start_mm[rr[:, j]][:, None],
+                                       tab.end_mm[rr[:, j]][:, None])
+            pads &= fits_on_region(lam, tab.length_mm[rr[:, j]])
+        open_ok = ((self.cfg.opening_min_mm <= opening)
+                   & (opening + 2 * self.cfg.preshape_clearance_mm <= self.cfg.opening_max_mm))
+        cone = scene.pushes_outside_cones(k, tab.normal[rr])
+        reasons = [Reason.NO_PAD_ROOM if not p else Reason.OPENING if not o else
+                   Reason.CONE if co else None
+                   for p, o, co in zip(pads.tolist(), open_ok.tolist(), cone.tolist(),
+                                       strict=True)]
+        rejected.update(r for r in reasons if r)
+        feasible = np.array([r is None for r in reasons], dtype=bool)
+        keep = np.arange(B) if infeasible else np.nonzero(feasible)[0]
+        wrist = (c[:, 0] + c[:, 1]) / 2
+        return GraspSet(
+            object=np.array([p.object for _, p in sq], dtype=np.intp)[keep],
+            pair=np.ones(keep.size, dtype=bool),
+            source_index=np.array([i for i, _ in sq], dtype=np.intp)[keep],
+            thumb=np.zeros(keep.size, dtype=np.intp), spread_deg=np.zeros(keep.size),
+            theta_deg=theta_deg[keep],
+            extensions_mm=np.stack([opening / 2, opening / 2], axis=1)[keep],
+            wrist_mm=wrist[keep], contacts_mm=c[keep], closing=k[keep], focus_mm=wrist[keep],
+            finger_regions=regs[keep], finger_source=np.tile(np.arange(2), (keep.size, 1)),
+            feasible=feasible[keep], reason=tuple(reasons[i] for i in keep.tolist())), rejected
 
-    def from_triplets(self, triplets: Sequence[tuple[int, Triplet]], scene: Scene
-                      ) -> tuple[list[Grasp], Counter[str]]:
+    def from_triplets(self, triplets: Sequence[tuple[int, Triplet]], scene: Scene,
+                      infeasible: bool = True) -> tuple[GraspSet, Counter[str]]:
         rejected: Counter[str] = Counter()
         if triplets:
             rejected[Reason.TWO_FINGERS] += len(triplets)
-        return [], rejected
+        return GraspSet.empty(2), rejected
