@@ -223,8 +223,11 @@ def _reach(grasps: GraspSet, regions: RegionTable, tip: TipShape, clearance_mm: 
     r, b = tip.radius_mm, tip.half_width_mm
     need = r - _CLEAR_TOL_MM
     start, end, side = (x.reshape(-1, 2) for x in (fp.start, fp.end, fp.side))
-    pre = (sweep_clearance(start, start, side, b, r, obs) < need) | inside_material(start, obs)
-    path = sweep_clearance(start, end, side, b, r, obs) < need
+    # The preshape (a footprint that does not move) and the closing sweep in one call.
+    clear = sweep_clearance(np.concatenate([start, start]), np.concatenate([start, end]),
+                            np.concatenate([side, side]), b, r, obs) < need
+    pre = clear[:start.shape[0]] | inside_material(start, obs)
+    path = clear[start.shape[0]:]
     tips = _tips_overlap(fp.touch, fp.side, b, r)
     pre_any: list[bool] = np.any(pre.reshape(B, F), axis=1).tolist()
     path_any: list[bool] = np.any(path.reshape(B, F), axis=1).tolist()
@@ -236,6 +239,10 @@ def _tips_overlap(touch: Array, side: Array, half_width_mm: float, radius_mm: fl
                   ) -> NDArray[np.bool_]:
     """Per grasp (touch, side (B, F, 2)): whether two fingertips at their contacts overlap."""
     i, j = np.triu_indices(touch.shape[1], 1)
+    if half_width_mm == 0:  # discs: the distance between their centres
+        d = touch[:, i] - touch[:, j]
+        return np.asarray(np.any(np.hypot(d[..., 0], d[..., 1])
+                                 < 2 * radius_mm - _CLEAR_TOL_MM, axis=1))
     a0, a1 = touch[:, i] - half_width_mm * side[:, i], touch[:, i] + half_width_mm * side[:, i]
     b0, b1 = touch[:, j] - half_width_mm * side[:, j], touch[:, j] + half_width_mm * side[:, j]
     return np.asarray(np.any(segment_distance(a0, a1, b0, b1) < 2 * radius_mm - _CLEAR_TOL_MM,

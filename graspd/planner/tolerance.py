@@ -37,6 +37,8 @@ from graspd.planner.quality import Array
 
 _FC_SAMPLES = 6  # force-closure samples per direction, up to the landing limit
 _CERT_MARGIN = 1e-6  # epsilon kept in hand when certifying shifts (the checker's round-off)
+_SMALL_BATCH = 256  # directions x grasps up to which a first round is checked speculatively
+_SMALL_REST = 64  # uncertain samples few enough to check all in one round
 
 
 def positioning_tolerance(grasps: Sequence[Grasp], regions: Mapping[int, Region] | RegionTable,
@@ -94,25 +96,52 @@ def _tolerance(grasps: GraspSet, regions: RegionTable, objects: Mapping[int, Sce
     # in every direction. A shift by m moves each primitive wrench by at most
     # m |rate| / scale (only its torque changes), so epsilon drops at most by that much:
     # samples within that reach of a checked one hold without a check.
-    eps0 = eps_at(np.arange(B), np.zeros(B, dtype=np.intp), np.zeros(B))
+    # Each checker call costs much more than a grasp in it, so: a first round of one sample
+    # per direction (with the unshifted grasps, when that batch is small anyway), then the
+    # next uncertain sample of each direction, or all of them at once when they are few.
     speed = np.max(np.abs(rate), axis=-1) / scale[:, None]  # (B, D)
-    first = np.where(eps0 > MIN_EPSILON, -1, 0)[:, None].repeat(directions, axis=1)
-    cert = _certified(np.broadcast_to(eps0[:, None], speed.shape), np.zeros(speed.shape), speed)
-    cursor = np.ones((B, directions), dtype=np.intp)
+    first = np.full((B, directions), -1, dtype=np.intp)  # no failure found (yet)
+    zero = np.zeros(B, dtype=np.intp)
     later = np.arange(1, _FC_SAMPLES + 1)
+    if B * directions <= _SMALL_BATCH:  # sample 1 of every direction, with the checks at 0
+        pb, pd = (x.ravel() for x in np.meshgrid(np.arange(B), np.arange(directions),
+                                                  indexing="ij"))
+        m1 = samples[..., 1]
+        e = eps_at(np.concatenate([np.arange(B), pb]), np.concatenate([zero, pd]),
+                   np.concatenate([np.zeros(B), m1.ravel()]))
+        eps0, e1 = e[:B], e[B:].reshape(B, directions)
+        first[e1 <= MIN_EPSILON] = 1
+        held = np.where(e1 > MIN_EPSILON, np.maximum(_certified(e1, m1, speed), m1), -np.inf)
+        cursor = np.full((B, directions), 2, dtype=np.intp)
+        rounds = 1
+    else:
+        eps0 = eps_at(np.arange(B), zero, np.zeros(B))
+        held = np.full((B, directions), -np.inf)
+        cursor = np.ones((B, directions), dtype=np.intp)
+        rounds = 0
+    first[eps0 <= MIN_EPSILON] = 0
+    cert = np.maximum(held, _certified(np.broadcast_to(eps0[:, None], speed.shape),
+                                       np.zeros(speed.shape), speed))
     while True:
         todo = ((samples[..., 1:] > cert[..., None]) & (later >= cursor[..., None])
                 & (first < 0)[..., None])
-        pb, pd = np.nonzero(todo.any(axis=-1))
+        if rounds and np.count_nonzero(todo) <= _SMALL_REST:  # every uncertain sample left
+            pb, pd, pj = np.nonzero(todo)
+            pj = pj + 1
+        else:  # the first uncertain sample of each direction
+            pb, pd = np.nonzero(todo.any(axis=-1))
+            pj = np.argmax(todo[pb, pd], axis=-1) + 1
         if pb.size == 0:
             break
-        pj = np.argmax(todo[pb, pd], axis=-1) + 1
         m = samples[pb, pd, pj]
         e = eps_at(pb, pd, m)
         bad = e <= MIN_EPSILON
-        first[pb[bad], pd[bad]] = pj[bad]
+        worst = np.full((B, directions), _FC_SAMPLES + 1)  # the earliest failing sample
+        np.minimum.at(worst, (pb[bad], pd[bad]), pj[bad])
+        first = np.where((first < 0) & (worst <= _FC_SAMPLES), worst, first)
         cert[pb, pd] = np.where(bad, cert[pb, pd], _certified(e, m, speed[pb, pd]))
         cursor[pb, pd] = pj + 1
+        rounds += 1
     any_fail = first >= 0
     first = np.maximum(first, 0)
     lo = np.take_along_axis(samples, np.maximum(first - 1, 0)[..., None], -1)[..., 0]

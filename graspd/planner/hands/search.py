@@ -221,8 +221,8 @@ class _Rescue:
         j = np.argmax(g, axis=1)
         rows = np.arange(n)
         found = g[rows, j] > 0
-        for i in np.nonzero(found)[0].tolist():
-            self._found(int(act[i]), grid[i], g[i], int(j[i]))
+        if found.any():
+            self._found(act, grid, g, j, found)
         # Every other row: is any cell of its bracket still possibly feasible?
         pts = np.concatenate([self.lo[act, None], grid, self.hi[act, None]], axis=1)
         Sp = np.concatenate([self.S_lo[:, act, None], SS, self.S_hi[:, act, None]], axis=2)
@@ -242,24 +242,34 @@ class _Rescue:
         live &= self.hi[act] - self.lo[act] > self.tol
         self.live[act] = live
 
-    def _found(self, row: int, grid: Array, g: Array, j: int) -> None:
-        """Row ``row`` is feasible at grid[j]: its bulge's ends are roots of g each side,
-        between the last sample with g > 0 and the first with g <= 0 (or the bracket end)."""
-        self.t[row] = grid[j]
-        out = np.nonzero(g <= 0)[0]
-        left, right = out[out < j], out[out > j]
-        prob = np.array([self.prob[row]] * 2)
-        if left.size:
-            li, lo_t, lo_y = left[-1] + 1, grid[left[-1]], g[left[-1]]
-        else:
-            li, lo_t, lo_y = 0, self.lo[row], float(self.S_lo[:, row].min())
-        if right.size:
-            ri, hi_t, hi_y = right[0] - 1, grid[right[0]], g[right[0]]
-        else:
-            ri, hi_t, hi_y = len(grid) - 1, self.hi[row], float(self.S_hi[:, row].min())
-        self.ends[row] = self.roots.add(
-            prob, np.array([-1, -1]), np.array([grid[li], grid[ri]]), np.array([lo_t, hi_t]),
-            np.array([g[li], g[ri]]), np.array([lo_y, hi_y]))
+    def _found(self, act: IntArray, grid: Array, g: Array, j: IntArray, found: BoolArray
+               ) -> None:
+        """Rows ``act[found]`` are feasible at their grid[j]: each bulge's ends are roots of g
+        either side, between the last sample with g > 0 and the first with g <= 0 (or the
+        bracket's end)."""
+        i = np.nonzero(found)[0]
+        rows, gi, G, ji = act[i], grid[i], g[i], j[i]
+        n, k = G.shape
+        self.t[rows] = gi[np.arange(n), ji]
+        col = np.arange(k)
+        out = G <= 0
+        left = out & (col < ji[:, None])
+        right = out & (col > ji[:, None])
+        has_l, has_r = left.any(axis=1), right.any(axis=1)
+        lo_i = np.where(has_l, k - 1 - np.argmax(left[:, ::-1], axis=1), -1)  # last out left
+        hi_i = np.where(has_r, np.argmax(right, axis=1), k)  # first out right
+        r = np.arange(n)
+        t_in = np.concatenate([gi[r, lo_i + 1], gi[r, hi_i - 1]])
+        y_in = np.concatenate([G[r, lo_i + 1], G[r, hi_i - 1]])
+        t_out = np.concatenate([np.where(has_l, gi[r, np.maximum(lo_i, 0)], self.lo[rows]),
+                                np.where(has_r, gi[r, np.minimum(hi_i, k - 1)], self.hi[rows])])
+        y_out = np.concatenate([np.where(has_l, G[r, np.maximum(lo_i, 0)],
+                                         self.S_lo[:, rows].min(axis=0)),
+                                np.where(has_r, G[r, np.minimum(hi_i, k - 1)],
+                                         self.S_hi[:, rows].min(axis=0))])
+        added = self.roots.add(np.concatenate([self.prob[rows]] * 2), np.full(2 * n, -1),
+                               t_in, t_out, y_in, y_out)
+        self.ends[rows] = added.reshape(2, n).T
 
 
 def _drive(evaluate: Evaluate, solvers: Sequence[_Roots | _Rescue]) -> None:
@@ -482,8 +492,8 @@ def _refine(evaluate: Evaluate, ids: IntArray, t: Array, f: Array, a: Array, b: 
 
     An infeasible point scores above the best feasible one, more so the more infeasible it
     is (relative to the best f, not a huge constant that would swamp -g in round-off). Each
-    side is probed near t, at its golden-section points and at its far end; only a side
-    where a probe beats f is searched (Brent), from its three best points.
+    side is probed near t and at its golden-section points; only a side where a probe beats
+    f is searched (Brent), from its three best points.
     """
     base = np.abs(f) + 1.0
     both = np.concatenate([ids, ids])
@@ -498,17 +508,11 @@ def _refine(evaluate: Evaluate, ids: IntArray, t: Array, f: Array, a: Array, b: 
         return np.asarray(np.where(g > 0, fx, base2[rows] + np.minimum(-g, _PENALTY_CAP)))
 
     n = both.size
-    far = np.concatenate([a, b])
-    pts = np.stack([np.concatenate([a, t]), hi - _INV_PHI * width, lo + _INV_PHI * width,
-                    near, np.concatenate([t, b])])  # (5, 2B): lo, golden points, near, hi
-    # Evaluated: the golden points, near and the far end; the best point is the left side's
-    # hi end and the right side's lo end.
     f_best = np.concatenate([f, f])
-    ev = penalised(np.tile(np.arange(n), 4), np.concatenate([pts[1], pts[2], pts[3], far]))
-    ev = ev.reshape(4, n)
-    left = np.arange(n) < t.size
-    vals = np.stack([np.where(left, ev[3], f_best), ev[0], ev[1], ev[2],
-                     np.where(left, f_best, ev[3])])
+    pts = np.stack([np.concatenate([t, t]), hi - _INV_PHI * width, lo + _INV_PHI * width,
+                    near])  # (4, 2B): the best point, the golden points, near it
+    vals = np.concatenate([f_best[None, :],
+                           penalised(np.tile(np.arange(n), 3), pts[1:].ravel()).reshape(3, n)])
     # The three best points of each side, best first (Brent's first three).
     order = np.argsort(vals, axis=0, kind="stable")[:3]
     pts, vals = np.take_along_axis(pts, order, 0), np.take_along_axis(vals, order, 0)

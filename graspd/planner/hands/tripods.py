@@ -1,14 +1,21 @@
 """The Barrett Hand's triplet wrist search, batched (the kinematics are in ``barrett``).
 
 One row per (triplet, thumb choice). ``TripodEvaluator`` computes the closed-form hand
-solution of paper eq. 2-4 at many (row, theta) at once, straight from components (no
-stacking), with its slacks and Q. ``orientation_runs`` bounds where a row can be feasible at
-all, exactly: F1's and F2's extensions are >= extension_min_mm >= 0 only with both finger
-contacts more than w/2 from the thumb axis on opposite sides (d = (a - w/2) / sin phi), and
-the thumb pushes along the axis, so with the friction-cone bound the axis lies within beta of
-the thumb contact's normal. Each is an arc of orientations, so the search only samples around
-their intersection (most triplets have none and are never searched). ``diagnose`` names why
-a row has no feasible orientation, on a coarse grid.
+solution of paper eq. 2-4 at many (row, theta) at once, straight from components and angles,
+with its slacks and Q. ``orientation_runs`` bounds where a row can be feasible at all, exactly:
+
+* F1's and F2's extensions are >= extension_min_mm >= 0 only with both finger contacts more
+  than w/2 from the thumb axis on opposite sides (d = (a - w/2) / sin phi): an arc each;
+* with the friction-cone bound the thumb pushes along the axis, so the axis lies within beta
+  of the thumb contact's normal; and F1, F2 push along theta + phi + pi and theta - phi + pi,
+  so both inside their cones puts theta within beta of the bisector of their normals;
+* next to a pole (a1 = a2) sin phi vanishes and some extension exceeds its maximum: a dead
+  zone, where the pole's dense samples are dropped.
+
+So the search only samples around the intersection of those arcs (most triplets have none
+and are never searched), and ``TripodEvaluator.prune`` drops more cells by Lipschitz bounds
+on the side and cone slacks. ``diagnose`` names why a row has no feasible orientation, on a
+coarse grid.
 """
 
 from __future__ import annotations
@@ -66,6 +73,7 @@ class TripodRows:
     nrm: Array  # (6, P): normals at contact a, contact b, the thumb contact, components
     alpha: Array  # (3, P): the directions (rad) of those normals
     delta: Array  # (3, P): the directions of the desired pushes, the same order
+    delta_on: Array  # (3, P): 1, or 0 where a desired push is zero (its FL term is 0)
     focus_rel: Array  # (2, P): c3 - centroid
 
     @property
@@ -104,7 +112,9 @@ def tripod_rows(triplets: Sequence[tuple[int, Triplet]], scene: Scene, eta_mm: f
         g8=np.ascontiguousarray(np.stack([comps[1], comps[3], comps[0], comps[2], -comps[0],
                                           -comps[2], comps[1], comps[3]])),
         nrm=np.ascontiguousarray(nrm), alpha=np.arctan2(nrm[1::2], nrm[0::2]),
-        delta=np.arctan2(des[1::2], des[0::2]), focus_rel=np.ascontiguousarray((c3 - cent[n]).T))
+        delta=np.arctan2(des[1::2], des[0::2]),
+        delta_on=((des[0::2] != 0) | (des[1::2] != 0)).astype(float),
+        focus_rel=np.ascontiguousarray((c3 - cent[n]).T))
 
 
 @dataclass(frozen=True)
@@ -203,7 +213,8 @@ class TripodEvaluator:
         np.subtract(t + phi + math.pi, np.where(f1, D[0], D[1]), out=X[0])
         np.subtract(t - phi + math.pi, np.where(f1, D[1], D[0]), out=X[1])
         np.subtract(t, D[2], out=X[2])
-        X = np.remainder(X + math.pi, TWO_PI) - math.pi
+        X -= TWO_PI * np.round(X / TWO_PI)  # to [-pi, pi]
+        X *= rows.delta_on[:, ids]
         d = sol.d
         fl = np.sum(X * X, axis=0)
         e = d[[0, 0, 1]] - d[[1, 2, 2]]
