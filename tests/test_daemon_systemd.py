@@ -65,6 +65,20 @@ def hand() -> Iterator[tuple[HandSim, str]]:
         fake.stop()
 
 
+def sigterm(proc: subprocess.Popen[bytes], notify: Notify) -> int:
+    """Stop the daemon as systemd does: SIGTERM, then STOPPING=1, then its exit status."""
+    proc.send_signal(signal.SIGTERM)
+    notify.wait_for("STOPPING=1")
+    return proc.wait(20)
+
+
+def reap(proc: subprocess.Popen[bytes]) -> None:
+    """Kill the daemon if a failed assertion left it running."""
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait()
+
+
 def write_config(d: Path, serial_port: str) -> Path:
     cfg = d / "graspd.toml"
     cfg.write_text(f"""
@@ -107,13 +121,9 @@ def test_ready_watchdog_and_a_clean_sigterm(hand: tuple[HandSim, str]) -> None:
             count = sum(m == "WATCHDOG=1" for m in notify.messages)
             notify.wait_for("WATCHDOG=1")
             assert sum(m == "WATCHDOG=1" for m in notify.messages) > count
-            proc.send_signal(signal.SIGTERM)
-            notify.wait_for("STOPPING=1")
-            assert proc.wait(20) == 0
+            assert sigterm(proc, notify) == 0
         finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
+            reap(proc)
         err = proc.stderr.read().decode() if proc.stderr else ""
         # The fake saw a terminate (T) for every motor after the daemon's last command.
         assert [sim.stop_reason(m) for m in (1, 2, 3, 4)] == ["terminated"] * 4, err
@@ -258,13 +268,9 @@ def test_sigterm_during_hand_initialisation_stops_cleanly() -> None:
             try:
                 notify.wait_for("STATUS=initialising the hand")
                 notify.wait_for("WATCHDOG=1")  # pinged while HI runs
-                proc.send_signal(signal.SIGTERM)
-                notify.wait_for("STOPPING=1")
-                assert proc.wait(20) == 0
+                assert sigterm(proc, notify) == 0
             finally:
-                if proc.poll() is None:
-                    proc.kill()
-                    proc.wait()
+                reap(proc)
             assert not any("READY=1" in m for m in notify.messages)
             assert [sim.stop_reason(m) for m in (1, 2, 3, 4)] == ["terminated"] * 4
     finally:
