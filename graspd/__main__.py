@@ -2,6 +2,6 @@
 
 import sys
 
-from graspd.cli import main
+from graspd.cli.main import main
 
 sys.exit(main())

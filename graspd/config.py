@@ -206,7 +206,7 @@ class HandConfig:
     fake_speed: float = opt(1.0, "simulated time runs this many times faster than real", 0.01,
                             1000)
     fake_object: str = opt("", "sample object under the palm (box, bar, disc, nut; empty = none)")
-    fake_faults: str = opt("", "fault plan spec (graspd.drivers.faults), empty = none")
+    fake_faults: str = opt("", "fault plan spec (graspd.fake.faults), empty = none")
     fake_echo_cr: bool = opt(True, "BH8-262 fake: echo the CR that ends a command")
     fingertip_radius_mm: float = opt(8.0, "fake world: fingertip disc radius", 0.1, 50)
 

@@ -13,7 +13,7 @@ import json
 import sys
 from pathlib import Path
 
-from graspd import bench
+from graspd.bench import run as bench
 from graspd.config import load_config
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"

@@ -17,8 +17,8 @@ import time
 import serial
 
 from graspd.drivers.bh262 import SerialHand
-from graspd.drivers.fake262 import Fake262, Fake262Options
-from graspd.drivers.sim import HandSim
+from graspd.fake.bh262 import Fake262, Fake262Options
+from graspd.fake.hand_sim import HandSim
 
 
 def raw_round_trips(path: str, baud: int, n: int) -> list[float]:

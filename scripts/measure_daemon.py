@@ -28,7 +28,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from graspd.rpc_client import RemoteError, RpcClient
+from graspd.rpc.client import RemoteError, RpcClient
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from vision_helpers import distance_to_polygon
+from helpers.vision_helpers import distance_to_polygon
 
 from graspd.config import VisionConfig
 from graspd.errors import InputError

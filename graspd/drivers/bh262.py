@@ -23,7 +23,6 @@ import contextlib
 from collections.abc import Mapping
 from typing import TYPE_CHECKING
 
-from graspd.drivers import bh262_codec as codec
 from graspd.drivers.api import (
     FINGERS,
     CloseParams,
@@ -42,6 +41,7 @@ from graspd.errors import (
     ProtocolError,
 )
 from graspd.kinematics import CountScale, LinkModel
+from graspd.protocol import bh262 as codec
 
 if TYPE_CHECKING:
     from graspd.config import HandConfig

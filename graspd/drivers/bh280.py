@@ -46,7 +46,6 @@ from typing import Any, TypeVar
 import can
 
 from graspd.config import HandConfig
-from graspd.drivers import bh280_codec as codec
 from graspd.drivers.api import (
     ALL_MOTORS,
     FINGERS,
@@ -65,6 +64,7 @@ from graspd.errors import (
     InputError,
 )
 from graspd.kinematics import CountScale
+from graspd.protocol import bh280 as codec
 
 R = TypeVar("R")
 

@@ -27,8 +27,8 @@ from collections.abc import Callable, Iterable
 
 import can
 
-from graspd.drivers import bh280_codec as codec
 from graspd.errors import CommunicationError, HandFaultError, HandTimeoutError
+from graspd.protocol import bh280 as codec
 
 # SocketCAN error classes (linux/can/error.h), carried in an error frame's arbitration id.
 ERR_TX_TIMEOUT = 0x001

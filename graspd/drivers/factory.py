@@ -2,7 +2,7 @@
 
 ``make_hand(cfg)`` with ``cfg.fake = false`` returns ``SerialHand`` (bh8-262) or ``CanHand``
 (bh8-280) for the configured port / bus. With ``cfg.fake = true`` it builds a
-:class:`~graspd.drivers.sim.HandSim` (time scaled by ``cfg.fake_speed``) over a world (the
+:class:`~graspd.fake.hand_sim.HandSim` (time scaled by ``cfg.fake_speed``) over a world (the
 given one, or a fresh one with ``cfg.fake_object`` under the palm), starts the protocol front
 end -- the BH8-262 fake on a pty, or the BH8-280 pucks on a private python-can ``virtual``
 channel -- and returns a :class:`FakeHand`: the same real driver, connected to that fake,
@@ -17,9 +17,9 @@ from typing import Any
 
 from graspd.config import HandConfig
 from graspd.drivers.api import CloseParams, FingerResult, Hand, Motor
-from graspd.drivers.faults import FaultPlan
-from graspd.drivers.sim import HandSim, ScaledClock
-from graspd.drivers.world import HandGeometry, World, sample_object
+from graspd.fake.faults import FaultPlan
+from graspd.fake.hand_sim import HandSim, ScaledClock
+from graspd.fake.world import HandGeometry, World, sample_object
 
 
 def make_world(cfg: HandConfig) -> World:
@@ -112,7 +112,7 @@ def make_hand(cfg: HandConfig, world: World | None = None) -> Hand:
     sim = make_sim(cfg, world, faults)
     if cfg.model == "bh8-262":
         from graspd.drivers.bh262 import SerialHand
-        from graspd.drivers.fake262 import Fake262, Fake262Options
+        from graspd.fake.bh262 import Fake262, Fake262Options
 
         fake262 = Fake262(sim, faults, Fake262Options(baud=cfg.baud, echo_cr=cfg.fake_echo_cr))
         path = fake262.open_pty()
@@ -122,7 +122,7 @@ def make_hand(cfg: HandConfig, world: World | None = None) -> Hand:
                             stop_timeout_s=cfg.stop_timeout_s, links=cfg.link_model())
         return FakeHand(driver, sim, fake262, fake262.stop)
     from graspd.drivers.bh280 import CanHand
-    from graspd.drivers.fake280 import VirtualFake
+    from graspd.fake.bh280 import VirtualFake
 
     fake280 = VirtualFake(sim, faults, wake_time_s=cfg.can_wake_time_s / max(1.0, cfg.fake_speed))
     return FakeHand(CanHand(fake280.open_bus, cfg), sim, fake280, fake280.close)

@@ -60,11 +60,6 @@ from graspd.planner.hands.base import (
     fits_on_region,
     line_meets_region,
 )
-from graspd.planner.hands.search import (
-    IntArray,
-    minimise_feasible,
-    search,
-)
 from graspd.planner.hands.tripods import (
     TWO_PI,
     HandBounds,
@@ -73,6 +68,11 @@ from graspd.planner.hands.tripods import (
     diagnose,
     orientation_runs,
     tripod_rows,
+)
+from graspd.planner.optimize import (
+    IntArray,
+    minimise_feasible,
+    search,
 )
 from graspd.planner.quality import Array, criteria, normalised_sum, unit
 

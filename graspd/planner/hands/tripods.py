@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 
 from graspd.plan import Triplet
 from graspd.planner.hands.base import Reason, Scene
-from graspd.planner.hands.search import IntArray, Segments, full_segments, join_segments
+from graspd.planner.optimize import IntArray, Segments, full_segments, join_segments
 from graspd.planner.quality import Array, unit
 
 TWO_PI = 2.0 * math.pi

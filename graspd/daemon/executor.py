@@ -1,0 +1,651 @@
+"""Grasp execution: the state machine of DESIGN section 6 over a Hand and an Arm.
+
+::
+
+    DISCONNECTED -> INITIALIZING -> IDLE -> PRESHAPING -> APPROACHING -> CLOSING -> HOLDING
+                                     ^        -> LIFTING -> HELD -> RELEASING -> IDLE
+                                     |
+    FAULT / ESTOP --- reset ---------+  (INITIALIZING again: the hand is re-initialised)
+
+* PRESHAPING: spread to the plan's spread angle, each finger to the joint angle whose
+  extension is the planned one plus the planner's ``barrett.preshape_clearance_mm`` (where
+  the planner checked the fingertip is clear of material).
+* APPROACHING: the arm takes the palm above the wrist pose at ``approach_height_mm``, turned
+  to the wrist angle, then down to ``grasp_height_mm``.
+* CLOSING: close-until-contact; then the contacts are checked against the plan: every finger
+  must have stopped on something (strain or stall, not its limit) at an extension within the
+  tolerance of the planned one. A mismatch (the object is not where the plan said) fails the
+  action: the hand opens, the arm retracts, the verdict says which finger and where.
+* HOLDING: the fingers servo where they stopped; every finger must press (strain).
+* LIFTING: the arm lifts by ``lift_mm``; the grip is checked: each finger's strain stays at or
+  above ``hold_strain_min`` and no finger moved more than ``slip_tolerance_deg``. A failed check
+  is the verdict "dropped" (the hand opens, the arm retracts).
+* HELD: done, verdict "held"; ``release`` (the socket's ``open``) puts the object back down,
+  opens and retracts (RELEASING) and returns to IDLE.
+
+Every step runs under a deadline. A hand or arm error or a missed deadline stops the hand and
+the arm and enters FAULT with the reason. ``estop`` stops at once from any state and latches
+ESTOP; ``stop`` stops at once and, if anything was moving, enters FAULT. Only ``reset`` leaves
+FAULT or ESTOP, and it re-initialises the hand (INITIALIZING) and goes to IDLE: nothing that was
+running resumes, after a reconnect or otherwise.
+
+The executor reports through one listener, ``(topic, params)`` with topic "state" or "action"
+and JSON-ready params, which the service publishes on the socket and the demo prints.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import enum
+import itertools
+import time
+from collections.abc import AsyncIterator, Awaitable, Callable
+from dataclasses import dataclass, field
+from typing import Any, TypeVar
+
+from graspd import logs
+from graspd.config import ArmConfig, ExecutorConfig, HandConfig
+from graspd.drivers.api import FINGERS, CloseParams, FingerResult, Hand, Motor, StopReason
+from graspd.drivers.arm import Arm, ArmError, Pose
+from graspd.errors import CommunicationError, GraspdError, HandError, InputError
+from graspd.plan import Configuration
+
+log = logs.get("executor")
+
+T = TypeVar("T")
+
+
+class State(enum.StrEnum):
+    DISCONNECTED = "DISCONNECTED"
+    INITIALIZING = "INITIALIZING"
+    IDLE = "IDLE"
+    PRESHAPING = "PRESHAPING"
+    APPROACHING = "APPROACHING"
+    CLOSING = "CLOSING"
+    HOLDING = "HOLDING"
+    LIFTING = "LIFTING"
+    HELD = "HELD"
+    RELEASING = "RELEASING"
+    FAULT = "FAULT"
+    ESTOP = "ESTOP"
+
+
+MOVING = frozenset({State.INITIALIZING, State.PRESHAPING, State.APPROACHING, State.CLOSING,
+                    State.HOLDING, State.LIFTING, State.RELEASING})
+
+
+class Refusal(enum.StrEnum):
+    """Why a request was refused without anything moving."""
+
+    ESTOP = "estop"  # E-stop latched
+    BUSY = "busy"  # something is moving
+    STATE = "state"  # not in a state where this applies
+    TARGET = "target"  # the configuration cannot be executed
+
+
+class Refused(GraspdError):
+    """A request the executor will not carry out; nothing was changed."""
+
+    def __init__(self, why: Refusal, message: str) -> None:
+        super().__init__(message)
+        self.why = why
+
+
+class StepFailed(GraspdError):
+    """A step could not be completed (deadline, unexpected hand answer)."""
+
+
+@dataclass(frozen=True)
+class Target:
+    """What to execute: a configuration of a plan, and where it came from."""
+
+    configuration: Configuration
+    rank: int
+    frame_id: int | None = None
+
+
+@dataclass
+class Step:
+    state: State
+    started_ms: float
+    duration_ms: float | None = None
+    detail: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"state": self.state.value, "started_ms": round(self.started_ms, 2),
+                "duration_ms": None if self.duration_ms is None else round(self.duration_ms, 2),
+                "detail": self.detail}
+
+
+@dataclass
+class Action:
+    """One grasp (``kind`` "grasp") or release (``kind`` "release") and how it went."""
+
+    id: int
+    kind: str
+    target: Target | None
+    started: float  # time.monotonic()
+    steps: list[Step] = field(default_factory=list)
+    verdict: str | None = None  # held | dropped | failed | aborted | released
+    reason: str | None = None
+
+    @property
+    def done(self) -> bool:
+        return self.verdict is not None
+
+    def elapsed_ms(self) -> float:
+        return (time.monotonic() - self.started) * 1000.0
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"action": self.id, "kind": self.kind, "done": self.done,
+                               "verdict": self.verdict, "reason": self.reason,
+                               "steps": [s.to_json() for s in self.steps]}
+        if self.target is not None:
+            out["rank"] = self.target.rank
+            out["frame_id"] = self.target.frame_id
+            out["object"] = self.target.configuration.object
+        return out
+
+
+Listener = Callable[[str, dict[str, Any]], None]
+
+
+class Executor:
+    """Runs one action at a time on ``hand`` and ``arm`` (see the module doc)."""
+
+    def __init__(self, hand: Hand, arm: Arm, cfg: ExecutorConfig, arm_cfg: ArmConfig,
+                 hand_cfg: HandConfig, *, preshape_clearance_mm: float = 15.0,
+                 listener: Listener | None = None) -> None:
+        self.hand = hand
+        self.arm = arm
+        self.cfg = cfg
+        self.arm_cfg = arm_cfg
+        self.hand_cfg = hand_cfg
+        self.link = hand_cfg.link_model()
+        self.preshape_clearance_mm = preshape_clearance_mm  # the planner's (barrett section)
+        self.hold_strain_min = round(cfg.hold_strain_frac * hand_cfg.strain_full_scale())
+        self.listener = listener
+        self.state = State.DISCONNECTED
+        self.reason: str | None = None  # why we are in FAULT / ESTOP
+        self.action: Action | None = None  # the running or last action
+        self.last_contacts: dict[str, Any] = {}
+        self._ids = itertools.count(1)
+        self._task: asyncio.Task[None] | None = None
+        self._hand_lock = asyncio.Lock()  # actions, property access, health checks
+        self._connected_once = False
+
+    # -- status -----------------------------------------------------------------------------
+
+    @property
+    def busy(self) -> bool:
+        return self.state in MOVING or (self._task is not None and not self._task.done())
+
+    def status(self) -> dict[str, Any]:
+        return {"state": self.state.value, "reason": self.reason,
+                "estop": self.state is State.ESTOP, "hand": self.hand.model,
+                "action": self.action.to_json() if self.action else None}
+
+    def home(self) -> Pose:
+        h = [*self.arm_cfg.home_mm, 0.0, 0.0, 0.0][:3]
+        return Pose(h[0], h[1], h[2], 0.0)
+
+    # -- lifecycle --------------------------------------------------------------------------
+
+    async def start(self) -> bool:
+        """Connect and initialise the hand, reach the arm: IDLE, or FAULT with the reason.
+
+        Runs as the executor's task, so an E-stop during initialisation cancels it.
+        """
+        if self.busy:
+            raise Refused(Refusal.BUSY, f"busy: {self.state.value}")
+        self._set(State.INITIALIZING)
+        task = asyncio.create_task(self._run(self._initialize()), name="executor-init")
+        self._task = task
+        await asyncio.wait({task})
+        return self.state is State.IDLE
+
+    async def _initialize(self) -> None:
+        if self._connected_once:
+            await self._reconnect_hand()
+        else:
+            await self.hand.connect()
+            self._connected_once = True
+        await self.hand.initialize(self.hand_cfg.init_deadline_s)
+        with contextlib.suppress(ArmError, TimeoutError):
+            async with asyncio.timeout(self.cfg.stop_timeout_s):
+                await self.arm.close()
+        await self.arm.connect()
+        pose = await self.arm.pose()
+        if pose.z_mm < self.arm_cfg.approach_height_mm:
+            await self.arm.move_to(pose.with_(z_mm=self.arm_cfg.approach_height_mm),
+                                   self.cfg.step_deadline_s)
+        await self.arm.move_to(self.home(), self.cfg.step_deadline_s)
+        if self.state is State.INITIALIZING:
+            self._set(State.IDLE)
+
+    async def _reconnect_hand(self) -> None:
+        """Open the link afresh (a reset after a fault may follow an unplug)."""
+        await self.hand.reconnect()  # every exchange in it has the driver's own deadline
+
+    async def shutdown(self) -> None:
+        """Stop everything and close the links (service exit)."""
+        await self._cancel_task()
+        await self._stop_all()
+        with contextlib.suppress(HandError, ArmError, TimeoutError):
+            async with asyncio.timeout(self.cfg.stop_timeout_s):
+                await self.hand.disconnect()
+        with contextlib.suppress(ArmError, TimeoutError):
+            async with asyncio.timeout(self.cfg.stop_timeout_s):
+                await self.arm.close()
+        self._set(State.DISCONNECTED, "shut down")
+
+    # -- requests ---------------------------------------------------------------------------
+
+    def check_target(self, target: Target) -> None:
+        """Refuse a configuration this hand cannot execute (before anything moves)."""
+        c = target.configuration
+        if c.hand != "barrett":
+            raise Refused(Refusal.TARGET, f"configuration {target.rank} is for a {c.hand} "
+                                          "gripper, not the Barrett Hand")
+        if not (c.feasible and c.reachable):
+            raise Refused(Refusal.TARGET, f"configuration {target.rank} is not "
+                                          f"{'feasible' if not c.feasible else 'reachable'}"
+                                          f"{': ' + c.reason if c.reason else ''}")
+        if len(c.extensions_mm) != 3:
+            raise Refused(Refusal.TARGET, f"configuration {target.rank} has "
+                                          f"{len(c.extensions_mm)} fingers, not 3")
+        lo, hi = self.link.min_extension_mm, self.link.max_extension_mm
+        for m, d in zip(FINGERS, c.extensions_mm, strict=True):
+            if not lo <= d <= hi:
+                raise Refused(Refusal.TARGET, f"configuration {target.rank}: {m.name} extension "
+                                              f"{d:.1f} mm is outside the finger's {lo:.1f}.."
+                                              f"{hi:.1f} mm")
+
+    def execute(self, target: Target) -> Action:
+        """Start a grasp; returns at once with the action (progress goes to the listener)."""
+        self._require_idle("execute")
+        self.check_target(target)
+        action = Action(next(self._ids), "grasp", target, time.monotonic())
+        self.action = action
+        self._start(self._grasp(action), State.PRESHAPING)
+        return action
+
+    def release(self) -> Action:
+        """Open the hand: from HELD put the object down first; from IDLE just open."""
+        if self.state is State.ESTOP:
+            raise Refused(Refusal.ESTOP, f"E-stop latched ({self.reason}); reset first")
+        if self.state not in (State.HELD, State.IDLE):
+            if self.busy:
+                raise Refused(Refusal.BUSY, f"busy: {self.state.value}; stop first")
+            raise Refused(Refusal.STATE, f"cannot open in {self.state.value}; reset first")
+        held = self.state is State.HELD
+        action = Action(next(self._ids), "release", None, time.monotonic())
+        self.action = action
+        self._start(self._release(action, put_down=held), State.RELEASING)
+        return action
+
+    async def estop(self, source: str = "request") -> None:
+        """Stop the hand and the arm at once, from any state, and latch ESTOP."""
+        previous = self.state
+        self._set(State.ESTOP, f"E-stop by {source} in {previous.value}")
+        # Stop first: the cancelled action must not get to send another motion command.
+        self._cancel_nowait()
+        await asyncio.sleep(0)  # let the cancelled task unwind out of the driver
+        await self._stop_all()
+        await self._cancel_task()
+        self._finish_running("aborted", f"E-stop in {previous.value}")
+
+    async def stop(self, source: str = "request") -> None:
+        """Stop at once; a running action is aborted and the executor enters FAULT."""
+        previous = self.state
+        running = self.busy
+        self._cancel_nowait()
+        await asyncio.sleep(0)
+        await self._stop_all()
+        await self._cancel_task()
+        if self.state is State.ESTOP:
+            return
+        if running or previous is State.HELD:
+            self._set(State.FAULT, f"stopped by {source} in {previous.value}")
+            self._finish_running("aborted", f"stopped in {previous.value}")
+
+    async def reset(self) -> bool:
+        """Leave FAULT / ESTOP (or re-initialise from IDLE): INITIALIZING, then IDLE or FAULT."""
+        if self.busy:
+            raise Refused(Refusal.BUSY, f"busy: {self.state.value}; stop first")
+        if self.state is State.HELD:
+            raise Refused(Refusal.STATE, "holding an object: open first")
+        self.reason = None
+        return await self.start()
+
+    async def check_health(self) -> None:
+        """Between actions, ask the hand and the arm something; a lost link enters FAULT."""
+        if self.state not in (State.IDLE, State.HELD) or self._hand_lock.locked():
+            return
+        what = "hand"
+        try:
+            async with self._hand_lock:
+                async with asyncio.timeout(self.cfg.stop_timeout_s):
+                    await self.hand.read_temperature()
+                    what = "arm"
+                    await self.arm.pose()
+        except (HandError, ArmError, TimeoutError) as err:
+            if self.state in (State.IDLE, State.HELD):
+                await self._stop_all()
+                self._set(State.FAULT, f"{what} lost while {self.state.value}: {_why(err)}")
+
+    async def get_property(self, motor: Motor | None, name: str) -> int:
+        """Read a property between actions (waits for a health check, not for an action)."""
+        if self.busy:
+            raise Refused(Refusal.BUSY, f"busy: {self.state.value}")
+        async with self._between_actions():
+            return await self._guard_link(self.hand.get_property(motor, name))
+
+    async def set_property(self, motor: Motor | None, name: str, value: int) -> None:
+        """Write a property, only in IDLE."""
+        if self.state is State.ESTOP:
+            raise Refused(Refusal.ESTOP, f"E-stop latched ({self.reason}); reset first")
+        if self.state is not State.IDLE:
+            raise Refused(Refusal.BUSY if self.busy else Refusal.STATE,
+                          f"properties are written only in IDLE, not {self.state.value}")
+        async with self._between_actions():
+            if self.state is not State.IDLE:
+                raise Refused(Refusal.STATE, f"properties are written only in IDLE, not "
+                                             f"{self.state.value}")
+            await self._guard_link(self.hand.set_property(motor, name, value))
+
+    @contextlib.asynccontextmanager
+    async def _between_actions(self) -> AsyncIterator[None]:
+        """The hand lock, once a health check holding it is done; BUSY if an action got it."""
+        try:
+            async with asyncio.timeout(self.cfg.stop_timeout_s + 1.0):
+                await self._hand_lock.acquire()
+        except TimeoutError:
+            raise Refused(Refusal.BUSY, f"busy: {self.state.value}") from None
+        try:
+            if self.busy:
+                raise Refused(Refusal.BUSY, f"busy: {self.state.value}")
+            yield
+        finally:
+            self._hand_lock.release()
+
+    # -- the actions ------------------------------------------------------------------------
+
+    async def _grasp(self, action: Action) -> None:
+        assert action.target is not None
+        c = action.target.configuration
+        arm_cfg = self.arm_cfg
+        preshape = {m: self._inner_deg(d + self.preshape_clearance_mm)
+                    for m, d in zip(FINGERS, c.extensions_mm, strict=True)}
+
+        await self._step(action, State.PRESHAPING, self._do_preshape(c.spread_deg, preshape),
+                         {"spread_deg": round(c.spread_deg, 2),
+                          "finger_deg": {m.name: round(v, 2) for m, v in preshape.items()}})
+
+        above = Pose(c.wrist_x_mm, c.wrist_y_mm, arm_cfg.approach_height_mm, c.theta_deg)
+        down = above.with_(z_mm=arm_cfg.grasp_height_mm)
+        await self._step(action, State.APPROACHING, self._do_approach(above, down),
+                         {"wrist": down.to_json()})
+
+        results = await self._step(action, State.CLOSING, self._do_close(), {})
+        contacts, problems = self._check_contacts(c, results, action.target.rank)
+        action.steps[-1].detail["fingers"] = contacts
+        self.last_contacts = contacts
+        if problems:
+            await self._give_up(action, "failed", "contacts do not match the plan: "
+                                + "; ".join(problems))
+            return
+
+        held_at = await self._step(action, State.HOLDING, self._do_hold(), {})
+        action.steps[-1].detail.update(_readings(held_at))
+        weak = [f"{m.name} strain {held_at[1][m]} < {self.hold_strain_min}"
+                for m in FINGERS if held_at[1][m] < self.hold_strain_min]
+        if weak:
+            await self._give_up(action, "failed", "no grip after closing: " + "; ".join(weak))
+            return
+
+        lifted = await self._step(action, State.LIFTING, self._do_lift(down), {})
+        action.steps[-1].detail.update(_readings(lifted))
+        slips = self._check_grip(held_at, lifted)
+        if slips:
+            await self._give_up(action, "dropped", "grip lost while lifting: " + "; ".join(slips))
+            return
+        self._set(State.HELD, action=action)
+        self._finish(action, "held", None)
+
+    async def _release(self, action: Action, put_down: bool) -> None:
+        pose = await self.arm.pose()
+        await self._step(action, State.RELEASING, self._do_release(pose, put_down),
+                         {"put_down": put_down})
+        self._set(State.IDLE, action=action)
+        self._finish(action, "released", None)
+
+    async def _give_up(self, action: Action, verdict: str, reason: str) -> None:
+        """A grasp that did not work: open, retract, IDLE, and say why."""
+        log.warning("grasp_" + verdict, action=action.id, reason=reason)
+        action.reason = reason
+        pose = await self.arm.pose()
+        await self._step(action, State.RELEASING, self._do_release(pose, put_down=False),
+                         {"after": verdict})
+        self._set(State.IDLE, action=action)
+        self._finish(action, verdict, reason)
+
+    # -- the steps --------------------------------------------------------------------------
+
+    async def _do_preshape(self, spread_deg: float, finger_deg: dict[Motor, float]) -> None:
+        await self.hand.preshape(spread_deg, finger_deg, self.hand_cfg.preshape_deadline_s)
+
+    async def _do_approach(self, above: Pose, down: Pose) -> None:
+        now = await self.arm.pose()
+        if now.z_mm < self.arm_cfg.approach_height_mm - 1e-6:
+            await self.arm.move_to(now.with_(z_mm=self.arm_cfg.approach_height_mm),
+                                   self.cfg.step_deadline_s)
+        await self.arm.move_to(above, self.cfg.step_deadline_s)
+        await self.arm.move_to(down, self.cfg.step_deadline_s)
+
+    async def _do_close(self) -> dict[Motor, FingerResult]:
+        h = self.hand_cfg
+        params = CloseParams(velocity_deg_s={m: h.close_velocity_deg_s for m in FINGERS},
+                             strain_threshold=h.strain_threshold_counts(), tstop_ms=h.tstop_ms,
+                             deadline_s=h.close_deadline_s)
+        return await self.hand.close_until_contact(params)
+
+    async def _do_hold(self) -> tuple[dict[Motor, float], dict[Motor, int]]:
+        await self.hand.hold(True)
+        return await self.hand.read_positions(), await self.hand.read_strain()
+
+    async def _do_lift(self, down: Pose) -> tuple[dict[Motor, float], dict[Motor, int]]:
+        await self.arm.move_to(down.with_(z_mm=down.z_mm + self.arm_cfg.lift_mm),
+                               self.cfg.step_deadline_s)
+        if self.cfg.settle_s:
+            await asyncio.sleep(self.cfg.settle_s)
+        return await self.hand.read_positions(), await self.hand.read_strain()
+
+    async def _do_release(self, pose: Pose, put_down: bool) -> None:
+        if put_down and pose.z_mm > self.arm_cfg.grasp_height_mm:
+            await self.arm.move_to(pose.with_(z_mm=self.arm_cfg.grasp_height_mm),
+                                   self.cfg.step_deadline_s)
+        await self.hand.open(self.hand_cfg.open_deadline_s)
+        now = await self.arm.pose()
+        if now.z_mm < self.arm_cfg.approach_height_mm:
+            await self.arm.move_to(now.with_(z_mm=self.arm_cfg.approach_height_mm),
+                                   self.cfg.step_deadline_s)
+        await self.arm.move_to(self.home(), self.cfg.step_deadline_s)
+
+    # -- checks -----------------------------------------------------------------------------
+
+    def _check_contacts(self, c: Configuration, results: dict[Motor, FingerResult],
+                        rank: int) -> tuple[dict[str, Any], list[str]]:
+        """Per finger: did it touch, and at what extension against the planned one."""
+        tol = max(self.cfg.contact_tolerance_mm, c.tolerance_mm)
+        fingers: dict[str, Any] = {}
+        problems: list[str] = []
+        for m, planned in zip(FINGERS, c.extensions_mm, strict=True):
+            r = results.get(m)
+            if r is None:
+                problems.append(f"{m.name} did not report")
+                continue
+            ext = self.link.extension_mm(r.position_deg)
+            touched = r.reason in (StopReason.CONTACT, StopReason.STALL)
+            fingers[m.name] = {"reason": r.reason.value, "position_deg": round(r.position_deg, 2),
+                               "extension_mm": round(ext, 2), "planned_mm": round(planned, 2),
+                               "error_mm": round(ext - planned, 2), "strain": r.strain}
+            if not touched:
+                problems.append(f"{m.name} closed to its limit without contact "
+                                f"(at {ext:.1f} mm, planned {planned:.1f} mm)")
+            elif abs(ext - planned) > tol:
+                problems.append(f"{m.name} stopped at {ext:.1f} mm, planned {planned:.1f} mm "
+                                f"(tolerance {tol:.1f} mm)")
+        return fingers, problems
+
+    def _check_grip(self, before: tuple[dict[Motor, float], dict[Motor, int]],
+                    after: tuple[dict[Motor, float], dict[Motor, int]]) -> list[str]:
+        slips = []
+        for m in FINGERS:
+            moved = abs(after[0][m] - before[0][m])
+            if after[1][m] < self.hold_strain_min:
+                slips.append(f"{m.name} strain fell to {after[1][m]} "
+                             f"(< {self.hold_strain_min})")
+            elif moved > self.cfg.slip_tolerance_deg:
+                slips.append(f"{m.name} slipped {moved:.1f} deg")
+        return slips
+
+    def _inner_deg(self, extension_mm: float) -> float:
+        lo, hi = self.link.min_extension_mm, self.link.max_extension_mm
+        return self.link.inner_deg(min(hi, max(lo, extension_mm)))
+
+    # -- machinery --------------------------------------------------------------------------
+
+    def _require_idle(self, what: str) -> None:
+        if self.state is State.ESTOP:
+            raise Refused(Refusal.ESTOP, f"E-stop latched ({self.reason}); reset first")
+        if self.busy:
+            raise Refused(Refusal.BUSY, f"busy: {self.state.value}")
+        if self.state is not State.IDLE:
+            extra = f" ({self.reason})" if self.reason else ""
+            raise Refused(Refusal.STATE, f"cannot {what} in {self.state.value}{extra}")
+
+    def _start(self, coro: Awaitable[None], first: State) -> None:
+        self._set(first, action=self.action)  # synchronously: a second request sees BUSY
+        self._task = asyncio.create_task(self._run(coro), name="executor-action")
+
+    async def _run(self, coro: Awaitable[None]) -> None:
+        try:
+            async with self._hand_lock:
+                await coro
+        except asyncio.CancelledError:
+            raise  # estop / stop / shutdown: they report
+        except (HandError, InputError, ArmError, StepFailed, TimeoutError) as err:
+            await self._fault(_why(err))
+        except Exception as err:  # a bug must still leave the hand stopped
+            log.exception("executor_bug")
+            await self._fault(f"internal error: {err}")
+
+    async def _step(self, action: Action, state: State, coro: Awaitable[T],
+                    detail: dict[str, Any]) -> T:
+        if state is not self.state:
+            self._set(state, action=action)
+        step = Step(state, action.elapsed_ms(), detail=detail)
+        action.steps.append(step)
+        self._emit("action", {"action": action.id, "state": state.value, "event": "step",
+                              "t_ms": round(step.started_ms, 2), "detail": detail})
+        t0 = time.monotonic()
+        try:
+            async with asyncio.timeout(self.cfg.step_deadline_s):
+                value = await coro
+        except TimeoutError:
+            raise StepFailed(f"{state.value} did not finish within "
+                             f"{self.cfg.step_deadline_s:g} s") from None
+        step.duration_ms = (time.monotonic() - t0) * 1000.0
+        return value
+
+    async def _fault(self, reason: str) -> None:
+        failed_in = self.state
+        if failed_in is State.ESTOP:
+            return
+        await self._stop_all()
+        if self.state is State.ESTOP:
+            return
+        if failed_in is State.INITIALIZING:
+            self._set(State.FAULT, f"initialisation failed: {reason}")
+            return
+        self._set(State.FAULT, f"{failed_in.value}: {reason}", action=self.action)
+        self._finish_running("failed", f"fault in {failed_in.value}: {reason}")
+
+    async def _stop_all(self) -> None:
+        """Stop hand and arm concurrently, each under the stop deadline; never raises."""
+        async def one(what: str, call: Callable[[], Awaitable[None]]) -> None:
+            try:
+                async with asyncio.timeout(self.cfg.stop_timeout_s):
+                    await call()
+            except (GraspdError, TimeoutError, OSError) as err:
+                log.error("stop_failed", what=what, error=_why(err))
+
+        await asyncio.gather(one("hand", self.hand.stop), one("arm", self.arm.stop))
+
+    def _cancel_nowait(self) -> None:
+        if self._task is not None and not self._task.done():
+            self._task.cancel()
+
+    async def _cancel_task(self) -> None:
+        task = self._task
+        if task is None:
+            return
+        task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await asyncio.wait({task}, timeout=self.cfg.stop_timeout_s)
+        self._task = None
+
+    async def _guard_link(self, coro: Awaitable[T]) -> T:
+        try:
+            async with asyncio.timeout(self.cfg.stop_timeout_s + 1.0):
+                return await coro
+        except CommunicationError as err:
+            await self._stop_all()
+            self._set(State.FAULT, f"hand lost: {_why(err)}")
+            raise
+
+    def _finish_running(self, verdict: str, reason: str) -> None:
+        if self.action is not None and not self.action.done:
+            self._finish(self.action, verdict, reason)
+
+    def _finish(self, action: Action, verdict: str, reason: str | None) -> None:
+        action.verdict = verdict
+        action.reason = reason
+        step = action.steps[-1] if action.steps else None
+        if step is not None and step.duration_ms is None:
+            step.duration_ms = action.elapsed_ms() - step.started_ms
+        log.info("action_done", action=action.id, kind=action.kind, verdict=verdict,
+                 reason=reason, elapsed_ms=round(action.elapsed_ms(), 1))
+        self._emit("action", {"action": action.id, "state": self.state.value, "event": "done",
+                              "t_ms": round(action.elapsed_ms(), 2), **action.to_json()})
+
+    def _set(self, state: State, reason: str | None = None, action: Action | None = None) -> None:
+        previous = self.state
+        self.state = state
+        if state in (State.FAULT, State.ESTOP, State.DISCONNECTED):
+            self.reason = reason
+        elif state in (State.IDLE, State.INITIALIZING):
+            self.reason = None
+        level = "warning" if state in (State.FAULT, State.ESTOP) else "info"
+        getattr(log, level)("state", state=state.value, previous=previous.value, reason=reason)
+        self._emit("state", {"state": state.value, "previous": previous.value,
+                             "reason": reason if reason is not None else self.reason,
+                             "action": action.id if action else None})
+
+    def _emit(self, topic: str, params: dict[str, Any]) -> None:
+        if self.listener is not None:
+            try:
+                self.listener(topic, params)
+            except Exception:  # a listener bug must not break the state machine
+                log.exception("listener_failed", topic=topic)
+
+
+def _readings(r: tuple[dict[Motor, float], dict[Motor, int]]) -> dict[str, Any]:
+    return {"position_deg": {m.name: round(r[0][m], 2) for m in FINGERS},
+            "strain": {m.name: int(r[1][m]) for m in FINGERS}}
+
+
+def _why(err: BaseException) -> str:
+    return str(err) or type(err).__name__

@@ -1,0 +1,250 @@
+"""The whole daemon in-process: socket -> plan -> execute on the fake hand through the real driver.
+
+Planning uses the real vision and a known-good configuration (``oracle_plan``), so these tests
+check the daemon, executor, drivers and fake world, not the planner's tuning.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import pytest
+from helpers.daemon_helpers import (
+    action_notes,
+    daemon,
+    daemon_overrides,
+    oracle_plan,
+    short_tmpdir,
+    wait_state,
+)
+
+from graspd.config import load_config
+from graspd.daemon.service import Service
+from graspd.fake.world import WorldObject
+from graspd.rpc.client import RemoteError, RpcClient
+from graspd.rpc.jsonrpc import Code
+
+GRASP_STEPS = ["PRESHAPING", "APPROACHING", "CLOSING", "HOLDING", "LIFTING"]
+
+
+@pytest.mark.parametrize("model", ["bh8-262", "bh8-280"])
+async def test_full_grasp_over_the_socket(model: str) -> None:
+    async with daemon(model) as (svc, c):
+        assert c.hello["proto_major"] == 1 and c.hello["hand"] == model
+        status = await c.call("status")
+        assert status["state"] == "IDLE" and status["fake"] is True
+        plan = await c.call("plan")
+        configs = plan["plan"]["configurations"]
+        assert plan["frame_id"] >= 1 and len(configs) == 1
+        await c.call("subscribe", {"topics": ["state"]})
+        started = await c.call("execute", {"rank": 1, "frame_id": plan["frame_id"]})
+        assert started["state"] == "PRESHAPING"
+        notes = await action_notes(c, started["action"])
+        assert [p["state"] for p in notes] == [*GRASP_STEPS, "HELD"]
+        done = notes[-1]
+        assert done["verdict"] == "held", done["reason"]
+        closing = next(s for s in done["steps"] if s["state"] == "CLOSING")
+        fingers = closing["detail"]["fingers"]
+        assert set(fingers) == {"F1", "F2", "F3"}
+        for f in fingers.values():
+            assert abs(f["error_mm"]) < 5.0 and f["reason"] in ("contact", "stall")
+        assert svc.world is not None and svc.world.objects[0].z_mm > 0  # lifted for real
+        release = await c.call("open")
+        notes = await action_notes(c, release["action"])
+        assert [p["state"] for p in notes] == ["RELEASING", "IDLE"]
+        assert notes[-1]["verdict"] == "released"
+        assert svc.world.objects[0].z_mm == 0.0
+        assert (await c.call("status"))["state"] == "IDLE"
+
+
+async def test_estop_during_the_close_latches_until_reset() -> None:
+    async with daemon("bh8-280", **{"hand.fake_speed": 2.0}) as (svc, c):
+        await c.call("plan")
+        await c.call("subscribe", {"topics": ["state"]})
+        started = await c.call("execute", {})
+        await wait_state(c, "CLOSING")
+        other = await RpcClient.connect(svc.socket)  # E-stop comes from another peer
+        try:
+            r = await other.call("estop")
+            assert r["state"] == "ESTOP" and "in CLOSING" in r["reason"]
+            notes = await action_notes(c, started["action"])
+            assert notes[-1]["verdict"] == "aborted"
+            sim = svc.hand.sim  # type: ignore[attr-defined]
+            assert sim.all_stopped()
+            with pytest.raises(RemoteError) as e:
+                await c.call("execute", {})
+            assert e.value.code == Code.ESTOP_LATCHED
+            with pytest.raises(RemoteError) as e:
+                await c.call("open")
+            assert e.value.code == Code.ESTOP_LATCHED
+            r = await other.call("reset")
+            assert r["state"] == "IDLE"
+        finally:
+            await other.close()
+
+
+@pytest.mark.parametrize("model", ["bh8-262", "bh8-280"])
+async def test_hand_unplugged_during_the_close(model: str) -> None:
+    async with daemon(model, **{"hand.fake_speed": 2.0, "hand.exchange_timeout_s": 0.2}) \
+            as (svc, c):
+        await c.call("plan")
+        await c.call("subscribe", {"topics": ["state"]})
+        started = await c.call("execute", {})
+        await wait_state(c, "CLOSING")
+        fake = svc.hand.fake  # type: ignore[attr-defined]
+        await asyncio.to_thread(fake.stop if model == "bh8-262" else fake.close)
+        fault = await wait_state(c, "FAULT")
+        assert "CLOSING" in fault["reason"]
+        notes = await action_notes(c, started["action"])
+        assert notes[-1]["verdict"] == "failed"
+        with pytest.raises(RemoteError) as e:
+            await c.call("execute", {})
+        assert e.value.code == Code.HAND_FAULT
+        status = await c.call("status")
+        assert status["state"] == "FAULT"
+        # The daemon still serves; a reset tries the hand again and, with it gone, stays FAULT.
+        r = await c.call("reset")
+        assert r["state"] == "FAULT"
+
+
+async def test_object_not_where_the_plan_said() -> None:
+    async with daemon("bh8-262") as (svc, c):
+        await c.call("plan")
+        assert svc.world is not None
+        (obj,) = svc.world.objects
+        svc.world.clear_objects()
+        shift = np.array([20.0, 0.0])
+        svc.world.add_object(WorldObject(obj.name, obj.outer + shift,
+                                         tuple(h + shift for h in obj.holes)))
+        started = await c.call("execute", {"rank": 1})
+        notes = await action_notes(c, started["action"])
+        done = notes[-1]
+        assert done["verdict"] == "failed"
+        assert "contacts do not match the plan" in done["reason"]
+        assert [p["state"] for p in notes][-3:] == ["CLOSING", "RELEASING", "IDLE"]
+        sim = svc.hand.sim  # type: ignore[attr-defined]
+        assert all(sim.position_deg(m) < 1.0 for m in (1, 2, 3))  # opened again
+        assert (await c.call("status"))["state"] == "IDLE"
+
+
+async def test_the_camera_gone_is_a_reported_fault(tmp_path: Path) -> None:
+    for i in range(2):
+        cv2.imwrite(str(tmp_path / f"f{i}.png"), np.full((120, 160), 200, np.uint8))
+    extra = {"camera.source": "replay", "camera.replay": str(tmp_path),
+             "camera.replay_loop": False, "camera.frame_timeout_s": 0.3}
+    async with daemon("bh8-262", **extra) as (_, c):
+        async with asyncio.timeout(5.0):
+            while not (await c.call("status"))["camera"]["fault"]:
+                await asyncio.sleep(0.05)
+        with pytest.raises(RemoteError) as e:
+            await c.call("plan")
+        assert e.value.code == Code.CAMERA_FAULT and "ended after 2 images" in e.value.message
+        with pytest.raises(RemoteError) as e:
+            await c.call("execute", {})
+        assert e.value.code == Code.NO_PLAN
+        status = await c.call("status")
+        assert status["state"] == "IDLE" and "ended" in status["camera"]["fault"]
+
+
+async def test_plan_for_one_object_and_bad_requests() -> None:
+    async with daemon("bh8-262") as (_, c):
+        full = await c.call("plan")
+        obj = full["plan"]["objects"][0]
+        x, y = obj["centroid_px"]
+        near = await c.call("plan", {"near_px": [x + 3, y - 2], "fresh": False})
+        assert near["object"] == obj["id"] and near["frame_id"] == full["frame_id"]
+        cases: list[tuple[dict[str, Any], int]] = [
+            ({"object": 7}, Code.NO_PLAN),
+            ({"near_px": [1, 2, 3]}, Code.INVALID_PARAMS),
+            ({"object": 0, "near_px": [1, 2]}, Code.INVALID_PARAMS)]
+        for params, code in cases:
+            with pytest.raises(RemoteError) as e:
+                await c.call("plan", params)
+            assert e.value.code == code
+        cases = [({"rank": 9}, Code.NO_PLAN), ({"frame_id": 999}, Code.NO_PLAN),
+                 ({"rank": "1"}, Code.INVALID_PARAMS)]
+        for params, code in cases:
+            with pytest.raises(RemoteError) as e:
+                await c.call("execute", params)
+            assert e.value.code == code
+        assert (await c.call("hand.get", {"name": "TSTOP", "motor": 1}))["value"] >= 0
+        with pytest.raises(RemoteError) as e:
+            await c.call("hand.get", {"name": "TSTOP", "motor": 9})
+        assert e.value.code == Code.INVALID_PARAMS
+        await c.call("hand.set", {"name": "TSTOP", "motor": 1, "value": 60})
+        assert (await c.call("hand.get", {"name": "TSTOP", "motor": 1}))["value"] == 60
+
+
+async def test_continuous_planning_publishes_plans_of_new_frames() -> None:
+    async with daemon("bh8-262", **{"daemon.planning": "continuous",
+                                    "daemon.plan_interval_s": 0.0}) as (_, c):
+        await c.call("subscribe", {"topics": ["plan"]})
+        frames: list[int] = []
+        async with asyncio.timeout(10.0):
+            while len(frames) < 3:
+                n = await c.notification()
+                if n["method"] == "plan":
+                    assert n["params"]["configurations"] == 1
+                    frames.append(n["params"]["frame_id"])
+        assert frames == sorted(set(frames))  # each plan on a newer frame
+        latest = await c.call("plan")  # continuous: the latest plan, no new computation
+        assert latest["frame_id"] >= frames[-1]
+
+
+async def test_a_grasp_with_the_external_arm_controller() -> None:
+    from graspd.drivers.arm import FakeArm
+    from graspd.fake.arm_controller import ArmControllerServer
+
+    with short_tmpdir() as d:
+        cfg = load_config(None, {**daemon_overrides(d / "g.sock", "bh8-262"),
+                                 "arm.kind": "external",
+                                 "arm.external_address": f"unix:{d / 'arm.sock'}"})
+        svc = Service(cfg, plan_function=oracle_plan)
+        assert svc.world is not None
+        ctl = ArmControllerServer(FakeArm(svc.world, 3000.0, 3600.0, 0.005), d / "arm.sock")
+        await ctl.start()
+        task = asyncio.create_task(svc.run())
+        try:
+            async with asyncio.timeout(15.0):
+                while svc.executor.state.value != "IDLE" or not svc.socket.exists():
+                    assert not task.done()
+                    await asyncio.sleep(0.02)
+            c = await RpcClient.connect(svc.socket)
+            await c.call("plan")
+            started = await c.call("execute", {})
+            notes = await action_notes(c, started["action"])
+            assert notes[-1]["verdict"] == "held", notes[-1]["reason"]
+            moves = [r for r in ctl.requests if r.get("op") == "move"]
+            assert [m["pose"]["z_mm"] for m in moves][-3:] == [150.0, 40.0, 100.0]
+            await ctl.fault("protective stop")  # the arm faults while holding
+            fault = await c.call("status")
+            async with asyncio.timeout(5.0):
+                while fault["state"] != "FAULT":
+                    await asyncio.sleep(0.05)
+                    fault = await c.call("status")
+            assert "arm lost while HELD" in fault["reason"]
+            await c.close()
+        finally:
+            svc.request_stop()
+            assert await asyncio.wait_for(task, 15.0) == 0
+            await ctl.close()
+
+
+async def test_a_camera_that_goes_silent_is_announced_to_subscribers() -> None:
+    async with daemon("bh8-262", **{"camera.frame_timeout_s": 0.3}) as (svc, c):
+        await c.call("subscribe", {"topics": ["state"]})
+        await asyncio.to_thread(svc.frames.stop)  # the grabber is gone: no new frames
+        async with asyncio.timeout(5.0):
+            while True:
+                n = await c.notification()
+                if n["method"] == "state" and n["params"].get("camera"):
+                    break
+        assert n["params"]["state"] == "IDLE"
+        assert n["params"]["camera"].startswith("scene rectangle: no new frame for")
+        with pytest.raises(RemoteError) as e:
+            await c.call("plan")
+        assert e.value.code == Code.CAMERA_FAULT
