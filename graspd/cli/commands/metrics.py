@@ -1,0 +1,89 @@
+"""``graspd metrics``: a Prometheus exporter of the daemon (a client of the control socket)."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import os
+from pathlib import Path
+from typing import Any
+
+from graspd import logs
+from graspd.cli.commands.view import add_server_args
+from graspd.config import load_config
+from graspd.daemon.service import socket_path
+from graspd.errors import InputError
+
+DEFAULT_PORT = 9847
+
+EPILOG = """\
+metrics: graspd_up, graspd_state{state}, graspd_plan_seconds (histogram),
+graspd_event_loop_lag_seconds{which}, graspd_frames_total, graspd_frame_age_seconds,
+graspd_camera_fault, graspd_actions_total{kind,verdict}, graspd_faults_total{kind},
+graspd_hand_exchange_timeouts_total, graspd_estops_total, graspd_clients, graspd_uptime_seconds.
+
+exit status: 0 stopped by SIGTERM/SIGINT, 1 bad config or the port is taken.
+
+examples:
+  graspd metrics --config config/demo.toml                 # http://127.0.0.1:9847/metrics
+  graspd metrics --no-http --textfile /var/lib/node_exporter/textfile/graspd.prom
+"""
+
+
+def add_parser(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "metrics", help="export the daemon's metrics for Prometheus",
+        description="Serve the daemon's metrics in the Prometheus exposition format on "
+                    "/metrics (127.0.0.1 by default), and/or write them to a textfile for "
+                    "the node exporter. A client of the daemon's control socket.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_server_args(p, DEFAULT_PORT)
+    p.add_argument("--no-http", action="store_true", help="no HTTP exporter (textfile only)")
+    p.add_argument("--textfile", help="also write the metrics to this .prom file")
+    p.add_argument("--interval", type=float, default=15.0,
+                   help="seconds between textfile writes (default 15)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from graspd.view.backend import DaemonLink
+    from graspd.view.metrics import Exporter, make_app, textfile_loop
+    from graspd.view.serve import check_host, serve
+
+    if args.no_http and not args.textfile:
+        raise InputError("--no-http needs --textfile (nothing would be exported)")
+    if args.interval <= 0:
+        raise InputError("--interval must be > 0 seconds")
+    cfg = load_config(args.config)
+    logs.setup(cfg.daemon.log_level)
+    check_host("--host", args.host, args.allow_remote)
+    sock = socket_path(cfg, args.socket)
+    textfile = Path(os.path.expanduser(args.textfile)) if args.textfile else None
+
+    async def main() -> int:
+        exporter = Exporter(DaemonLink(sock, topics=("state", "plan", "action")))
+        app = make_app(exporter)
+
+        async def also() -> None:
+            if textfile is not None:
+                await textfile_loop(exporter, textfile, args.interval)
+
+        if args.no_http:
+            exporter.link.start()
+            follow = asyncio.create_task(exporter.follow())
+            print(f"graspd metrics: writing {textfile} every {args.interval:g} s "
+                  f"(daemon {sock})", flush=True)
+            try:
+                await also()
+            finally:
+                follow.cancel()
+                await exporter.link.close()
+            return 0
+
+        def started(port: int) -> None:
+            print(f"graspd metrics: http://{args.host}:{port}/metrics (daemon {sock})"
+                  + (f"; writing {textfile}" if textfile else ""), flush=True)
+
+        return await serve(app, args.host, args.port, started, also)
+
+    return asyncio.run(main())

@@ -1,0 +1,1 @@
+"""Clients of the control socket that show the daemon: the live page and the metrics exporter."""

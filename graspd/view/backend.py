@@ -1,0 +1,159 @@
+"""One connection to the daemon, shared by every browser of ``graspd view`` and by ``metrics``.
+
+The view and the exporter are ordinary clients of the control socket: the daemon keeps no HTTP
+and its own hardened unit. ``DaemonLink`` connects (and reconnects, with a back-off, after the
+daemon restarts), subscribes to the topics the daemon offers, keeps the latest ``status``, and
+fans every notification out to bounded listener queues: a listener that does not keep up loses
+its oldest events (counted), never the daemon's connection.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import collections
+import contextlib
+import time
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+from graspd import logs
+from graspd.rpc.client import DaemonUnavailable, RemoteError, RpcClient
+from graspd.rpc.jsonrpc import Code
+
+log = logs.get("view.link")
+
+WANTED_TOPICS = ("state", "plan", "action", "hand", "frame")
+RECONNECT_MAX_S = 5.0
+
+
+class Listener:
+    """A bounded queue of ``(event, params)``; the oldest are dropped when it is full."""
+
+    def __init__(self, maxlen: int) -> None:
+        self.events: collections.deque[tuple[str, dict[str, Any]]] = collections.deque()
+        self.maxlen = maxlen
+        self.dropped = 0
+        self.ready = asyncio.Event()
+
+    def put(self, event: str, params: dict[str, Any]) -> None:
+        if len(self.events) >= self.maxlen:
+            self.events.popleft()
+            self.dropped += 1
+        self.events.append((event, params))
+        self.ready.set()
+
+    async def get(self, timeout_s: float | None = None) -> tuple[str, dict[str, Any]]:
+        async with asyncio.timeout(timeout_s):
+            while not self.events:
+                self.ready.clear()
+                await self.ready.wait()
+        return self.events.popleft()
+
+
+class DaemonLink:
+    """The daemon's socket as seen by the view: calls, the latest status, fanned-out events."""
+
+    def __init__(self, socket: str | Path, topics: Iterable[str] = WANTED_TOPICS,
+                 listener_queue_max: int = 256, call_timeout_s: float = 30.0) -> None:
+        self.socket = Path(socket)
+        self.topics = tuple(topics)
+        self.listener_queue_max = listener_queue_max
+        self.call_timeout_s = call_timeout_s
+        self.client: RpcClient | None = None
+        self.hello: dict[str, Any] = {}
+        self.subscribed: list[str] = []
+        self.status: dict[str, Any] | None = None
+        self.error: str | None = "not connected yet"
+        self.connects = 0
+        self.listeners: set[Listener] = set()
+        self.connected = asyncio.Event()
+        self._task: asyncio.Task[None] | None = None
+
+    def start(self) -> None:
+        self._task = asyncio.create_task(self._run(), name="daemon-link")
+
+    async def close(self) -> None:
+        if self._task is not None:
+            self._task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._task
+        if self.client is not None:
+            await self.client.close()
+
+    def listen(self) -> Listener:
+        lst = Listener(self.listener_queue_max)
+        self.listeners.add(lst)
+        return lst
+
+    def unlisten(self, lst: Listener) -> None:
+        self.listeners.discard(lst)
+
+    def publish(self, event: str, params: dict[str, Any]) -> None:
+        for lst in list(self.listeners):
+            lst.put(event, params)
+
+    async def call(self, method: str, params: dict[str, Any] | None = None,
+                   timeout_s: float | None = None) -> Any:
+        """One request to the daemon; DaemonUnavailable while it is away, else RemoteError."""
+        client = self.client
+        if client is None or client.closed:
+            raise DaemonUnavailable(f"graspd is not reachable: {self.error}")
+        return await client.call(method, params, timeout_s=timeout_s or self.call_timeout_s)
+
+    async def _run(self) -> None:
+        delay = 0.1
+        while True:
+            try:
+                client = await RpcClient.connect(self.socket, timeout_s=5.0)
+            except DaemonUnavailable as err:
+                self._down(str(err))
+                await asyncio.sleep(delay)
+                delay = min(RECONNECT_MAX_S, delay * 2)
+                continue
+            delay = 0.1
+            try:
+                await self._serve(client)
+            except (DaemonUnavailable, RemoteError, TimeoutError) as err:
+                self._down(str(err))
+            finally:
+                self.client = None
+                self.connected.clear()
+                await client.close()
+
+    def _down(self, why: str) -> None:
+        if why != self.error:
+            log.warning("daemon_unavailable", socket=str(self.socket), error=why)
+            self.error = why
+            self.publish("link", {"connected": False, "error": why})
+
+    async def _serve(self, client: RpcClient) -> None:
+        self.client = client
+        self.hello = client.hello
+        offered = client.hello.get("topics") or []
+        self.subscribed = [t for t in self.topics if t in offered]
+        if self.subscribed:
+            await client.call("subscribe", {"topics": self.subscribed})
+        self.status = await client.call("status")
+        self.error = None
+        self.connects += 1
+        self.connected.set()
+        log.info("daemon_connected", socket=str(self.socket), topics=self.subscribed)
+        self.publish("link", {"connected": True, "error": None, "hello": self.hello})
+        self.publish("status", self.status)
+        while True:
+            note = await client.notification()
+            method, params = str(note.get("method")), note.get("params") or {}
+            if method == "_reply":
+                continue
+            params = {**params, "_received": time.time()}
+            if method == "state" and self.status is not None:
+                self.status = {**self.status, "state": params.get("state"),
+                               "reason": params.get("reason")}
+            self.publish(method, params)
+
+
+def is_unavailable(err: BaseException) -> bool:
+    """A failure of the link (not a refusal by the daemon)."""
+    return isinstance(err, DaemonUnavailable) or (
+        isinstance(err, RemoteError) and err.code == Code.TIMEOUT)
