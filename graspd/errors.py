@@ -16,6 +16,8 @@ daemon turn them into a one-line message instead of a traceback::
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 
 class GraspdError(Exception):
     """Base of every graspd error; its message is one line meant for a user."""
@@ -47,3 +49,11 @@ class ProtocolError(HandError):
 
 class HandFaultError(HandError):
     """The hand reported a fault, or failed a check the driver requires."""
+
+
+def did_you_mean(name: str, known: Iterable[str]) -> str:
+    """`` (did you mean 'x'?)`` for the closest known name, or ``""`` when none is close."""
+    import difflib
+
+    close = difflib.get_close_matches(name, list(known), n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""

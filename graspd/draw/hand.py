@@ -1,10 +1,11 @@
 """Drawing hand configurations on an image, as the paper's figures 14 and 15.
 
 For each of the best configurations: the palm (a rectangle across the wrist axis spanning the
-spread pivots), each finger from its pivot along its closing line to its contact
-(the fingertip drawn at its contact), the lines on to the configuration focus (a cross), and
-the rank and Q beside the palm. Everything is derived from the configuration itself (palm
-centre, orientation, spread, extensions, contacts), so the drawing needs no hand config.
+spread pivots), each finger from its pivot along its closing line to its contact (the
+fingertip drawn at its contact), the lines on to the configuration focus (a cross). The rank
+label is placed by the caller (:mod:`graspd.draw.labels`), so labels never overlap.
+Everything is derived from the configuration itself (palm centre, orientation, spread,
+extensions, contacts), so the drawing needs no hand config.
 """
 
 from __future__ import annotations
@@ -45,8 +46,8 @@ def _tip_radius_mm(plan: Plan) -> float:
 
 
 def draw_configuration(canvas_bgr: NDArray[np.uint8], plan: Plan, c: Configuration,
-                       colour: tuple[int, int, int], label: str) -> None:
-    """Draw one configuration onto ``canvas_bgr`` in place."""
+                       colour: tuple[int, int, int]) -> tuple[float, float]:
+    """Draw one configuration onto ``canvas_bgr`` in place; where its label belongs (px)."""
     cal = plan.calibration
     k = closing_directions(c)
     contacts = np.asarray(c.contacts_mm, dtype=float)
@@ -63,8 +64,6 @@ def draw_configuration(canvas_bgr: NDArray[np.uint8], plan: Plan, c: Configurati
                      for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
     cv2.polylines(canvas_bgr, [np.array([_pt(q) for q in cal.mm_to_px(palm)], dtype=np.int32)],
                   True, colour, thick, cv2.LINE_AA, _SHIFT)
-    C = cal.mm_to_px(wrist.reshape(1, 2))[0]
-    palm_r_px = half_w * px_per_mm
     P = cal.mm_to_px(pivots)
     X = cal.mm_to_px(np.asarray(c.focus_mm, dtype=float).reshape(1, 2))[0]
     K = cal.mm_to_px(contacts)
@@ -79,19 +78,23 @@ def draw_configuration(canvas_bgr: NDArray[np.uint8], plan: Plan, c: Configurati
     for arm_vec in (np.array([arm, arm]), np.array([arm, -arm])):
         cv2.line(canvas_bgr, _pt(X - arm_vec), _pt(X + arm_vec), colour, thick, cv2.LINE_AA,
                  _SHIFT)
-    org = (int(C[0] + palm_r_px * 0.75), int(C[1] - palm_r_px * 0.75))
-    scale = 0.4 * thick
-    cv2.putText(canvas_bgr, label, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255),
-                3 * thick, cv2.LINE_AA)
-    cv2.putText(canvas_bgr, label, org, cv2.FONT_HERSHEY_SIMPLEX, scale, colour, thick,
-                cv2.LINE_AA)
+    corner = cal.mm_to_px((wrist + _PALM_MARGIN_MM * u + half_w * v).reshape(1, 2))[0]
+    return float(corner[0]), float(corner[1])
+
+
+def rank_colour(rank: int) -> tuple[int, int, int]:
+    return _PALETTE[(rank - 1) % len(_PALETTE)]
+
+
+def ranked(plan: Plan, top_n: int) -> list[Configuration]:
+    """The ``top_n`` best ranked configurations, best first."""
+    return sorted((c for c in plan.configurations if c.rank > 0),
+                  key=lambda c: c.rank)[:max(0, top_n)]
 
 
 def draw_configurations(canvas_bgr: NDArray[np.uint8], plan: Plan, top_n: int = 3
                         ) -> NDArray[np.uint8]:
     """Draw the ``top_n`` best ranked configurations of ``plan`` onto the canvas (in place)."""
-    ranked = sorted((c for c in plan.configurations if c.rank > 0), key=lambda c: c.rank)
-    for c in reversed(ranked[:max(0, top_n)]):  # the best is drawn last, on top
-        colour = _PALETTE[(c.rank - 1) % len(_PALETTE)]
-        draw_configuration(canvas_bgr, plan, c, colour, f"#{c.rank} Q={c.Q:.2f}")
+    for c in reversed(ranked(plan, top_n)):  # the best is drawn last, on top
+        draw_configuration(canvas_bgr, plan, c, rank_colour(c.rank))
     return canvas_bgr

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspd.calibration import Calibration
-from graspd.errors import InputError
+from graspd.errors import InputError, did_you_mean
 from graspd.samples import shapes
 from graspd.vision.io import read_image
 from graspd.vision.render import render_polygons
@@ -111,7 +111,8 @@ def get_sample(name: str) -> Sample:
     try:
         return SAMPLES[name]
     except KeyError:
-        raise InputError(f"sample: no sample {name!r}; one of {', '.join(SAMPLES)}") from None
+        raise InputError(f"sample: no sample {name!r}{did_you_mean(name, SAMPLES)}; one of "
+                         f"{', '.join(SAMPLES)}") from None
 
 
 def sample_image_path(name: str) -> Path:

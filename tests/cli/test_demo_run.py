@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -36,7 +37,7 @@ async def test_demo_holds_the_object_and_says_so(model: str, tmp_path: Path,
     assert len(fingers) == 3
     assert re.search(r"verdict: held \(rectangle lifted 60 mm off the table\)$", lines[-1])
     picture = cv2.imread(str(out))
-    assert picture is not None and picture.shape == (480, 640, 3)
+    assert picture is not None and picture.shape[0] == 480  # (+ a legend panel)
 
 
 def test_demo_command_exit_status_matches_its_verdict(tmp_path: Path) -> None:
@@ -59,6 +60,20 @@ def test_demo_rejects_an_unknown_sample(capsys: pytest.CaptureFixture[str]) -> N
     from graspd.cli.main import main
 
     with pytest.raises(SystemExit) as e:
-        main(["demo", "--sample", "teapot"])
+        main(["demo", "--sample", "sciss0rs"])
     assert e.value.code == 2
-    assert "invalid choice: 'teapot'" in capsys.readouterr().err
+    assert "no sample 'sciss0rs' (did you mean 'scissors'?)" in capsys.readouterr().err
+
+
+def test_nothing_graspable_still_writes_the_picture_and_stops_cleanly(tmp_path: Path) -> None:
+    """scissors: no reachable configuration. The picture is written where the demo says, and
+    no stray "stop_failed ... not connected" follows (the hand was never started)."""
+    proc = subprocess.run([sys.executable, "-m", "graspd", "demo", "--sample", "scissors"],
+                          capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "TMPDIR": str(tmp_path)})
+    lines = proc.stdout.strip().splitlines()
+    assert proc.returncode == 1
+    assert "verdict: failed: no reachable configuration" in lines[-1]
+    picture = tmp_path / "graspd-demo-scissors.png"
+    assert lines[-2].endswith(f"picture: {picture}") and cv2.imread(str(picture)) is not None
+    assert "stop_failed" not in proc.stderr and "not connected" not in proc.stderr

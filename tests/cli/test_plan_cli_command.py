@@ -108,17 +108,26 @@ def test_flag_beats_the_config_file(capsys: pytest.CaptureFixture[str], tmp_path
 
 def test_annotated_output(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     out_png = tmp_path / "nut.png"
-    code, _, _ = run(capsys, "--sample", "nut", "--out", str(out_png))
-    assert code == 0
+    code, out, _ = run(capsys, "--sample", "nut", "--out", str(out_png))
+    assert code == 0 and f"wrote {out_png}" in out.splitlines()
     drawn = cv2.imread(str(out_png), cv2.IMREAD_COLOR)
     assert drawn is not None
     grey, _ = load_sample("nut")
-    assert drawn.shape == (480, 640, 3)
+    # The frame, and on the right a legend panel when no corner of the frame is free.
+    assert drawn.shape[0] == 480 and drawn.shape[1] >= 640
+    drawn = drawn[:, :640]
     changed = np.any(drawn != cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR), axis=2)
     assert 0.01 < changed.mean() < 0.5
     # Regions are drawn in green: some pixels are clearly green.
     b, g, r = drawn[..., 0].astype(int), drawn[..., 1].astype(int), drawn[..., 2].astype(int)
     assert np.count_nonzero((g > 150) & (g - r > 80) & (g - b > 80)) > 200
+
+
+def test_out_with_json_keeps_stdout_json(capsys: pytest.CaptureFixture[str],
+                                         tmp_path: Path) -> None:
+    out_png = tmp_path / "nut.png"
+    code, out, err = run(capsys, "--sample", "nut", "--json", "--out", str(out_png))
+    assert code == 0 and json.loads(out)["objects"] and f"wrote {out_png}" in err
 
 
 def test_image_file_with_its_scale(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:

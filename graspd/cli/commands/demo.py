@@ -13,11 +13,11 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
 from graspd import logs
@@ -31,11 +31,11 @@ from graspd.daemon.service import (
     pick_configuration,
 )
 from graspd.drivers.arm import make_arm
-from graspd.errors import GraspdError
+from graspd.errors import GraspdError, InputError
 from graspd.fake.scene import build_world, place, scene_source
 from graspd.plan import Configuration, Plan
 from graspd.rpc.jsonrpc import RpcError
-from graspd.samples import SAMPLES
+from graspd.samples import SAMPLES, get_sample
 
 # What makes a config a demo: everything fake, the scene camera (the rest stays as loaded).
 DEMO_OVERRIDES: dict[str, Any] = {"hand.fake": True, "arm.kind": "fake",
@@ -49,13 +49,23 @@ def add_parser(subparsers: Any) -> None:
                     "execute the best reachable grasp, print each step and the verdict.")
     p.add_argument("--hand", choices=("bh8-262", "bh8-280"), help="hand model (default: the "
                    "config's, bh8-262)")
-    p.add_argument("--sample", choices=sorted(SAMPLES), help="bundled object (default: nut)")
-    p.add_argument("--out", help="write the annotated picture here (PNG)")
+    p.add_argument("--sample", type=sample_name, metavar="NAME",
+                   help=f"bundled object (default: nut); one of {', '.join(sorted(SAMPLES))}")
+    p.add_argument("--out", help="write the annotated picture here (PNG or JPEG; default "
+                                 "graspd-demo-SAMPLE.png in the temporary directory)")
     p.add_argument("--config", help="start from this config (demo values override it)")
     p.add_argument("--rank", type=int, help="execute this rank instead of the best")
     p.add_argument("--speed", type=float, default=4.0,
                    help="fake hand runs this many times faster than real (default 4)")
     p.set_defaults(func=run)
+
+
+def sample_name(name: str) -> str:
+    """argparse type: a bundled sample's name, else a usage error that suggests one."""
+    try:
+        return get_sample(name).name
+    except InputError as err:
+        raise argparse.ArgumentTypeError(str(err).removeprefix("sample: ")) from None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -64,7 +74,12 @@ def run(args: argparse.Namespace) -> int:
                       "hand.fake_speed": args.speed})
     cfg = load_config(args.config, overrides)
     logs.setup("warning")  # the demo's own lines go to stdout; the log's warnings to stderr
-    return asyncio.run(demo(cfg, out=args.out, rank=args.rank))
+    out = args.out or default_picture(cfg.scene.sample)
+    return asyncio.run(demo(cfg, out=out, rank=args.rank))
+
+
+def default_picture(sample: str) -> str:
+    return str(Path(tempfile.gettempdir()) / f"graspd-demo-{sample}.png")
 
 
 class Printer:
@@ -133,6 +148,7 @@ async def demo(cfg: Config, out: str | None = None, rank: int | None = None,
                   preshape_clearance_mm=cfg.barrett.preshape_clearance_mm,
                   listener=pr.executor_event)
     frames.start()
+    started = False  # nothing to stop or disconnect before the hand was started
     try:
         t = time.monotonic()
         frame = await frames.wait_frame()
@@ -144,14 +160,17 @@ async def demo(cfg: Config, out: str | None = None, rank: int | None = None,
         try:
             config = pick_configuration(plan, rank)
         except RpcError as err:
-            pr.line(f"verdict: failed: {err.message}")
             write_picture(out, frame.image, plan, None, {}, pr)
+            pr.line(f"verdict: failed: {err.message}")
             return 1
         pr.line(f"best: rank {config.rank}, {config.source} {config.index}, thumb on contact "
                 f"{config.thumb}, spread {config.spread_deg:.1f} deg, extensions "
                 + " ".join(f"{d:.1f}" for d in config.extensions_mm) + f" mm, Q {config.Q:.3f}")
         t = time.monotonic()
+        pr.line(f"hand: initialising the {hand.model} (HI; about 20 s on a real hand) ...")
+        started = True
         if not await ex.start():
+            write_picture(out, frame.image, plan, config, {}, pr)
             pr.line(f"verdict: failed: {ex.reason}")
             return 1
         pr.line(f"hand: {hand.model} fake initialised in {(time.monotonic() - t) * 1000:.0f} ms")
@@ -159,6 +178,7 @@ async def demo(cfg: Config, out: str | None = None, rank: int | None = None,
         try:
             action = ex.execute(Target(config, config.rank, frame.id))
         except GraspdError as err:
+            write_picture(out, frame.image, plan, config, {}, pr)
             pr.line(f"verdict: failed: {err}")
             return 1
         await wait_done(action, 20 * cfg.executor.step_deadline_s)
@@ -178,7 +198,8 @@ async def demo(cfg: Config, out: str | None = None, rank: int | None = None,
         pr.line(f"verdict: {verdict}" + (f" ({reason})" if reason else ""))
         return 0 if verdict == "held" else 1
     finally:
-        await ex.shutdown()
+        if started:
+            await ex.shutdown()
         frames.stop(join_s=0.5)
 
 
@@ -197,33 +218,12 @@ def write_picture(out: str | None, image: np.ndarray, plan: Plan, config: Config
                   contacts: dict[str, Any], pr: Printer) -> None:
     if not out:
         return
-    from graspd.draw.plan import draw_plan
+    from graspd.draw.plan import draw_plan, measured_contacts, write_image
 
-    canvas = draw_plan(image, plan)
-    if config is not None:
-        draw_executed(canvas, plan.calibration, plan, config, contacts)
-    ok, data = cv2.imencode(Path(out).suffix or ".png", canvas)
-    if not ok:
-        raise GraspdError(f"demo: cannot encode {out}; use .png or .jpg")
+    measured = measured_contacts(config, contacts) if config is not None else None
+    canvas = draw_plan(image, plan, executed=config, measured_mm=measured)
     try:
-        Path(out).write_bytes(data.tobytes())
-    except OSError as err:
-        raise GraspdError(f"demo: cannot write {out}: {err.strerror or err}") from None
+        write_image(Path(out), canvas)
+    except InputError as err:
+        raise GraspdError(f"demo: {err}") from None
     pr.line(f"picture: {out}")
-
-
-def draw_executed(canvas: np.ndarray, cal: Calibration, plan: Plan, c: Configuration,
-                  contacts: dict[str, Any]) -> None:
-    """The executed configuration (``draw_hand``), and a cross where each finger really stopped."""
-    from graspd.draw.hand import closing_directions, draw_configuration
-
-    draw_configuration(canvas, plan, c, (0, 255, 255), f"executed #{c.rank}")
-    k = closing_directions(c)
-    pivots = np.asarray(c.contacts_mm, dtype=float) - np.asarray(c.extensions_mm)[:, None] * k
-    for i, name in enumerate(("F1", "F2", "F3")):
-        reached = contacts.get(name)
-        if reached is None:
-            continue
-        q = cal.mm_to_px((pivots[i] + reached["extension_mm"] * k[i]).reshape(1, 2))[0]
-        cv2.drawMarker(canvas, (round(float(q[0])), round(float(q[1]))), (0, 0, 255),
-                       cv2.MARKER_CROSS, 12, 2, cv2.LINE_AA)

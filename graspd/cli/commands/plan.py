@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from collections import Counter
 from typing import Any
 
@@ -37,7 +38,10 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     p.add_argument("--out", metavar="ANNOTATED.png",
                    help="also write the image with the plan drawn on it")
     p.add_argument("--top", type=int, metavar="N",
-                   help="keep only the N best hand configurations")
+                   help="keep only the N best hand configurations (the picture draws the "
+                        "best 1 unless this says more)")
+    p.add_argument("--draw-all", action="store_true",
+                   help="the picture draws every pair, triplet and ranked configuration")
     p.add_argument("--all", action="store_true",
                    help="keep discarded hand configurations in the JSON, with their flags")
     p.set_defaults(func=run)
@@ -70,7 +74,10 @@ def run(args: argparse.Namespace) -> int:
     if args.top is not None:
         plan.configurations = plan.configurations[:args.top]
     if args.out:
-        write_annotated(args.out, loaded.grey, plan)
+        wrote = write_annotated(args.out, loaded.grey, plan, top=args.top or 1,
+                                everything=args.draw_all)
+        # With --json the plan alone goes to stdout (it is piped into tools).
+        print(f"wrote {wrote}", file=sys.stderr if args.json else sys.stdout)
     if args.json:
         print(json.dumps(plan.to_json()))
     else:
