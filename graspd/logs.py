@@ -1,6 +1,7 @@
 """Logging setup with structlog.
 
-On a terminal the events are rendered for people (coloured key=value lines). Under systemd
+On a terminal the events are rendered for people (key=value lines, coloured unless
+``NO_COLOR`` is set). Under systemd
 (``JOURNAL_STREAM`` or ``INVOCATION_ID`` set) each event is one JSON line behind a syslog
 priority prefix ``<N>``, which journald turns into the entry's priority (sd-daemon(3)), so
 ``journalctl -p warning`` and ``journalctl -o cat | jq`` both work. Events go to stderr,
@@ -28,6 +29,12 @@ def under_systemd(env: MutableMapping[str, str] | None = None) -> bool:
     return bool(env.get("JOURNAL_STREAM") or env.get("INVOCATION_ID"))
 
 
+def use_colour(stream: TextIO, env: MutableMapping[str, str] | None = None) -> bool:
+    """Colours only on a terminal, and never when ``NO_COLOR`` is set (no-color.org)."""
+    env = os.environ if env is None else env
+    return bool(stream.isatty()) and not env.get("NO_COLOR")
+
+
 def journald_json(_logger: Any, _name: str, event: MutableMapping[str, Any]) -> str:
     """Final renderer: ``<prio>{json}`` with the priority taken from the event's level."""
     prio = PRIORITY.get(str(event.get("level", "info")), 6)
@@ -53,7 +60,7 @@ def setup(level: str = "info", *, json_lines: bool | None = None,
     if json_lines:
         processors += [structlog.processors.dict_tracebacks, journald_json]
     else:
-        processors += [structlog.dev.ConsoleRenderer(colors=out.isatty())]
+        processors += [structlog.dev.ConsoleRenderer(colors=use_colour(out))]
     structlog.configure(
         processors=processors,
         wrapper_class=structlog.make_filtering_bound_logger(numeric),

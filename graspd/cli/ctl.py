@@ -27,6 +27,8 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+from graspd import __version__
+from graspd.cli import helptext, pipes
 from graspd.config import Config, load_config
 from graspd.errors import GraspdError
 from graspd.rpc.client import DaemonUnavailable, RemoteError, RpcClient
@@ -201,6 +203,9 @@ async def _dispatch(client: RpcClient, args: argparse.Namespace) -> int:
                                                    else ""))
         return EXIT_OK if ok else EXIT_FAILED
     if cmd in ("stop", "estop", "reset"):
+        if cmd == "reset":
+            print("reset: re-initialising the hand (about 20 s on a real BH8-262) ...",
+                  flush=True)
         r = await client.call(cmd, timeout_s=t)
         print(f"{cmd}: state {r['state']}" + (f" ({r['reason']})" if r.get("reason") else ""))
         return EXIT_OK if cmd != "reset" or r["state"] == "IDLE" else EXIT_FAILED
@@ -226,7 +231,11 @@ async def _dispatch(client: RpcClient, args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="graspctl", description="Control a running graspd.")
+    p = argparse.ArgumentParser(
+        prog="graspctl", description="Control a running graspd over its control socket "
+                                     "(docs/socket-protocol.md).",
+        epilog=helptext.CTL, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--version", action="version", version=f"graspctl {__version__}")
     p.add_argument("--socket", help="control socket (default: $GRASPD_SOCKET, or --config's, "
                                     "or /run/graspd/graspd.sock)")
     p.add_argument("--config", help="read the socket path from this graspd config")
@@ -281,6 +290,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_FAILED
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:
+        return pipes.stdout_closed()
 
 
 if __name__ == "__main__":
