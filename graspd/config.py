@@ -333,6 +333,8 @@ class DaemonConfig:
                                    0.1, 3600)
     log_level: str = opt("info", "least level logged",
                          choices=("debug", "info", "warning", "error"))
+    hand_rate_hz: float = opt(20.0, "hand topic: readings per second while anyone subscribes "
+                                    "(fewer when the link is slower)", 0.1, 50)
 
 
 @dataclass(frozen=True)

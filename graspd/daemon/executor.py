@@ -356,6 +356,19 @@ class Executor:
             await self._guard_link(self.hand.set_property(motor, name, value))
 
     @contextlib.asynccontextmanager
+    async def hand_reading(self) -> AsyncIterator[None]:
+        """The hand for a telemetry read between actions (IDLE or HELD; after a health check
+        or property access that holds it); Refused(BUSY) while an action runs. Bounded by the
+        stop deadline (TimeoutError)."""
+        if self.busy or self.state not in (State.IDLE, State.HELD):
+            raise Refused(Refusal.BUSY, f"the hand is busy ({self.state.value})")
+        async with self._between_actions():
+            if self.state not in (State.IDLE, State.HELD):
+                raise Refused(Refusal.BUSY, f"the hand is busy ({self.state.value})")
+            async with asyncio.timeout(self.cfg.stop_timeout_s):
+                yield
+
+    @contextlib.asynccontextmanager
     async def _between_actions(self) -> AsyncIterator[None]:
         """The hand lock, once a health check holding it is done; BUSY if an action got it."""
         try:

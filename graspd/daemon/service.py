@@ -41,6 +41,7 @@ from graspd.config import Config
 from graspd.daemon import sd_notify
 from graspd.daemon.executor import Executor, Refusal, Refused, State, Target
 from graspd.daemon.planning import PlanFunction, PlannerWorker
+from graspd.daemon.telemetry import FrameEncoder, HandTelemetry, b64
 from graspd.drivers.api import Hand, Motor
 from graspd.drivers.arm import Arm, make_arm
 from graspd.drivers.camera import CameraError, Frame, FrameSource, make_source
@@ -148,6 +149,11 @@ class Service:
         self._camera_fault: str | None = None
         self._requesters: dict[int, Client] = {}
         self._operator_gid, self._operator_members = _group(d.operator_group)
+        self.telemetry = HandTelemetry(
+            self.executor, lambda r: self.server.publish("hand", "hand", r),
+            lambda: self.server.subscribers("hand"), d.hand_rate_hz,
+            cfg.hand.strain_full_scale())
+        self.frame_encoder = FrameEncoder()
 
     # -- life -------------------------------------------------------------------------------
 
@@ -171,8 +177,11 @@ class Service:
             self.frames.start()
             # The watchdog runs from here: HI may take longer than WatchdogSec.
             tasks = [asyncio.create_task(self._supervise(), name="supervisor"),
-                     asyncio.create_task(self._watchdog(), name="watchdog")]
+                     asyncio.create_task(self._watchdog(), name="watchdog"),
+                     asyncio.create_task(self._announce_frames(), name="frames")]
             sd_notify.status("initialising the hand")
+            log.info("initialising_hand", hand=self.hand.model, fake=self.cfg.hand.fake,
+                     deadline_s=self.cfg.hand.init_deadline_s)  # HI: ~20 s on a real BH8-262
             init = asyncio.create_task(self.executor.start(), name="initialise")
             stop = asyncio.create_task(self._stop.wait(), name="stop-requested")
             await asyncio.wait({init, stop}, return_when=asyncio.FIRST_COMPLETED)
@@ -183,6 +192,7 @@ class Service:
             if not init.result() and self.cfg.daemon.require_hand_at_start:
                 raise GraspdError(f"hand: {self.executor.reason}")
             tasks.append(asyncio.create_task(self._continuous(), name="planner"))
+            tasks.append(asyncio.create_task(self.telemetry.run(), name="hand-telemetry"))
             sd_notify.ready(self._status_line())
             log.info("ready", socket=str(self.socket), state=self.executor.state.value,
                      hand=self.hand.model, fake=self.cfg.hand.fake,
@@ -305,6 +315,23 @@ class Service:
                 next_health = loop.time() + interval
                 await self.executor.check_health()
 
+    async def _announce_frames(self) -> None:
+        """The ``frame`` topic: each new frame's id and time (subscribers fetch it by ``frame``)."""
+        last = 0
+        while True:
+            frame = await self._next_frame(last)
+            last = frame.id
+            self.server.publish("frame", "frame", {"frame_id": frame.id,
+                                                   "frame_time": frame.wall_time})
+
+    async def _next_frame(self, newer_than: int) -> Frame:
+        """The next frame, however long the camera takes (its faults are the supervisor's)."""
+        while True:
+            try:
+                return await self.frames.wait_frame(newer_than=newer_than)
+            except CameraError:
+                await asyncio.sleep(min(1.0, self.cfg.camera.frame_timeout_s))
+
     async def _watchdog(self) -> None:
         period = sd_notify.watchdog_period_s()
         if period is None:
@@ -320,7 +347,8 @@ class Service:
 
     def _on_executor(self, topic: str, params: dict[str, Any]) -> None:
         if topic == "state":
-            self.server.publish("state", "state", {**params, "camera": self.frames.fault})
+            self.server.publish("state", "state", {**params, "camera": self.frames.fault,
+                                                   "time": time.time()})
             sd_notify.status(self._status_line())
             return
         action = params.get("action")
@@ -347,7 +375,7 @@ class Service:
         return {"server": "graspd", "version": __version__,
                 "proto_major": jsonrpc.PROTOCOL_MAJOR, "proto_minor": jsonrpc.PROTOCOL_MINOR,
                 "state": self.executor.state.value, "hand": self.hand.model,
-                "topics": ["state", "plan", "action"]}
+                "topics": ["state", "plan", "action", "hand", "frame"]}
 
     def authorize(self, peer: Peer) -> bool:
         """Operator rights: uid 0, the daemon's own uid, or the operator group (primary or not)."""
@@ -385,6 +413,10 @@ class Service:
                                                   "motor": motor,
                                                   "value": Param(int, required=True)},
                                operator=True, changes_state=True, doc="write a property"),
+            "hand.state": Method(self._m_hand_state,
+                                 doc="one reading: joint positions, strain, temperature"),
+            "frame": Method(self._m_frame, {"annotate": Param(bool), "format": Param(str)},
+                            doc="the latest frame as base64 JPEG/PNG, optionally annotated"),
         }
 
     async def _m_status(self, call: Call, params: dict[str, Any]) -> Any:
@@ -494,6 +526,38 @@ class Service:
         except Refused as err:
             raise self._refusal(err) from None
         return {"name": params["name"], "motor": m, "value": params["value"]}
+
+    async def _m_hand_state(self, call: Call, params: dict[str, Any]) -> Any:
+        return await self.telemetry.reading()
+
+    async def _m_frame(self, call: Call, params: dict[str, Any]) -> Any:
+        fmt = params.get("format", "jpeg")
+        if fmt not in ("jpeg", "png"):
+            raise RpcError(Code.INVALID_PARAMS, "invalid params: format must be jpeg or png")
+        frame = self.frames.latest
+        if frame is None:
+            if self.frames.fault:
+                raise RpcError(Code.CAMERA_FAULT, f"camera fault: {self.frames.fault}")
+            raise RpcError(Code.INVALID_STATE, "no frame yet")
+        record = self.latest if params.get("annotate", False) else None
+        action = self.executor.action
+        executing = None
+        if (record is not None and action is not None and action.target is not None
+                and action.kind == "grasp"
+                and (not action.done or self.executor.state is State.HELD)):
+            executing = action.target.configuration
+        plan = None if record is None else record.plan
+        plan_frame = None if record is None else record.frame_id
+        key = (frame.id, fmt, plan_frame, None if executing is None or action is None
+               else action.id)
+        data = await self.frame_encoder.encode(key, frame.image, fmt, plan, executing)
+        return {"frame_id": frame.id, "frame_time": frame.wall_time,
+                "age_s": round(time.monotonic() - frame.time, 3), "format": fmt,
+                "width": int(frame.image.shape[1]), "height": int(frame.image.shape[0]),
+                "annotated": record is not None,
+                "plan_frame_id": plan_frame,
+                "executing_rank": None if executing is None else executing.rank,
+                "data": b64(data)}
 
     def _refusal(self, err: Refused) -> RpcError:
         if err.why is Refusal.ESTOP:

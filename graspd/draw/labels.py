@@ -44,7 +44,7 @@ def place_labels(canvas: Image, labels: Sequence[Label], occupied: NDArray[np.bo
     taken = occupied.copy()
     boxes = []
     for lab in labels:
-        (tw, th), base = cv2.getTextSize(lab.text, FONT, size, thick + 2)
+        (tw, th), base = cv2.getTextSize(lab.text, FONT, size, thick)
         bw, bh = tw + 4, th + base + 4
         ax, ay = lab.anchor_px
         best: tuple[int, int, int] | None = None
@@ -73,7 +73,8 @@ def place_labels(canvas: Image, labels: Sequence[Label], occupied: NDArray[np.bo
             cv2.line(canvas, (round(ax), round(ay)), (round(ex), round(ey)), lab.colour, 1,
                      cv2.LINE_AA)
         org = (x + 2, y + 2 + th)
-        cv2.putText(canvas, lab.text, org, FONT, size, (0, 0, 0), thick + 2, cv2.LINE_AA)
+        roi = canvas[y:y + bh, x:x + bw]
+        roi[:] = (roi.astype(np.float32) * 0.25).astype(np.uint8)  # a dark plate under the text
         cv2.putText(canvas, lab.text, org, FONT, size, lab.colour, thick, cv2.LINE_AA)
         taken[y:y + bh, x:x + bw] = True
         boxes.append((x, y, bw, bh))

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 PROTOCOL_MAJOR = 1
-PROTOCOL_MINOR = 0
+PROTOCOL_MINOR = 1  # 1.1: hand.state, frame, the hand and frame topics
 
 RequestId = int | str | None
 

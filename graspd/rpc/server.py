@@ -39,7 +39,7 @@ from graspd.rpc.jsonrpc import Code, Param, RpcError
 
 log = logs.get("server")
 
-TOPICS = ("state", "plan", "action")
+TOPICS = ("state", "plan", "action", "hand", "frame")
 
 
 @dataclass(frozen=True)
@@ -235,6 +235,10 @@ class ControlServer:
             self._server = None
         with contextlib.suppress(FileNotFoundError):
             self.path.unlink()
+
+    def subscribers(self, topic: str) -> int:
+        """How many clients subscribe to ``topic``."""
+        return sum(1 for c in self._clients.values() if topic in c.topics and not c.closed)
 
     def publish(self, topic: str, method: str, params: Mapping[str, Any],
                 also: Iterable[Client] = ()) -> int:

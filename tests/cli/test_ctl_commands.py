@@ -72,7 +72,8 @@ async def test_refusals_name_the_reason(capsys: pytest.CaptureFixture[str]) -> N
         code, _, err = await graspctl(capsys, *sock, "execute")
         assert code == 1 and err.startswith("graspctl: execute refused (ESTOP_LATCHED)")
         code, out, _ = await graspctl(capsys, *sock, "reset")
-        assert code == 0 and out == "reset: state IDLE\n"
+        assert code == 0 and out == ("reset: re-initialising the hand (about 20 s on a real "
+                                     "BH8-262) ...\nreset: state IDLE\n")
         code, out, _ = await graspctl(capsys, *sock, "get", "TSTOP", "--motor", "2")
         assert code == 0 and int(out) == svc.hand.sim.get(2, "TSTOP")  # type: ignore[attr-defined]
         code, _, err = await graspctl(capsys, *sock, "raw", '{"method": "fly"}')

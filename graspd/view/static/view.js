@@ -103,19 +103,28 @@ async function fetchPlan() {
 
 // -- hand -------------------------------------------------------------------------------------
 const FULL = { F1: 140, F2: 140, F3: 140, SPREAD: 180 };
+function bar(cls, fraction) {
+  // Widths through the CSSOM: the page's CSP forbids inline style attributes.
+  const outer = document.createElement("div"), inner = document.createElement("div");
+  outer.className = cls; inner.style.width = (100 * Math.max(0, Math.min(1, fraction))) + "%";
+  outer.appendChild(inner); return outer;
+}
+function cell(text) { const s = document.createElement("span"); s.textContent = text; return s; }
 function showHand(h) {
   const rows = [];
   for (const k of ["F1", "F2", "F3", "SPREAD"]) {
     const deg = (h.positions_deg || {})[k], s = (h.strain || {})[k];
-    rows.push(`<div class="row"><span>${k}</span><div class="bar"><div style="width:${
-      deg === undefined ? 0 : Math.min(100, 100 * deg / FULL[k])}%"></div></div><span>${
-      deg === undefined ? "" : deg.toFixed(1) + "&deg;"}</span><div class="bar strain"><div style="width:${
-      s === undefined || s === null ? 0 : Math.min(100, 100 * Math.abs(s) / (h.strain_full_scale || 4095))}%"></div></div><span>${
-      s === undefined || s === null ? "" : s}</span></div>`);
+    const row = document.createElement("div"); row.className = "row"; row.dataset.motor = k;
+    row.append(cell(k), bar("bar", deg === undefined ? 0 : deg / FULL[k]),
+               cell(deg === undefined ? "" : deg.toFixed(1) + "°"),
+               bar("bar strain", s === undefined || s === null ? 0 : Math.abs(s) / (h.strain_full_scale || 4095)),
+               cell(s === undefined || s === null ? "" : String(s)));
+    rows.push(row);
   }
-  $("hand").innerHTML = rows.join("");
+  $("hand").replaceChildren(...rows);
   const temps = Object.entries(h.temperature_c || {}).map(([k, v]) => k + " " + v.toFixed(1) + " °C");
-  $("hand-caption").textContent = (h.moving ? "(last reading before the motion) " : "") + temps.join(", ");
+  $("hand-caption").textContent = (h.stale ? "(" + h.why + "; last reading) " : "") + temps.join(", ");
+  window.graspd.handReadings = (window.graspd.handReadings || 0) + 1;
 }
 
 // -- state and actions ------------------------------------------------------------------------
@@ -146,13 +155,22 @@ es.addEventListener("status", (e) => {
 });
 es.addEventListener("state", (e) => {
   const p = JSON.parse(e.data); window.graspd.events++;
-  if (p.t) window.graspd.latenciesMs.push(Date.now() - p.t * 1000);
+  if (p.time) window.graspd.latenciesMs.push(Date.now() - p.time * 1000);
   showState(p.state, p.reason || (p.camera ? "camera: " + p.camera : ""));
   loadFrame();
 });
 es.addEventListener("plan", () => { fetchPlan(); });
-es.addEventListener("action", (e) => { addStep(JSON.parse(e.data)); });
-es.addEventListener("hand", (e) => { showHand(JSON.parse(e.data)); });
+let lastHand = {};
+es.addEventListener("action", (e) => {
+  const p = JSON.parse(e.data); addStep(p);
+  // While an action holds the hand, its own readings (HOLDING, LIFTING) feed the bars.
+  let d = (p.detail || {}).position_deg ? p.detail : null;
+  for (const st of p.steps || []) if (st.detail && st.detail.position_deg) d = st.detail;
+  if (d) showHand({ ...lastHand, stale: false,
+    positions_deg: { ...(lastHand.positions_deg || {}), ...d.position_deg },
+    strain: { ...(lastHand.strain || {}), ...(d.strain || {}) } });
+});
+es.addEventListener("hand", (e) => { lastHand = JSON.parse(e.data); showHand(lastHand); });
 es.addEventListener("frame", () => { loadFrame(); });
 setInterval(() => {
   $("stats").textContent = `first frame ${window.graspd.firstFrameMs === null ? "-" :
