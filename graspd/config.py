@@ -338,6 +338,28 @@ class DaemonConfig:
 
 
 @dataclass(frozen=True)
+class ViewConfig:
+    """``graspd view``: the live page (a client of the control socket)."""
+
+    host: str = opt("127.0.0.1", "address the page is served on")
+    allow_remote: bool = opt(False, "allow a host other than loopback (then use a proxy with TLS)")
+    port: int = opt(8470, "TCP port of the page", 1, 65535)
+    token_file: str = opt("~/.graspd/view.token",
+                          "where the view writes the operator token for motion (mode 0640)")
+
+
+@dataclass(frozen=True)
+class MetricsConfig:
+    """``graspd metrics``: the Prometheus exporter (a client of the control socket)."""
+
+    host: str = opt("127.0.0.1", "address /metrics is served on")
+    allow_remote: bool = opt(False, "allow a host other than loopback")
+    port: int = opt(9847, "TCP port of /metrics", 1, 65535)
+    textfile: str = opt("", "also write the metrics to this .prom file (node exporter)")
+    interval_s: float = opt(15.0, "seconds between two textfile writes", 0.1, 3600)
+
+
+@dataclass(frozen=True)
 class Config:
     """The whole configuration; each attribute is one ``[section]`` of the TOML file."""
 
@@ -353,6 +375,8 @@ class Config:
     arm: ArmConfig = field(default_factory=ArmConfig)
     executor: ExecutorConfig = field(default_factory=ExecutorConfig)
     daemon: DaemonConfig = field(default_factory=DaemonConfig)
+    view: ViewConfig = field(default_factory=ViewConfig)
+    metrics: MetricsConfig = field(default_factory=MetricsConfig)
 
 
 def _check_value(key: str, f: dataclasses.Field[Any], hint: Any, value: Any) -> Any:

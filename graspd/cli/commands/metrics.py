@@ -9,12 +9,10 @@ from pathlib import Path
 from typing import Any
 
 from graspd import logs
-from graspd.cli.commands.view import add_server_args
+from graspd.cli.commands.view import add_server_args, server_settings
 from graspd.config import load_config
 from graspd.daemon.service import socket_path
 from graspd.errors import InputError
-
-DEFAULT_PORT = 9847
 
 EPILOG = """\
 metrics: graspd_up, graspd_state{state}, graspd_plan_seconds (histogram),
@@ -37,28 +35,32 @@ def add_parser(subparsers: Any) -> None:
                     "/metrics (127.0.0.1 by default), and/or write them to a textfile for "
                     "the node exporter. A client of the daemon's control socket.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_server_args(p, DEFAULT_PORT)
+    add_server_args(p, "metrics")
     p.add_argument("--no-http", action="store_true", help="no HTTP exporter (textfile only)")
-    p.add_argument("--textfile", help="also write the metrics to this .prom file")
-    p.add_argument("--interval", type=float, default=15.0,
-                   help="seconds between textfile writes (default 15)")
+    p.add_argument("--textfile", help="also write the metrics to this .prom file "
+                                      "(metrics.textfile)")
+    p.add_argument("--interval", type=float,
+                   help="seconds between textfile writes (metrics.interval_s, default 15)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from graspd.view.backend import DaemonLink
     from graspd.view.metrics import Exporter, make_app, textfile_loop
-    from graspd.view.serve import check_host, serve
+    from graspd.view.serve import serve
 
-    if args.no_http and not args.textfile:
-        raise InputError("--no-http needs --textfile (nothing would be exported)")
-    if args.interval <= 0:
-        raise InputError("--interval must be > 0 seconds")
     cfg = load_config(args.config)
     logs.setup(cfg.daemon.log_level)
-    check_host("--host", args.host, args.allow_remote)
+    host, port = server_settings(args, cfg.metrics)
+    textfile_name = args.textfile or cfg.metrics.textfile
+    interval = cfg.metrics.interval_s if args.interval is None else args.interval
+    if args.no_http and not textfile_name:
+        raise InputError("--no-http needs --textfile or metrics.textfile (nothing would be "
+                         "exported)")
+    if interval <= 0:
+        raise InputError("--interval must be > 0 seconds")
     sock = socket_path(cfg, args.socket)
-    textfile = Path(os.path.expanduser(args.textfile)) if args.textfile else None
+    textfile = Path(os.path.expanduser(textfile_name)) if textfile_name else None
 
     async def main() -> int:
         exporter = Exporter(DaemonLink(sock, topics=("state", "plan", "action")))
@@ -66,12 +68,12 @@ def run(args: argparse.Namespace) -> int:
 
         async def also() -> None:
             if textfile is not None:
-                await textfile_loop(exporter, textfile, args.interval)
+                await textfile_loop(exporter, textfile, interval)
 
         if args.no_http:
             exporter.link.start()
             follow = asyncio.create_task(exporter.follow())
-            print(f"graspd metrics: writing {textfile} every {args.interval:g} s "
+            print(f"graspd metrics: writing {textfile} every {interval:g} s "
                   f"(daemon {sock})", flush=True)
             try:
                 await also()
@@ -80,10 +82,10 @@ def run(args: argparse.Namespace) -> int:
                 await exporter.link.close()
             return 0
 
-        def started(port: int) -> None:
-            print(f"graspd metrics: http://{args.host}:{port}/metrics (daemon {sock})"
+        def started(bound: int) -> None:
+            print(f"graspd metrics: http://{host}:{bound}/metrics (daemon {sock})"
                   + (f"; writing {textfile}" if textfile else ""), flush=True)
 
-        return await serve(app, args.host, args.port, started, also)
+        return await serve(app, host, port, started, also)
 
     return asyncio.run(main())

@@ -12,7 +12,11 @@ if (m) { token = decodeURIComponent(m[1]); sessionStorage.setItem("graspd-token"
 $("token").value = token;
 $("token").addEventListener("change", () => {
   token = $("token").value.trim(); sessionStorage.setItem("graspd-token", token); tokenState(); });
-function tokenState() { $("token-state").textContent = token ? "set" : "motion needs it"; }
+function tokenState() {
+  // Motion (execute, open, reset) needs the operator token; stop and E-stop never do.
+  $("token-state").textContent = token ? "set" : "motion needs it";
+  for (const b of document.querySelectorAll("button.motion")) b.disabled = !token;
+}
 tokenState();
 
 function say(text, bad) { $("message").textContent = text; $("message").style.color = bad ? "#ff8a80" : "#ffd180"; }
@@ -90,6 +94,7 @@ function showPlan(r) {
     b.textContent = "execute"; b.className = "motion"; b.onclick = () => post("execute", { rank: c.rank });
     td.appendChild(b); tr.appendChild(td); body.appendChild(tr);
   }
+  tokenState();
   const rej = plan.rejections || {};
   $("rejections").textContent = configs.length ? "" : "Nothing graspable: " + (Object.entries(rej)
     .map(([stage, why]) => stage + ": " + Object.entries(why).map(([k, n]) => k + " " + n).join(", "))
