@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from graspd.errors import ConfigError
+from graspd.errors import ConfigError, did_you_mean
 from graspd.kinematics import LinkModel
 
 
@@ -427,7 +427,7 @@ def _build(cls: type[Any], table: Mapping[str, Any], where: str) -> Any:
     kwargs: dict[str, Any] = {}
     for key, value in table.items():
         if key not in fields:
-            raise ConfigError(f"config: unknown key {where}{key}")
+            raise ConfigError(f"config: unknown key {where}{key}{did_you_mean(key, fields)}")
         hint = hints[key]
         if dataclasses.is_dataclass(hint):
             if not isinstance(value, dict):

@@ -18,8 +18,10 @@ def test_bundled_config_is_the_rendered_defaults() -> None:
 @pytest.mark.parametrize(
     ("text", "message"),
     [
-        ("[planner]\nbeta_dag = 10\n", "unknown key planner.beta_dag"),
-        ("[plannr]\n", "unknown key plannr"),
+        ("[planner]\nbeta_dag = 10\n",
+         "unknown key planner.beta_dag (did you mean 'beta_deg'?)"),
+        ("[plannr]\n", "unknown key plannr (did you mean 'planner'?)"),
+        ("[planner]\nzzz = 1\n", "unknown key planner.zzz"),
         ("[planner]\nbeta_deg = 90\n", "planner.beta_deg = 90.0 is above its maximum 45"),
         ("[planner]\nbeta_deg = -1\n", "planner.beta_deg = -1.0 is below its minimum 0.1"),
         ("[planner]\nbeta_deg = 'ten'\n", "planner.beta_deg must be a number"),
