@@ -120,6 +120,10 @@ class Exporter(Collector):
 
     def collect(self) -> Iterator[Metric]:
         s = self.status
+        scrape = GaugeMetricFamily("graspd_exporter_scrape_seconds",
+                                   "how long the previous scrape took (status call + rendering)")
+        scrape.add_metric([], self.scrape_ms / 1000.0)
+        yield scrape
         up = GaugeMetricFamily("graspd_up", "1 when the daemon answered the last status call")
         up.add_metric([], 0.0 if s is None else 1.0)
         yield up
