@@ -1,52 +1,28 @@
-"""Configuration: typed sections, strict TOML loading, command-line overrides.
+"""The configuration's sections: one frozen dataclass per ``[section]`` of the TOML file.
 
-Every tunable number lives in one of the frozen dataclasses below, with its unit in its name
-and a one-line doc in the field metadata. Loading is strict: an unknown section or key, a value
-of the wrong type or out of its range is a :class:`ConfigError` that names the key, so a typo
-never silently falls back to a default. ``config/graspd.toml`` is rendered from these classes
-(``render_toml``) and a test keeps the two identical.
+Every tunable number lives here, with its unit in its name, its one-line doc and its range in
+:func:`~graspd.config.schema.opt`; a kind with a fixed set of values is a ``Literal`` (the
+loader rejects any other). ``config/graspd.toml`` is rendered from these classes.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import math
-import tomllib
-import types
-import typing
-from collections.abc import Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
+from typing import Literal
 
+from graspd.config.schema import opt
 from graspd.errors import ConfigError
 from graspd.kinematics import LinkModel
-
-
-def opt(
-    default: Any,
-    doc: str,
-    lo: float | None = None,
-    hi: float | None = None,
-    choices: tuple[str, ...] | None = None,
-) -> Any:
-    """A config field with its one-line doc and its allowed range or choices."""
-    meta = {"doc": doc, "lo": lo, "hi": hi, "choices": choices}
-    if isinstance(default, list | dict):
-        return field(default_factory=lambda: type(default)(default), metadata=meta)
-    return field(default=default, metadata=meta)
 
 
 @dataclass(frozen=True)
 class VisionConfig:
     """Segmentation and contour extraction."""
 
-    polarity: str = opt(
-        "auto", "object vs background: auto (border decides), dark or light objects",
-        choices=("auto", "dark", "light"))
-    threshold: str = opt(
-        "otsu", "global Otsu, adaptive (Otsu after flattening uneven light) or fixed",
-        choices=("otsu", "adaptive", "fixed"))
+    polarity: Literal["auto", "dark", "light"] = opt(
+        "auto", "object vs background: auto (border decides), dark or light objects")
+    threshold: Literal["otsu", "adaptive", "fixed"] = opt(
+        "otsu", "global Otsu, adaptive (Otsu after flattening uneven light) or fixed")
     fixed_level: int = opt(128, "grey level for threshold = fixed", 0, 255)
     adaptive_degree: int = opt(
         2, "adaptive: polynomial degree of the fitted background illumination", 1, 4)
@@ -95,8 +71,8 @@ class PlannerConfig:
 class HandModelConfig:
     """Which gripper the planner constrains grasps to (paper section 5)."""
 
-    kind: str = opt("barrett", "hand model used to turn grasps into configurations",
-                    choices=("barrett", "parallel_jaw"))
+    kind: Literal["barrett", "parallel_jaw"] = opt(
+        "barrett", "hand model used to turn grasps into configurations")
     forces_in_cones: bool = opt(
         True, "feasible also needs every finger's push inside its contact's friction cone")
     contact_margin_mm: float = opt(
@@ -157,7 +133,7 @@ class ParallelJawConfig:
 class HandConfig:
     """The hand driver: which hand, over which transport."""
 
-    model: str = opt("bh8-262", "hand protocol", choices=("bh8-262", "bh8-280"))
+    model: Literal["bh8-262", "bh8-280"] = opt("bh8-262", "hand protocol")
     fake: bool = opt(False, "drive an in-process protocol-faithful fake instead of a device")
     serial_port: str = opt("/dev/ttyS0", "BH8-262 serial device")
     baud: int = opt(9600, "BH8-262 serial rate (the hand's saved BAUD x 100)", 600, 115200)
@@ -228,8 +204,8 @@ class HandConfig:
 class CameraConfig:
     """Where frames come from."""
 
-    source: str = opt("scene", "camera (OpenCV), replay (image files) or scene (synthetic)",
-                      choices=("camera", "replay", "scene"))
+    source: Literal["camera", "replay", "scene"] = opt(
+        "scene", "camera (OpenCV), replay (image files) or scene (synthetic)")
     device: str = opt("0", "camera: an OpenCV device index, a device path or a stream URL")
     width_px: int = opt(0, "camera: requested frame width (0 = the driver's default)", 0, 16384)
     height_px: int = opt(0, "camera: requested frame height (0 = the driver's default)", 0, 16384)
@@ -261,8 +237,8 @@ class SceneConfig:
 class ArmConfig:
     """The arm that carries the hand."""
 
-    kind: str = opt("fake", "fake (moves the hand in the fake world) or external (JSON lines)",
-                    choices=("fake", "external"))
+    kind: Literal["fake", "external"] = opt(
+        "fake", "fake (moves the hand in the fake world) or external (JSON lines)")
     speed_mm_s: float = opt(250.0, "fake arm: linear palm speed", 1, 5000)
     turn_speed_deg_s: float = opt(180.0, "fake arm: wrist rotation speed", 1, 5000)
     tick_s: float = opt(0.02, "fake arm: interval between palm pose updates", 0.001, 1)
@@ -308,11 +284,11 @@ class DaemonConfig:
     operator_group: str = opt(
         "graspd", "group whose members may move the hand and write properties (uid 0 and the "
         "daemon's own uid may too)")
-    planning: str = opt("on_demand", "plan when asked, or on every new frame while idle",
-                        choices=("on_demand", "continuous"))
-    planner_worker: str = opt(
+    planning: Literal["on_demand", "continuous"] = opt(
+        "on_demand", "plan when asked, or on every new frame while idle")
+    planner_worker: Literal["process", "thread"] = opt(
         "process", "plan in a worker process (the event loop never waits for the GIL) or a "
-        "thread", choices=("process", "thread"))
+        "thread")
     plan_interval_s: float = opt(1.0, "continuous planning: least time between two plans",
                                  0, 3600)
     plan_max_age_s: float = opt(120.0, "execute refuses a plan older than this (0 = no limit)",
@@ -331,8 +307,7 @@ class DaemonConfig:
                                      1, 100000)
     request_timeout_s: float = opt(60.0, "deadline of any one request (plan included)",
                                    0.1, 3600)
-    log_level: str = opt("info", "least level logged",
-                         choices=("debug", "info", "warning", "error"))
+    log_level: Literal["debug", "info", "warning", "error"] = opt("info", "least level logged")
 
 
 @dataclass(frozen=True)
@@ -351,149 +326,3 @@ class Config:
     arm: ArmConfig = field(default_factory=ArmConfig)
     executor: ExecutorConfig = field(default_factory=ExecutorConfig)
     daemon: DaemonConfig = field(default_factory=DaemonConfig)
-
-
-def _check_value(key: str, f: dataclasses.Field[Any], hint: Any, value: Any) -> Any:
-    """Type- and range-check one value; return it converted to the field's type."""
-    origin = typing.get_origin(hint)
-    if hint is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(f"config: {key} must be true or false, not {value!r}")
-    elif hint is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"config: {key} must be an integer, not {value!r}")
-    elif hint is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(f"config: {key} must be a number, not {value!r}")
-        value = float(value)
-        if not math.isfinite(value):
-            raise ConfigError(f"config: {key} must be finite, not {value!r}")
-    elif hint is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"config: {key} must be a string, not {value!r}")
-    elif origin is list:
-        if not isinstance(value, list):
-            raise ConfigError(f"config: {key} must be a list, not {value!r}")
-        (inner,) = typing.get_args(hint)
-        value = [_check_value(f"{key}[{i}]", f, inner, v) for i, v in enumerate(value)]
-    elif origin is dict:
-        if not isinstance(value, dict):
-            raise ConfigError(f"config: {key} must be a table, not {value!r}")
-    elif isinstance(hint, types.UnionType | typing._UnionGenericAlias):  # type: ignore[attr-defined]
-        # Only "X | None" is used; TOML has no null, so a present value is an X.
-        (inner,) = [a for a in typing.get_args(hint) if a is not type(None)]
-        value = _check_value(key, f, inner, value)
-    lo, hi, choices = f.metadata.get("lo"), f.metadata.get("hi"), f.metadata.get("choices")
-    if choices is not None and value not in choices:
-        raise ConfigError(f"config: {key} = {value!r} is not one of {', '.join(choices)}")
-    if isinstance(value, int | float) and not isinstance(value, bool):
-        if lo is not None and value < lo:
-            raise ConfigError(f"config: {key} = {value!r} is below its minimum {lo:g}")
-        if hi is not None and value > hi:
-            raise ConfigError(f"config: {key} = {value!r} is above its maximum {hi:g}")
-    return value
-
-
-def _build(cls: type[Any], table: Mapping[str, Any], where: str) -> Any:
-    """Build a section dataclass from a TOML table, rejecting unknown keys."""
-    hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    kwargs: dict[str, Any] = {}
-    for key, value in table.items():
-        if key not in fields:
-            raise ConfigError(f"config: unknown key {where}{key}")
-        hint = hints[key]
-        if dataclasses.is_dataclass(hint):
-            if not isinstance(value, dict):
-                raise ConfigError(f"config: [{where}{key}] must be a table")
-            kwargs[key] = _build(hint, value, f"{where}{key}.")  # type: ignore[arg-type]
-        else:
-            kwargs[key] = _check_value(f"{where}{key}", fields[key], hint, value)
-    obj = cls(**kwargs)
-    validate = getattr(obj, "validate", None)
-    if validate is not None:
-        validate()
-    return obj
-
-
-def config_from_mapping(data: Mapping[str, Any]) -> Config:
-    """Build and validate a :class:`Config` from parsed TOML."""
-    return typing.cast(Config, _build(Config, data, ""))
-
-
-def load_config(path: str | Path | None = None,
-                overrides: Mapping[str, Any] | None = None) -> Config:
-    """Load ``path`` (or the defaults when None), then apply ``{"section.key": value}`` overrides.
-
-    Overrides are what command-line flags set; they go through the same checks as the file.
-    """
-    data: dict[str, Any] = {}
-    if path is not None:
-        p = Path(path)
-        try:
-            data = tomllib.loads(p.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise ConfigError(f"config: no such file {p}") from None
-        except (OSError, UnicodeDecodeError) as err:
-            raise ConfigError(f"config: cannot read {p}: {err}") from None
-        except tomllib.TOMLDecodeError as err:
-            raise ConfigError(f"config: {p} is not valid TOML: {err}") from None
-    for dotted, value in (overrides or {}).items():
-        if value is None:
-            continue
-        *sections, key = dotted.split(".")
-        node = data
-        for s in sections:
-            node = node.setdefault(s, {})
-        node[key] = value
-    return config_from_mapping(data)
-
-
-def _toml_value(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(value, float):
-        return repr(value)
-    if isinstance(value, list):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    if isinstance(value, dict):
-        return "{" + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items()) + "}"
-    return str(value)
-
-
-def render_toml(cfg: Config | None = None) -> str:
-    """The configuration as commented TOML (what ``config/graspd.toml`` holds)."""
-    cfg = cfg or Config()
-    lines = ["# graspd configuration: every key, its default and its meaning.",
-             "# Generated by `python -m graspd.config`; loading rejects unknown keys.", ""]
-
-    def emit(obj: Any, name: str) -> None:
-        lines.append(f"[{name}]")
-        nested = []
-        for f in dataclasses.fields(obj):
-            value = getattr(obj, f.name)
-            if dataclasses.is_dataclass(value):
-                nested.append((value, f"{name}.{f.name}"))
-                continue
-            doc = f.metadata.get("doc", "")
-            rng = ""
-            if f.metadata.get("choices"):
-                rng = f" ({' | '.join(f.metadata['choices'])})"
-            elif f.metadata.get("lo") is not None or f.metadata.get("hi") is not None:
-                lo, hi = f.metadata.get("lo"), f.metadata.get("hi")
-                rng = f" [{'' if lo is None else f'{lo:g}'}..{'' if hi is None else f'{hi:g}'}]"
-            lines.append(f"# {doc}{rng}")
-            lines.append(f"{f.name} = {_toml_value(value)}")
-        lines.append("")
-        for value, sub in nested:
-            emit(value, sub)
-
-    for f in dataclasses.fields(cfg):
-        emit(getattr(cfg, f.name), f.name)
-    return "\n".join(lines)
-
-
-if __name__ == "__main__":
-    print(render_toml(), end="")
