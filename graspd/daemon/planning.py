@@ -1,11 +1,16 @@
-"""Planning off the event loop: one worker process (default) or one worker thread.
+"""The daemon's planning: the latest plan, continuous planning, and the worker that computes.
 
-A thread keeps the loop responsive only as far as the planner lets go of the GIL; a single
-long C call (numpy on small arrays, scipy) holds it for tens of milliseconds, and so delays an
-``estop`` by as much. A worker process runs the planner on the other core with its own GIL: the
-loop only pickles a frame out and a plan back. The process is spawned (no fork of a threaded
-daemon), warmed up at start (imports done before the first plan), ignores SIGINT (the daemon
-handles Ctrl-C and stops it) and is replaced if it dies.
+:class:`Planning` keeps the latest plan with its frame; concurrent requests for a fresh plan
+share the one computation running (the only place plan futures are coalesced);
+``daemon.planning = "continuous"`` plans every new frame while the executor is idle.
+
+:class:`PlannerWorker` runs the planner off the event loop: one worker process (default) or
+one worker thread. A thread keeps the loop responsive only as far as the planner lets go of the
+GIL; a single long C call (numpy on small arrays, scipy) holds it for tens of milliseconds, and
+so delays an ``estop`` by as much. A worker process runs the planner on the other core with its
+own GIL: the loop only pickles a frame out and a plan back. The process is spawned (no fork of
+a threaded daemon), warmed up at start (imports done before the first plan), ignores SIGINT
+(the daemon handles Ctrl-C and stops it) and is replaced if it dies.
 """
 
 from __future__ import annotations
@@ -15,20 +20,144 @@ import concurrent.futures
 import contextlib
 import multiprocessing
 import signal
+import time
 from collections.abc import Callable
 from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from graspd import logs
 from graspd.config import Config
+from graspd.drivers.camera import CameraError, Frame, FrameSource
 from graspd.errors import GraspdError
 from graspd.plan import Plan
 
 log = logs.get("planner")
 
 PlanFunction = Callable[[np.ndarray, Config], Plan]
+
+
+def default_plan_function(image: np.ndarray, cfg: Config) -> Plan:
+    """``pipeline.plan_image``: imported in the worker, where the planning runs."""
+    from graspd.planner.pipeline import plan_image
+
+    return plan_image(image, cfg)
+
+
+@dataclass(frozen=True)
+class PlanRecord:
+    """A plan and the frame it was computed on."""
+
+    plan: Plan
+    json: dict[str, Any]
+    frame_id: int
+    frame_time: float  # wall clock of the frame
+    frame_mono: float  # monotonic clock of the frame
+    planned_at: float  # wall clock when the plan was ready
+    compute_ms: float
+
+    def age_s(self) -> float:
+        return time.monotonic() - self.frame_mono
+
+    def summary(self) -> dict[str, Any]:
+        configs = self.plan.configurations
+        ok = [c for c in configs if c.feasible and c.reachable]
+        best = min(ok, key=lambda c: c.rank) if ok else None
+        return {"frame_id": self.frame_id, "frame_time": self.frame_time,
+                "planned_at": self.planned_at, "age_s": round(self.age_s(), 3),
+                "compute_ms": round(self.compute_ms, 2), "objects": len(self.plan.objects),
+                "configurations": len(configs), "reachable": len(ok),
+                "best": None if best is None else {"rank": best.rank, "object": best.object,
+                                                   "Q": round(best.Q, 6)}}
+
+
+class Planning:
+    """The latest plan and how it is renewed: on demand, or on every new frame while idle.
+
+    ``on_plan`` is told of every plan computed (the service publishes it); ``idle`` says
+    whether continuous planning may run now.
+    """
+
+    def __init__(self, cfg: Config, frames: FrameSource, worker: PlannerWorker,
+                 on_plan: Callable[[PlanRecord], None], idle: Callable[[], bool]) -> None:
+        self.cfg = cfg
+        self.frames = frames
+        self.worker = worker
+        self.latest: PlanRecord | None = None
+        self._on_plan = on_plan
+        self._idle = idle
+        self._running: asyncio.Future[PlanRecord] | None = None
+
+    @property
+    def computing(self) -> bool:
+        return self._running is not None and not self._running.done()
+
+    async def plan_latest(self, fresh: bool = True) -> PlanRecord:
+        """Plan on the latest frame (sharing a computation already running).
+
+        A camera in fault is the CameraError of the wait for a frame.
+        """
+        if not fresh and self.latest is not None:
+            return self.latest
+        if self._running is not None and not self._running.done():
+            return await asyncio.shield(self._running)
+        frame = self.frames.latest
+        if self.frames.fault or frame is None:
+            frame = await self.frames.wait_frame(newer_than=frame.id if frame else 0)
+        return await self._shared(frame)
+
+    async def continuous(self) -> None:
+        """Plan every new frame while idle (``daemon.planning = "continuous"``), forever."""
+        if self.cfg.daemon.planning != "continuous":
+            return
+        last = 0
+        while True:
+            if not self._idle():
+                await asyncio.sleep(0.1)
+                continue
+            try:
+                frame = await self.frames.wait_frame(newer_than=last)
+            except CameraError:  # the supervisor announces the camera's fault
+                await asyncio.sleep(min(1.0, self.cfg.camera.frame_timeout_s))
+                continue
+            last = frame.id
+            try:
+                if not self.computing:
+                    await self._shared(frame)
+            except GraspdError as err:
+                log.warning("plan_failed", frame=frame.id, error=str(err))
+            finally:
+                await asyncio.sleep(self.cfg.daemon.plan_interval_s)
+
+    async def _shared(self, frame: Frame) -> PlanRecord:
+        """Compute the plan of ``frame`` as the one computation later requests wait for."""
+        fut: asyncio.Future[PlanRecord] = asyncio.get_running_loop().create_future()
+        self._running = fut
+        try:
+            record = await self._compute(frame)
+        except BaseException as err:
+            fut.set_exception(err)
+            fut.exception()  # retrieved: nobody may be waiting
+            raise
+        fut.set_result(record)
+        return record
+
+    async def _compute(self, frame: Frame) -> PlanRecord:
+        t0 = time.perf_counter()
+        try:
+            plan, plan_json = await self.worker.plan(frame.image, self.cfg)
+        except GraspdError as err:
+            raise GraspdError(f"planning failed: {err}") from err
+        ms = (time.perf_counter() - t0) * 1000.0
+        record = PlanRecord(plan, plan_json, frame.id, frame.wall_time, frame.time, time.time(),
+                            ms)
+        self.latest = record
+        log.info("planned", frame=frame.id, ms=round(ms, 1),
+                 configurations=len(plan.configurations))
+        self._on_plan(record)
+        return record
 
 
 def _child_init() -> None:

@@ -15,7 +15,8 @@ What it guarantees, whatever a client does (``docs/socket-protocol.md``):
   (SO_PEERCRED) are logged with every state-changing request; methods marked ``operator`` are
   refused (-32003) to peers ``authorize`` rejects.
 
-The server knows nothing about hands: the service passes it a table of :class:`Method`.
+The server knows nothing about hands: the service passes it a table of :class:`Method` and
+one ``errors`` function that turns a handler's exception into the reply's code and message.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from graspd import logs
-from graspd.errors import GraspdError, HandError, HandTimeoutError, InputError
+from graspd.errors import GraspdError
 from graspd.rpc import jsonrpc
 from graspd.rpc.jsonrpc import Code, Param, RpcError
 
@@ -65,6 +66,12 @@ class Call:
 
 
 Handler = Callable[[Call, dict[str, Any]], Awaitable[Any]]
+ErrorMapper = Callable[[Exception], RpcError | None]
+"""A handler's exception -> its error reply; None leaves it to the server (timeout or bug)."""
+
+
+def _no_mapping(err: Exception) -> RpcError | None:
+    return None
 
 
 @dataclass(frozen=True)
@@ -185,6 +192,7 @@ class ControlServer:
     def __init__(self, path: str | Path, methods: Mapping[str, Method], *,
                  hello: Callable[[], Mapping[str, Any]],
                  authorize: Callable[[Peer], bool],
+                 errors: ErrorMapper = _no_mapping,
                  limits: Limits | None = None) -> None:
         self.path = Path(path)
         self.limits = limits or Limits()
@@ -195,6 +203,7 @@ class ControlServer:
                                                        doc="stop notifications of topics"))
         self._hello = hello
         self._authorize = authorize
+        self._errors = errors
         self._clients: dict[int, Client] = {}
         self._ids = itertools.count(1)
         self._server: asyncio.Server | None = None
@@ -349,19 +358,10 @@ class ControlServer:
                 value = await method.handler(Call(client.peer, client), req.params)
         except RpcError as err:
             reply = jsonrpc.error(req.id, err.code, err.message, err.data)
-        except TimeoutError as err:
-            reply = jsonrpc.error(req.id, Code.TIMEOUT, _timeout_message(req.method, err))
-        except HandError as err:
-            reply = jsonrpc.error(req.id, Code.HAND_FAULT, str(err))
-        except InputError as err:
-            reply = jsonrpc.error(req.id, Code.INVALID_PARAMS, str(err))
-        except GraspdError as err:
-            reply = jsonrpc.error(req.id, Code.INTERNAL_ERROR, str(err))
         except asyncio.CancelledError:
             raise
         except Exception as err:  # a handler bug must not take the daemon down
-            log.exception("handler_failed", method=req.method)
-            reply = jsonrpc.error(req.id, Code.INTERNAL_ERROR, f"internal error: {err}")
+            reply = self._error_reply(req, err)
         else:
             reply = jsonrpc.result(req.id, value)
         if not req.notification:
@@ -371,6 +371,17 @@ class ControlServer:
                 log.error("unencodable_result", method=req.method, error=str(err))
                 client.send(jsonrpc.error(req.id, Code.INTERNAL_ERROR,
                                           "internal error: result is not JSON"))
+
+    def _error_reply(self, req: jsonrpc.Request, err: Exception) -> dict[str, Any]:
+        """The reply for a handler's exception: the mapper's, else a timeout, else a bug."""
+        mapped = self._errors(err)
+        if mapped is not None:
+            return jsonrpc.error(req.id, mapped.code, mapped.message, mapped.data)
+        if isinstance(err, TimeoutError):
+            return jsonrpc.error(req.id, Code.TIMEOUT,
+                                 f"timeout: {req.method} did not finish in time")
+        log.exception("handler_failed", method=req.method)
+        return jsonrpc.error(req.id, Code.INTERNAL_ERROR, f"internal error: {err}")
 
     async def _subscribe(self, call: Call, params: dict[str, Any]) -> dict[str, Any]:
         topics = _topics(params)
@@ -392,12 +403,6 @@ def _topics(params: Mapping[str, Any]) -> set[str]:
         raise RpcError(Code.INVALID_PARAMS,
                        f"invalid params: unknown topic {bad[0]!r} (topics: {', '.join(TOPICS)})")
     return set(topics)
-
-
-def _timeout_message(method: str, err: BaseException) -> str:
-    if isinstance(err, HandTimeoutError) and str(err):
-        return str(err)
-    return f"timeout: {method} did not finish in time"
 
 
 def _peer(cid: int, writer: asyncio.StreamWriter) -> Peer:

@@ -15,11 +15,19 @@ from typing import Any
 import pytest
 from helpers.daemon_helpers import short_tmpdir
 
-from graspd.errors import GraspdError, HandError
+from graspd.errors import GraspdError
 from graspd.rpc import jsonrpc
 from graspd.rpc.client import RemoteError, RpcClient
-from graspd.rpc.jsonrpc import Code, Param
+from graspd.rpc.jsonrpc import Code, Param, RpcError
 from graspd.rpc.server import Call, ControlServer, Limits, Method, Peer
+
+
+class DeviceFailed(Exception):
+    """What a domain would raise; the server knows it only through the mapper it is given."""
+
+
+def map_error(err: Exception) -> RpcError | None:
+    return RpcError(Code.HAND_FAULT, str(err)) if isinstance(err, DeviceFailed) else None
 
 
 class Dummy:
@@ -53,7 +61,7 @@ class Dummy:
             return "moved"
 
         async def broken(call: Call, params: dict[str, Any]) -> Any:
-            raise HandError("hand: ERR 16 from F1")
+            raise DeviceFailed("hand: ERR 16 from F1")
 
         async def bug(call: Call, params: dict[str, Any]) -> Any:
             raise KeyError("oops")
@@ -81,7 +89,7 @@ async def served() -> AsyncIterator[tuple[ControlServer, Dummy, Path]]:
         path = d / "ctl.sock"
         srv = ControlServer(path, dummy.methods(), hello=lambda: {"proto_major": 1,
                                                                    "state": "IDLE"},
-                            authorize=lambda peer: False,
+                            authorize=lambda peer: False, errors=map_error,
                             limits=Limits(max_line_bytes=1024, client_queue_max=16,
                                           client_write_timeout_s=0.3, max_inflight=4,
                                           max_errors_per_client=5, request_timeout_s=0.5))

@@ -24,12 +24,9 @@ from graspd import logs
 from graspd.calibration import Calibration
 from graspd.config import Config, load_config
 from graspd.daemon.executor import Action, Executor, Target
-from graspd.daemon.service import (
-    PlanFunction,
-    default_hand_factory,
-    default_plan_function,
-    pick_configuration,
-)
+from graspd.daemon.methods import pick_configuration
+from graspd.daemon.planning import PlanFunction, default_plan_function
+from graspd.daemon.service import default_hand_factory
 from graspd.drivers.arm import make_arm
 from graspd.errors import GraspdError
 from graspd.fake.scene import build_world, place, scene_source
