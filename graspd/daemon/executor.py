@@ -71,6 +71,10 @@ class State(enum.StrEnum):
     ESTOP = "ESTOP"
 
 
+# A pose read back at the approach height may differ from it by float noise (an external
+# controller's JSON); below by more than this, the arm rises first.
+RISE_TOLERANCE_MM = 1e-6
+
 MOVING = frozenset({State.INITIALIZING, State.PRESHAPING, State.APPROACHING, State.CLOSING,
                     State.HOLDING, State.LIFTING, State.RELEASING})
 
@@ -197,8 +201,7 @@ class Executor:
 
         Runs as the executor's task, so an E-stop during initialisation cancels it.
         """
-        if self.busy:
-            raise Refused(Refusal.BUSY, f"busy: {self.state.value}")
+        self._refuse(estop=False)
         self._set(State.INITIALIZING)
         task = asyncio.create_task(self._run(self._initialize()), name="executor-init")
         self._task = task
@@ -216,10 +219,7 @@ class Executor:
             async with asyncio.timeout(self.cfg.stop_timeout_s):
                 await self.arm.close()
         await self.arm.connect()
-        pose = await self.arm.pose()
-        if pose.z_mm < self.arm_cfg.approach_height_mm:
-            await self.arm.move_to(pose.with_(z_mm=self.arm_cfg.approach_height_mm),
-                                   self.cfg.step_deadline_s)
+        await self._rise_to_approach()
         await self.arm.move_to(self.home(), self.cfg.step_deadline_s)
         if self.state is State.INITIALIZING:
             self._set(State.IDLE)
@@ -273,11 +273,9 @@ class Executor:
 
     def release(self) -> Action:
         """Open the hand: from HELD put the object down first; from IDLE just open."""
-        if self.state is State.ESTOP:
-            raise Refused(Refusal.ESTOP, f"E-stop latched ({self.reason}); reset first")
+        self._refuse(busy=False)
         if self.state not in (State.HELD, State.IDLE):
-            if self.busy:
-                raise Refused(Refusal.BUSY, f"busy: {self.state.value}; stop first")
+            self._refuse(estop=False, then="; stop first")
             raise Refused(Refusal.STATE, f"cannot open in {self.state.value}; reset first")
         held = self.state is State.HELD
         action = Action(next(self._ids), "release", None, time.monotonic())
@@ -312,8 +310,7 @@ class Executor:
 
     async def reset(self) -> bool:
         """Leave FAULT / ESTOP (or re-initialise from IDLE): INITIALIZING, then IDLE or FAULT."""
-        if self.busy:
-            raise Refused(Refusal.BUSY, f"busy: {self.state.value}; stop first")
+        self._refuse(estop=False, then="; stop first")
         if self.state is State.HELD:
             raise Refused(Refusal.STATE, "holding an object: open first")
         self.reason = None
@@ -337,15 +334,13 @@ class Executor:
 
     async def get_property(self, motor: Motor | None, name: str) -> int:
         """Read a property between actions (waits for a health check, not for an action)."""
-        if self.busy:
-            raise Refused(Refusal.BUSY, f"busy: {self.state.value}")
+        self._refuse(estop=False)
         async with self._between_actions():
             return await self._guard_link(self.hand.get_property(motor, name))
 
     async def set_property(self, motor: Motor | None, name: str, value: int) -> None:
         """Write a property, only in IDLE."""
-        if self.state is State.ESTOP:
-            raise Refused(Refusal.ESTOP, f"E-stop latched ({self.reason}); reset first")
+        self._refuse(busy=False)
         if self.state is not State.IDLE:
             raise Refused(Refusal.BUSY if self.busy else Refusal.STATE,
                           f"properties are written only in IDLE, not {self.state.value}")
@@ -362,10 +357,9 @@ class Executor:
             async with asyncio.timeout(self.cfg.stop_timeout_s + 1.0):
                 await self._hand_lock.acquire()
         except TimeoutError:
-            raise Refused(Refusal.BUSY, f"busy: {self.state.value}") from None
+            raise self._busy() from None
         try:
-            if self.busy:
-                raise Refused(Refusal.BUSY, f"busy: {self.state.value}")
+            self._refuse(estop=False)
             yield
         finally:
             self._hand_lock.release()
@@ -437,10 +431,7 @@ class Executor:
         await self.hand.preshape(spread_deg, finger_deg, self.hand_cfg.preshape_deadline_s)
 
     async def _do_approach(self, above: Pose, down: Pose) -> None:
-        now = await self.arm.pose()
-        if now.z_mm < self.arm_cfg.approach_height_mm - 1e-6:
-            await self.arm.move_to(now.with_(z_mm=self.arm_cfg.approach_height_mm),
-                                   self.cfg.step_deadline_s)
+        await self._rise_to_approach()
         await self.arm.move_to(above, self.cfg.step_deadline_s)
         await self.arm.move_to(down, self.cfg.step_deadline_s)
 
@@ -467,10 +458,7 @@ class Executor:
             await self.arm.move_to(pose.with_(z_mm=self.arm_cfg.grasp_height_mm),
                                    self.cfg.step_deadline_s)
         await self.hand.open(self.hand_cfg.open_deadline_s)
-        now = await self.arm.pose()
-        if now.z_mm < self.arm_cfg.approach_height_mm:
-            await self.arm.move_to(now.with_(z_mm=self.arm_cfg.approach_height_mm),
-                                   self.cfg.step_deadline_s)
+        await self._rise_to_approach()
         await self.arm.move_to(self.home(), self.cfg.step_deadline_s)
 
     # -- checks -----------------------------------------------------------------------------
@@ -511,17 +499,33 @@ class Executor:
                 slips.append(f"{m.name} slipped {moved:.1f} deg")
         return slips
 
+    async def _rise_to_approach(self) -> None:
+        """Straight up to the approach height when below it: the arm never moves sideways
+        near the table."""
+        now = await self.arm.pose()
+        if now.z_mm < self.arm_cfg.approach_height_mm - RISE_TOLERANCE_MM:
+            await self.arm.move_to(now.with_(z_mm=self.arm_cfg.approach_height_mm),
+                                   self.cfg.step_deadline_s)
+
     def _inner_deg(self, extension_mm: float) -> float:
         lo, hi = self.link.min_extension_mm, self.link.max_extension_mm
         return self.link.inner_deg(min(hi, max(lo, extension_mm)))
 
     # -- machinery --------------------------------------------------------------------------
 
-    def _require_idle(self, what: str) -> None:
-        if self.state is State.ESTOP:
+    def _refuse(self, *, estop: bool = True, busy: bool = True, then: str = "") -> None:
+        """The one guard before a request: refuse while the E-stop is latched (``estop``) or
+        while something moves (``busy``; ``then`` ends the message). Nothing has moved."""
+        if estop and self.state is State.ESTOP:
             raise Refused(Refusal.ESTOP, f"E-stop latched ({self.reason}); reset first")
-        if self.busy:
-            raise Refused(Refusal.BUSY, f"busy: {self.state.value}")
+        if busy and self.busy:
+            raise self._busy(then)
+
+    def _busy(self, then: str = "") -> Refused:
+        return Refused(Refusal.BUSY, f"busy: {self.state.value}{then}")
+
+    def _require_idle(self, what: str) -> None:
+        self._refuse()
         if self.state is not State.IDLE:
             extra = f" ({self.reason})" if self.reason else ""
             raise Refused(Refusal.STATE, f"cannot {what} in {self.state.value}{extra}")

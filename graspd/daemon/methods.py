@@ -18,6 +18,7 @@ import cv2
 import numpy as np
 
 from graspd import __version__, logs
+from graspd.checks import is_number
 from graspd.daemon.executor import Refusal, Refused, State, Target
 from graspd.drivers.api import Motor
 from graspd.drivers.camera import CameraError
@@ -25,15 +26,12 @@ from graspd.errors import GraspdError, HandError, HandTimeoutError, InputError
 from graspd.plan import Configuration, Plan
 from graspd.rpc import jsonrpc
 from graspd.rpc.jsonrpc import Code, Param, RpcError
-from graspd.rpc.server import Call, Method, Peer
+from graspd.rpc.server import TOPICS, Call, Method, Peer
 
 if TYPE_CHECKING:
     from graspd.daemon.service import Service
 
 log = logs.get("service")
-
-TOPICS = ["state", "plan", "action"]
-
 
 class SocketMethods:
     """The method table, hello, access check and error mapping of one service."""
@@ -144,8 +142,7 @@ class SocketMethods:
         if "object" in params and "near_px" in params:
             raise RpcError(Code.INVALID_PARAMS, "invalid params: give object or near_px, not both")
         near = params.get("near_px")
-        if near is not None and (len(near) != 2 or not all(
-                isinstance(v, int | float) and not isinstance(v, bool) for v in near)):
+        if near is not None and (len(near) != 2 or not all(map(is_number, near))):
             raise RpcError(Code.INVALID_PARAMS, "invalid params: near_px must be [x, y]")
         continuous = self.svc.cfg.daemon.planning == "continuous"
         fresh = params.get("fresh", not continuous)

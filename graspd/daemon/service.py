@@ -52,7 +52,7 @@ from graspd.drivers.camera import FrameSource, make_source
 from graspd.errors import GraspdError
 from graspd.fake.scene import build_world, scene_source
 from graspd.fake.world import World
-from graspd.rpc.server import Client, ControlServer, Limits
+from graspd.rpc.server import BindError, Client, ControlServer, Limits
 
 log = logs.get("service")
 
@@ -135,7 +135,7 @@ class Service:
                 loop.add_signal_handler(signum, self.request_stop)
         tasks: list[asyncio.Task[None]] = []
         try:
-            await self.server.start()
+            await self._bind()
             self.planner.start()
             self.frames.start()
             # The watchdog runs from here: HI may take longer than WatchdogSec.
@@ -177,6 +177,13 @@ class Service:
             sys.setswitchinterval(switch_s)
             log.info("stopped")
         return 0
+
+    async def _bind(self) -> None:
+        """Start the control server; a socket that cannot be bound fails the start."""
+        try:
+            await self.server.start()
+        except BindError as err:
+            raise GraspdError(str(err)) from err
 
     # -- supervision ------------------------------------------------------------------------
 

@@ -17,16 +17,15 @@ import json
 from pathlib import Path
 from typing import Any
 
-from graspd.errors import GraspdError
 from graspd.rpc import jsonrpc
 from graspd.rpc.jsonlines import JsonLinesPeer, LinkLost
 
 
-class DaemonUnavailable(GraspdError):
+class DaemonUnavailable(Exception):
     """No daemon answers at the socket path."""
 
 
-class RemoteError(GraspdError):
+class RemoteError(Exception):
     """The daemon answered with an error."""
 
     def __init__(self, code: int, message: str, data: Any = None) -> None:

@@ -12,6 +12,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from graspd.checks import out_of_range
+
 PROTOCOL_MAJOR = 1
 PROTOCOL_MINOR = 0
 
@@ -159,8 +161,7 @@ def check_params(method: str, params: Mapping[str, Any], spec: Mapping[str, Para
             raise RpcError(Code.INVALID_PARAMS,
                            f"invalid params: {method} {name!r} must be one of "
                            f"{', '.join(map(str, p.choices))}")
-        number = isinstance(value, int | float) and not isinstance(value, bool)
-        if number and ((p.lo is not None and value < p.lo) or (p.hi is not None and value > p.hi)):
+        if out_of_range(value, p.lo, p.hi) is not None:
             raise RpcError(Code.INVALID_PARAMS,
                            f"invalid params: {method} {name!r} = {value!r} is out of range")
 

@@ -34,13 +34,16 @@ from pathlib import Path
 from typing import Any
 
 from graspd import logs
-from graspd.errors import GraspdError
 from graspd.rpc import jsonrpc
 from graspd.rpc.jsonrpc import Code, Param, RpcError
 
 log = logs.get("server")
 
 TOPICS = ("state", "plan", "action")
+
+
+class BindError(Exception):
+    """The control socket cannot be bound; the message is one line naming the path."""
 
 
 @dataclass(frozen=True)
@@ -214,7 +217,8 @@ class ControlServer:
         return list(self._clients.values())
 
     async def start(self) -> None:
-        """Bind the socket (mode 0660) and accept; a live socket already at the path is an error."""
+        """Bind the socket (mode 0660) and accept; BindError beside a live socket, or when the
+        path cannot be bound."""
         _remove_stale_socket(self.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         old = os.umask(0o117)
@@ -222,7 +226,7 @@ class ControlServer:
             self._server = await asyncio.start_unix_server(
                 self._serve, path=str(self.path), limit=self.limits.max_line_bytes)
         except OSError as err:
-            raise GraspdError(f"cannot bind control socket {self.path}: {err.strerror}") from err
+            raise BindError(f"cannot bind control socket {self.path}: {err.strerror}") from err
         finally:
             os.umask(old)
         log.info("socket_listening", path=str(self.path))
@@ -420,7 +424,7 @@ def _remove_stale_socket(path: Path) -> None:
     if not path.exists() and not path.is_symlink():
         return
     if not path.is_socket():
-        raise GraspdError(f"cannot bind control socket {path}: exists and is not a socket")
+        raise BindError(f"cannot bind control socket {path}: exists and is not a socket")
     probe = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     try:
         probe.settimeout(0.5)
@@ -430,7 +434,7 @@ def _remove_stale_socket(path: Path) -> None:
             with contextlib.suppress(FileNotFoundError):
                 path.unlink()
             return
-        raise GraspdError(f"cannot bind control socket {path}: {err.strerror}") from err
+        raise BindError(f"cannot bind control socket {path}: {err.strerror}") from err
     finally:
         probe.close()
-    raise GraspdError(f"cannot bind control socket {path}: another graspd is listening there")
+    raise BindError(f"cannot bind control socket {path}: another graspd is listening there")

@@ -15,11 +15,10 @@ from typing import Any
 import pytest
 from helpers.daemon_helpers import short_tmpdir
 
-from graspd.errors import GraspdError
 from graspd.rpc import jsonrpc
 from graspd.rpc.client import RemoteError, RpcClient
 from graspd.rpc.jsonrpc import Code, Param, RpcError
-from graspd.rpc.server import Call, ControlServer, Limits, Method, Peer
+from graspd.rpc.server import BindError, Call, ControlServer, Limits, Method, Peer
 
 
 class DeviceFailed(Exception):
@@ -337,7 +336,7 @@ async def test_fifty_concurrent_clients_are_all_served(served: Any) -> None:
 async def test_a_live_socket_is_not_taken_over_and_a_stale_one_is(served: Any) -> None:
     _, dummy, path = served
     second = ControlServer(path, dummy.methods(), hello=dict, authorize=lambda p: True)
-    with pytest.raises(GraspdError, match="another graspd"):
+    with pytest.raises(BindError, match="another graspd"):
         await second.start()
     with short_tmpdir() as d:
         stale = d / "stale.sock"
