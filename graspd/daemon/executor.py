@@ -47,8 +47,16 @@ from typing import Any, TypeVar
 from graspd import logs
 from graspd.config import ArmConfig, ExecutorConfig, HandConfig
 from graspd.drivers.api import FINGERS, CloseParams, FingerResult, Hand, Motor, StopReason
-from graspd.drivers.arm import Arm, ArmError, Pose
-from graspd.errors import CommunicationError, GraspdError, HandError, InputError
+from graspd.drivers.arm import Arm, Pose
+from graspd.errors import (
+    ArmError,
+    CommunicationError,
+    GraspdError,
+    HandError,
+    InputError,
+    Refusal,
+    Refused,
+)
 from graspd.plan import Configuration
 
 log = logs.get("executor")
@@ -77,23 +85,6 @@ RISE_TOLERANCE_MM = 1e-6
 
 MOVING = frozenset({State.INITIALIZING, State.PRESHAPING, State.APPROACHING, State.CLOSING,
                     State.HOLDING, State.LIFTING, State.RELEASING})
-
-
-class Refusal(enum.StrEnum):
-    """Why a request was refused without anything moving."""
-
-    ESTOP = "estop"  # E-stop latched
-    BUSY = "busy"  # something is moving
-    STATE = "state"  # not in a state where this applies
-    TARGET = "target"  # the configuration cannot be executed
-
-
-class Refused(GraspdError):
-    """A request the executor will not carry out; nothing was changed."""
-
-    def __init__(self, why: Refusal, message: str) -> None:
-        super().__init__(message)
-        self.why = why
 
 
 class StepFailed(GraspdError):

@@ -19,10 +19,17 @@ import numpy as np
 
 from graspd import __version__, logs
 from graspd.checks import is_number
-from graspd.daemon.executor import Refusal, Refused, State, Target
+from graspd.daemon.executor import State, Target
 from graspd.drivers.api import Motor
-from graspd.drivers.camera import CameraError
-from graspd.errors import GraspdError, HandError, HandTimeoutError, InputError
+from graspd.errors import (
+    CameraError,
+    GraspdError,
+    HandError,
+    HandTimeoutError,
+    InputError,
+    Refusal,
+    Refused,
+)
 from graspd.plan import Configuration, Plan
 from graspd.rpc import jsonrpc
 from graspd.rpc.jsonrpc import Code, Param, RpcError

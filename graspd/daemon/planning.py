@@ -30,8 +30,8 @@ import numpy as np
 
 from graspd import logs
 from graspd.config import Config
-from graspd.drivers.camera import CameraError, Frame, FrameSource
-from graspd.errors import GraspdError
+from graspd.drivers.camera import Frame, FrameSource
+from graspd.errors import CameraError, GraspdError
 from graspd.plan import Plan
 
 log = logs.get("planner")

@@ -24,19 +24,11 @@ from dataclasses import dataclass
 from typing import Any
 
 from graspd.config import ArmConfig
-from graspd.errors import GraspdError
+from graspd.errors import ArmError, ArmTimeoutError
 from graspd.fake.world import World
 from graspd.rpc.jsonlines import JsonLinesPeer, LinkLost
 
 ARM_PROTOCOL_VERSION = 1
-
-
-class ArmError(GraspdError):
-    """The arm failed, refused a move, or the link to its controller is gone."""
-
-
-class ArmTimeoutError(ArmError, TimeoutError):
-    """A move did not finish within its deadline."""
 
 
 @dataclass(frozen=True)

@@ -30,7 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 from graspd import logs
 from graspd.calibration import Calibration
 from graspd.config import CameraConfig
-from graspd.errors import GraspdError, InputError
+from graspd.errors import CameraError, GraspdError, InputError, SourceEnded
 from graspd.vision.io import read_image, to_grey
 from graspd.vision.render import render_polygons
 
@@ -38,14 +38,6 @@ log = logs.get("frames")
 
 Grey = NDArray[np.uint8]
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm")
-
-
-class CameraError(GraspdError):
-    """The frame source cannot be opened or stopped delivering frames."""
-
-
-class SourceEnded(CameraError):
-    """A finite source (replay without looping) has no more frames."""
 
 
 @dataclass(frozen=True)

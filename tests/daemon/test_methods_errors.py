@@ -8,17 +8,19 @@ from typing import Any, cast
 import pytest
 
 from graspd.config import Config
-from graspd.daemon.executor import Refusal, Refused, State
+from graspd.daemon.executor import State
 from graspd.daemon.methods import SocketMethods
 from graspd.daemon.service import Service
-from graspd.drivers.arm import ArmTimeoutError
-from graspd.drivers.camera import CameraError
 from graspd.errors import (
+    ArmTimeoutError,
+    CameraError,
     CommunicationError,
     GraspdError,
     HandFaultError,
     HandTimeoutError,
     InputError,
+    Refusal,
+    Refused,
 )
 from graspd.rpc.jsonrpc import Code
 
