@@ -25,12 +25,13 @@ import os
 import sys
 import time
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 from graspd.config import Config, load_config
+from graspd.daemon.wire import ActionDone, PlanResult, Status
 from graspd.errors import GraspdError
 from graspd.rpc.client import DaemonUnavailable, RemoteError, RpcClient
-from graspd.rpc.jsonrpc import Code
+from graspd.rpc.jsonrpc import Code, Notification
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_UNAVAILABLE = 0, 1, 2, 3
 
@@ -55,7 +56,7 @@ def default_socket(config: str | None) -> str:
 
 # -- formatting -------------------------------------------------------------------------------
 
-def format_status(s: dict[str, Any]) -> str:
+def format_status(s: Status) -> str:
     lines = [f"state:   {s['state']}" + (f" ({s['reason']})" if s.get("reason") else "")]
     lines.append(f"hand:    {s.get('hand')}{' (fake)' if s.get('fake') else ''}")
     cam = s.get("camera") or {}
@@ -84,7 +85,7 @@ def format_status(s: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def format_plan(result: dict[str, Any], limit: int = 10) -> str:
+def format_plan(result: PlanResult, limit: int = 10) -> str:
     plan = result["plan"]
     configs = plan.get("configurations", [])
     head = (f"frame {result['frame_id']} ({result['age_s']:.1f} s old, planned in "
@@ -108,7 +109,7 @@ def format_plan(result: dict[str, Any], limit: int = 10) -> str:
     return "\n".join(lines)
 
 
-def format_event(n: dict[str, Any]) -> str:
+def format_event(n: Notification) -> str:
     method, p = n.get("method"), n.get("params", {})
     stamp = time.strftime("%H:%M:%S")
     if method == "state":
@@ -129,7 +130,7 @@ def format_event(n: dict[str, Any]) -> str:
     return f"{stamp} {method} {json.dumps(p)}"
 
 
-def format_steps(done: dict[str, Any]) -> str:
+def format_steps(done: ActionDone) -> str:
     lines = []
     for s in done.get("steps", []):
         dur = s.get("duration_ms")
@@ -140,7 +141,7 @@ def format_steps(done: dict[str, Any]) -> str:
 # -- commands ---------------------------------------------------------------------------------
 
 async def follow_action(client: RpcClient, action: int, timeout_s: float,
-                        quiet: bool = False) -> dict[str, Any]:
+                        quiet: bool = False) -> ActionDone:
     """Print an action's progress until it is done; its final notification."""
     end = time.monotonic() + timeout_s
     while True:
@@ -151,7 +152,7 @@ async def follow_action(client: RpcClient, action: int, timeout_s: float,
         if not quiet:
             print(format_event(n), flush=True)
         if p.get("event") == "done":
-            return dict(p)
+            return cast(ActionDone, p)
 
 
 async def run_command(args: argparse.Namespace) -> int:

@@ -46,6 +46,14 @@ from typing import Any, TypeVar
 
 from graspd import logs
 from graspd.config import ArmConfig, ExecutorConfig, HandConfig
+from graspd.daemon.wire import (
+    ActionDone,
+    ActionEvent,
+    ActionJson,
+    ExecutorStatus,
+    StateChange,
+    StepJson,
+)
 from graspd.drivers.api import FINGERS, CloseParams, FingerResult, Hand, Motor, StopReason
 from graspd.drivers.arm import Arm, Pose
 from graspd.errors import (
@@ -65,6 +73,8 @@ T = TypeVar("T")
 
 
 class State(enum.StrEnum):
+    """The executor's states (DESIGN section 6); the values are the socket's state names."""
+
     DISCONNECTED = "DISCONNECTED"
     INITIALIZING = "INITIALIZING"
     IDLE = "IDLE"
@@ -77,6 +87,23 @@ class State(enum.StrEnum):
     RELEASING = "RELEASING"
     FAULT = "FAULT"
     ESTOP = "ESTOP"
+
+
+class Kind(enum.StrEnum):
+    """What an action does."""
+
+    GRASP = "grasp"
+    RELEASE = "release"
+
+
+class Verdict(enum.StrEnum):
+    """How an action ended (``docs/socket-protocol.md``, ``execute`` and ``open``)."""
+
+    HELD = "held"  # the object is held up
+    DROPPED = "dropped"  # the grip was lost while lifting
+    FAILED = "failed"  # contacts or grip did not match the plan, or a fault
+    ABORTED = "aborted"  # stopped or E-stopped while running
+    RELEASED = "released"  # put down and opened
 
 
 # A pose read back at the approach height may differ from it by float noise (an external
@@ -107,7 +134,7 @@ class Step:
     duration_ms: float | None = None
     detail: dict[str, Any] = field(default_factory=dict)
 
-    def to_json(self) -> dict[str, Any]:
+    def to_json(self) -> StepJson:
         return {"state": self.state.value, "started_ms": round(self.started_ms, 2),
                 "duration_ms": None if self.duration_ms is None else round(self.duration_ms, 2),
                 "detail": self.detail}
@@ -115,14 +142,14 @@ class Step:
 
 @dataclass
 class Action:
-    """One grasp (``kind`` "grasp") or release (``kind`` "release") and how it went."""
+    """One grasp or release and how it went."""
 
     id: int
-    kind: str
+    kind: Kind
     target: Target | None
     started: float  # time.monotonic()
     steps: list[Step] = field(default_factory=list)
-    verdict: str | None = None  # held | dropped | failed | aborted | released
+    verdict: Verdict | None = None
     reason: str | None = None
 
     @property
@@ -132,10 +159,10 @@ class Action:
     def elapsed_ms(self) -> float:
         return (time.monotonic() - self.started) * 1000.0
 
-    def to_json(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"action": self.id, "kind": self.kind, "done": self.done,
-                               "verdict": self.verdict, "reason": self.reason,
-                               "steps": [s.to_json() for s in self.steps]}
+    def to_json(self) -> ActionJson:
+        out: ActionJson = {"action": self.id, "kind": self.kind.value, "done": self.done,
+                           "verdict": None if self.verdict is None else self.verdict.value,
+                           "reason": self.reason, "steps": [s.to_json() for s in self.steps]}
         if self.target is not None:
             out["rank"] = self.target.rank
             out["frame_id"] = self.target.frame_id
@@ -143,7 +170,8 @@ class Action:
         return out
 
 
-Listener = Callable[[str, dict[str, Any]], None]
+Listener = Callable[[str, StateChange | ActionEvent], None]
+"""``(topic, params)``: topic "state" with a StateChange, "action" with an ActionEvent."""
 
 
 class Executor:
@@ -176,7 +204,7 @@ class Executor:
     def busy(self) -> bool:
         return self.state in MOVING or (self._task is not None and not self._task.done())
 
-    def status(self) -> dict[str, Any]:
+    def status(self) -> ExecutorStatus:
         return {"state": self.state.value, "reason": self.reason,
                 "estop": self.state is State.ESTOP, "hand": self.hand.model,
                 "action": self.action.to_json() if self.action else None}
@@ -257,7 +285,7 @@ class Executor:
         """Start a grasp; returns at once with the action (progress goes to the listener)."""
         self._require_idle("execute")
         self.check_target(target)
-        action = Action(next(self._ids), "grasp", target, time.monotonic())
+        action = Action(next(self._ids), Kind.GRASP, target, time.monotonic())
         self.action = action
         self._start(self._grasp(action), State.PRESHAPING)
         return action
@@ -269,7 +297,7 @@ class Executor:
             self._refuse(estop=False, then="; stop first")
             raise Refused(Refusal.STATE, f"cannot open in {self.state.value}; reset first")
         held = self.state is State.HELD
-        action = Action(next(self._ids), "release", None, time.monotonic())
+        action = Action(next(self._ids), Kind.RELEASE, None, time.monotonic())
         self.action = action
         self._start(self._release(action, put_down=held), State.RELEASING)
         return action
@@ -283,7 +311,7 @@ class Executor:
         await asyncio.sleep(0)  # let the cancelled task unwind out of the driver
         await self._stop_all()
         await self._cancel_task()
-        self._finish_running("aborted", f"E-stop in {previous.value}")
+        self._finish_running(Verdict.ABORTED, f"E-stop in {previous.value}")
 
     async def stop(self, source: str = "request") -> None:
         """Stop at once; a running action is aborted and the executor enters FAULT."""
@@ -297,7 +325,7 @@ class Executor:
             return
         if running or previous is State.HELD:
             self._set(State.FAULT, f"stopped by {source} in {previous.value}")
-            self._finish_running("aborted", f"stopped in {previous.value}")
+            self._finish_running(Verdict.ABORTED, f"stopped in {previous.value}")
 
     async def reset(self) -> bool:
         """Leave FAULT / ESTOP (or re-initialise from IDLE): INITIALIZING, then IDLE or FAULT."""
@@ -378,7 +406,7 @@ class Executor:
         action.steps[-1].detail["fingers"] = contacts
         self.last_contacts = contacts
         if problems:
-            await self._give_up(action, "failed", "contacts do not match the plan: "
+            await self._give_up(action, Verdict.FAILED, "contacts do not match the plan: "
                                 + "; ".join(problems))
             return
 
@@ -387,32 +415,33 @@ class Executor:
         weak = [f"{m.name} strain {held_at[1][m]} < {self.hold_strain_min}"
                 for m in FINGERS if held_at[1][m] < self.hold_strain_min]
         if weak:
-            await self._give_up(action, "failed", "no grip after closing: " + "; ".join(weak))
+            await self._give_up(action, Verdict.FAILED, "no grip after closing: " + "; ".join(weak))
             return
 
         lifted = await self._step(action, State.LIFTING, self._do_lift(down), {})
         action.steps[-1].detail.update(_readings(lifted))
         slips = self._check_grip(held_at, lifted)
         if slips:
-            await self._give_up(action, "dropped", "grip lost while lifting: " + "; ".join(slips))
+            await self._give_up(action, Verdict.DROPPED,
+                                "grip lost while lifting: " + "; ".join(slips))
             return
         self._set(State.HELD, action=action)
-        self._finish(action, "held", None)
+        self._finish(action, Verdict.HELD, None)
 
     async def _release(self, action: Action, put_down: bool) -> None:
         pose = await self.arm.pose()
         await self._step(action, State.RELEASING, self._do_release(pose, put_down),
                          {"put_down": put_down})
         self._set(State.IDLE, action=action)
-        self._finish(action, "released", None)
+        self._finish(action, Verdict.RELEASED, None)
 
-    async def _give_up(self, action: Action, verdict: str, reason: str) -> None:
+    async def _give_up(self, action: Action, verdict: Verdict, reason: str) -> None:
         """A grasp that did not work: open, retract, IDLE, and say why."""
-        log.warning("grasp_" + verdict, action=action.id, reason=reason)
+        log.warning("grasp_" + verdict.value, action=action.id, reason=reason)
         action.reason = reason
         pose = await self.arm.pose()
         await self._step(action, State.RELEASING, self._do_release(pose, put_down=False),
-                         {"after": verdict})
+                         {"after": verdict.value})
         self._set(State.IDLE, action=action)
         self._finish(action, verdict, reason)
 
@@ -566,7 +595,7 @@ class Executor:
             self._set(State.FAULT, f"initialisation failed: {reason}")
             return
         self._set(State.FAULT, f"{failed_in.value}: {reason}", action=self.action)
-        self._finish_running("failed", f"fault in {failed_in.value}: {reason}")
+        self._finish_running(Verdict.FAILED, f"fault in {failed_in.value}: {reason}")
 
     async def _stop_all(self) -> None:
         """Stop hand and arm concurrently, each under the stop deadline; never raises."""
@@ -601,20 +630,21 @@ class Executor:
             self._set(State.FAULT, f"hand lost: {_why(err)}")
             raise
 
-    def _finish_running(self, verdict: str, reason: str) -> None:
+    def _finish_running(self, verdict: Verdict, reason: str) -> None:
         if self.action is not None and not self.action.done:
             self._finish(self.action, verdict, reason)
 
-    def _finish(self, action: Action, verdict: str, reason: str | None) -> None:
+    def _finish(self, action: Action, verdict: Verdict, reason: str | None) -> None:
         action.verdict = verdict
         action.reason = reason
         step = action.steps[-1] if action.steps else None
         if step is not None and step.duration_ms is None:
             step.duration_ms = action.elapsed_ms() - step.started_ms
-        log.info("action_done", action=action.id, kind=action.kind, verdict=verdict,
+        log.info("action_done", action=action.id, kind=action.kind.value, verdict=verdict.value,
                  reason=reason, elapsed_ms=round(action.elapsed_ms(), 1))
-        self._emit("action", {"action": action.id, "state": self.state.value, "event": "done",
-                              "t_ms": round(action.elapsed_ms(), 2), **action.to_json()})
+        done: ActionDone = {"action": action.id, "state": self.state.value, "event": "done",
+                            "t_ms": round(action.elapsed_ms(), 2), **action.to_json()}
+        self._emit("action", done)
 
     def _set(self, state: State, reason: str | None = None, action: Action | None = None) -> None:
         previous = self.state
@@ -629,7 +659,7 @@ class Executor:
                              "reason": reason if reason is not None else self.reason,
                              "action": action.id if action else None})
 
-    def _emit(self, topic: str, params: dict[str, Any]) -> None:
+    def _emit(self, topic: str, params: StateChange | ActionEvent) -> None:
         if self.listener is not None:
             try:
                 self.listener(topic, params)

@@ -20,6 +20,15 @@ import numpy as np
 from graspd import __version__, logs
 from graspd.checks import is_number
 from graspd.daemon.executor import State, Target
+from graspd.daemon.wire import (
+    ExecuteResult,
+    Hello,
+    OpenResult,
+    PlanResult,
+    PropertyResult,
+    StateResult,
+    Status,
+)
 from graspd.drivers.api import Motor
 from graspd.errors import (
     CameraError,
@@ -71,7 +80,7 @@ class SocketMethods:
                                operator=True, changes_state=True, doc="write a property"),
         }
 
-    def hello(self) -> dict[str, Any]:
+    def hello(self) -> Hello:
         svc = self.svc
         return {"server": "graspd", "version": __version__,
                 "proto_major": jsonrpc.PROTOCOL_MAJOR, "proto_minor": jsonrpc.PROTOCOL_MINOR,
@@ -125,7 +134,7 @@ class SocketMethods:
 
     # -- the methods ------------------------------------------------------------------------
 
-    async def status(self, call: Call, params: dict[str, Any]) -> Any:
+    async def status(self, call: Call, params: dict[str, Any]) -> Status:
         svc = self.svc
         latest = svc.frames.latest
         record = svc.planning.latest
@@ -141,11 +150,11 @@ class SocketMethods:
             "plan": None if record is None else record.summary(),
             "planning": {"mode": svc.cfg.daemon.planning,
                          "computing": svc.planning.computing},
-            "loop_lag_ms": dict(svc.loop_lag_ms),
+            "loop_lag_ms": svc.loop_lag_ms.copy(),
             "clients": len(svc.server.clients),
         }
 
-    async def plan(self, call: Call, params: dict[str, Any]) -> Any:
+    async def plan(self, call: Call, params: dict[str, Any]) -> PlanResult:
         if "object" in params and "near_px" in params:
             raise RpcError(Code.INVALID_PARAMS, "invalid params: give object or near_px, not both")
         near = params.get("near_px")
@@ -169,7 +178,7 @@ class SocketMethods:
                 "age_s": round(record.age_s(), 3), "compute_ms": round(record.compute_ms, 2),
                 "object": selected, "plan": plan_json}
 
-    async def execute(self, call: Call, params: dict[str, Any]) -> Any:
+    async def execute(self, call: Call, params: dict[str, Any]) -> ExecuteResult:
         svc = self.svc
         record = svc.planning.latest
         if record is None:
@@ -191,36 +200,36 @@ class SocketMethods:
         return {"action": action.id, "rank": config.rank, "frame_id": record.frame_id,
                 "object": config.object, "state": svc.executor.state.value}
 
-    async def open(self, call: Call, params: dict[str, Any]) -> Any:
+    async def open(self, call: Call, params: dict[str, Any]) -> OpenResult:
         action = self.svc.executor.release()
         self.svc.requesters[action.id] = call.client
         return {"action": action.id, "state": self.svc.executor.state.value}
 
-    async def stop(self, call: Call, params: dict[str, Any]) -> Any:
+    async def stop(self, call: Call, params: dict[str, Any]) -> StateResult:
         await self.svc.executor.stop(_who(call.peer))
         return self._state_reply()
 
-    async def estop(self, call: Call, params: dict[str, Any]) -> Any:
+    async def estop(self, call: Call, params: dict[str, Any]) -> StateResult:
         log.warning("estop", **call.peer.fields())
         await self.svc.executor.estop(_who(call.peer))
         return self._state_reply()
 
-    async def reset(self, call: Call, params: dict[str, Any]) -> Any:
+    async def reset(self, call: Call, params: dict[str, Any]) -> StateResult:
         await self.svc.executor.reset()
         return self._state_reply()
 
-    async def hand_get(self, call: Call, params: dict[str, Any]) -> Any:
+    async def hand_get(self, call: Call, params: dict[str, Any]) -> PropertyResult:
         m = params.get("motor")
         value = await self.svc.executor.get_property(Motor(m) if m else None, params["name"])
         return {"name": params["name"], "motor": m, "value": value}
 
-    async def hand_set(self, call: Call, params: dict[str, Any]) -> Any:
+    async def hand_set(self, call: Call, params: dict[str, Any]) -> PropertyResult:
         m = params.get("motor")
         await self.svc.executor.set_property(Motor(m) if m else None, params["name"],
                                              params["value"])
         return {"name": params["name"], "motor": m, "value": params["value"]}
 
-    def _state_reply(self) -> dict[str, Any]:
+    def _state_reply(self) -> StateResult:
         return {"state": self.svc.executor.state.value, "reason": self.svc.executor.reason}
 
 

@@ -30,6 +30,7 @@ import numpy as np
 
 from graspd import logs
 from graspd.config import Config
+from graspd.daemon.wire import PlanSummary
 from graspd.drivers.camera import Frame, FrameSource
 from graspd.errors import CameraError, GraspdError
 from graspd.plan import Plan
@@ -61,7 +62,7 @@ class PlanRecord:
     def age_s(self) -> float:
         return time.monotonic() - self.frame_mono
 
-    def summary(self) -> dict[str, Any]:
+    def summary(self) -> PlanSummary:
         configs = self.plan.configurations
         ok = [c for c in configs if c.feasible and c.reachable]
         best = min(ok, key=lambda c: c.rank) if ok else None

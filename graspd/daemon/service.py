@@ -31,7 +31,6 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 from graspd import logs
 from graspd.calibration import Calibration
@@ -46,6 +45,7 @@ from graspd.daemon.planning import (
     PlanRecord,
     default_plan_function,
 )
+from graspd.daemon.wire import ActionEvent, LoopLag, StateChange
 from graspd.drivers.api import Hand
 from graspd.drivers.arm import Arm, make_arm
 from graspd.drivers.camera import FrameSource, make_source
@@ -109,7 +109,7 @@ class Service:
                           d.client_write_timeout_s, d.max_inflight, d.max_errors_per_client,
                           d.request_timeout_s))
         self.started = time.monotonic()
-        self.loop_lag_ms = {"last": 0.0, "max": 0.0, "max_while_planning": 0.0}
+        self.loop_lag_ms: LoopLag = {"last": 0.0, "max": 0.0, "max_while_planning": 0.0}
         self.planner = PlannerWorker(d.planner_worker, plan_function)
         self.planning = Planning(cfg, self.frames, self.planner, self._on_plan,
                                  idle=lambda: self.executor.state is State.IDLE)
@@ -229,7 +229,7 @@ class Service:
     def _on_plan(self, record: PlanRecord) -> None:
         self.server.publish("plan", "plan", record.summary())
 
-    def _on_executor(self, topic: str, params: dict[str, Any]) -> None:
+    def _on_executor(self, topic: str, params: StateChange | ActionEvent) -> None:
         if topic == "state":
             self.server.publish("state", "state", {**params, "camera": self.frames.fault})
             sd_notify.status(self._status_line())
@@ -241,7 +241,7 @@ class Service:
         if params.get("event") == "done" and isinstance(action, int):
             self.requesters.pop(action, None)
 
-    def _state_params(self) -> dict[str, Any]:
+    def _state_params(self) -> StateChange:
         ex = self.executor
         return {"state": ex.state.value, "previous": None, "reason": ex.reason,
                 "action": ex.action.id if ex.action else None}

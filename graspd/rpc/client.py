@@ -15,7 +15,7 @@ import asyncio
 import collections
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from graspd.rpc import jsonrpc
 from graspd.rpc.jsonlines import JsonLinesPeer, LinkLost
@@ -40,7 +40,7 @@ class RpcClient:
                  hello: dict[str, Any], max_notifications: int = 10000) -> None:
         self.hello = hello
         self.dropped = 0
-        self._notes: collections.deque[dict[str, Any]] = collections.deque()
+        self._notes: collections.deque[jsonrpc.Notification] = collections.deque()
         self._max_notes = max_notifications
         self._note_ready = asyncio.Event()
         self._peer = JsonLinesPeer(reader, writer, self._on_message, name="rpc-client")
@@ -97,7 +97,7 @@ class RpcClient:
         """Write bytes as they are (tests of malformed input)."""
         await self._peer.send_raw(data)
 
-    async def notification(self, timeout_s: float | None = None) -> dict[str, Any]:
+    async def notification(self, timeout_s: float | None = None) -> jsonrpc.Notification:
         """The next notification ``{"method", "params"}``; TimeoutError if none comes."""
         async with asyncio.timeout(timeout_s):
             while not self._notes:
@@ -121,11 +121,14 @@ class RpcClient:
 
     def _on_message(self, msg: dict[str, Any]) -> None:
         if "_closed" not in msg:
-            if not ("method" in msg and "id" not in msg):
+            note: jsonrpc.Notification
+            if "method" in msg and "id" not in msg:
+                note = cast(jsonrpc.Notification, msg)  # the daemon's, as documented
+            else:
                 # A reply to no call of ours: a parse error, a limit, a raw request.
-                msg = {"method": "_reply", "params": msg}
+                note = {"method": "_reply", "params": msg}
             if len(self._notes) >= self._max_notes:
                 self._notes.popleft()
                 self.dropped += 1
-            self._notes.append(msg)
+            self._notes.append(note)
         self._note_ready.set()

@@ -10,7 +10,7 @@ import enum
 import json
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal, NotRequired, TypedDict
 
 from graspd.checks import out_of_range
 
@@ -18,6 +18,45 @@ PROTOCOL_MAJOR = 1
 PROTOCOL_MINOR = 0
 
 RequestId = int | str | None
+
+
+class ErrorObject(TypedDict):
+    """The ``error`` member of an error reply."""
+
+    code: int
+    message: str
+    data: NotRequired[Any]
+
+
+class ResultMessage(TypedDict):
+    jsonrpc: Literal["2.0"]
+    id: RequestId
+    result: Any
+
+
+class ErrorMessage(TypedDict):
+    jsonrpc: Literal["2.0"]
+    id: RequestId
+    error: ErrorObject
+
+
+Reply = ResultMessage | ErrorMessage
+
+
+class Notification(TypedDict):
+    """A message without ``id`` (``hello``, ``state``, ``plan``, ``action``); ``params`` is
+    the method's (graspd.daemon.wire has their shapes)."""
+
+    jsonrpc: NotRequired[Literal["2.0"]]
+    method: str
+    params: dict[str, Any]
+
+
+class RequestMessage(TypedDict):
+    jsonrpc: Literal["2.0"]
+    id: RequestId
+    method: str
+    params: NotRequired[dict[str, Any]]
 
 
 class Code(enum.IntEnum):
@@ -104,24 +143,24 @@ def encode(message: Mapping[str, Any]) -> bytes:
                       allow_nan=False).encode() + b"\n"
 
 
-def result(request_id: RequestId, value: Any) -> dict[str, Any]:
+def result(request_id: RequestId, value: Any) -> ResultMessage:
     return {"jsonrpc": "2.0", "id": request_id, "result": value}
 
 
-def error(request_id: RequestId, code: int, message: str, data: Any = None) -> dict[str, Any]:
-    err: dict[str, Any] = {"code": int(code), "message": message}
+def error(request_id: RequestId, code: int, message: str, data: Any = None) -> ErrorMessage:
+    err: ErrorObject = {"code": int(code), "message": message}
     if data is not None:
         err["data"] = data
     return {"jsonrpc": "2.0", "id": request_id, "error": err}
 
 
-def notification(method: str, params: Mapping[str, Any]) -> dict[str, Any]:
+def notification(method: str, params: Mapping[str, Any]) -> Notification:
     return {"jsonrpc": "2.0", "method": method, "params": dict(params)}
 
 
 def request(request_id: RequestId, method: str, params: Mapping[str, Any] | None = None
-            ) -> dict[str, Any]:
-    msg: dict[str, Any] = {"jsonrpc": "2.0", "id": request_id, "method": method}
+            ) -> RequestMessage:
+    msg: RequestMessage = {"jsonrpc": "2.0", "id": request_id, "method": method}
     if params:
         msg["params"] = dict(params)
     return msg

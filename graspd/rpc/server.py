@@ -31,7 +31,7 @@ import struct
 from collections.abc import Awaitable, Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
 from graspd import logs
 from graspd.rpc import jsonrpc
@@ -40,6 +40,12 @@ from graspd.rpc.jsonrpc import Code, Param, RpcError
 log = logs.get("server")
 
 TOPICS = ("state", "plan", "action")
+
+
+class Topics(TypedDict):
+    """The result of ``subscribe`` and ``unsubscribe``."""
+
+    topics: list[str]
 
 
 class BindError(Exception):
@@ -357,6 +363,7 @@ class ControlServer:
             client.close_after_flush("too many bad requests")
 
     async def _run(self, client: Client, req: jsonrpc.Request, method: Method) -> None:
+        reply: jsonrpc.Reply
         try:
             async with asyncio.timeout(self.limits.request_timeout_s):
                 value = await method.handler(Call(client.peer, client), req.params)
@@ -376,7 +383,7 @@ class ControlServer:
                 client.send(jsonrpc.error(req.id, Code.INTERNAL_ERROR,
                                           "internal error: result is not JSON"))
 
-    def _error_reply(self, req: jsonrpc.Request, err: Exception) -> dict[str, Any]:
+    def _error_reply(self, req: jsonrpc.Request, err: Exception) -> jsonrpc.ErrorMessage:
         """The reply for a handler's exception: the mapper's, else a timeout, else a bug."""
         mapped = self._errors(err)
         if mapped is not None:
@@ -387,12 +394,12 @@ class ControlServer:
         log.exception("handler_failed", method=req.method)
         return jsonrpc.error(req.id, Code.INTERNAL_ERROR, f"internal error: {err}")
 
-    async def _subscribe(self, call: Call, params: dict[str, Any]) -> dict[str, Any]:
+    async def _subscribe(self, call: Call, params: dict[str, Any]) -> Topics:
         topics = _topics(params)
         call.client.topics.update(topics)
         return {"topics": sorted(call.client.topics)}
 
-    async def _unsubscribe(self, call: Call, params: dict[str, Any]) -> dict[str, Any]:
+    async def _unsubscribe(self, call: Call, params: dict[str, Any]) -> Topics:
         call.client.topics.difference_update(_topics(params))
         return {"topics": sorted(call.client.topics)}
 

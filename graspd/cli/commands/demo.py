@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -74,7 +75,7 @@ class Printer:
     def line(self, text: str) -> None:
         print(f"[{(time.monotonic() - self.t0) * 1000:7.0f} ms] {text}", flush=True)
 
-    def executor_event(self, topic: str, p: dict[str, Any]) -> None:
+    def executor_event(self, topic: str, p: Mapping[str, Any]) -> None:
         if topic != "action":
             return
         if p.get("event") == "step":
