@@ -1,4 +1,6 @@
-"""Grasp execution: the state machine of DESIGN section 6 over a Hand and an Arm.
+"""Grasp execution: the executor's state machine over a Hand and an Arm.
+
+The socket's view of it (states, verdicts, refusals) is ``docs/socket-protocol.md``.
 
 ::
 
@@ -73,7 +75,7 @@ T = TypeVar("T")
 
 
 class State(enum.StrEnum):
-    """The executor's states (DESIGN section 6); the values are the socket's state names."""
+    """The executor's states (the module doc); the values are the socket's state names."""
 
     DISCONNECTED = "DISCONNECTED"
     INITIALIZING = "INITIALIZING"

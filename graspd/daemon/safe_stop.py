@@ -2,7 +2,7 @@
 
 systemd runs it as ``ExecStopPost=`` after every stop of the service, clean or not (crash,
 OOM kill, watchdog abort), so the fingers are left stopped even when the daemon could not say
-so itself (daemon-conventions 3.3). It opens the configured port or bus, sends the stop and
+so itself (``systemd/graspd.service``). It opens the configured port or bus, sends the stop and
 exits; it never initialises, moves or waits for the hand:
 
 * BH8-262: Ctrl-C (leaves RealTime mode if the hand was in it), then ``T`` (all motors off).

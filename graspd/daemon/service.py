@@ -4,7 +4,7 @@ This module wires the parts and runs their life and supervision; the socket meth
 error mapping are in :mod:`graspd.daemon.methods`, the plan cache and continuous planning in
 :mod:`graspd.daemon.planning`.
 
-Life of ``graspd run`` (daemon-conventions section 3)::
+Life of ``graspd run`` (as ``systemd/graspd.service`` runs it: ``Type=notify``, watchdog)::
 
     bind the socket (0660) -> start the frame source -> initialise the hand (INITIALIZING)
     -> READY=1 (STATUS= says IDLE or FAULT) -> serve until SIGTERM / SIGINT

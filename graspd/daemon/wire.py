@@ -141,7 +141,7 @@ class Status(ExecutorStatus):
 
 
 class PlanResult(TypedDict):
-    """The ``plan`` result; ``plan`` is the plan JSON of DESIGN section 5."""
+    """The ``plan`` result; ``plan`` is the plan JSON (:meth:`graspd.plan.Plan.to_json`)."""
 
     frame_id: int
     frame_time: float

@@ -296,7 +296,7 @@ class ControlServer:
                 line = await reader.readline()
             except ValueError:
                 # Over the limit: the rest of the long line would come back as a line of its
-                # own, so answer once and close (daemon-conventions 6.2).
+                # own, so answer once and close (docs/socket-protocol.md, Limits).
                 client.send(jsonrpc.error(
                     None, Code.PARSE_ERROR,
                     f"parse error: line longer than {self.limits.max_line_bytes} bytes"))
