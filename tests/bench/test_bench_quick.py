@@ -33,6 +33,7 @@ def quick_json(tmp_path_factory: pytest.TempPathFactory) -> dict:
     return data
 
 
+@pytest.mark.subprocess
 def test_quick_json_has_every_figure_with_sane_types(quick_json: dict) -> None:
     assert set(quick_json["samples"]) == {bench.QUICK_SAMPLE}
     s = quick_json["samples"][bench.QUICK_SAMPLE]

@@ -38,6 +38,8 @@ def test_socket_from_config_and_environment(tmp_path: Path,
     assert ctl.default_socket(None) == "/tmp/from-env.sock"
 
 
+@pytest.mark.pty
+@pytest.mark.slow
 async def test_status_plan_execute_open(capsys: pytest.CaptureFixture[str]) -> None:
     async with daemon("bh8-262") as (svc, _):
         sock = ["--socket", str(svc.socket)]
@@ -60,6 +62,7 @@ async def test_status_plan_execute_open(capsys: pytest.CaptureFixture[str]) -> N
         assert code == 0 and out.splitlines()[-1] == "verdict: released"
 
 
+@pytest.mark.pty
 async def test_refusals_name_the_reason(capsys: pytest.CaptureFixture[str]) -> None:
     async with daemon("bh8-262") as (svc, _):
         sock = ["--socket", str(svc.socket)]
@@ -79,6 +82,8 @@ async def test_refusals_name_the_reason(capsys: pytest.CaptureFixture[str]) -> N
         assert code == 1 and "(METHOD_NOT_FOUND)" in err
 
 
+@pytest.mark.pty
+@pytest.mark.subprocess
 async def test_watch_prints_live_state_changes() -> None:
     async with daemon("bh8-262") as (svc, c):
         proc = await asyncio.create_subprocess_exec(

@@ -18,6 +18,8 @@ from graspd.config import load_config
 STEP = re.compile(r"^\[ *\d+ ms\]   (PRESHAPING|APPROACHING|CLOSING|HOLDING|LIFTING|RELEASING) ")
 
 
+@pytest.mark.pty
+@pytest.mark.slow
 @pytest.mark.parametrize("model", ["bh8-262", "bh8-280"])
 async def test_demo_holds_the_object_and_says_so(model: str, tmp_path: Path,
                                                  capsys: pytest.CaptureFixture[str]) -> None:
@@ -39,6 +41,8 @@ async def test_demo_holds_the_object_and_says_so(model: str, tmp_path: Path,
     assert picture is not None and picture.shape == (480, 640, 3)
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_demo_command_exit_status_matches_its_verdict(tmp_path: Path) -> None:
     """The real command with the real planner: whatever it finds, status and verdict agree."""
     out = tmp_path / "d.png"

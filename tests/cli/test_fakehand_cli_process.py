@@ -9,8 +9,11 @@ import sys
 from pathlib import Path
 
 import can
+import pytest
 import serial
 from helpers.bh262_helpers import read_to_prompt, sync
+
+pytestmark = pytest.mark.subprocess
 
 GRASPD = [sys.executable, "-m", "graspd"]
 
@@ -73,6 +76,7 @@ def test_bh280_process_serves_slcan() -> None:
         assert stop(proc) == 0
 
 
+@pytest.mark.slow
 def test_bad_arguments_are_one_line_errors() -> None:
     for args in (["--model", "bh8-262", "--fault", "explode@1"],
                  ["--model", "bh8-262", "--baud", "1234"]):

@@ -31,6 +31,8 @@ from graspd.rpc.jsonrpc import Code
 GRASP_STEPS = ["PRESHAPING", "APPROACHING", "CLOSING", "HOLDING", "LIFTING"]
 
 
+@pytest.mark.pty
+@pytest.mark.slow
 @pytest.mark.parametrize("model", ["bh8-262", "bh8-280"])
 async def test_full_grasp_over_the_socket(model: str) -> None:
     async with daemon(model) as (svc, c):
@@ -61,6 +63,7 @@ async def test_full_grasp_over_the_socket(model: str) -> None:
         assert (await c.call("status"))["state"] == "IDLE"
 
 
+@pytest.mark.slow
 async def test_estop_during_the_close_latches_until_reset() -> None:
     async with daemon("bh8-280", **{"hand.fake_speed": 2.0}) as (svc, c):
         await c.call("plan")
@@ -87,6 +90,8 @@ async def test_estop_during_the_close_latches_until_reset() -> None:
             await other.close()
 
 
+@pytest.mark.pty
+@pytest.mark.slow
 @pytest.mark.parametrize("model", ["bh8-262", "bh8-280"])
 async def test_hand_unplugged_during_the_close(model: str) -> None:
     async with daemon(model, **{"hand.fake_speed": 2.0, "hand.exchange_timeout_s": 0.2}) \
@@ -111,6 +116,7 @@ async def test_hand_unplugged_during_the_close(model: str) -> None:
         assert r["state"] == "FAULT"
 
 
+@pytest.mark.pty
 async def test_object_not_where_the_plan_said() -> None:
     async with daemon("bh8-262") as (svc, c):
         await c.call("plan")
@@ -131,6 +137,7 @@ async def test_object_not_where_the_plan_said() -> None:
         assert (await c.call("status"))["state"] == "IDLE"
 
 
+@pytest.mark.pty
 async def test_the_camera_gone_is_a_reported_fault(tmp_path: Path) -> None:
     for i in range(2):
         cv2.imwrite(str(tmp_path / f"f{i}.png"), np.full((120, 160), 200, np.uint8))
@@ -150,6 +157,7 @@ async def test_the_camera_gone_is_a_reported_fault(tmp_path: Path) -> None:
         assert status["state"] == "IDLE" and "ended" in status["camera"]["fault"]
 
 
+@pytest.mark.pty
 async def test_plan_for_one_object_and_bad_requests() -> None:
     async with daemon("bh8-262") as (_, c):
         full = await c.call("plan")
@@ -179,6 +187,7 @@ async def test_plan_for_one_object_and_bad_requests() -> None:
         assert (await c.call("hand.get", {"name": "TSTOP", "motor": 1}))["value"] == 60
 
 
+@pytest.mark.pty
 async def test_continuous_planning_publishes_plans_of_new_frames() -> None:
     async with daemon("bh8-262", **{"daemon.planning": "continuous",
                                     "daemon.plan_interval_s": 0.0}) as (_, c):
@@ -195,6 +204,7 @@ async def test_continuous_planning_publishes_plans_of_new_frames() -> None:
         assert latest["frame_id"] >= frames[-1]
 
 
+@pytest.mark.pty
 async def test_a_grasp_with_the_external_arm_controller() -> None:
     from graspd.drivers.arm import FakeArm
     from graspd.fake.arm_controller import ArmControllerServer
@@ -234,6 +244,8 @@ async def test_a_grasp_with_the_external_arm_controller() -> None:
             await ctl.close()
 
 
+@pytest.mark.pty
+@pytest.mark.slow
 async def test_a_camera_that_goes_silent_is_announced_to_subscribers() -> None:
     async with daemon("bh8-262", **{"camera.frame_timeout_s": 0.3}) as (svc, c):
         await c.call("subscribe", {"topics": ["state"]})

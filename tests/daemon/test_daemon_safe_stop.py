@@ -14,6 +14,7 @@ from graspd.config import load_config
 from graspd.daemon.safe_stop import main, safe_stop
 
 
+@pytest.mark.pty
 def test_bh262_gets_ctrl_c_then_t_on_its_port() -> None:
     master, slave = pty.openpty()
     name = os.ttyname(slave)

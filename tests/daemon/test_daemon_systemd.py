@@ -98,6 +98,9 @@ socket = "{d / 'g.sock'}"
     return cfg
 
 
+@pytest.mark.pty
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_ready_watchdog_and_a_clean_sigterm(hand: tuple[HandSim, str]) -> None:
     sim, port = hand
     with short_tmpdir() as d:
@@ -137,6 +140,8 @@ def test_ready_watchdog_and_a_clean_sigterm(hand: tuple[HandSim, str]) -> None:
         assert events.index("stopping") < events.index("hand_stopped") < events.index("stopped")
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_an_unreachable_hand_fails_the_start_with_one_line() -> None:
     with short_tmpdir() as d:
         notify = Notify(d / "notify")
@@ -185,6 +190,7 @@ def test_unit_file_is_what_systemd_needs() -> None:
         ln.split("=", 1)[1] for ln in unit.splitlines() if ln.startswith("DeviceAllow=")}
 
 
+@pytest.mark.subprocess
 @pytest.mark.skipif(shutil.which("systemd-analyze") is None, reason="no systemd-analyze here")
 def test_unit_file_verifies_with_systemd_analyze(tmp_path: Path) -> None:
     analyze = shutil.which("systemd-analyze")
@@ -254,6 +260,9 @@ def test_log_lines_for_people_and_for_journald() -> None:
     assert logs.under_systemd({"INVOCATION_ID": "x"}) and not logs.under_systemd({})
 
 
+@pytest.mark.pty
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_sigterm_during_hand_initialisation_stops_cleanly() -> None:
     sim = make_sim(HandConfig(model="bh8-262", fake_speed=0.02))  # HI takes minutes
     fake = Fake262(sim, FaultPlan(), Fake262Options(baud=9600))

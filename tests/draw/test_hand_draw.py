@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from helpers.hand_shapes import edge_regions, make_object, pair_on
+from helpers.shapes import edge_regions, make_object, pair_on
 
 from graspd.calibration import Calibration
 from graspd.config import Config

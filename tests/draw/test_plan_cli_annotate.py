@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from helpers.planner_shapes import ngon
+from helpers.shapes import ngon
 
 from graspd.calibration import Calibration
 from graspd.config import Config

@@ -24,6 +24,8 @@ from graspd.fake.hand_sim import HandSim, ScaledClock
 from graspd.fake.world import World, sample_object
 from graspd.kinematics import LinkModel
 
+pytestmark = pytest.mark.pty
+
 FAST_BAUD = 115200
 
 
@@ -139,6 +141,7 @@ async def test_bad_close_parameters_change_nothing() -> None:
 
 # ---- faults: each is a typed error within its deadline, and the hand is left stopped --------
 
+@pytest.mark.slow
 async def test_dropped_reply_times_out_and_stops_the_hand() -> None:
     async with rig(world=World([sample_object("box")])) as r:
         await r.hand.initialize(5.0)
@@ -151,6 +154,7 @@ async def test_dropped_reply_times_out_and_stops_the_hand() -> None:
         await r.hand.read_positions()  # the line resynchronises on the next exchange
 
 
+@pytest.mark.slow
 async def test_dropped_reply_during_motion_terminates_the_move() -> None:
     async with rig(speed=1.0) as r:
         await r.hand.preshape(0.0, {m: 80.0 for m in FINGERS}, 5.0)  # ~1 s of motion
@@ -164,6 +168,7 @@ async def test_dropped_reply_during_motion_terminates_the_move() -> None:
             assert 0.0 < r.sim.position_deg(m) < 80.0
 
 
+@pytest.mark.slow
 async def test_delayed_reply_beyond_the_deadline_times_out() -> None:
     async with rig() as r:
         r.inject("delay_ms=900@N")

@@ -145,6 +145,8 @@ async def cycle_and_disconnect(hand: CanHand, sim: HandSim | None) -> None:
         await hand.disconnect()
 
 
+@pytest.mark.pty
+@pytest.mark.slow
 async def test_full_cycle_over_slcan_pty() -> None:
     sim = make_sim(box_world())
     path, stop = serve_slcan_pty(sim, None, wake_time_s=WAKE_S)
@@ -154,6 +156,8 @@ async def test_full_cycle_over_slcan_pty() -> None:
         stop()
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 async def test_full_cycle_against_the_fake_hand_process() -> None:
     """``graspd fake-hand --model bh8-280`` in its own process; python-can slcan on its pty."""
     proc = await asyncio.create_subprocess_exec(
@@ -456,6 +460,7 @@ async def test_not_connected(rig_factory: Callable[..., Rig]) -> None:
         await rig.hand.get_property(Motor.F1, "STAT")
 
 
+@pytest.mark.pty
 async def test_slcan_adapter_unplugged_is_a_communication_error() -> None:
     sim = make_sim()
     path, stop = serve_slcan_pty(sim, None, wake_time_s=WAKE_S)

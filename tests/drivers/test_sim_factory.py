@@ -13,6 +13,7 @@ from graspd.drivers.factory import FakeHand, make_hand
 from graspd.fake.world import World, sample_object
 
 
+@pytest.mark.pty
 @pytest.mark.parametrize("model", ["bh8-262", "bh8-280"])
 async def test_fake_cycle_through_the_factory(model: str) -> None:
     cfg = HandConfig(model=model, fake=True, baud=115200, fake_speed=20.0,
@@ -35,6 +36,7 @@ async def test_fake_cycle_through_the_factory(model: str) -> None:
     assert hand.sim.all_stopped()
 
 
+@pytest.mark.pty
 def test_fake_object_from_the_config() -> None:
     hand = make_hand(HandConfig(fake=True, fake_object="nut", baud=115200))
     assert isinstance(hand, FakeHand)

@@ -19,6 +19,8 @@ from graspd.fake.bh262 import Fake262, Fake262Options
 from graspd.fake.hand_sim import HandSim, ScaledClock
 from graspd.fake.world import World, sample_object
 
+pytestmark = pytest.mark.pty
+
 BAUD = 38400  # KH's hand runs at 38400
 
 

@@ -83,6 +83,7 @@ def recv_n(bus: can.BusABC, n: int, timeout_s: float = 1.0) -> list[can.Message]
     return out
 
 
+@pytest.mark.pty
 def test_python_can_slcan_talks_to_the_pucks(pty_fake: tuple[str, HandSim]) -> None:
     path, _ = pty_fake
     bus = open_slcan(path)
@@ -119,6 +120,7 @@ def test_python_can_slcan_talks_to_the_pucks(pty_fake: tuple[str, HandSim]) -> N
         bus.shutdown()
 
 
+@pytest.mark.pty
 def test_closed_channel_forwards_nothing(pty_fake: tuple[str, HandSim]) -> None:
     """A frame sent while the adapter is closed is refused (BEL) and never reaches a puck."""
     path, _ = pty_fake

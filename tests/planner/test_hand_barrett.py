@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from helpers.hand_shapes import (
+from helpers.shapes import (
     centre_of,
     edge_regions,
     make_object,

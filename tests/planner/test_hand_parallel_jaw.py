@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers.hand_shapes import (
+from helpers.shapes import (
     centre_of,
     edge_regions,
     make_object,

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from helpers.hand_shapes import edge_regions, make_object, pair_on, regular_polygon
+from helpers.shapes import edge_regions, make_object, pair_on, regular_polygon
 
 from graspd.plan import Triplet
 from graspd.planner.quality import Norms, criteria, desired_directions

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from helpers.hand_shapes import edge_regions, make_object, pair_on
+from helpers.shapes import edge_regions, make_object, pair_on
 
 from graspd.config import Config, load_config
 from graspd.planner.configure import configure

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from helpers.hand_shapes import edge_regions, make_object, regular_polygon, triplet_on
+from helpers.shapes import edge_regions, make_object, regular_polygon, triplet_on
 
 from graspd.config import Config
 from graspd.plan import Triplet
@@ -87,6 +87,7 @@ def _dense_feasible(hand: BarrettHand, scene: Scene, trips: list[Triplet], theta
     return np.array(out)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("cones", [True, False])
 def test_windows_and_pruning_never_drop_a_feasible_orientation(cones: bool) -> None:
     hand, scene, trips = _random_rows(7, 40, cones)

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from helpers.hand_shapes import edge_regions, make_object, pair_on, regular_polygon, triplet_on
+from helpers.shapes import edge_regions, make_object, pair_on, regular_polygon, triplet_on
 
 from graspd.config import load_config
 from graspd.plan import Region, SceneObject

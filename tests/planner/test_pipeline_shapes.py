@@ -7,7 +7,7 @@ from collections import Counter
 
 import numpy as np
 import pytest
-from helpers.planner_shapes import make_object, ngon, rectangle, transform
+from helpers.shapes import make_object, ngon, rectangle, transform
 
 from graspd.calibration import Calibration
 from graspd.config import Config
@@ -140,8 +140,8 @@ def test_timings_and_json_shape() -> None:
 
 
 def test_plan_objects_matches_the_stages_and_keeps_ids_unique() -> None:
-    a = make_object(ngon(6, 40), oid=0)
-    b = make_object(ngon(3, 40, (300.0, 100.0)), oid=1)
+    a = make_object(ngon(6, 40), object_id=0, step_mm=0.2)
+    b = make_object(ngon(3, 40, (300.0, 100.0)), object_id=1, step_mm=0.2)
     plan = plan_objects([a, b], Config())
     assert len({r.id for r in plan.regions}) == len(plan.regions) == 9
     assert {p.object for p in plan.pairs} == {0}

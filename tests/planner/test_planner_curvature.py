@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from helpers.planner_shapes import dense, ngon, rectangle
+from helpers.shapes import dense, ngon, rectangle
 
 from graspd.planner.curvature import curvature, curvature_rings, resample_closed
 

@@ -8,7 +8,7 @@ from collections import Counter
 
 import numpy as np
 import pytest
-from helpers.planner_shapes import make_object, ngon, rectangle, transform
+from helpers.shapes import make_object, ngon, rectangle, transform
 
 from graspd.config import PlannerConfig
 from graspd.plan import Region, SceneObject
@@ -36,7 +36,7 @@ def segment(rid: int, a: list[float], b: list[float], normal_sign: float = 1.0) 
 
 
 def test_hexagon_gives_its_three_squeezing_pairs() -> None:
-    regions, pairs, rej = plan_pairs(make_object(ngon(6, 40)))
+    regions, pairs, rej = plan_pairs(make_object(ngon(6, 40), step_mm=0.2))
     assert len(pairs) == 3
     by_id = {r.id: r for r in regions}
     for p in pairs:
@@ -53,12 +53,12 @@ def test_hexagon_gives_its_three_squeezing_pairs() -> None:
 
 
 def test_triangle_has_no_pair() -> None:
-    _, pairs, rej = plan_pairs(make_object(ngon(3, 40)))
+    _, pairs, rej = plan_pairs(make_object(ngon(3, 40), step_mm=0.2))
     assert pairs == [] and rej["normals not opposed"] == 3
 
 
 def test_rectangle_has_two_pairs() -> None:
-    _, pairs, _ = plan_pairs(make_object(rectangle(80, 40)))
+    _, pairs, _ = plan_pairs(make_object(rectangle(80, 40), step_mm=0.2))
     assert len(pairs) == 2
     widths = sorted(float(np.linalg.norm(p.contacts_mm[1] - p.contacts_mm[0])) for p in pairs)
     assert widths == pytest.approx([40.0, 80.0], abs=0.1)
@@ -66,7 +66,7 @@ def test_rectangle_has_two_pairs() -> None:
 
 def test_ring_has_expansion_pairs_on_its_hole_and_wall_pinches() -> None:
     # Faces turned so that hole regions (30-degree arcs from angle 0) face them squarely.
-    obj = make_object(ngon(6, 60, rot_deg=-15.0), (ngon(720, 25),))
+    obj = make_object(ngon(6, 60, rot_deg=-15.0), (ngon(720, 25),), step_mm=0.2)
     regions, pairs, _ = plan_pairs(obj)
     contour = {r.id: r.contour for r in regions}
     expand = [p for p in pairs if p.kind == "expand"]
@@ -86,7 +86,7 @@ def test_feasible_regions_centre_the_contacts_on_the_overlap() -> None:
     # Two opposed faces 30 mm apart overlapping on x in [20, 50]: contacts at x = 35.
     lower = segment(0, [0, 0], [50, 0])  # normal (0, 1): material above
     upper = segment(1, [70, 30], [20, 30])  # normal (0, -1)
-    obj = make_object(rectangle(70, 30, (35, 15)))
+    obj = make_object(rectangle(70, 30, (35, 15)), step_mm=0.2)
     pairs = find_pairs([lower, upper], obj, CFG)
     assert len(pairs) == 1
     np.testing.assert_allclose(pairs[0].contacts_mm, [[35, 0], [35, 30]], atol=1e-9)
@@ -96,7 +96,7 @@ def test_regions_that_do_not_face_each_other_are_rejected() -> None:
     lower = segment(0, [0, 0], [20, 0])
     upper = segment(1, [70, 30], [40, 30])  # opposed normals, but no overlap
     rej: Counter[str] = Counter()
-    obj = make_object(rectangle(70, 30, (35, 15)))
+    obj = make_object(rectangle(70, 30, (35, 15)), step_mm=0.2)
     assert find_pairs([lower, upper], obj, CFG, rej) == []
     assert rej["no mutual projection"] == 1
 
@@ -107,7 +107,7 @@ def test_tilted_faces_within_two_beta_are_paired_and_verified() -> None:
     lower = segment(0, [0, 0], [40, 0])
     tilt = math.radians(10)
     upper = segment(1, [40, 30 + 40 * math.tan(tilt)], [0, 30])
-    obj = make_object(rectangle(40, 32, (20, 16)))
+    obj = make_object(rectangle(40, 32, (20, 16)), step_mm=0.2)
     pairs = find_pairs([lower, upper], obj, CFG)
     assert len(pairs) == 1 and pairs[0].epsilon > 0  # in force closure, as argued above
     normals = np.array([[lower.normal, upper.normal]])
@@ -132,7 +132,7 @@ def test_pairs_move_with_the_object(angle: float, shift: tuple[float, float],
                     float)
     cfg = dataclasses.replace(CFG, k_mm=CFG.k_mm * scale, resample_mm=CFG.resample_mm * scale,
                               min_region_mm=CFG.min_region_mm * scale)
-    _, p0, _ = plan_pairs(make_object(poly))
+    _, p0, _ = plan_pairs(make_object(poly, step_mm=0.2))
     _, p1, _ = plan_pairs(make_object(transform(poly, angle, shift, scale),
                                       step_mm=0.2 * scale), cfg)
     assert len(p0) == len(p1) > 0

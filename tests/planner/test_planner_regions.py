@@ -8,7 +8,7 @@ from collections import Counter
 
 import numpy as np
 import pytest
-from helpers.planner_shapes import make_object, ngon, rectangle, transform
+from helpers.shapes import make_object, ngon, rectangle, transform
 
 from graspd.config import PlannerConfig
 from graspd.plan import Region
@@ -29,7 +29,7 @@ def edge_of(r: Region, poly: np.ndarray) -> int:
 
 def test_hexagon_faces_are_six_regions_with_inward_normals() -> None:
     hexagon = ngon(6, 40)
-    regions = find_regions(make_object(hexagon), CFG)
+    regions = find_regions(make_object(hexagon, step_mm=0.2), CFG)
     assert len(regions) == 6
     assert sorted(edge_of(r, hexagon) for r in regions) == list(range(6))
     side = 40.0
@@ -48,7 +48,7 @@ def test_region_across_the_contour_start_is_joined() -> None:
     # Start the contour in the middle of an edge: that edge must still be one region.
     sq = rectangle(40, 40)
     mid_start = np.vstack([[(sq[0] + sq[1]) / 2], sq[1:], sq[:1]])
-    regions = find_regions(make_object(mid_start), CFG)
+    regions = find_regions(make_object(mid_start, step_mm=0.2), CFG)
     assert len(regions) == 4
     lengths = sorted(r.length_mm for r in regions)
     assert lengths[-1] - lengths[0] < 1.0
@@ -56,7 +56,7 @@ def test_region_across_the_contour_start_is_joined() -> None:
 
 def test_disk_gives_many_short_regions() -> None:
     r_mm = 40.0
-    regions = find_regions(make_object(ngon(720, r_mm)), CFG)
+    regions = find_regions(make_object(ngon(720, r_mm), step_mm=0.2), CFG)
     expected = math.ceil(360 / CFG.max_turn_deg)
     assert len(regions) == expected
     arc = 2 * math.pi * r_mm / expected
@@ -71,25 +71,25 @@ def test_disk_gives_many_short_regions() -> None:
 
 def test_a_lower_turn_limit_gives_more_regions() -> None:
     cfg = dataclasses.replace(CFG, max_turn_deg=20.0)
-    assert len(find_regions(make_object(ngon(720, 40.0)), cfg)) == 18
+    assert len(find_regions(make_object(ngon(720, 40.0), step_mm=0.2), cfg)) == 18
 
 
 def test_small_circle_is_too_curved() -> None:
     rej: Counter[str] = Counter()
     # Bending on a circle of radius R is about k/R radians: above alpha for R = 4 mm.
-    assert find_regions(make_object(ngon(360, 4.0)), CFG, rejections=rej) == []
+    assert find_regions(make_object(ngon(360, 4.0), step_mm=0.2), CFG, rejections=rej) == []
     assert rej["contour has no flat stretch"] == 1
 
 
 def test_short_faces_are_dropped_and_counted() -> None:
     rej: Counter[str] = Counter()
-    regions = find_regions(make_object(rectangle(60, 6)), CFG, rejections=rej)
+    regions = find_regions(make_object(rectangle(60, 6), step_mm=0.2), CFG, rejections=rej)
     assert len(regions) == 2  # the 6 mm ends lose 2 k to their corners: below 5 mm
     assert rej["shorter than min_region_mm"] == 2
 
 
 def test_hole_regions_point_away_from_the_hole() -> None:
-    obj = make_object(ngon(6, 60), (ngon(720, 25),))
+    obj = make_object(ngon(6, 60), (ngon(720, 25),), step_mm=0.2)
     regions = find_regions(obj, CFG)
     hole = [r for r in regions if r.contour == 1]
     assert len(hole) == math.ceil(360 / CFG.max_turn_deg)
@@ -99,8 +99,8 @@ def test_hole_regions_point_away_from_the_hole() -> None:
 
 
 def test_ids_are_unique_and_consecutive_across_objects() -> None:
-    a = make_object(ngon(6, 40), oid=0)
-    b = make_object(rectangle(40, 20, (300, 100)), oid=1)
+    a = make_object(ngon(6, 40), object_id=0, step_mm=0.2)
+    b = make_object(rectangle(40, 20, (300, 100)), object_id=1, step_mm=0.2)
     per = find_regions_all([a, b], CFG, first_id=5)
     ids = [r.id for regions in per.values() for r in regions]
     assert ids == list(range(5, 5 + 10))
@@ -110,7 +110,7 @@ def test_ids_are_unique_and_consecutive_across_objects() -> None:
 def test_max_regions_keeps_the_longest() -> None:
     rej: Counter[str] = Counter()
     cfg = dataclasses.replace(CFG, max_regions=3)
-    regions = find_regions(make_object(rectangle(60, 30)), cfg, rejections=rej)
+    regions = find_regions(make_object(rectangle(60, 30), step_mm=0.2), cfg, rejections=rej)
     assert len(regions) == 3
     assert rej["over max_regions"] == 1
     assert sum(r.length_mm > 40 for r in regions) == 2
@@ -122,7 +122,7 @@ def test_regions_move_with_the_object(angle: float, scale: float) -> None:
     moved = transform(base, angle, (37.0, -12.0), scale)
     cfg = dataclasses.replace(CFG, k_mm=CFG.k_mm * scale, resample_mm=CFG.resample_mm * scale,
                               min_region_mm=CFG.min_region_mm * scale)
-    r0 = find_regions(make_object(base), CFG)
+    r0 = find_regions(make_object(base, step_mm=0.2), CFG)
     r1 = find_regions(make_object(moved, step_mm=0.2 * scale), cfg)
     assert len(r0) == len(r1) == 5
     for a in r0:
@@ -142,7 +142,7 @@ def test_an_s_bend_is_cut_until_every_piece_is_straight_enough() -> None:
     x = np.linspace(0.0, 120.0, 600)
     top = np.stack([x[::-1] + 40, 100 - 4 * np.sin(2 * np.pi * x[::-1] / 60)], axis=1)
     slab = np.vstack([[[40.0, 140.0], [160.0, 140.0]], top])
-    regions = find_regions(make_object(slab), CFG)
+    regions = find_regions(make_object(slab, step_mm=0.2), CFG)
     wavy = [r for r in regions if max(r.start_mm[1], r.end_mm[1]) < 110]
     assert len(wavy) >= 4
     for r in wavy:

@@ -9,7 +9,7 @@ from collections import Counter
 
 import numpy as np
 import pytest
-from helpers.planner_shapes import make_object, ngon, rectangle, transform
+from helpers.shapes import make_object, ngon, rectangle, transform
 from numpy.typing import ArrayLike
 from scipy.spatial import ConvexHull, HalfspaceIntersection
 
@@ -24,7 +24,7 @@ CENTER = np.array([100.0, 100.0])
 
 
 def triplets_of(poly: np.ndarray, cfg: PlannerConfig = CFG) -> tuple[list[Region], list]:
-    obj = make_object(poly)
+    obj = make_object(poly, step_mm=0.2)
     regions = find_regions(obj, cfg)
     return regions, find_triplets(regions, obj, cfg)
 
@@ -57,7 +57,7 @@ def test_triangle_gives_one_triplet_at_its_centre() -> None:
 
 def test_rectangle_gives_no_triplet() -> None:
     rej: Counter[str] = Counter()
-    obj = make_object(rectangle(80, 40))
+    obj = make_object(rectangle(80, 40), step_mm=0.2)
     regions = find_regions(obj, CFG)
     assert find_triplets(regions, obj, CFG, rej) == []
     assert rej["not positively spanning"] == 4  # two opposite faces and a third: degenerate
@@ -65,7 +65,7 @@ def test_rectangle_gives_no_triplet() -> None:
 
 def test_contacts_see_the_focus_within_beta_and_pass_the_exact_check() -> None:
     poly = np.array([[40, 60], [150, 50], [170, 120], [110, 170], [50, 140]], float)
-    obj = make_object(poly)
+    obj = make_object(poly, step_mm=0.2)
     regions = find_regions(obj, CFG)
     triplets = find_triplets(regions, obj, CFG)
     assert triplets
@@ -99,7 +99,7 @@ def test_regions_that_do_not_see_a_common_point_are_empty() -> None:
     p0, p1, p2 = np.array([0.0, 0.0]), np.array([100.0, 0.0]), np.array([50.0, 86.6])
     pieces = [piece(0, p0, p0 + 0.1 * (p1 - p0)), piece(1, p1, p1 + 0.1 * (p2 - p1)),
               piece(2, p2, p2 + 0.1 * (p0 - p2))]
-    obj = make_object(np.stack([p0, p1, p2]))
+    obj = make_object(np.stack([p0, p1, p2]), step_mm=0.2)
     rej: Counter[str] = Counter()
     assert find_triplets(pieces, obj, CFG, rej) == []
     assert rej["empty intersection"] == 1 and rej["not positively spanning"] == 0

@@ -1,0 +1,52 @@
+"""A check that the tests which open a pty or start a process carry the marker that says so.
+
+The markers ``pty``, ``subprocess`` and ``slow`` are registered (with ``--strict-markers``)
+in pyproject.toml's ``[tool.pytest.ini_options]``. So ``pytest -m "not pty and not
+subprocess"`` runs where neither exists, and ``-m "not slow"`` gives a quick loop. A test
+that opens a pty or starts a process without its marker fails, so the selections stay true.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+from collections.abc import Callable, Generator
+from typing import Any
+
+import pytest
+
+_used: set[str] = set()
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Note each pty opened and each process started, for the running test."""
+    _record(os, "openpty", "pty")
+    _record(subprocess.Popen, "__init__", "subprocess")
+
+
+def _record(owner: Any, name: str, marker: str) -> None:
+    """Wrap ``owner.name`` so that a call notes ``marker`` as used by the running test."""
+    original: Callable[..., Any] = getattr(owner, name)
+
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        _used.add(marker)
+        return original(*args, **kwargs)
+
+    setattr(owner, name, wrapper)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_call(item: pytest.Item) -> Generator[None, None, None]:
+    # Fixtures run in setup: a pty opened by a fixture counts for the tests that use it.
+    yield
+    missing = sorted(m for m in _used if item.get_closest_marker(m) is None)
+    _used.clear()
+    if missing:
+        pytest.fail(f"{item.nodeid} uses {', '.join(missing)} but is not marked "
+                    f"{' / '.join(f'@pytest.mark.{m}' for m in missing)}", pytrace=False)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_setup(item: pytest.Item) -> Generator[None, None, None]:
+    _used.clear()
+    yield
