@@ -49,7 +49,7 @@ from graspd.errors import InputError
 from graspd.plan import Plan
 from graspd.planner.baseline import BaselineResult, baseline_objects
 from graspd.planner.forceclosure import epsilon
-from graspd.planner.geometry import closure_scale
+from graspd.planner.geometry import closure_scale, point_segment_distance
 from graspd.planner.pipeline import plan_image
 from graspd.samples import SAMPLES, get_sample, load_sample
 from graspd.vision.render import render_polygons
@@ -265,19 +265,11 @@ def configuration_epsilons(plan: Plan, cfg: Config) -> list[float]:
         source = (plan.pairs if c.source == "pair" else plan.triplets)[c.index]
         regs = [regions[i] for i in source.regions]
         contacts = np.asarray(c.contacts_mm, dtype=float).reshape(-1, 2)
-        normals = np.array([min(regs, key=lambda r: _segment_distance(p, r.start_mm,
-                                                                      r.end_mm)).normal
-                            for p in contacts])
+        normals = np.array([min(regs, key=lambda r: float(point_segment_distance(
+            p, np.asarray(r.start_mm), np.asarray(r.end_mm)))).normal for p in contacts])
         center, scale = closure_scale(objects[c.object])
         out.append(float(epsilon(contacts[None], normals[None], mu, center, scale)[0]))
     return out
-
-
-def _segment_distance(p: NDArray[np.float64], a: NDArray[np.float64],
-                      b: NDArray[np.float64]) -> float:
-    d = b - a
-    t = float(np.clip(np.dot(p - a, d) / max(float(np.dot(d, d)), 1e-12), 0.0, 1.0))
-    return float(np.hypot(*(p - a - t * d)))
 
 
 def baseline_figures(plan: Plan, cfg: Config, timings: Timings, runs: int,

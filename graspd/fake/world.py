@@ -36,6 +36,8 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import NDArray
 
+from graspd.planner.geometry import cross2, point_segment_distance
+
 Array = NDArray[np.float64]
 
 _EPS = 1e-9
@@ -127,20 +129,6 @@ class GripState:
     presses: tuple[FingerPress, ...] = field(default_factory=tuple)
 
 
-def _cross(a: Array, b: Array) -> Array:
-    out: Array = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
-
-
-def _segment_distance(point: Array, a: Array, b: Array) -> float:
-    """Distance from ``point`` to the nearest of the segments a[i]-b[i]."""
-    e = b - a
-    ee = np.maximum(np.einsum("ij,ij->i", e, e), _EPS)
-    t = np.clip(np.einsum("ij,ij->i", point - a, e) / ee, 0.0, 1.0)
-    nearest = a + t[:, None] * e
-    return float(np.min(np.linalg.norm(nearest - point, axis=1)))
-
-
 def sweep_contact(obj: WorldObject, origin: Array, k: Array, radius_mm: float,
                   s_from: float, s_to: float) -> float | None:
     """Largest s in [s_to, s_from] where a disc centred at ``origin + s*k`` touches ``obj``.
@@ -151,7 +139,7 @@ def sweep_contact(obj: WorldObject, origin: Array, k: Array, radius_mm: float,
     """
     start = origin + s_from * k
     a, b = obj.edges
-    if obj.contains(start) or _segment_distance(start, a, b) <= radius_mm:
+    if obj.contains(start) or float(np.min(point_segment_distance(start, a, b))) <= radius_mm:
         return s_from
     best: float | None = None
     # Vertices: |origin + s k - E| = r, larger root.
@@ -167,13 +155,13 @@ def sweep_contact(obj: WorldObject, origin: Array, k: Array, radius_mm: float,
     e = b - a
     length = np.maximum(np.linalg.norm(e, axis=1), _EPS)
     n = np.stack([-e[:, 1], e[:, 0]], axis=1) / length[:, None]
-    denom = _cross(np.broadcast_to(k, e.shape), e)
+    denom = cross2(np.broadcast_to(k, e.shape), e)
     usable = np.abs(denom) > _EPS
     for sign in (1.0, -1.0):
         q = a + sign * radius_mm * n - origin
         with np.errstate(divide="ignore", invalid="ignore"):
-            s = _cross(q, e) / denom
-            t = _cross(q, np.broadcast_to(k, e.shape)) / denom
+            s = cross2(q, e) / denom
+            t = cross2(q, np.broadcast_to(k, e.shape)) / denom
         hit = usable & (t >= -_EPS) & (t <= 1 + _EPS) & (s <= s_from + _EPS) & (s >= s_to - _EPS)
         if np.any(hit):
             cand = float(s[hit].max())

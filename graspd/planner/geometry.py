@@ -1,4 +1,9 @@
-"""Shared pieces of the pair and triplet stages: regions as arrays, the robust closure check."""
+"""Plane geometry for every layer, and the shared pieces of the pair and triplet stages.
+
+The one home of the 2-D primitives (``dot2``, ``cross2``, point-to-segment and
+segment-to-segment distances): the planner's stages, the fake world and the benchmark all
+use these. Then regions as arrays and the robust closure check of the pair and triplet stages.
+"""
 
 from __future__ import annotations
 
@@ -22,6 +27,46 @@ BoolArray = NDArray[np.bool_]
 def dot2(u: Array, v: Array) -> Array:
     """Row-wise dot products of (N, 2) arrays."""
     return np.asarray(u[:, 0] * v[:, 0] + u[:, 1] * v[:, 1])
+
+
+def cross2(a: Array, b: Array) -> Array:
+    """z of the cross product of 2-vectors along the last axis."""
+    return np.asarray(a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0])
+
+
+def point_segment_distance(p: Array, a: Array, b: Array) -> Array:
+    """Distance from points to segments [a, b]; all (..., 2), broadcast."""
+    return _point_segment(p[..., 0], p[..., 1], a[..., 0], a[..., 1], b[..., 0], b[..., 1])
+
+
+def _point_segment(px: Array, py: Array, ax: Array, ay: Array, bx: Array, by: Array
+                   ) -> Array:
+    abx, aby = bx - ax, by - ay
+    den = abx * abx + aby * aby
+    t = np.clip(((px - ax) * abx + (py - ay) * aby) / np.where(den > 0, den, 1.0), 0.0, 1.0)
+    return np.asarray(np.hypot(px - (ax + t * abx), py - (ay + t * aby)))
+
+
+def segment_distance(p0: Array, p1: Array, q0: Array, q1: Array) -> Array:
+    """Distance between segments [p0, p1] and [q0, q1] (0 when they cross); broadcast."""
+    return segment_distance_xy(p0[..., 0], p0[..., 1], p1[..., 0], p1[..., 1],
+                               q0[..., 0], q0[..., 1], q1[..., 0], q1[..., 1])
+
+
+def segment_distance_xy(p0x: Array, p0y: Array, p1x: Array, p1y: Array, q0x: Array,
+                        q0y: Array, q1x: Array, q1y: Array) -> Array:
+    """``segment_distance`` on coordinate arrays (no stacking in the hot loops)."""
+    d = np.minimum(
+        np.minimum(_point_segment(p0x, p0y, q0x, q0y, q1x, q1y),
+                   _point_segment(p1x, p1y, q0x, q0y, q1x, q1y)),
+        np.minimum(_point_segment(q0x, q0y, p0x, p0y, p1x, p1y),
+                   _point_segment(q1x, q1y, p0x, p0y, p1x, p1y)))
+    px, py, qx, qy = p1x - p0x, p1y - p0y, q1x - q0x, q1y - q0y
+    o1 = px * (q0y - p0y) - py * (q0x - p0x)
+    o2 = px * (q1y - p0y) - py * (q1x - p0x)
+    o3 = qx * (p0y - q0y) - qy * (p0x - q0x)
+    o4 = qx * (p1y - q0y) - qy * (p1x - q0x)
+    return np.asarray(np.where((o1 * o2 < 0) & (o3 * o4 < 0), 0.0, d))
 
 
 @lru_cache(maxsize=64)

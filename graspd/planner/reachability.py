@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspd.plan import Region, SceneObject
+from graspd.planner.geometry import cross2, segment_distance, segment_distance_xy
 from graspd.planner.hands.base import (
     Grasp,
     GraspSet,
@@ -35,7 +36,6 @@ from graspd.planner.hands.base import (
     RegionTable,
     TipShape,
     by_fingers,
-    cross2,
 )
 from graspd.planner.quality import Array
 
@@ -98,40 +98,6 @@ def inside_material(points: Array, obs: Obstacles) -> NDArray[np.bool_]:
     return inside
 
 
-def point_segment_distance(p: Array, a: Array, b: Array) -> Array:
-    """Distance from points to segments [a, b]; all (..., 2), broadcast."""
-    return _point_segment(p[..., 0], p[..., 1], a[..., 0], a[..., 1], b[..., 0], b[..., 1])
-
-
-def _point_segment(px: Array, py: Array, ax: Array, ay: Array, bx: Array, by: Array
-                   ) -> Array:
-    abx, aby = bx - ax, by - ay
-    den = abx * abx + aby * aby
-    t = np.clip(((px - ax) * abx + (py - ay) * aby) / np.where(den > 0, den, 1.0), 0.0, 1.0)
-    return np.asarray(np.hypot(px - (ax + t * abx), py - (ay + t * aby)))
-
-
-def segment_distance(p0: Array, p1: Array, q0: Array, q1: Array) -> Array:
-    """Distance between segments [p0, p1] and [q0, q1] (0 when they cross); broadcast."""
-    return _segments(p0[..., 0], p0[..., 1], p1[..., 0], p1[..., 1], q0[..., 0], q0[..., 1],
-                     q1[..., 0], q1[..., 1])
-
-
-def _segments(p0x: Array, p0y: Array, p1x: Array, p1y: Array, q0x: Array, q0y: Array,
-              q1x: Array, q1y: Array) -> Array:
-    d = np.minimum(
-        np.minimum(_point_segment(p0x, p0y, q0x, q0y, q1x, q1y),
-                   _point_segment(p1x, p1y, q0x, q0y, q1x, q1y)),
-        np.minimum(_point_segment(q0x, q0y, p0x, p0y, p1x, p1y),
-                   _point_segment(q1x, q1y, p0x, p0y, p1x, p1y)))
-    px, py, qx, qy = p1x - p0x, p1y - p0y, q1x - q0x, q1y - q0y
-    o1 = px * (q0y - p0y) - py * (q0x - p0x)
-    o2 = px * (q1y - p0y) - py * (q1x - p0x)
-    o3 = qx * (p0y - q0y) - qy * (p0x - q0x)
-    o4 = qx * (p1y - q0y) - qy * (p1x - q0x)
-    return np.asarray(np.where((o1 * o2 < 0) & (o3 * o4 < 0), 0.0, d))
-
-
 def sweep_clearance(starts: Array, ends: Array, sides: Array, half_width_mm: float,
                     reach_mm: float, obs: Obstacles) -> Array:
     """Distance from material boundaries to swept tip footprints, (K,).
@@ -160,11 +126,11 @@ def sweep_clearance(starts: Array, ends: Array, sides: Array, half_width_mm: flo
     q0x, q0y, q1x, q1y = q[:, 0, 0], q[:, 0, 1], q[:, 1, 0], q[:, 1, 1]
     c = corners[kk]
     n = corners.shape[1]
-    dist = _segments(c[:, 0, 0], c[:, 0, 1], c[:, 1, 0], c[:, 1, 1], q0x, q0y, q1x, q1y)
+    dist = segment_distance_xy(c[:, 0, 0], c[:, 0, 1], c[:, 1, 0], c[:, 1, 1], q0x, q0y, q1x, q1y)
     for i in range(1, n if n > 2 else 1):  # the parallelogram's other sides
         j = (i + 1) % n
-        dist = np.minimum(dist, _segments(c[:, i, 0], c[:, i, 1], c[:, j, 0], c[:, j, 1],
-                                          q0x, q0y, q1x, q1y))
+        dist = np.minimum(dist, segment_distance_xy(c[:, i, 0], c[:, i, 1], c[:, j, 0],
+                                                    c[:, j, 1], q0x, q0y, q1x, q1y))
     if half_width_mm > 0:  # an edge wholly inside the parallelogram is at distance 0
         o, a, b = c[:, 0], c[:, 1] - c[:, 0], c[:, 3] - c[:, 0]
         det = cross2(a, b)

@@ -32,7 +32,8 @@ from numpy.typing import NDArray
 
 from graspd.plan import Region, SceneObject
 from graspd.planner.forceclosure import MIN_EPSILON, epsilon
-from graspd.planner.hands.base import Grasp, GraspSet, IntArray, RegionTable, by_fingers, cross2
+from graspd.planner.geometry import cross2
+from graspd.planner.hands.base import Grasp, GraspSet, IntArray, RegionTable, by_fingers
 from graspd.planner.quality import Array
 
 _FC_SAMPLES = 6  # force-closure samples per direction, up to the landing limit

@@ -6,6 +6,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspd.calibration import Calibration
+from graspd.planner.geometry import point_segment_distance
 from graspd.vision.render import render_polygons
 
 Array = NDArray[np.float64]
@@ -15,11 +16,7 @@ def distance_to_polygon(points: Array, ring: Array) -> Array:
     """Distance of each point to the closed polyline ``ring`` (exact, vectorised)."""
     a = np.asarray(ring, dtype=float)
     b = np.roll(a, -1, axis=0)
-    ab = b - a
-    ap = points[:, None, :] - a[None, :, :]
-    t = np.clip((ap * ab[None]).sum(-1) / (ab * ab).sum(-1)[None], 0.0, 1.0)
-    d = ap - t[..., None] * ab[None]
-    return np.asarray(np.sqrt((d * d).sum(-1)).min(axis=1))
+    return np.asarray(point_segment_distance(points[:, None, :], a[None], b[None]).min(axis=1))
 
 
 def scene(objects_mm: list[list[Array]], mm_per_px: float = 0.5, width: int = 640,

@@ -7,11 +7,11 @@ from helpers.shapes import edge_regions, make_object, pair_on
 
 from graspd.config import Config, load_config
 from graspd.planner.configure import configure
+from graspd.planner.geometry import segment_distance
 from graspd.planner.hands import Reason
 from graspd.planner.reachability import (
     Obstacles,
     inside_material,
-    segment_distance,
     sweep_clearance,
 )
 

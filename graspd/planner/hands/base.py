@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspd.plan import Pair, Region, SceneObject, Triplet
+from graspd.planner.geometry import cross2
 from graspd.planner.quality import Array, Norms, angles_between
 
 IntArray = NDArray[np.intp]
@@ -49,11 +50,6 @@ class Reason:
     PRESHAPE = "unreachable: preshape on material"
     CLOSING = "unreachable: closing path crosses material"
     TIPS = "unreachable: fingertips collide"
-
-
-def cross2(a: Array, b: Array) -> Array:
-    """z of the cross product of 2-vectors along the last axis."""
-    return np.asarray(a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0])
 
 
 def line_meets_region(points: Array, dirs: Array, starts: Array, ends: Array
