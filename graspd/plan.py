@@ -14,7 +14,8 @@ from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from enum import StrEnum
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,6 +26,20 @@ Array = NDArray[np.float64]
 Rejections = dict[str, Counter[str]]
 
 PLAN_VERSION = 1
+
+
+class PairKind(StrEnum):
+    """How a pair holds its object: pushing into it, or outward against a gap's walls."""
+
+    SQUEEZE = "squeeze"
+    EXPAND = "expand"
+
+
+class Source(StrEnum):
+    """What a configuration realises: a pair or a triplet (``Configuration.index`` into it)."""
+
+    PAIR = "pair"
+    TRIPLET = "triplet"
 
 
 @dataclass(frozen=True, eq=False)
@@ -74,7 +89,7 @@ class Pair:
     object: int
     regions: tuple[int, int]
     contacts_mm: Array  # (2, 2)
-    kind: Literal["squeeze", "expand"]
+    kind: PairKind
     epsilon: float
 
 
@@ -94,7 +109,7 @@ class Configuration:
     """A hand configuration that realises a pair or a triplet (planar hand model)."""
 
     object: int
-    source: Literal["pair", "triplet"]
+    source: Source
     index: int  # index into Plan.pairs or Plan.triplets
     thumb: int  # which contact of the source the thumb (F3) takes
     spread_deg: float

@@ -46,7 +46,7 @@ from numpy.typing import NDArray
 from graspd.calibration import Calibration
 from graspd.config import Config
 from graspd.errors import InputError
-from graspd.plan import Plan
+from graspd.plan import Plan, Source
 from graspd.planner.baseline import BaselineResult, baseline_objects
 from graspd.planner.forceclosure import epsilon
 from graspd.planner.geometry import closure_scale, point_segment_distance
@@ -262,7 +262,7 @@ def configuration_epsilons(plan: Plan, cfg: Config) -> list[float]:
     for c in plan.configurations:
         if not (c.feasible and c.reachable) or c.object not in objects:
             continue
-        source = (plan.pairs if c.source == "pair" else plan.triplets)[c.index]
+        source = (plan.pairs if c.source == Source.PAIR else plan.triplets)[c.index]
         regs = [regions[i] for i in source.regions]
         contacts = np.asarray(c.contacts_mm, dtype=float).reshape(-1, 2)
         normals = np.array([min(regs, key=lambda r: float(point_segment_distance(

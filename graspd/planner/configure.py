@@ -20,7 +20,7 @@ import numpy as np
 
 from graspd.config import Config
 from graspd.errors import InputError
-from graspd.plan import Configuration, Pair, Region, SceneObject, Triplet
+from graspd.plan import Configuration, Pair, PairKind, Region, SceneObject, Source, Triplet
 from graspd.planner.hands import GraspSet, HandModel, Scene, make_hand
 from graspd.planner.quality import Array, criteria, normalised_sum, unit
 from graspd.planner.ranking import discarded_key, usable_key
@@ -117,7 +117,7 @@ def _configurations(g: GraspSet, reach: list[str | None], tolerance_mm: Array,
         used, at = np.unique(g.source_index[rows], return_inverse=True)
         ps = [pairs[i] for i in used.tolist()]
         c = np.array([p.contacts_mm for p in ps], dtype=float)
-        sign = np.array([1.0 if p.kind == "squeeze" else -1.0 for p in ps])
+        sign = np.array([1.0 if p.kind == PairKind.SQUEEZE else -1.0 for p in ps])
         d = unit(c[:, ::-1] - c) * sign[:, None, None]
         desired[rows] = d[at[:, None], g.finger_source[rows]]
     rows = np.nonzero(~g.pair)[0]
@@ -150,7 +150,7 @@ def _configurations(g: GraspSet, reach: list[str | None], tolerance_mm: Array,
     out = []
     for r, i in enumerate(order):
         out.append(Configuration(
-            object=objs[i], source="pair" if g.pair[i] else "triplet", index=index[i],
+            object=objs[i], source=Source.PAIR if g.pair[i] else Source.TRIPLET, index=index[i],
             thumb=thumb[i], spread_deg=spread[i], extensions_mm=tuple(ext[i]),
             wrist_x_mm=wrist[i][0], wrist_y_mm=wrist[i][1], theta_deg=theta[i],
             contacts_mm=g.contacts_mm[i], focus_mm=g.focus_mm[i], FL=fls[i], FE=fes[i],

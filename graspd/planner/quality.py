@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from graspd.plan import Pair, SceneObject, Triplet
+from graspd.plan import Pair, PairKind, SceneObject, Triplet
 
 Array = NDArray[np.float64]
 
@@ -66,7 +66,7 @@ def desired_directions(source: Pair | Triplet) -> Array:
     if isinstance(source, Triplet):
         return unit(np.asarray(source.focus_mm, dtype=float)[None, :] - c)
     toward = unit(c[::-1] - c)
-    return toward if source.kind == "squeeze" else -toward
+    return toward if source.kind == PairKind.SQUEEZE else -toward
 
 
 def angles_between(a: Array, b: Array) -> Array:

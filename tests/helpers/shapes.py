@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from graspd.plan import Contour, Pair, Region, SceneObject, Triplet
+from graspd.plan import Contour, Pair, PairKind, Region, SceneObject, Triplet
 from graspd.planner.forceclosure import epsilon
 from graspd.vision.moments import cyclic, ring_sums
 
@@ -119,7 +119,7 @@ def pair_on(obj: SceneObject, ra: Region, rb: Region, ca: Array | None = None,
     c = np.stack([centre_of(ra) if ca is None else ca, centre_of(rb) if cb is None else cb])
     eps = float(epsilon(c[None], np.stack([ra.normal, rb.normal])[None], math.tan(math.radians(15)),
                         np.asarray(obj.centroid_mm), float(np.mean(obj.semi_axes_mm)))[0])
-    return Pair(obj.id, (ra.id, rb.id), c, "squeeze", eps)
+    return Pair(obj.id, (ra.id, rb.id), c, PairKind.SQUEEZE, eps)
 
 
 def triplet_on(obj: SceneObject, regions: tuple[Region, Region, Region], contacts: Array,

@@ -12,7 +12,7 @@ from graspd.calibration import Calibration
 from graspd.config import load_config
 from graspd.draw.plan import write_annotated
 from graspd.errors import InputError
-from graspd.plan import Plan
+from graspd.plan import PairKind, Plan
 from graspd.planner.pipeline import STAGES, plan_image
 from graspd.samples import SAMPLES, get_sample, sample_image_path
 from graspd.vision.io import read_image
@@ -108,7 +108,7 @@ def summary(plan: Plan) -> str:
         lines.append(head)
         lines.append(f"  regions  {n}")
         lines.append(f"  pairs    {len(pairs)} of {math.comb(n, 2)}"
-                     + (f" ({kinds['squeeze']} squeeze, {kinds['expand']} expand)"
+                     + (f" ({kinds[PairKind.SQUEEZE]} squeeze, {kinds[PairKind.EXPAND]} expand)"
                         if pairs else "") + _best(pairs))
         lines.append(f"  triplets {len(triplets)} of {math.comb(n, 3)}" + _best(triplets))
         ranked = [c for c in plan.configurations if c.object == obj.id and c.rank > 0]

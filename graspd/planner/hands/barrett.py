@@ -50,7 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from graspd.config import BarrettConfig
-from graspd.plan import Pair, Triplet
+from graspd.plan import Pair, PairKind, Triplet
 from graspd.planner.hands.base import (
     GraspSet,
     HandModel,
@@ -267,7 +267,7 @@ class BarrettHand(HandModel):
     def from_pairs(self, pairs: Sequence[tuple[int, Pair]], scene: Scene,
                    infeasible: bool = True) -> tuple[GraspSet, Counter[str]]:
         rejected: Counter[str] = Counter()
-        sq = [(i, p) for i, p in pairs if p.kind == "squeeze"]
+        sq = [(i, p) for i, p in pairs if p.kind == PairKind.SQUEEZE]
         if len(sq) < len(pairs):
             rejected[Reason.EXPANSION] += 2 * (len(pairs) - len(sq))
         if not sq:

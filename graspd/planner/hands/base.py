@@ -19,12 +19,12 @@ from collections import Counter
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any, Literal, overload
+from typing import Any, overload
 
 import numpy as np
 from numpy.typing import NDArray
 
-from graspd.plan import Pair, Region, SceneObject, Triplet
+from graspd.plan import Pair, Region, SceneObject, Source, Triplet
 from graspd.planner.geometry import cross2
 from graspd.planner.quality import Array, Norms, angles_between
 
@@ -97,7 +97,7 @@ class Grasp:
     """A kinematic solution for one pair or triplet and one finger assignment."""
 
     object: int
-    source: Literal["pair", "triplet"]
+    source: Source
     index: int
     thumb: int  # which contact of the source the thumb (or first jaw) takes
     spread_deg: float
@@ -159,7 +159,7 @@ class GraspSet(Sequence[Grasp]):
         if not -len(self) <= i < len(self):
             raise IndexError(f"grasp {i} out of {len(self)}")
         return Grasp(
-            object=int(self.object[i]), source="pair" if self.pair[i] else "triplet",
+            object=int(self.object[i]), source=Source.PAIR if self.pair[i] else Source.TRIPLET,
             index=int(self.source_index[i]), thumb=int(self.thumb[i]),
             spread_deg=float(self.spread_deg[i]), extensions_mm=self.extensions_mm[i],
             wrist_mm=self.wrist_mm[i], theta_deg=float(self.theta_deg[i]),
@@ -211,7 +211,7 @@ class GraspSet(Sequence[Grasp]):
         B = len(grasps)
         return GraspSet(
             object=col("object", (B,), np.intp),
-            pair=np.array([g.source == "pair" for g in grasps], dtype=bool),
+            pair=np.array([g.source == Source.PAIR for g in grasps], dtype=bool),
             source_index=col("index", (B,), np.intp), thumb=col("thumb", (B,), np.intp),
             spread_deg=col("spread_deg", (B,)), theta_deg=col("theta_deg", (B,)),
             extensions_mm=col("extensions_mm", (B, F)), wrist_mm=col("wrist_mm", (B, 2)),

@@ -22,7 +22,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from graspd.config import ParallelJawConfig
-from graspd.plan import Pair, Triplet
+from graspd.plan import Pair, PairKind, Triplet
 from graspd.planner.hands.base import (
     GraspSet,
     HandModel,
@@ -74,7 +74,7 @@ class ParallelJaw(HandModel):
     def from_pairs(self, pairs: Sequence[tuple[int, Pair]], scene: Scene,
                    infeasible: bool = True) -> tuple[GraspSet, Counter[str]]:
         rejected: Counter[str] = Counter()
-        sq = [(i, p) for i, p in pairs if p.kind == "squeeze"]
+        sq = [(i, p) for i, p in pairs if p.kind == PairKind.SQUEEZE]
         if len(sq) < len(pairs):
             rejected[Reason.EXPANSION] += len(pairs) - len(sq)
         if not sq:
