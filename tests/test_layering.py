@@ -1,6 +1,6 @@
 """The layering of graspd/, read from the ``ast`` of every module: imports flow one way.
 
-The rules (the target of issue 9; the README's "Where things are" gives the reasons):
+The rules (the target of issue 9; the README's "Where things are" lists them per package):
 
 * the shared top level (errors, plan, calibration, config, kinematics, logs) imports only itself;
 * vision imports only the shared top level; planner only that and vision;
