@@ -2,9 +2,10 @@
 
 The rules (the target of issue 9; the README's "Where things are" lists them per package):
 
-* the shared top level (errors, plan, calibration, config, kinematics, logs) imports only itself;
+* the shared top level (errors, plan, calibration, checks, config/, kinematics, logs) imports
+  only itself;
 * vision imports only the shared top level; planner only that and vision;
-* protocol imports only graspd.errors; rpc nothing of graspd outside rpc/ (domain-free);
+* protocol imports only graspd.errors; rpc of graspd only logs and checks (domain-free);
 * the daemon reaches graspd.fake only through graspd.drivers.factory;
 * in drivers/, only factory.py imports graspd.fake or reads graspd.config;
 * fake imports no drivers, daemon, rpc or cli, and of the planner only its plane geometry;
@@ -26,8 +27,15 @@ import pytest
 import graspd
 
 PACKAGE = Path(graspd.__file__).resolve().parent
-SHARED = frozenset({"graspd", "graspd.errors", "graspd.plan", "graspd.calibration",
-                    "graspd.config", "graspd.kinematics", "graspd.logs"})
+SHARED_MODULES = frozenset({"graspd", "graspd.errors", "graspd.plan", "graspd.calibration",
+                            "graspd.checks", "graspd.kinematics", "graspd.logs"})
+# rpc is domain-free: of the shared top level it may use only these (logging, value checks).
+RPC_MAY_USE = frozenset({"graspd.logs", "graspd.checks"})
+
+
+def shared(module: str) -> bool:
+    """One of the shared top-level modules, or the config package."""
+    return module in SHARED_MODULES or _in(module, "graspd.config")
 MAX_TOP_LEVEL_MODULES = 8
 
 Imports = dict[str, set[str]]  # module -> the graspd modules it imports
@@ -97,8 +105,8 @@ def _layers(modules: Iterable[str]) -> set[str]:
 
 def shared_only(imports: Imports) -> list[str]:
     """The shared top level imports nothing but itself."""
-    return [f"{m} -> {t}" for m, ts in sorted(imports.items()) if m in SHARED
-            for t in sorted(ts) if t not in SHARED]
+    return [f"{m} -> {t}" for m, ts in sorted(imports.items()) if shared(m)
+            for t in sorted(ts) if not shared(t)]
 
 
 def cycles(imports: Imports) -> list[str]:
@@ -140,12 +148,13 @@ def top_level(imports: Imports) -> list[str]:
 
 RULES: dict[str, Rule] = {
     "shared top level imports only itself": shared_only,
-    "vision imports only the shared top level": _only("graspd.vision", lambda t: t in SHARED),
+    "vision imports only the shared top level": _only("graspd.vision", shared),
     "planner imports only the shared top level and vision": _only(
-        "graspd.planner", lambda t: t in SHARED or _in(t, "graspd.vision")),
+        "graspd.planner", lambda t: shared(t) or _in(t, "graspd.vision")),
     "protocol imports only graspd.errors": _only("graspd.protocol",
                                                  lambda t: t == "graspd.errors"),
-    "rpc imports nothing of graspd outside rpc": _only("graspd.rpc", lambda t: False),
+    "rpc imports nothing of graspd outside rpc but logs and checks": _only(
+        "graspd.rpc", lambda t: t in RPC_MAY_USE),
     "daemon reaches fake only through drivers.factory": _never("graspd.daemon",
                                                                ("graspd.fake",)),
     "drivers import fake only in factory.py": _never("graspd.drivers", ("graspd.fake",),
@@ -164,7 +173,6 @@ RULES: dict[str, Rule] = {
 # Broken today by code the devices and daemon branches are moving: the lead removes each mark
 # when the branch that fixes it is merged (strict: a fixed rule makes its xfail fail).
 BROKEN_TODAY = {
-    "rpc imports nothing of graspd outside rpc",
     "daemon reaches fake only through drivers.factory",
     "drivers import fake only in factory.py",
     "drivers read config only in factory.py",
@@ -225,7 +233,7 @@ VIOLATIONS = {
     "planner imports only the shared top level and vision": (
         "graspd.planner.geometry", "from graspd.fake.world import World"),
     "protocol imports only graspd.errors": ("graspd.protocol.codec", "import graspd.config"),
-    "rpc imports nothing of graspd outside rpc": ("graspd.rpc.server",
+    "rpc imports nothing of graspd outside rpc but logs and checks": ("graspd.rpc.server",
                                                   "from graspd import errors"),
     "daemon reaches fake only through drivers.factory": (
         "graspd.daemon.service", "def f():\n    from ..fake import world"),

@@ -16,6 +16,7 @@ from collections.abc import Mapping
 from dataclasses import field
 from typing import Any, Literal
 
+from graspd.checks import Bound, is_number, out_of_range
 from graspd.errors import ConfigError
 
 
@@ -39,10 +40,10 @@ def check_value(key: str, f: dataclasses.Field[Any], hint: Any, value: Any) -> A
         if not isinstance(value, bool):
             raise ConfigError(f"config: {key} must be true or false, not {value!r}")
     elif hint is int:
-        if isinstance(value, bool) or not isinstance(value, int):
+        if not (is_number(value) and isinstance(value, int)):
             raise ConfigError(f"config: {key} must be an integer, not {value!r}")
     elif hint is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
+        if not is_number(value):
             raise ConfigError(f"config: {key} must be a number, not {value!r}")
         value = float(value)
         if not math.isfinite(value):
@@ -65,11 +66,11 @@ def check_value(key: str, f: dataclasses.Field[Any], hint: Any, value: Any) -> A
     lo, hi, choices = f.metadata.get("lo"), f.metadata.get("hi"), choices_of(hint)
     if choices is not None and value not in choices:
         raise ConfigError(f"config: {key} = {value!r} is not one of {', '.join(choices)}")
-    if isinstance(value, int | float) and not isinstance(value, bool):
-        if lo is not None and value < lo:
-            raise ConfigError(f"config: {key} = {value!r} is below its minimum {lo:g}")
-        if hi is not None and value > hi:
-            raise ConfigError(f"config: {key} = {value!r} is above its maximum {hi:g}")
+    side = out_of_range(value, lo, hi)
+    if side is Bound.BELOW:
+        raise ConfigError(f"config: {key} = {value!r} is below its minimum {lo:g}")
+    if side is Bound.ABOVE:
+        raise ConfigError(f"config: {key} = {value!r} is above its maximum {hi:g}")
     return value
 
 
