@@ -1,4 +1,6 @@
-"""Grasp execution: the state machine of DESIGN section 6 over a Hand and an Arm.
+"""Grasp execution: the executor's state machine over a Hand and an Arm.
+
+The socket's view of it (states, verdicts, refusals) is ``docs/socket-protocol.md``.
 
 ::
 
@@ -46,9 +48,25 @@ from typing import Any, TypeVar
 
 from graspd import logs
 from graspd.config import ArmConfig, ExecutorConfig, HandConfig
+from graspd.daemon.wire import (
+    ActionDone,
+    ActionEvent,
+    ActionJson,
+    ExecutorStatus,
+    StateChange,
+    StepJson,
+)
 from graspd.drivers.api import FINGERS, CloseParams, FingerResult, Hand, Motor, StopReason
-from graspd.drivers.arm import Arm, ArmError, Pose
-from graspd.errors import CommunicationError, GraspdError, HandError, InputError
+from graspd.drivers.arm import Arm, Pose
+from graspd.errors import (
+    ArmError,
+    CommunicationError,
+    GraspdError,
+    HandError,
+    InputError,
+    Refusal,
+    Refused,
+)
 from graspd.plan import Configuration
 
 log = logs.get("executor")
@@ -57,6 +75,8 @@ T = TypeVar("T")
 
 
 class State(enum.StrEnum):
+    """The executor's states (the module doc); the values are the socket's state names."""
+
     DISCONNECTED = "DISCONNECTED"
     INITIALIZING = "INITIALIZING"
     IDLE = "IDLE"
@@ -71,25 +91,29 @@ class State(enum.StrEnum):
     ESTOP = "ESTOP"
 
 
+class Kind(enum.StrEnum):
+    """What an action does."""
+
+    GRASP = "grasp"
+    RELEASE = "release"
+
+
+class Verdict(enum.StrEnum):
+    """How an action ended (``docs/socket-protocol.md``, ``execute`` and ``open``)."""
+
+    HELD = "held"  # the object is held up
+    DROPPED = "dropped"  # the grip was lost while lifting
+    FAILED = "failed"  # contacts or grip did not match the plan, or a fault
+    ABORTED = "aborted"  # stopped or E-stopped while running
+    RELEASED = "released"  # put down and opened
+
+
+# A pose read back at the approach height may differ from it by float noise (an external
+# controller's JSON); below by more than this, the arm rises first.
+RISE_TOLERANCE_MM = 1e-6
+
 MOVING = frozenset({State.INITIALIZING, State.PRESHAPING, State.APPROACHING, State.CLOSING,
                     State.HOLDING, State.LIFTING, State.RELEASING})
-
-
-class Refusal(enum.StrEnum):
-    """Why a request was refused without anything moving."""
-
-    ESTOP = "estop"  # E-stop latched
-    BUSY = "busy"  # something is moving
-    STATE = "state"  # not in a state where this applies
-    TARGET = "target"  # the configuration cannot be executed
-
-
-class Refused(GraspdError):
-    """A request the executor will not carry out; nothing was changed."""
-
-    def __init__(self, why: Refusal, message: str) -> None:
-        super().__init__(message)
-        self.why = why
 
 
 class StepFailed(GraspdError):
@@ -112,7 +136,7 @@ class Step:
     duration_ms: float | None = None
     detail: dict[str, Any] = field(default_factory=dict)
 
-    def to_json(self) -> dict[str, Any]:
+    def to_json(self) -> StepJson:
         return {"state": self.state.value, "started_ms": round(self.started_ms, 2),
                 "duration_ms": None if self.duration_ms is None else round(self.duration_ms, 2),
                 "detail": self.detail}
@@ -120,14 +144,14 @@ class Step:
 
 @dataclass
 class Action:
-    """One grasp (``kind`` "grasp") or release (``kind`` "release") and how it went."""
+    """One grasp or release and how it went."""
 
     id: int
-    kind: str
+    kind: Kind
     target: Target | None
     started: float  # time.monotonic()
     steps: list[Step] = field(default_factory=list)
-    verdict: str | None = None  # held | dropped | failed | aborted | released
+    verdict: Verdict | None = None
     reason: str | None = None
 
     @property
@@ -137,10 +161,10 @@ class Action:
     def elapsed_ms(self) -> float:
         return (time.monotonic() - self.started) * 1000.0
 
-    def to_json(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"action": self.id, "kind": self.kind, "done": self.done,
-                               "verdict": self.verdict, "reason": self.reason,
-                               "steps": [s.to_json() for s in self.steps]}
+    def to_json(self) -> ActionJson:
+        out: ActionJson = {"action": self.id, "kind": self.kind.value, "done": self.done,
+                           "verdict": None if self.verdict is None else self.verdict.value,
+                           "reason": self.reason, "steps": [s.to_json() for s in self.steps]}
         if self.target is not None:
             out["rank"] = self.target.rank
             out["frame_id"] = self.target.frame_id
@@ -148,7 +172,8 @@ class Action:
         return out
 
 
-Listener = Callable[[str, dict[str, Any]], None]
+Listener = Callable[[str, StateChange | ActionEvent], None]
+"""``(topic, params)``: topic "state" with a StateChange, "action" with an ActionEvent."""
 
 
 class Executor:
@@ -181,7 +206,7 @@ class Executor:
     def busy(self) -> bool:
         return self.state in MOVING or (self._task is not None and not self._task.done())
 
-    def status(self) -> dict[str, Any]:
+    def status(self) -> ExecutorStatus:
         return {"state": self.state.value, "reason": self.reason,
                 "estop": self.state is State.ESTOP, "hand": self.hand.model,
                 "action": self.action.to_json() if self.action else None}
@@ -197,8 +222,7 @@ class Executor:
 
         Runs as the executor's task, so an E-stop during initialisation cancels it.
         """
-        if self.busy:
-            raise Refused(Refusal.BUSY, f"busy: {self.state.value}")
+        self._refuse(estop=False)
         self._set(State.INITIALIZING)
         task = asyncio.create_task(self._run(self._initialize()), name="executor-init")
         self._task = task
@@ -216,10 +240,7 @@ class Executor:
             async with asyncio.timeout(self.cfg.stop_timeout_s):
                 await self.arm.close()
         await self.arm.connect()
-        pose = await self.arm.pose()
-        if pose.z_mm < self.arm_cfg.approach_height_mm:
-            await self.arm.move_to(pose.with_(z_mm=self.arm_cfg.approach_height_mm),
-                                   self.cfg.step_deadline_s)
+        await self._rise_to_approach()
         await self.arm.move_to(self.home(), self.cfg.step_deadline_s)
         if self.state is State.INITIALIZING:
             self._set(State.IDLE)
@@ -266,21 +287,19 @@ class Executor:
         """Start a grasp; returns at once with the action (progress goes to the listener)."""
         self._require_idle("execute")
         self.check_target(target)
-        action = Action(next(self._ids), "grasp", target, time.monotonic())
+        action = Action(next(self._ids), Kind.GRASP, target, time.monotonic())
         self.action = action
         self._start(self._grasp(action), State.PRESHAPING)
         return action
 
     def release(self) -> Action:
         """Open the hand: from HELD put the object down first; from IDLE just open."""
-        if self.state is State.ESTOP:
-            raise Refused(Refusal.ESTOP, f"E-stop latched ({self.reason}); reset first")
+        self._refuse(busy=False)
         if self.state not in (State.HELD, State.IDLE):
-            if self.busy:
-                raise Refused(Refusal.BUSY, f"busy: {self.state.value}; stop first")
+            self._refuse(estop=False, then="; stop first")
             raise Refused(Refusal.STATE, f"cannot open in {self.state.value}; reset first")
         held = self.state is State.HELD
-        action = Action(next(self._ids), "release", None, time.monotonic())
+        action = Action(next(self._ids), Kind.RELEASE, None, time.monotonic())
         self.action = action
         self._start(self._release(action, put_down=held), State.RELEASING)
         return action
@@ -294,7 +313,7 @@ class Executor:
         await asyncio.sleep(0)  # let the cancelled task unwind out of the driver
         await self._stop_all()
         await self._cancel_task()
-        self._finish_running("aborted", f"E-stop in {previous.value}")
+        self._finish_running(Verdict.ABORTED, f"E-stop in {previous.value}")
 
     async def stop(self, source: str = "request") -> None:
         """Stop at once; a running action is aborted and the executor enters FAULT."""
@@ -308,12 +327,11 @@ class Executor:
             return
         if running or previous is State.HELD:
             self._set(State.FAULT, f"stopped by {source} in {previous.value}")
-            self._finish_running("aborted", f"stopped in {previous.value}")
+            self._finish_running(Verdict.ABORTED, f"stopped in {previous.value}")
 
     async def reset(self) -> bool:
         """Leave FAULT / ESTOP (or re-initialise from IDLE): INITIALIZING, then IDLE or FAULT."""
-        if self.busy:
-            raise Refused(Refusal.BUSY, f"busy: {self.state.value}; stop first")
+        self._refuse(estop=False, then="; stop first")
         if self.state is State.HELD:
             raise Refused(Refusal.STATE, "holding an object: open first")
         self.reason = None
@@ -337,15 +355,13 @@ class Executor:
 
     async def get_property(self, motor: Motor | None, name: str) -> int:
         """Read a property between actions (waits for a health check, not for an action)."""
-        if self.busy:
-            raise Refused(Refusal.BUSY, f"busy: {self.state.value}")
+        self._refuse(estop=False)
         async with self._between_actions():
             return await self._guard_link(self.hand.get_property(motor, name))
 
     async def set_property(self, motor: Motor | None, name: str, value: int) -> None:
         """Write a property, only in IDLE."""
-        if self.state is State.ESTOP:
-            raise Refused(Refusal.ESTOP, f"E-stop latched ({self.reason}); reset first")
+        self._refuse(busy=False)
         if self.state is not State.IDLE:
             raise Refused(Refusal.BUSY if self.busy else Refusal.STATE,
                           f"properties are written only in IDLE, not {self.state.value}")
@@ -375,10 +391,9 @@ class Executor:
             async with asyncio.timeout(self.cfg.stop_timeout_s + 1.0):
                 await self._hand_lock.acquire()
         except TimeoutError:
-            raise Refused(Refusal.BUSY, f"busy: {self.state.value}") from None
+            raise self._busy() from None
         try:
-            if self.busy:
-                raise Refused(Refusal.BUSY, f"busy: {self.state.value}")
+            self._refuse(estop=False)
             yield
         finally:
             self._hand_lock.release()
@@ -406,7 +421,7 @@ class Executor:
         action.steps[-1].detail["fingers"] = contacts
         self.last_contacts = contacts
         if problems:
-            await self._give_up(action, "failed", "contacts do not match the plan: "
+            await self._give_up(action, Verdict.FAILED, "contacts do not match the plan: "
                                 + "; ".join(problems))
             return
 
@@ -415,32 +430,33 @@ class Executor:
         weak = [f"{m.name} strain {held_at[1][m]} < {self.hold_strain_min}"
                 for m in FINGERS if held_at[1][m] < self.hold_strain_min]
         if weak:
-            await self._give_up(action, "failed", "no grip after closing: " + "; ".join(weak))
+            await self._give_up(action, Verdict.FAILED, "no grip after closing: " + "; ".join(weak))
             return
 
         lifted = await self._step(action, State.LIFTING, self._do_lift(down), {})
         action.steps[-1].detail.update(_readings(lifted))
         slips = self._check_grip(held_at, lifted)
         if slips:
-            await self._give_up(action, "dropped", "grip lost while lifting: " + "; ".join(slips))
+            await self._give_up(action, Verdict.DROPPED,
+                                "grip lost while lifting: " + "; ".join(slips))
             return
         self._set(State.HELD, action=action)
-        self._finish(action, "held", None)
+        self._finish(action, Verdict.HELD, None)
 
     async def _release(self, action: Action, put_down: bool) -> None:
         pose = await self.arm.pose()
         await self._step(action, State.RELEASING, self._do_release(pose, put_down),
                          {"put_down": put_down})
         self._set(State.IDLE, action=action)
-        self._finish(action, "released", None)
+        self._finish(action, Verdict.RELEASED, None)
 
-    async def _give_up(self, action: Action, verdict: str, reason: str) -> None:
+    async def _give_up(self, action: Action, verdict: Verdict, reason: str) -> None:
         """A grasp that did not work: open, retract, IDLE, and say why."""
-        log.warning("grasp_" + verdict, action=action.id, reason=reason)
+        log.warning("grasp_" + verdict.value, action=action.id, reason=reason)
         action.reason = reason
         pose = await self.arm.pose()
         await self._step(action, State.RELEASING, self._do_release(pose, put_down=False),
-                         {"after": verdict})
+                         {"after": verdict.value})
         self._set(State.IDLE, action=action)
         self._finish(action, verdict, reason)
 
@@ -450,10 +466,7 @@ class Executor:
         await self.hand.preshape(spread_deg, finger_deg, self.hand_cfg.preshape_deadline_s)
 
     async def _do_approach(self, above: Pose, down: Pose) -> None:
-        now = await self.arm.pose()
-        if now.z_mm < self.arm_cfg.approach_height_mm - 1e-6:
-            await self.arm.move_to(now.with_(z_mm=self.arm_cfg.approach_height_mm),
-                                   self.cfg.step_deadline_s)
+        await self._rise_to_approach()
         await self.arm.move_to(above, self.cfg.step_deadline_s)
         await self.arm.move_to(down, self.cfg.step_deadline_s)
 
@@ -480,10 +493,7 @@ class Executor:
             await self.arm.move_to(pose.with_(z_mm=self.arm_cfg.grasp_height_mm),
                                    self.cfg.step_deadline_s)
         await self.hand.open(self.hand_cfg.open_deadline_s)
-        now = await self.arm.pose()
-        if now.z_mm < self.arm_cfg.approach_height_mm:
-            await self.arm.move_to(now.with_(z_mm=self.arm_cfg.approach_height_mm),
-                                   self.cfg.step_deadline_s)
+        await self._rise_to_approach()
         await self.arm.move_to(self.home(), self.cfg.step_deadline_s)
 
     # -- checks -----------------------------------------------------------------------------
@@ -524,17 +534,33 @@ class Executor:
                 slips.append(f"{m.name} slipped {moved:.1f} deg")
         return slips
 
+    async def _rise_to_approach(self) -> None:
+        """Straight up to the approach height when below it: the arm never moves sideways
+        near the table."""
+        now = await self.arm.pose()
+        if now.z_mm < self.arm_cfg.approach_height_mm - RISE_TOLERANCE_MM:
+            await self.arm.move_to(now.with_(z_mm=self.arm_cfg.approach_height_mm),
+                                   self.cfg.step_deadline_s)
+
     def _inner_deg(self, extension_mm: float) -> float:
         lo, hi = self.link.min_extension_mm, self.link.max_extension_mm
         return self.link.inner_deg(min(hi, max(lo, extension_mm)))
 
     # -- machinery --------------------------------------------------------------------------
 
-    def _require_idle(self, what: str) -> None:
-        if self.state is State.ESTOP:
+    def _refuse(self, *, estop: bool = True, busy: bool = True, then: str = "") -> None:
+        """The one guard before a request: refuse while the E-stop is latched (``estop``) or
+        while something moves (``busy``; ``then`` ends the message). Nothing has moved."""
+        if estop and self.state is State.ESTOP:
             raise Refused(Refusal.ESTOP, f"E-stop latched ({self.reason}); reset first")
-        if self.busy:
-            raise Refused(Refusal.BUSY, f"busy: {self.state.value}")
+        if busy and self.busy:
+            raise self._busy(then)
+
+    def _busy(self, then: str = "") -> Refused:
+        return Refused(Refusal.BUSY, f"busy: {self.state.value}{then}")
+
+    def _require_idle(self, what: str) -> None:
+        self._refuse()
         if self.state is not State.IDLE:
             extra = f" ({self.reason})" if self.reason else ""
             raise Refused(Refusal.STATE, f"cannot {what} in {self.state.value}{extra}")
@@ -584,7 +610,7 @@ class Executor:
             self._set(State.FAULT, f"initialisation failed: {reason}")
             return
         self._set(State.FAULT, f"{failed_in.value}: {reason}", action=self.action)
-        self._finish_running("failed", f"fault in {failed_in.value}: {reason}")
+        self._finish_running(Verdict.FAILED, f"fault in {failed_in.value}: {reason}")
 
     async def _stop_all(self) -> None:
         """Stop hand and arm concurrently, each under the stop deadline; never raises."""
@@ -619,20 +645,21 @@ class Executor:
             self._set(State.FAULT, f"hand lost: {_why(err)}")
             raise
 
-    def _finish_running(self, verdict: str, reason: str) -> None:
+    def _finish_running(self, verdict: Verdict, reason: str) -> None:
         if self.action is not None and not self.action.done:
             self._finish(self.action, verdict, reason)
 
-    def _finish(self, action: Action, verdict: str, reason: str | None) -> None:
+    def _finish(self, action: Action, verdict: Verdict, reason: str | None) -> None:
         action.verdict = verdict
         action.reason = reason
         step = action.steps[-1] if action.steps else None
         if step is not None and step.duration_ms is None:
             step.duration_ms = action.elapsed_ms() - step.started_ms
-        log.info("action_done", action=action.id, kind=action.kind, verdict=verdict,
+        log.info("action_done", action=action.id, kind=action.kind.value, verdict=verdict.value,
                  reason=reason, elapsed_ms=round(action.elapsed_ms(), 1))
-        self._emit("action", {"action": action.id, "state": self.state.value, "event": "done",
-                              "t_ms": round(action.elapsed_ms(), 2), **action.to_json()})
+        done: ActionDone = {"action": action.id, "state": self.state.value, "event": "done",
+                            "t_ms": round(action.elapsed_ms(), 2), **action.to_json()}
+        self._emit("action", done)
 
     def _set(self, state: State, reason: str | None = None, action: Action | None = None) -> None:
         previous = self.state
@@ -647,7 +674,7 @@ class Executor:
                              "reason": reason if reason is not None else self.reason,
                              "action": action.id if action else None})
 
-    def _emit(self, topic: str, params: dict[str, Any]) -> None:
+    def _emit(self, topic: str, params: StateChange | ActionEvent) -> None:
         if self.listener is not None:
             try:
                 self.listener(topic, params)

@@ -25,9 +25,10 @@ import cv2
 import numpy as np
 
 from graspd import logs
-from graspd.daemon.executor import Executor, Refused, State
+from graspd.daemon.executor import Executor, State
+from graspd.daemon.wire import HandReading
 from graspd.drivers.api import FINGERS, Motor
-from graspd.errors import GraspdError
+from graspd.errors import GraspdError, Refused
 from graspd.plan import Configuration, Plan
 
 log = logs.get("telemetry")
@@ -40,7 +41,7 @@ FRAME_CACHE = 4
 class HandTelemetry:
     """The ``hand`` topic's sampler and the ``hand.state`` reading (see the module doc)."""
 
-    def __init__(self, executor: Executor, publish: Callable[[dict[str, Any]], object],
+    def __init__(self, executor: Executor, publish: Callable[[HandReading], object],
                  subscribers: Callable[[], int], rate_hz: float,
                  strain_full_scale: int) -> None:
         self.executor = executor
@@ -48,11 +49,11 @@ class HandTelemetry:
         self.publish = publish
         self.subscribers = subscribers
         self.period_s = 1.0 / rate_hz
-        self.last: dict[str, Any] | None = None
+        self.last: HandReading | None = None
         self.samples = 0
         self._temperature: tuple[float, float] | None = None  # (monotonic, deg C)
 
-    async def reading(self) -> dict[str, Any]:
+    async def reading(self) -> HandReading:
         """One reading now if the hand is free, else the last one marked stale."""
         ex = self.executor
         if ex.state not in READABLE or ex.busy:
@@ -71,7 +72,7 @@ class HandTelemetry:
         except Refused as err:  # an action took the hand between the check and the read
             return self._stale(str(err))
         self.samples += 1
-        self.last = {
+        reading: HandReading = {
             "time": time.time(), "stale": False, "why": None, "state": ex.state.value,
             "positions_deg": {m.name: round(float(pos[m]), 2) for m in (*FINGERS, Motor.SPREAD)
                               if m in pos},
@@ -79,13 +80,16 @@ class HandTelemetry:
             "strain_full_scale": self.strain_full_scale,
             "temperature_c": {"hand": round(float(temp[1]), 1)},
             "read_ms": round((time.monotonic() - t0) * 1000.0, 2)}
-        return self.last
+        self.last = reading
+        return reading
 
-    def _stale(self, why: str) -> dict[str, Any]:
-        base = self.last or {"positions_deg": {}, "strain": {}, "temperature_c": {},
-                             "strain_full_scale": self.strain_full_scale, "time": None,
-                             "read_ms": None}
-        return {**base, "stale": True, "why": why, "state": self.executor.state.value}
+    def _stale(self, why: str) -> HandReading:
+        state = self.executor.state.value
+        if self.last is None:
+            return {"time": None, "stale": True, "why": why, "state": state,
+                    "positions_deg": {}, "strain": {}, "temperature_c": {},
+                    "strain_full_scale": self.strain_full_scale, "read_ms": None}
+        return {**self.last, "stale": True, "why": why, "state": state}
 
     async def run(self) -> None:
         """Publish readings at the configured rate while anyone subscribes to ``hand``."""

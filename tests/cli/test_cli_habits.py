@@ -33,6 +33,7 @@ def test_graspctl_version(capsys: pytest.CaptureFixture[str]) -> None:
     assert e.value.code == 0 and capsys.readouterr().out == f"graspctl {__version__}\n"
 
 
+@pytest.mark.subprocess
 def test_output_into_a_closed_pipe_ends_quietly() -> None:
     """``graspd plan --json | head -c 1``: the reader leaves; no traceback, status 141."""
     proc = subprocess.Popen([sys.executable, "-m", "graspd", "plan", "--sample", "ring",

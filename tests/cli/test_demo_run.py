@@ -19,6 +19,8 @@ from graspd.config import load_config
 STEP = re.compile(r"^\[ *\d+ ms\]   (PRESHAPING|APPROACHING|CLOSING|HOLDING|LIFTING|RELEASING) ")
 
 
+@pytest.mark.pty
+@pytest.mark.slow
 @pytest.mark.parametrize("model", ["bh8-262", "bh8-280"])
 async def test_demo_holds_the_object_and_says_so(model: str, tmp_path: Path,
                                                  capsys: pytest.CaptureFixture[str]) -> None:
@@ -40,6 +42,8 @@ async def test_demo_holds_the_object_and_says_so(model: str, tmp_path: Path,
     assert picture is not None and picture.shape[0] == 480  # (+ a legend panel)
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_demo_command_exit_status_matches_its_verdict(tmp_path: Path) -> None:
     """The real command with the real planner: whatever it finds, status and verdict agree."""
     out = tmp_path / "d.png"
@@ -65,6 +69,8 @@ def test_demo_rejects_an_unknown_sample(capsys: pytest.CaptureFixture[str]) -> N
     assert "no sample 'sciss0rs' (did you mean 'scissors'?)" in capsys.readouterr().err
 
 
+@pytest.mark.subprocess
+@pytest.mark.slow
 def test_nothing_graspable_still_writes_the_picture_and_stops_cleanly(tmp_path: Path) -> None:
     """scissors: no reachable configuration. The picture is written where the demo says, and
     no stray "stop_failed ... not connected" follows (the hand was never started)."""

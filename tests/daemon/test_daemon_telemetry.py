@@ -13,6 +13,8 @@ from helpers.daemon_helpers import action_notes, daemon
 from graspd.rpc.client import RemoteError, RpcClient
 from graspd.rpc.jsonrpc import Code
 
+pytestmark = [pytest.mark.pty]  # the daemon on the fake BH8-262
+
 
 def decode(r: dict[str, object]) -> np.ndarray:
     data = base64.b64decode(str(r["data"]))

@@ -7,7 +7,7 @@ import dataclasses
 
 import cv2
 import numpy as np
-from helpers.planner_shapes import ngon
+from helpers.shapes import ngon
 
 from graspd.calibration import Calibration
 from graspd.config import Config

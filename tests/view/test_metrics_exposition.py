@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 from typing import Any
 
+import pytest
 from aiohttp.test_utils import TestClient, TestServer
 from helpers.daemon_helpers import action_notes, daemon
 from prometheus_client.parser import text_string_to_metric_families
@@ -21,6 +22,7 @@ def samples(text: str) -> dict[tuple[str, tuple[tuple[str, str], ...]], float]:
     return out
 
 
+@pytest.mark.pty
 async def test_exposition_after_a_grasp_a_stop_and_an_estop() -> None:
     async with daemon("bh8-262") as (svc, c):
         exporter = Exporter(DaemonLink(svc.socket, topics=("state", "plan", "action")))

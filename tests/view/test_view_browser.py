@@ -15,8 +15,10 @@ from helpers.daemon_helpers import daemon
 from graspd.view.app import ViewSettings, host_names, make_app
 from graspd.view.backend import DaemonLink
 
-pytestmark = pytest.mark.skipif(
-    CHROMIUM is None, reason="no chromium on this machine (.ci/run installs Debian's chromium)")
+pytestmark = [
+    pytest.mark.skipif(CHROMIUM is None,
+                       reason="no chromium on this machine (.ci/run installs Debian's chromium)"),
+    pytest.mark.pty, pytest.mark.subprocess, pytest.mark.slow]
 
 TOKEN = "browser-token"
 SCREENSHOT = Path(__file__).resolve().parents[2] / "docs" / "view.png"

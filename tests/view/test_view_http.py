@@ -16,6 +16,8 @@ from graspd.view.access import TOKEN_HEADER
 from graspd.view.app import ViewSettings, host_names, make_app
 from graspd.view.backend import DaemonLink
 
+pytestmark = [pytest.mark.pty]  # the daemon on the fake BH8-262
+
 TOKEN = "s3cret-token"
 
 
