@@ -17,8 +17,9 @@ from typing import Any
 
 from graspd.config import HandConfig
 from graspd.drivers.api import CloseParams, FingerResult, Hand, Motor
+from graspd.fake.clock import ScaledClock
 from graspd.fake.faults import FaultPlan
-from graspd.fake.hand_sim import HandSim, ScaledClock
+from graspd.fake.hand_sim import HandSim
 from graspd.fake.world import HandGeometry, World, sample_object
 
 

@@ -40,12 +40,12 @@ import select
 import termios
 import threading
 import time
-import tty
 from collections import deque
 from dataclasses import dataclass, field
 
 from graspd.fake.faults import ExchangeFaults, FaultPlan
 from graspd.fake.hand_sim import HandSim, SimFault
+from graspd.fake.pty import open_raw_pty
 from graspd.protocol import bh262 as codec
 
 ERR_UNKNOWN = 1
@@ -168,15 +168,13 @@ class Fake262:
         """Create the pty, print the banner, start serving; returns the slave device path."""
         if self._thread is not None:
             return self.path
-        master, slave = os.openpty()
-        tty.setraw(slave)
+        master, slave, self.path = open_raw_pty()
         attrs = termios.tcgetattr(slave)
         speed = _BAUD_CONST.get(self.options.baud, termios.B9600)
         attrs[4] = attrs[5] = speed
         termios.tcsetattr(slave, termios.TCSANOW, attrs)
         os.set_blocking(master, False)
         self._master, self._slave = master, slave
-        self.path = os.ttyname(slave)
         self._line = _Line(master, self.options.baud, self.options.pace)
         self._thread = threading.Thread(target=self._run, name="fake262", daemon=True)
         self._thread.start()

@@ -48,7 +48,8 @@ import can
 
 from graspd.drivers.bh280_link import ERR_BUSERROR, ERR_BUSOFF, ERR_PROT
 from graspd.fake.faults import FaultPlan
-from graspd.fake.hand_sim import MOTORS, HandSim, SimFault
+from graspd.fake.hand_sim import HandSim, SimFault
+from graspd.fake.hand_spec import MOTORS
 from graspd.protocol import bh280 as codec
 
 VERS = 175

@@ -25,7 +25,6 @@ import contextlib
 import os
 import select
 import threading
-import tty
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -35,6 +34,7 @@ from graspd.errors import ProtocolError
 from graspd.fake.bh280 import VirtualFake
 from graspd.fake.faults import FaultPlan
 from graspd.fake.hand_sim import HandSim
+from graspd.fake.pty import open_raw_pty
 
 OK = b"\r"
 ERROR = b"\a"
@@ -200,13 +200,6 @@ class SlcanBridge:
                 t.join(timeout=1.0)
 
 
-def open_pty() -> tuple[int, int, str]:
-    """A raw pty: (master fd, slave fd, slave path)."""
-    master, slave = os.openpty()
-    tty.setraw(slave)
-    return master, slave, os.ttyname(slave)
-
-
 def serve_slcan_pty(sim: HandSim, faults: FaultPlan | None = None, *,
                     wake_time_s: float = 1.0) -> tuple[str, Callable[[], None]]:
     """Fake BH8-280 pucks behind an slcan adapter on a new pty; returns (pty path, stop).
@@ -216,7 +209,7 @@ def serve_slcan_pty(sim: HandSim, faults: FaultPlan | None = None, *,
     """
     fake = VirtualFake(sim, faults, wake_time_s=wake_time_s)
     bridge_bus = fake.open_bus()
-    master, slave, path = open_pty()
+    master, slave, path = open_raw_pty()
     bridge = SlcanBridge(master, bridge_bus)
     bridge.start()
     stopped = threading.Event()

@@ -19,8 +19,9 @@ from graspd.errors import (
     ProtocolError,
 )
 from graspd.fake.bh262 import Fake262, Fake262Options
+from graspd.fake.clock import ScaledClock
 from graspd.fake.faults import FaultPlan
-from graspd.fake.hand_sim import HandSim, ScaledClock
+from graspd.fake.hand_sim import HandSim
 from graspd.fake.world import World, sample_object
 from graspd.kinematics import LinkModel
 

@@ -24,8 +24,9 @@ from graspd.errors import (
     ProtocolError,
 )
 from graspd.fake.bh280 import VirtualFake
+from graspd.fake.clock import ScaledClock
 from graspd.fake.faults import FaultPlan
-from graspd.fake.hand_sim import HandSim, ScaledClock
+from graspd.fake.hand_sim import HandSim
 from graspd.fake.slcan_pty import serve_slcan_pty
 from graspd.fake.world import World, sample_object
 from graspd.kinematics import LinkModel

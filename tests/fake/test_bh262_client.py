@@ -16,7 +16,8 @@ import serial
 from helpers.bh262_helpers import read_to_prompt, sync
 
 from graspd.fake.bh262 import Fake262, Fake262Options
-from graspd.fake.hand_sim import HandSim, ScaledClock
+from graspd.fake.clock import ScaledClock
+from graspd.fake.hand_sim import HandSim
 from graspd.fake.world import World, sample_object
 
 BAUD = 38400  # KH's hand runs at 38400

@@ -12,7 +12,8 @@ import can
 import pytest
 
 from graspd.fake.bh280 import VirtualFake
-from graspd.fake.hand_sim import HandSim, ScaledClock
+from graspd.fake.clock import ScaledClock
+from graspd.fake.hand_sim import HandSim
 
 WAKE_S = 0.05
 # property ids (reference section 2.5) and values (2.6)

@@ -4,21 +4,13 @@ import math
 
 import pytest
 
+from graspd.fake.clock import ManualClock, ScaledClock
 from graspd.fake.faults import FaultPlan
-from graspd.fake.hand_sim import (
-    ERR_OVERTEMP,
-    MODE_IDLE,
-    MODE_PID,
-    MODE_TRAPEZOID,
-    MODE_VELOCITY,
-    HandSim,
-    ManualClock,
-    ScaledClock,
-    SimFault,
-    SimParams,
-)
+from graspd.fake.hand_sim import ERR_OVERTEMP, HandSim, SimFault
+from graspd.fake.motion import SimParams
 from graspd.fake.world import World, sample_object
 from graspd.kinematics import LinkModel
+from graspd.protocol.bh280 import Mode
 
 
 def run_until_stopped(sim: HandSim, clock: ManualClock, limit_s: float = 30.0,
@@ -42,7 +34,7 @@ def test_trapezoid_takes_distance_over_speed_plus_speed_over_accel() -> None:
     sim.command([1], "M", 5000)
     # MCV 100 = 10000 counts/s, ACCEL 4 = 400000 counts/s^2: 0.5 s + 0.025 s
     clock.advance(0.520)
-    assert sim.is_moving(1) and sim.mode(1) == MODE_TRAPEZOID
+    assert sim.is_moving(1) and sim.mode(1) == Mode.TRAPEZOIDAL
     clock.advance(0.010)
     assert not sim.is_moving(1)
     assert sim.get(1, "P") == 5000
@@ -92,7 +84,7 @@ def test_terminate_stops_at_once_and_switches_off() -> None:
     p = sim.get(1, "P")
     sim.command([1], "T")
     clock.advance(1.0)
-    assert sim.get(1, "P") == p and sim.mode(1) == MODE_IDLE
+    assert sim.get(1, "P") == p and sim.mode(1) == Mode.IDLE
     assert sim.stop_reason(1) == "terminated"
 
 
@@ -113,9 +105,9 @@ def test_tstop_zero_never_ends_a_stall_on_the_280() -> None:
     sim, clock = make("bh8-280")
     sim.set(1, "TSTOP", 0)
     sim.set(1, "V", -50)
-    sim.set_mode(1, MODE_VELOCITY)  # drives open against the stop at P = 0
+    sim.set_mode(1, Mode.VELOCITY)  # drives open against the stop at P = 0
     clock.advance(5.0)
-    assert sim.mode(1) == MODE_VELOCITY and sim.is_moving(1)
+    assert sim.mode(1) == Mode.VELOCITY and sim.is_moving(1)
     assert sim.get(1, "P") == 0
     assert not sim.wait_until_stopped([1], timeout_s=0.01)
 
@@ -174,10 +166,10 @@ def test_hold_selects_mode_3_or_0_when_done() -> None:
     sim, clock = make("bh8-280")
     sim.set(4, "M", 1000)
     sim.set(1, "M", 1000)
-    assert sim.mode(1) == MODE_TRAPEZOID and sim.mode(4) == MODE_TRAPEZOID
+    assert sim.mode(1) == Mode.TRAPEZOIDAL and sim.mode(4) == Mode.TRAPEZOIDAL
     run_until_stopped(sim, clock)
-    assert sim.mode(1) == MODE_IDLE  # fingers HOLD 0 (pyHand default)
-    assert sim.mode(4) == MODE_PID  # spread HOLD 1
+    assert sim.mode(1) == Mode.IDLE  # fingers HOLD 0 (pyHand default)
+    assert sim.mode(4) == Mode.PID  # spread HOLD 1
 
 
 def test_mode_5_moves_to_e_and_mode_3_follows_p() -> None:
@@ -186,16 +178,16 @@ def test_mode_5_moves_to_e_and_mode_3_follows_p() -> None:
     sim.set_mode(2, 5)
     run_until_stopped(sim, clock)
     assert sim.get(2, "P") == 20000
-    sim.set_mode(2, MODE_PID)
+    sim.set_mode(2, Mode.PID)
     sim.set(2, "P", 25000)
     clock.advance(1.0)
-    assert sim.get(2, "P") == 25000 and sim.mode(2) == MODE_PID and not sim.is_moving(2)
+    assert sim.get(2, "P") == 25000 and sim.mode(2) == Mode.PID and not sim.is_moving(2)
 
 
 def test_velocity_mode_moves_at_v_counts_per_ms() -> None:
     sim, clock = make("bh8-280")
     sim.set(3, "V", 10)  # 10 counts/ms, ACCEL 200 Q8.8 -> 0.78 counts/ms^2: 12.8 ms ramp
-    sim.set_mode(3, MODE_VELOCITY)
+    sim.set_mode(3, Mode.VELOCITY)
     clock.advance(1.0128)
     assert sim.get(3, "P") == pytest.approx(10 * (1012.8 - 12.8 / 2), abs=15)
     assert sim.get(3, "V") == 10

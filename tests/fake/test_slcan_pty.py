@@ -13,7 +13,8 @@ import pytest
 from can.interfaces.slcan import slcanBus
 
 from graspd.errors import ProtocolError
-from graspd.fake.hand_sim import HandSim, ScaledClock
+from graspd.fake.clock import ScaledClock
+from graspd.fake.hand_sim import HandSim
 from graspd.fake.slcan_pty import SlcanState, format_frame, parse_frame, serve_slcan_pty
 
 

@@ -16,8 +16,9 @@ from collections.abc import Callable
 from types import FrameType
 
 from graspd.errors import InputError
+from graspd.fake.clock import ScaledClock
 from graspd.fake.faults import FaultPlan
-from graspd.fake.hand_sim import HandSim, ScaledClock
+from graspd.fake.hand_sim import HandSim
 from graspd.fake.world import SAMPLES, World, sample_object
 
 _BAUDS = (600, 1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200)
