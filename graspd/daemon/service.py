@@ -42,10 +42,11 @@ from graspd.daemon import sd_notify
 from graspd.daemon.executor import Executor, Refusal, Refused, State, Target
 from graspd.daemon.planning import PlanFunction, PlannerWorker
 from graspd.drivers.api import Hand, Motor
-from graspd.drivers.arm import Arm, make_arm
-from graspd.drivers.camera import CameraError, Frame, FrameSource, make_source
+from graspd.drivers.arm import Arm
+from graspd.drivers.camera import CameraError, Frame, FrameSource
+from graspd.drivers.factory import make_arm, make_frames
 from graspd.errors import GraspdError
-from graspd.fake.scene import build_world, scene_source
+from graspd.fake.scene import build_world
 from graspd.fake.world import World
 from graspd.plan import Configuration, Plan
 from graspd.rpc import jsonrpc
@@ -119,14 +120,10 @@ class Service:
         self.cal = Calibration.from_config(cfg.calibration)
         self.plan_function = plan_function
         self.world: World | None = None
+        sample = None
         if needs_world(cfg):
             self.world, sample = build_world(cfg.scene, self.cal)
-        if cfg.camera.source == "scene":
-            assert self.world is not None
-            self.frames: FrameSource = scene_source(self.world, sample, cfg.camera, cfg.scene,
-                                                    self.cal)
-        else:
-            self.frames = make_source(cfg.camera, cfg.vision.max_image_px)
+        self.frames: FrameSource = make_frames(cfg, self.cal, self.world, sample)
         self.hand: Hand = hand_factory(cfg, self.world)
         self.arm: Arm = make_arm(cfg.arm, self.world)
         self.executor = Executor(self.hand, self.arm, cfg.executor, cfg.arm, cfg.hand,

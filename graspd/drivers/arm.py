@@ -1,169 +1,31 @@
-"""The arm that carries the hand: one interface, a fake arm, and an external-controller adapter.
+"""The arm that carries the hand: the interface, and the external-controller adapter.
 
 The executor only says where the palm should be (:class:`Pose`, table frame: palm centre in
 mm, wrist angle in degrees from +x toward +y, palm height above the table in mm) and waits for
 the arm to get there within a deadline. It never assumes which arm it is on:
 
-* :class:`FakeArm` moves the palm of the fake :class:`~graspd.fake.world.World` at a set
+* :class:`~graspd.fake.arm.FakeArm` moves the palm of the fake world at a set
   linear and angular speed, one pose update per tick, so held objects travel with it.
 * :class:`ExternalArm` talks to an arm controller (a ROS node, a WAM program) over the small
   JSON-lines protocol of ``docs/arm-protocol.md``; :mod:`graspd.fake.arm_controller` is the other
   side.
 
-Every move has a deadline; ``stop`` halts at once and fails the move in progress.
+Every move has a deadline; ``stop`` halts at once and fails the move in progress. The
+interface, :class:`Pose` and the errors are defined in :mod:`graspd.protocol.arm` (both ends
+share them) and re-exported here for the host side.
 """
 
 from __future__ import annotations
 
-import abc
 import asyncio
 import contextlib
 import json
-import math
-from dataclasses import dataclass
 from typing import Any
 
-from graspd.config import ArmConfig
-from graspd.errors import GraspdError
-from graspd.fake.world import World
+from graspd.protocol.arm import ARM_PROTOCOL_VERSION, Arm, ArmError, ArmTimeoutError, Pose
 from graspd.rpc.jsonlines import JsonLinesPeer, LinkLost
 
-ARM_PROTOCOL_VERSION = 1
-
-
-class ArmError(GraspdError):
-    """The arm failed, refused a move, or the link to its controller is gone."""
-
-
-class ArmTimeoutError(ArmError, TimeoutError):
-    """A move did not finish within its deadline."""
-
-
-@dataclass(frozen=True)
-class Pose:
-    """Palm pose in the table frame: centre (mm), wrist angle (deg), height above the table."""
-
-    x_mm: float
-    y_mm: float
-    z_mm: float
-    theta_deg: float = 0.0
-
-    def to_json(self) -> dict[str, float]:
-        return {"x_mm": self.x_mm, "y_mm": self.y_mm, "z_mm": self.z_mm,
-                "theta_deg": self.theta_deg}
-
-    @classmethod
-    def from_json(cls, obj: Any) -> Pose:
-        """Parse ``{"x_mm", "y_mm", "z_mm", "theta_deg"}``; ArmError naming what is wrong."""
-        if not isinstance(obj, dict):
-            raise ArmError(f"arm: pose must be an object, not {obj!r}")
-        values = []
-        for key in ("x_mm", "y_mm", "z_mm", "theta_deg"):
-            v = obj.get(key)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise ArmError(f"arm: pose.{key} must be a finite number, not {v!r}")
-            values.append(float(v))
-        return cls(*values)
-
-    def with_(self, **changes: float) -> Pose:
-        d = self.to_json()
-        d.update(changes)
-        return Pose(d["x_mm"], d["y_mm"], d["z_mm"], d["theta_deg"])
-
-
-def angle_diff_deg(a: float, b: float) -> float:
-    """b - a wrapped to [-180, 180)."""
-    return (b - a + 180.0) % 360.0 - 180.0
-
-
-class Arm(abc.ABC):
-    """What the executor needs of an arm."""
-
-    @abc.abstractmethod
-    async def connect(self) -> None:
-        """Reach the arm (no motion)."""
-
-    @abc.abstractmethod
-    async def close(self) -> None:
-        """Stop any motion and let go of the link."""
-
-    @abc.abstractmethod
-    async def move_to(self, pose: Pose, deadline_s: float) -> None:
-        """Move the palm to ``pose``; return when there; ArmTimeoutError past ``deadline_s``."""
-
-    @abc.abstractmethod
-    async def stop(self) -> None:
-        """Halt at once; the move in progress fails. Safe to call at any time."""
-
-    @abc.abstractmethod
-    async def pose(self) -> Pose:
-        """Where the palm is now."""
-
-
-class FakeArm(Arm):
-    """Moves the fake world's palm in straight lines at a set speed.
-
-    Position and wrist angle are interpolated together so both arrive at once; each tick
-    calls ``World.set_palm``, which carries held objects along. A move that would take longer
-    than its deadline runs until the deadline and stops there (ArmTimeoutError).
-    """
-
-    def __init__(self, world: World, speed_mm_s: float = 250.0, turn_speed_deg_s: float = 180.0,
-                 tick_s: float = 0.02) -> None:
-        self.world = world
-        self.speed_mm_s = speed_mm_s
-        self.turn_speed_deg_s = turn_speed_deg_s
-        self.tick_s = tick_s
-        self.moves = 0
-        self._stopped = asyncio.Event()
-
-    @classmethod
-    def from_config(cls, world: World, cfg: ArmConfig) -> FakeArm:
-        return cls(world, cfg.speed_mm_s, cfg.turn_speed_deg_s, cfg.tick_s)
-
-    async def connect(self) -> None:
-        return None
-
-    async def close(self) -> None:
-        await self.stop()
-
-    async def pose(self) -> Pose:
-        p = self.world.palm
-        return Pose(p.x_mm, p.y_mm, p.z_mm, p.theta_deg)
-
-    async def stop(self) -> None:
-        self._stopped.set()
-
-    async def move_to(self, pose: Pose, deadline_s: float) -> None:
-        self._stopped = asyncio.Event()
-        stopped = self._stopped
-        start = await self.pose()
-        dist = math.dist((start.x_mm, start.y_mm, start.z_mm), (pose.x_mm, pose.y_mm, pose.z_mm))
-        turn = angle_diff_deg(start.theta_deg, pose.theta_deg)
-        duration = max(dist / self.speed_mm_s, abs(turn) / self.turn_speed_deg_s)
-        loop = asyncio.get_running_loop()
-        t0 = loop.time()
-        self.moves += 1
-        while True:
-            elapsed = loop.time() - t0
-            f = 1.0 if duration <= 0 else min(1.0, elapsed / duration)
-            self.world.set_palm(start.x_mm + f * (pose.x_mm - start.x_mm),
-                                start.y_mm + f * (pose.y_mm - start.y_mm),
-                                start.theta_deg + f * turn,
-                                start.z_mm + f * (pose.z_mm - start.z_mm))
-            if f >= 1.0:
-                return
-            if elapsed >= deadline_s:
-                raise ArmTimeoutError(
-                    f"arm: move did not finish within {deadline_s:g} s "
-                    f"(needs {duration:.2f} s at {self.speed_mm_s:g} mm/s)")
-            if stopped.is_set():
-                raise ArmError("arm: stopped during a move")
-            wait = min(self.tick_s, duration - elapsed, deadline_s - elapsed)
-            with contextlib.suppress(TimeoutError):
-                async with asyncio.timeout(max(wait, 0.0)):
-                    await stopped.wait()
-
+__all__ = ["Arm", "ArmError", "ArmTimeoutError", "ExternalArm", "Pose", "parse_address"]
 
 def parse_address(address: str) -> tuple[str, str | tuple[str, int]]:
     """``unix:PATH`` or ``tcp:HOST:PORT`` as ("unix", path) or ("tcp", (host, port))."""
@@ -188,10 +50,6 @@ class ExternalArm(Arm):
         self.controller: dict[str, Any] = {}
         self._peer: JsonLinesPeer | None = None
         self._fault: str | None = None
-
-    @classmethod
-    def from_config(cls, cfg: ArmConfig) -> ExternalArm:
-        return cls(cfg.external_address, cfg.external_timeout_s)
 
     async def connect(self) -> None:
         kind, where = parse_address(self.address)
@@ -268,12 +126,3 @@ class ExternalArm(Arm):
             return
         if self._peer is not None:
             self._peer.fail_all(self._fault)
-
-
-def make_arm(cfg: ArmConfig, world: World | None) -> Arm:
-    """The arm the config names; the fake one needs the fake world."""
-    if cfg.kind == "external":
-        return ExternalArm.from_config(cfg)
-    if world is None:
-        raise ArmError("arm: the fake arm needs the fake world (hand.fake = true)")
-    return FakeArm.from_config(world, cfg)

@@ -29,31 +29,7 @@ import can
 
 from graspd.errors import CommunicationError, HandFaultError, HandTimeoutError
 from graspd.protocol import bh280 as codec
-
-# SocketCAN error classes (linux/can/error.h), carried in an error frame's arbitration id.
-ERR_TX_TIMEOUT = 0x001
-ERR_LOSTARB = 0x002
-ERR_CRTL = 0x004
-ERR_PROT = 0x008
-ERR_TRX = 0x010
-ERR_ACK = 0x020
-ERR_BUSOFF = 0x040
-ERR_BUSERROR = 0x080
-ERR_RESTARTED = 0x100
-
-_FATAL_ERRORS = (
-    (ERR_BUSOFF, "bus-off"), (ERR_ACK, "no ACK (nobody else on the bus?)"),
-    (ERR_TX_TIMEOUT, "transmit timeout"), (ERR_BUSERROR, "bus error"),
-    (ERR_TRX, "transceiver error"))
-
-
-def fatal_error_frame(err_class: int) -> str | None:
-    """What a SocketCAN error frame means, if it makes the link unusable; else None."""
-    for bit, text in _FATAL_ERRORS:
-        if err_class & bit:
-            return text
-    return None
-
+from graspd.protocol.bh280 import fatal_error_frame
 
 Matcher = Callable[[codec.HandReply], int | None]  # the puck a reply answers, or None
 

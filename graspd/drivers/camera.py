@@ -1,4 +1,4 @@
-"""Frame sources: an OpenCV camera, a replay of image files, or the synthetic scene.
+"""Frame sources: an OpenCV camera or a replay of image files (the scene: graspd.fake.scene).
 
 Each source runs its blocking work (``VideoCapture.read``, file decoding, rendering) in a
 thread of its own and keeps only the latest frame, so the event loop never waits on a camera
@@ -12,27 +12,24 @@ Frames are grey uint8 (``graspd.vision.io.to_grey``), which is what planning tak
 
 from __future__ import annotations
 
-import abc
 import asyncio
 import contextlib
 import glob
 import itertools
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from graspd import logs
-from graspd.calibration import Calibration
 from graspd.config import CameraConfig
 from graspd.errors import GraspdError, InputError
 from graspd.vision.io import read_image, to_grey
-from graspd.vision.render import render_polygons
 
 log = logs.get("frames")
 
@@ -67,20 +64,24 @@ class Frame:
         return int(self.image.shape[0])
 
 
-class Grabber(abc.ABC):
-    """The blocking part of a source; every method runs in the source's thread."""
+class Grabber(Protocol):
+    """The blocking part of a source; every method runs in the source's thread.
+
+    A protocol, so that the fake scene (:mod:`graspd.fake.scene`) is a grabber without
+    importing the drivers; the defaults below serve the grabbers that subclass it.
+    """
 
     name: str = "source"
-    paced = True  # sleep between frames to hold the rate (a camera paces itself)
+    paced: bool = True  # sleep between frames to hold the rate (a camera paces itself)
 
-    def open(self) -> None:  # noqa: B027 - most grabbers need no opening
+    def open(self) -> None:
         """Acquire the device (may block)."""
 
-    @abc.abstractmethod
     def grab(self) -> tuple[Grey, str] | None:
         """One frame and its origin, None for "nothing this time", SourceEnded when finished."""
+        ...
 
-    def close(self) -> None:  # noqa: B027
+    def close(self) -> None:
         """Release the device."""
 
 
@@ -327,35 +328,8 @@ class ReplayGrabber(Grabber):
         return img.grey, str(path)
 
 
-PolygonSet = Sequence[Sequence[ArrayLike]]  # per object: outer ring, then holes (table mm)
-
-
-class SceneGrabber(Grabber):
-    """Renders the objects ``snapshot`` returns (the fake world's) as the camera would see them."""
-
-    def __init__(self, snapshot: Callable[[], PolygonSet], cal: Calibration, width_px: int,
-                 height_px: int, noise_grey: float = 0.0, seed: int = 0, name: str = "scene",
-                 object_grey: float = 40.0, background_grey: float = 200.0) -> None:
-        self.snapshot = snapshot
-        self.cal = cal
-        self.width_px, self.height_px = width_px, height_px
-        self.noise_grey = noise_grey
-        self.seed = seed
-        self.name = name
-        self.object_grey, self.background_grey = object_grey, background_grey
-        self._n = 0
-
-    def grab(self) -> tuple[Grey, str] | None:
-        self._n += 1
-        img = render_polygons(self.snapshot(), self.cal, self.width_px, self.height_px,
-                              object_grey=self.object_grey,
-                              background_grey=self.background_grey,
-                              noise_sigma=self.noise_grey, seed=self.seed + self._n)
-        return img, self.name
-
-
 def make_source(cam: CameraConfig, max_image_px: int = 4096) -> FrameSource:
-    """The camera or replay source the config names (``graspd.fake.scene`` makes the scene one)."""
+    """The camera or replay source the config names (the factory makes the scene one)."""
     grabber: Grabber
     if cam.source == "camera":
         grabber = CameraGrabber(cam.device, cam.width_px, cam.height_px, cam.auto_exposure,
@@ -363,5 +337,5 @@ def make_source(cam: CameraConfig, max_image_px: int = 4096) -> FrameSource:
     elif cam.source == "replay":
         grabber = ReplayGrabber.from_spec(cam.replay, cam.replay_loop, max_image_px)
     else:
-        raise CameraError("scene: the synthetic scene is made by graspd.fake.scene.scene_source")
+        raise CameraError("scene: the synthetic scene is made by drivers.factory.make_frames")
     return FrameSource(grabber, rate_hz=cam.rate_hz, frame_timeout_s=cam.frame_timeout_s)

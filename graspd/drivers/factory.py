@@ -1,4 +1,6 @@
-"""Build the configured hand: a real driver on a device, or a real driver on an in-process fake.
+"""Build the configured devices: the hand, the arm and the frame source, real or fake.
+
+The only module outside ``graspd.fake`` that knows the fakes exist.
 
 ``make_hand(cfg)`` with ``cfg.fake = false`` returns ``SerialHand`` (bh8-262) or ``CanHand``
 (bh8-280) for the configured port / bus. With ``cfg.fake = true`` it builds a
@@ -15,12 +17,18 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from typing import Any
 
-from graspd.config import HandConfig
+from graspd.calibration import Calibration
+from graspd.config import ArmConfig, Config, HandConfig
 from graspd.drivers.api import CloseParams, FingerResult, Hand, Motor
+from graspd.drivers.arm import Arm, ArmError, ExternalArm
+from graspd.drivers.camera import CameraError, FrameSource, make_source
+from graspd.fake.arm import FakeArm
 from graspd.fake.clock import ScaledClock
 from graspd.fake.faults import FaultPlan
 from graspd.fake.hand_sim import HandSim
+from graspd.fake.scene import scene_grabber
 from graspd.fake.world import HandGeometry, World, sample_object
+from graspd.samples import Sample
 
 
 def make_world(cfg: HandConfig) -> World:
@@ -127,3 +135,24 @@ def make_hand(cfg: HandConfig, world: World | None = None) -> Hand:
 
     fake280 = VirtualFake(sim, faults, wake_time_s=cfg.can_wake_time_s / max(1.0, cfg.fake_speed))
     return FakeHand(CanHand(fake280.open_bus, cfg), sim, fake280, fake280.close)
+
+
+def make_arm(cfg: ArmConfig, world: World | None) -> Arm:
+    """The arm the config names; the fake one needs the fake world."""
+    if cfg.kind == "external":
+        return ExternalArm(cfg.external_address, cfg.external_timeout_s)
+    if world is None:
+        raise ArmError("arm: the fake arm needs the fake world (hand.fake = true)")
+    return FakeArm(world, cfg.speed_mm_s, cfg.turn_speed_deg_s, cfg.tick_s)
+
+
+def make_frames(cfg: Config, cal: Calibration, world: World | None,
+                sample: Sample | None) -> FrameSource:
+    """The configured frame source: a camera, a replay, or the synthetic scene over ``world``."""
+    if cfg.camera.source != "scene":
+        return make_source(cfg.camera, cfg.vision.max_image_px)
+    if world is None or sample is None:
+        raise CameraError("scene: the synthetic scene needs the fake world and its sample")
+    grabber = scene_grabber(world, sample, cfg.scene, cal)
+    return FrameSource(grabber, rate_hz=cfg.camera.rate_hz,
+                       frame_timeout_s=cfg.camera.frame_timeout_s)

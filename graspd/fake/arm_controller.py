@@ -2,7 +2,7 @@
 
 A reference for whoever writes the ROS node or WAM program, and what the tests run
 :class:`~graspd.drivers.arm.ExternalArm` against (over a
-:class:`~graspd.drivers.arm.FakeArm`). One client at a time is served; a second one is told
+:class:`~graspd.fake.arm.FakeArm`). One client at a time is served; a second one is told
 so and closed.
 """
 
@@ -15,7 +15,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from graspd.drivers.arm import ARM_PROTOCOL_VERSION, Arm, ArmError, Pose
+from graspd.protocol.arm import ARM_PROTOCOL_VERSION, Arm, ArmError, Pose
 
 Send = Callable[[dict[str, Any]], None]
 

@@ -46,11 +46,11 @@ from dataclasses import dataclass, field
 
 import can
 
-from graspd.drivers.bh280_link import ERR_BUSERROR, ERR_BUSOFF, ERR_PROT
 from graspd.fake.faults import FaultPlan
 from graspd.fake.hand_sim import HandSim, SimFault
 from graspd.fake.hand_spec import MOTORS
 from graspd.protocol import bh280 as codec
+from graspd.protocol.bh280 import ERR_BUSERROR, ERR_BUSOFF, ERR_PROT
 
 VERS = 175
 CMD_NAMES = {codec.Cmd.HI: "HI", codec.Cmd.C: "C", codec.Cmd.O: "O", codec.Cmd.M: "M",

@@ -8,13 +8,50 @@ where it really is, and the planner's millimetres are the world's millimetres.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from graspd.calibration import Calibration
-from graspd.config import CameraConfig, SceneConfig
-from graspd.drivers.camera import FrameSource, PolygonSet, SceneGrabber
+from graspd.config import SceneConfig
 from graspd.fake.world import World, WorldObject
 from graspd.samples import Sample, get_sample, shapes
+from graspd.vision.render import render_polygons
+
+PolygonSet = Sequence[Sequence[ArrayLike]]  # per object: outer ring, then holes (table mm)
+
+
+class SceneGrabber:
+    """Renders the objects ``snapshot`` returns (the fake world's) as the camera would see them."""
+
+    def __init__(self, snapshot: Callable[[], PolygonSet], cal: Calibration, width_px: int,
+                 height_px: int, noise_grey: float = 0.0, seed: int = 0, name: str = "scene",
+                 object_grey: float = 40.0, background_grey: float = 200.0) -> None:
+        self.snapshot = snapshot
+        self.cal = cal
+        self.width_px, self.height_px = width_px, height_px
+        self.noise_grey = noise_grey
+        self.seed = seed
+        self.name = name
+        self.object_grey, self.background_grey = object_grey, background_grey
+        self._n = 0
+
+    paced = True
+
+    def open(self) -> None:
+        """Nothing to acquire."""
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+    def grab(self) -> tuple[NDArray[np.uint8], str] | None:
+        self._n += 1
+        img = render_polygons(self.snapshot(), self.cal, self.width_px, self.height_px,
+                              object_grey=self.object_grey,
+                              background_grey=self.background_grey,
+                              noise_sigma=self.noise_grey, seed=self.seed + self._n)
+        return img, self.name
 
 
 def place(scene: SceneConfig, cal: Calibration) -> tuple[float, float]:
@@ -46,11 +83,9 @@ def snapshot(world: World) -> PolygonSet:
     return [list(o.rings()) for o in world.objects]
 
 
-def scene_source(world: World, sample: Sample, cam: CameraConfig, scene: SceneConfig,
-                 cal: Calibration) -> FrameSource:
+def scene_grabber(world: World, sample: Sample, scene: SceneConfig,
+                  cal: Calibration) -> SceneGrabber:
     """The synthetic camera over ``world``, in the sample's grey levels."""
-    grabber = SceneGrabber(lambda: snapshot(world), cal, scene.width_px, scene.height_px,
-                           scene.noise_grey, scene.seed, name=f"scene {sample.name}",
-                           object_grey=sample.object_grey,
-                           background_grey=sample.background_grey)
-    return FrameSource(grabber, rate_hz=cam.rate_hz, frame_timeout_s=cam.frame_timeout_s)
+    return SceneGrabber(lambda: snapshot(world), cal, scene.width_px, scene.height_px,
+                        scene.noise_grey, scene.seed, name=f"scene {sample.name}",
+                        object_grey=sample.object_grey, background_grey=sample.background_grey)

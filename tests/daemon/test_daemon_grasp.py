@@ -196,7 +196,7 @@ async def test_continuous_planning_publishes_plans_of_new_frames() -> None:
 
 
 async def test_a_grasp_with_the_external_arm_controller() -> None:
-    from graspd.drivers.arm import FakeArm
+    from graspd.fake.arm import FakeArm
     from graspd.fake.arm_controller import ArmControllerServer
 
     with short_tmpdir() as d:

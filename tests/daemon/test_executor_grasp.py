@@ -12,7 +12,7 @@ from helpers.daemon_helpers import GeometricHand
 from graspd.config import ArmConfig, ExecutorConfig, HandConfig
 from graspd.daemon.executor import Executor, Refusal, Refused, State, Target
 from graspd.drivers.api import Motor
-from graspd.drivers.arm import FakeArm
+from graspd.fake.arm import FakeArm
 from graspd.fake.world import World, sample_object
 from graspd.plan import Configuration
 

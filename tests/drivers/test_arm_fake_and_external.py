@@ -8,17 +8,11 @@ import json
 import pytest
 from helpers.daemon_helpers import short_tmpdir
 
-from graspd.drivers.arm import (
-    ArmError,
-    ArmTimeoutError,
-    ExternalArm,
-    FakeArm,
-    Pose,
-    angle_diff_deg,
-    parse_address,
-)
+from graspd.drivers.arm import ArmError, ArmTimeoutError, ExternalArm, Pose, parse_address
+from graspd.fake.arm import FakeArm
 from graspd.fake.arm_controller import ArmControllerServer
 from graspd.fake.world import World
+from graspd.protocol.arm import angle_diff_deg
 
 
 def fast_arm(world: World) -> FakeArm:

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from graspd.calibration import Calibration
-from graspd.config import CameraConfig, SceneConfig
+from graspd.config import CameraConfig, Config, SceneConfig
 from graspd.drivers.camera import (
     CameraError,
     CameraGrabber,
@@ -18,11 +18,11 @@ from graspd.drivers.camera import (
     Grabber,
     Grey,
     ReplayGrabber,
-    SceneGrabber,
     make_source,
     replay_files,
 )
-from graspd.fake.scene import build_world, scene_source
+from graspd.drivers.factory import make_frames
+from graspd.fake.scene import SceneGrabber, build_world
 from graspd.fake.world import World, sample_object
 
 
@@ -159,7 +159,7 @@ async def test_a_wedged_grabber_is_a_fault_not_a_hang() -> None:
 
 
 def test_make_source_follows_the_config(tmp_path: Path) -> None:
-    with pytest.raises(CameraError, match=r"graspd\.fake\.scene"):
+    with pytest.raises(CameraError, match=r"factory\.make_frames"):
         make_source(CameraConfig(source="scene"))
     write_images(tmp_path, [1])
     src = make_source(CameraConfig(source="replay", replay=str(tmp_path), rate_hz=3.0))
@@ -177,7 +177,8 @@ async def test_the_scene_source_shows_the_configured_sample() -> None:
     centre = np.array([100.0, 80.0])
     assert not nut.contains(centre)  # the hole is at the placed centroid
     assert nut.contains(centre + np.array([25.0, 0.0]))  # 70 mm across flats, 30 mm hole
-    src = scene_source(world, sample, CameraConfig(rate_hz=50.0), cfg, cal)
+    src = make_frames(Config(camera=CameraConfig(source="scene", rate_hz=50.0), scene=cfg), cal,
+                      world, sample)
     src.start()
     try:
         f = await src.wait_frame()

@@ -30,9 +30,9 @@ from graspd.daemon.service import (
     default_plan_function,
     pick_configuration,
 )
-from graspd.drivers.arm import make_arm
+from graspd.drivers.factory import make_arm, make_frames
 from graspd.errors import GraspdError
-from graspd.fake.scene import build_world, place, scene_source
+from graspd.fake.scene import build_world, place
 from graspd.plan import Configuration, Plan
 from graspd.rpc.jsonrpc import RpcError
 from graspd.samples import SAMPLES
@@ -126,7 +126,7 @@ async def demo(cfg: Config, out: str | None = None, rank: int | None = None,
     x, y = place(cfg.scene, cal)
     pr.line(f"scene: {sample.name} ({sample.description}) at ({x:.0f}, {y:.0f}) mm; camera "
             f"{cfg.scene.width_px}x{cfg.scene.height_px} px at {cal.mm_per_px:g} mm/px")
-    frames = scene_source(world, sample, cfg.camera, cfg.scene, cal)
+    frames = make_frames(cfg, cal, world, sample)
     hand = default_hand_factory(cfg, world)
     arm = make_arm(cfg.arm, world)
     ex = Executor(hand, arm, cfg.executor, cfg.arm, cfg.hand,
