@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from graspd.errors import ConfigError
-from graspd.kinematics import LinkModel
+from graspd.kinematics import HandModel, LinkModel
 
 
 def opt(
@@ -157,7 +157,7 @@ class ParallelJawConfig:
 class HandConfig:
     """The hand driver: which hand, over which transport."""
 
-    model: str = opt("bh8-262", "hand protocol", choices=("bh8-262", "bh8-280"))
+    model: HandModel = opt(HandModel.BH8_262, "hand protocol", choices=tuple(HandModel))
     fake: bool = opt(False, "drive an in-process protocol-faithful fake instead of a device")
     serial_port: str = opt("/dev/ttyS0", "BH8-262 serial device")
     baud: int = opt(9600, "BH8-262 serial rate (the hand's saved BAUD x 100)", 600, 115200)
@@ -210,6 +210,9 @@ class HandConfig:
     fake_echo_cr: bool = opt(True, "BH8-262 fake: echo the CR that ends a command")
     fingertip_radius_mm: float = opt(8.0, "fake world: fingertip disc radius", 0.1, 50)
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "model", HandModel(self.model))  # TOML gives the value
+
     def link_model(self) -> LinkModel:
         """The finger link model these values describe."""
         return LinkModel(self.knuckle_mm, self.proximal_mm, self.distal_mm,
@@ -217,7 +220,7 @@ class HandConfig:
 
     def strain_full_scale(self) -> int:
         """Full scale of the strain gauges: 8-bit on the 262, 12-bit on the 280 (ref. 1.7, 2.5)."""
-        return 255 if self.model == "bh8-262" else 4095
+        return self.model.facts.strain_full_scale
 
     def strain_threshold_counts(self) -> int:
         """``contact_strain_frac`` in raw SG counts of this hand model."""

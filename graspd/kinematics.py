@@ -8,6 +8,9 @@ Two small, pure models that the drivers, the fake hand and the world share:
   BH8-280 uses CTS counts per revolution, so CTS*125/360 and CTS*17.5/360 counts per degree
   (CTS = 4096 gives ~1422.2 and ~199.1).
 
+* :class:`HandModel` names the two hand models and :data:`MODEL_FACTS` holds what differs
+  between them for every layer (encoder counts, strain full scale).
+
 * :class:`LinkModel` is the planar finger seen from the side, in the vertical plane of the
   finger's closing line (DESIGN section 4, reference section 3.3). From the finger's pivot the
   knuckle link (50 mm) runs horizontally along the closing line; the proximal link (70 mm)
@@ -26,6 +29,7 @@ Two small, pure models that the drivers, the fake hand and the world share:
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass
 from functools import cached_property
@@ -35,6 +39,35 @@ FINGER_RATIO = 125.0  # motor revolutions per inner-joint revolution
 SPREAD_RATIO = 17.5  # motor revolutions per spread revolution
 BH262_COUNTS_PER_REV = 360  # BH8-262 encoder counts per motor revolution [D]
 BH280_DEFAULT_CTS = 4096  # BH8-280 CTS default (pyHand)
+
+
+class HandModel(enum.StrEnum):
+    """The Barrett Hand models graspd drives (``hand.model`` in the config)."""
+
+    BH8_262 = "bh8-262"  # RS-232, supervisory ASCII and RealTime
+    BH8_280 = "bh8-280"  # CAN, Puck 2
+
+    @property
+    def facts(self) -> ModelFacts:
+        return MODEL_FACTS[self]
+
+    @classmethod
+    def _missing_(cls, value: object) -> HandModel:
+        raise ValueError(f"unknown hand model {value!r}")
+
+
+@dataclass(frozen=True)
+class ModelFacts:
+    """What differs between the hand models, for the drivers, the fake and the config."""
+
+    counts_per_rev: int  # encoder counts per motor revolution (280: the CTS default)
+    strain_full_scale: int  # SG full scale: 8-bit on the 262, 12-bit on the 280 (ref. 1.7, 2.5)
+
+
+MODEL_FACTS = {
+    HandModel.BH8_262: ModelFacts(counts_per_rev=BH262_COUNTS_PER_REV, strain_full_scale=255),
+    HandModel.BH8_280: ModelFacts(counts_per_rev=BH280_DEFAULT_CTS, strain_full_scale=4095),
+}
 
 
 @dataclass(frozen=True)
@@ -55,13 +88,10 @@ class CountScale:
         return cls.from_counts_per_rev(cts)
 
     @classmethod
-    def for_model(cls, model: str, cts: int = BH280_DEFAULT_CTS) -> CountScale:
-        """The scale of ``"bh8-262"`` or ``"bh8-280"`` (with its CTS)."""
-        if model == "bh8-262":
-            return cls.bh262()
-        if model == "bh8-280":
-            return cls.bh280(cts)
-        raise ValueError(f"unknown hand model {model!r}")
+    def for_model(cls, model: HandModel, cts: int | None = None) -> CountScale:
+        """The scale of ``model`` (a BH8-280 with ``cts`` counts per revolution if given)."""
+        facts = HandModel(model).facts
+        return cls.from_counts_per_rev(cts if cts is not None else facts.counts_per_rev)
 
     @classmethod
     def from_counts_per_rev(cls, counts_per_rev: float) -> CountScale:

@@ -29,6 +29,7 @@ from graspd.drivers.api import Motor
 from graspd.drivers.bh280 import CanHand
 from graspd.fake.bh280 import VirtualFake
 from graspd.fake.hand_sim import HandSim
+from graspd.kinematics import HandModel
 from graspd.protocol import bh280 as codec
 
 
@@ -51,8 +52,8 @@ def _time(fn: Callable[[], object], n: int) -> list[float]:
 
 async def measure(n: int = 2000) -> dict[str, dict[str, float]]:
     """Run every measurement of the module doc; returns {name: {p50_us, p99_us, max_us}}."""
-    fake = VirtualFake(HandSim("bh8-280"), wake_time_s=0.05)
-    hand = CanHand(fake.open_bus, HandConfig(model="bh8-280", can_wake_time_s=0.05))
+    fake = VirtualFake(HandSim(HandModel.BH8_280), wake_time_s=0.05)
+    hand = CanHand(fake.open_bus, HandConfig(model=HandModel.BH8_280, can_wake_time_s=0.05))
     try:
         await hand.connect()
         await hand.initialize(10.0)

@@ -22,23 +22,23 @@ from collections.abc import Sequence
 
 from graspd.config import Config, HandConfig, load_config
 from graspd.errors import CommunicationError, GraspdError
+from graspd.kinematics import HandModel
 from graspd.protocol import bh262 as bh262_codec
 from graspd.protocol import bh280 as bh280_codec
 
 MODE_PROPERTY = "MODE"
-MODE_IDLE = 0
 
 
 def bh262_stop_bytes() -> bytes:
     """What stops a BH8-262 from any mode: leave RealTime, then terminate every motor."""
-    return bh262_codec.CTRL_C + bh262_codec.encode_command("T")
+    return bh262_codec.CTRL_C + bh262_codec.STOP
 
 
 def bh280_stop_frame(host_id: int) -> tuple[int, bytes]:
     """CAN id and payload of ``SET MODE = 0`` to the hand group."""
     prop = bh280_codec.MOTOR_TABLE.id_of(MODE_PROPERTY)
     return (bh280_codec.group_id(bh280_codec.Group.HAND, host_id),
-            bh280_codec.encode_set(prop, MODE_IDLE, wide=False))
+            bh280_codec.encode_set(prop, bh280_codec.Mode.IDLE, wide=False))
 
 
 def stop_serial(hand: HandConfig, settle_s: float = 0.2) -> None:
@@ -54,7 +54,7 @@ def stop_serial(hand: HandConfig, settle_s: float = 0.2) -> None:
         port.flush()
         time.sleep(settle_s)  # let the hand leave RealTime before the supervisory T
         port.reset_input_buffer()
-        port.write(bh262_codec.encode_command("T"))
+        port.write(bh262_codec.STOP)
         port.flush()
         port.read(64)  # the echo and prompt, if the hand is there; not waited for beyond this
     except (serial.SerialException, OSError) as err:
@@ -90,7 +90,7 @@ def safe_stop(cfg: Config) -> str:
     hand = cfg.hand
     if hand.fake:
         return "fake hand: nothing to stop outside the daemon"
-    if hand.model == "bh8-262":
+    if hand.model is HandModel.BH8_262:
         stop_serial(hand)
         return f"sent Ctrl-C, T to {hand.serial_port}"
     stop_can(hand)

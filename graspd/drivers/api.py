@@ -14,7 +14,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 from graspd.errors import HandError, InputError
-from graspd.kinematics import LinkModel
+from graspd.kinematics import HandModel, LinkModel
 
 
 class Motor(enum.IntEnum):
@@ -67,7 +67,7 @@ class Hand(abc.ABC):
     out of range, in which case nothing was sent.
     """
 
-    model: str  # "bh8-262" or "bh8-280"
+    model: HandModel
     links: LinkModel  # the finger link model: horizontal extension mm <-> inner joint deg
 
     @abc.abstractmethod

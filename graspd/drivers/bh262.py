@@ -40,7 +40,7 @@ from graspd.errors import (
     InputError,
     ProtocolError,
 )
-from graspd.kinematics import CountScale, LinkModel
+from graspd.kinematics import CountScale, HandModel, LinkModel
 from graspd.protocol import bh262 as codec
 
 if TYPE_CHECKING:
@@ -60,7 +60,7 @@ def _describe(err: int) -> str:
 class SerialHand(Hand):
     """A BarrettHand BH8-262 on a serial port (any pyserial URL)."""
 
-    model = "bh8-262"
+    model = HandModel.BH8_262
 
     def __init__(self, url: str, *, baud: int = 9600, exchange_timeout_s: float = 0.5,
                  resync_quiet_s: float = 0.05, baud_switch_wait_s: float = 1.0,
@@ -72,7 +72,7 @@ class SerialHand(Hand):
         self.baud_switch_wait_s = baud_switch_wait_s
         self.stop_timeout_s = stop_timeout_s
         self.links = links or LinkModel()
-        self.scale = CountScale.bh262()
+        self.scale = CountScale.for_model(self.model)
         self._transport: SerialTransport | None = None
         self._parser = codec.ReplyParser()
         self._lock = asyncio.Lock()
@@ -222,7 +222,7 @@ class SerialHand(Hand):
             return
         with contextlib.suppress(HandError, TimeoutError, OSError):
             link.reset_input()
-            link.write(b"T\r")
+            link.write(codec.STOP)
             async with asyncio.timeout(self.stop_timeout_s):
                 await self._read_to_prompt_and_quiet(link)
             self._needs_resync = False
@@ -332,10 +332,10 @@ class SerialHand(Hand):
         move), ``T`` is written straight away and the line is left to resync."""
         link = self._link()
         if self._lock.locked():
-            link.write(b"T\r")
+            link.write(codec.STOP)
             self._needs_resync = True
             return
-        await self._command(b"T\r", self.stop_timeout_s, what="stop")
+        await self._command(codec.STOP, self.stop_timeout_s, what="stop")
 
     async def hold(self, enable: bool) -> None:
         """HOLD = 1 and a zero step (servo here), or HOLD = 0 and T (motors off)."""

@@ -63,7 +63,7 @@ from graspd.errors import (
     HandTimeoutError,
     InputError,
 )
-from graspd.kinematics import CountScale
+from graspd.kinematics import CountScale, HandModel
 from graspd.protocol import bh280 as codec
 
 R = TypeVar("R")
@@ -84,11 +84,11 @@ def motor_of(puck: int) -> Motor:
 class CanHand(Hand):
     """A BH8-280 on a python-can bus opened by ``open_bus`` (called in ``connect``)."""
 
-    model = "bh8-280"
+    model = HandModel.BH8_280
 
     def __init__(self, open_bus: Callable[[], can.BusABC], cfg: HandConfig | None = None) -> None:
         self._open_bus = open_bus
-        self.cfg = cfg or HandConfig(model="bh8-280")
+        self.cfg = cfg or HandConfig(model=HandModel.BH8_280)
         self.links = self.cfg.link_model()
         self._link: PuckLink | None = None
         self._executor: ThreadPoolExecutor | None = None
@@ -135,7 +135,7 @@ class CanHand(Hand):
         return self._table().id_of(name)
 
     def _scale(self, puck: int) -> CountScale:
-        return CountScale.bh280(self._cts.get(puck, 4096))
+        return CountScale.for_model(self.model, self._cts.get(puck))
 
     def _to_deg(self, puck: int, counts: int) -> float:
         return self._scale(puck).to_deg(puck - 10, counts)
@@ -383,8 +383,9 @@ class CanHand(Hand):
             raise InputError("close: velocities must be given for fingers F1..F3 only")
         if params.tstop_ms <= 0 or params.tstop_ms > 32767:
             raise InputError("close: tstop_ms must be 1..32767 (0 disables the stall stop)")
-        if not 0 <= params.strain_threshold <= 4095:
-            raise InputError("close: strain_threshold must be 0..4095")
+        full = self.model.facts.strain_full_scale
+        if not 0 <= params.strain_threshold <= full:
+            raise InputError(f"close: strain_threshold must be 0..{full}")
         mv: dict[int, int] = {}
         for m in fingers:
             v = params.velocity_deg_s[m]

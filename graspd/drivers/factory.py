@@ -28,6 +28,7 @@ from graspd.fake.faults import FaultPlan
 from graspd.fake.hand_sim import HandSim
 from graspd.fake.scene import scene_grabber
 from graspd.fake.world import HandGeometry, World, sample_object
+from graspd.kinematics import HandModel
 from graspd.samples import Sample
 
 
@@ -112,14 +113,14 @@ class FakeHand(Hand):
 def make_hand(cfg: HandConfig, world: World | None = None) -> Hand:
     """The hand ``cfg`` describes (see the module docstring); not yet connected."""
     if not cfg.fake:
-        if cfg.model == "bh8-262":
+        if cfg.model is HandModel.BH8_262:
             from graspd.drivers.bh262 import SerialHand
             return SerialHand.from_config(cfg)
         from graspd.drivers.bh280 import CanHand
         return CanHand.from_config(cfg)
     faults = FaultPlan.parse(cfg.fake_faults)
     sim = make_sim(cfg, world, faults)
-    if cfg.model == "bh8-262":
+    if cfg.model is HandModel.BH8_262:
         from graspd.drivers.bh262 import SerialHand
         from graspd.fake.bh262 import Fake262, Fake262Options
 

@@ -46,6 +46,7 @@ from dataclasses import dataclass, field
 from graspd.fake.faults import ExchangeFaults, FaultPlan
 from graspd.fake.hand_sim import HandSim, SimFault
 from graspd.fake.pty import open_raw_pty
+from graspd.kinematics import HandModel
 from graspd.protocol import bh262 as codec
 
 ERR_UNKNOWN = 1
@@ -141,7 +142,7 @@ class Fake262:
 
     def __init__(self, sim: HandSim, faults: FaultPlan | None = None,
                  options: Fake262Options | None = None) -> None:
-        if sim.model != "bh8-262":
+        if sim.model is not HandModel.BH8_262:
             raise ValueError("Fake262 needs a bh8-262 HandSim")
         self.sim = sim
         self.faults = faults or FaultPlan()

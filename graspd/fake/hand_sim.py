@@ -19,7 +19,7 @@ from graspd.fake.faults import FaultPlan
 from graspd.fake.hand_spec import MOTORS, SPECS, SPREAD, ModelSpec
 from graspd.fake.motion import Drive, Motion, MotorState, SimParams
 from graspd.fake.world import FingerPress, GripState, World
-from graspd.kinematics import LinkModel
+from graspd.kinematics import HandModel, LinkModel
 from graspd.protocol.bh280 import Mode
 
 COMMANDS = ("HI", "C", "O", "M", "IC", "IO", "T", "TC", "TO", "HOME")
@@ -76,23 +76,22 @@ class SimSnapshot:
 class HandSim(Motion):
     """The simulated hand (API and rules: docs/fake-hand.md)."""
 
-    def __init__(self, model: str = "bh8-262", *, clock: Callable[[], float] = time.monotonic,
-                 world: World | None = None, faults: FaultPlan | None = None,
+    def __init__(self, model: HandModel = HandModel.BH8_262, *,
+                 clock: Callable[[], float] = time.monotonic, world: World | None = None,
+                 faults: FaultPlan | None = None,
                  params: SimParams | None = None, links: LinkModel | None = None,
                  spec: ModelSpec | None = None) -> None:
         if spec is None:
-            if model not in SPECS:
-                raise ValueError(f"unknown hand model {model!r}")
-            spec = SPECS[model]
+            spec = SPECS[HandModel(model)]
         super().__init__(spec, params or SimParams(), links or LinkModel(), world, clock,
                          dict(faults.stall_deg) if faults else {})
         self._lock = threading.RLock()
         self._globals: dict[str, int] = dict(spec.global_defaults)
-        self._live_names = _LIVE - ({"JP"} if self.model == "bh8-262" else {"BS", "S"})
+        self._live_names = _LIVE - spec.not_live
         for m in MOTORS:
             defaults = spec.spread_defaults if m == SPREAD else spec.finger_defaults
             props = dict(defaults)
-            if self.model == "bh8-280":
+            if spec.puck_identity:
                 props.update({"SN": 1000 + m, "ID": 10 + m, "PIDX": m, "JIDX": 7 + m})
             q = self.scale.to_counts(m, self.params.start_deg[m - 1])
             self._m[m] = MotorState(q=float(q), zero=float(q), props=props)

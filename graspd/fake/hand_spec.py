@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from graspd.kinematics import CountScale
+from graspd.kinematics import CountScale, HandModel
 
 MOTORS = (1, 2, 3, 4)
 FINGER_MOTORS = (1, 2, 3)
@@ -21,7 +21,7 @@ SPREAD = 4
 class ModelSpec:
     """What differs between the BH8-262 and the BH8-280 as far as the model is concerned."""
 
-    model: str
+    model: HandModel
     scale: CountScale
     vel_counts_s_per_unit: float  # MCV/MOV/MV/V unit in counts/s
     accel_counts_s2_per_unit: float  # ACCEL unit in counts/s^2
@@ -36,11 +36,16 @@ class ModelSpec:
     global_defaults: Mapping[str, int]
     read_only: frozenset[str]
     ranges: Mapping[str, tuple[int, int]]
+    hsg_zero_disables: bool  # HSG = 0 switches the high-strain stop off (as >= full scale does)
+    not_live: frozenset[str]  # live properties this model does not have
+    puck_identity: bool  # each motor has its own SN, ID, PIDX, JIDX (a puck per motor)
+    speed_property: str | None  # one top speed for every move (280 MV), else MCV/MOV
+    overtemp_property: str | None  # the limit is this property (280 OTEMP), else SimParams'
 
     def hsg_enabled(self, hsg: int) -> bool:
-        if self.model == "bh8-262":
-            return hsg < 255
-        return 0 < hsg < self.sg_full_scale
+        if hsg == 0 and self.hsg_zero_disables:
+            return False
+        return hsg < self.sg_full_scale
 
 
 _LOOP_PROPS = {"LCV": 1, "LCVC": 1, "LCPG": 1, "LCT": 0, "LFV": 1, "LFVC": 1, "LFS": 1,
@@ -49,11 +54,11 @@ _LOOP_PROPS = {"LCV": 1, "LCVC": 1, "LCPG": 1, "LCT": 0, "LFV": 1, "LFVC": 1, "L
 # BH8-262: velocities in counts per 10 ms, ACCEL in counts per 10 ms per ms (fake's choice;
 # the reference gives only the ranges), SG 0..255, TEMP in tenths of a degree C.
 BH262 = ModelSpec(
-    model="bh8-262",
-    scale=CountScale.bh262(),
+    model=HandModel.BH8_262,
+    scale=CountScale.for_model(HandModel.BH8_262),
     vel_counts_s_per_unit=100.0,
     accel_counts_s2_per_unit=100_000.0,
-    sg_full_scale=255,
+    sg_full_scale=HandModel.BH8_262.facts.strain_full_scale,
     spread_sg=255,
     finger_max_deg=142.4,
     spread_max_deg=180.0,
@@ -75,6 +80,11 @@ BH262 = ModelSpec(
             "LFS": (0, 1), "LFAP": (0, 1), "LFDP": (0, 1), "LFBP": (0, 1), "LFAIN": (0, 1),
             "LFT": (0, 1), "LFDPD": (0, 1), "LCVC": (1, 255), "LFVC": (1, 255),
             "LFDPC": (1, 255)},
+    hsg_zero_disables=False,
+    not_live=frozenset({"JP"}),
+    puck_identity=False,
+    speed_property=None,
+    overtemp_property=None,
 )
 
 _280_COMMON = {"VERS": 175, "ERROR": 0, "STAT": 0, "OTEMP": 60, "T": 0, "MT": 2200,
@@ -87,11 +97,11 @@ _280_COMMON = {"VERS": 175, "ERROR": 0, "STAT": 0, "OTEMP": 60, "T": 0, "MT": 22
 # BH8-280: velocities in counts/ms, ACCEL Q8.8 counts/ms^2, SG 0..4095, TEMP in degrees C,
 # pyHand's set_puck_like values as power-up defaults (reference section 2.8).
 BH280 = ModelSpec(
-    model="bh8-280",
-    scale=CountScale.bh280(),
+    model=HandModel.BH8_280,
+    scale=CountScale.for_model(HandModel.BH8_280),
     vel_counts_s_per_unit=1000.0,
     accel_counts_s2_per_unit=1_000_000.0 / 256.0,
-    sg_full_scale=4095,
+    sg_full_scale=HandModel.BH8_280.facts.strain_full_scale,
     spread_sg=0,
     finger_max_deg=140.0,
     spread_max_deg=180.6,
@@ -104,6 +114,11 @@ BH280 = ModelSpec(
     global_defaults={},
     read_only=frozenset({"SG", "TEMP", "PTEMP", "UPSECS", "OD", "JP", "THERM"}),
     ranges={"HOLD": (0, 1), "TSTOP": (0, 65535), "MODE": (0, 5)},
+    hsg_zero_disables=True,
+    not_live=frozenset({"BS", "S"}),
+    puck_identity=True,
+    speed_property="MV",
+    overtemp_property="OTEMP",
 )
 
-SPECS = {"bh8-262": BH262, "bh8-280": BH280}
+SPECS = {HandModel.BH8_262: BH262, HandModel.BH8_280: BH280}

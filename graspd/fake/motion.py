@@ -107,7 +107,8 @@ class Motion:
 
     def _speed(self, m: int, name: str) -> float:
         props = self._m[m].props
-        raw = props.get("MV", props.get(name, 100)) if self.model == "bh8-280" else props[name]
+        single = self.spec.speed_property
+        raw = props[name] if single is None else props.get(single, props.get(name, 100))
         return max(1.0, abs(raw) * self.spec.vel_counts_s_per_unit)
 
     def _accel(self, m: int) -> float:
@@ -165,8 +166,9 @@ class Motion:
         return st.drive is not None and st.drive.ends
 
     def _overtemp_limit(self) -> float:
-        if self.model == "bh8-280":
-            return float(min(st.props.get("OTEMP", 60) for st in self._m.values()))
+        prop = self.spec.overtemp_property
+        if prop is not None:
+            return float(min(st.props.get(prop, 60) for st in self._m.values()))
         return self.params.overtemp_c
 
     def _check_overtemp(self) -> None:

@@ -105,6 +105,9 @@ def encode_command(cmd: str, motors: Iterable[int] | None = None,
     return (" ".join(parts)).encode("ascii") + CR
 
 
+STOP = encode_command("T")  # every motor off at once; also written outside an exchange
+
+
 def _pairs(values: Mapping[str, int] | Sequence[tuple[str, int]]) -> list[tuple[str, int]]:
     items = list(values.items()) if isinstance(values, Mapping) else list(values)
     if not items:

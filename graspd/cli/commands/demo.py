@@ -33,6 +33,7 @@ from graspd.daemon.service import (
 from graspd.drivers.factory import make_arm, make_frames
 from graspd.errors import GraspdError
 from graspd.fake.scene import build_world, place
+from graspd.kinematics import HandModel
 from graspd.plan import Configuration, Plan
 from graspd.rpc.jsonrpc import RpcError
 from graspd.samples import SAMPLES
@@ -47,7 +48,7 @@ def add_parser(subparsers: Any) -> None:
         "demo", help="plan and execute a grasp on the fake hand, arm and scene",
         description="Synthetic scene, fake arm, fake hand through the real driver: plan, "
                     "execute the best reachable grasp, print each step and the verdict.")
-    p.add_argument("--hand", choices=("bh8-262", "bh8-280"), help="hand model (default: the "
+    p.add_argument("--hand", choices=[m.value for m in HandModel], help="hand model (default: the "
                    "config's, bh8-262)")
     p.add_argument("--sample", choices=sorted(SAMPLES), help="bundled object (default: nut)")
     p.add_argument("--out", help="write the annotated picture here (PNG)")

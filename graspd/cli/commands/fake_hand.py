@@ -20,6 +20,7 @@ from graspd.fake.clock import ScaledClock
 from graspd.fake.faults import FaultPlan
 from graspd.fake.hand_sim import HandSim
 from graspd.fake.world import SAMPLES, World, sample_object
+from graspd.kinematics import HandModel
 
 _BAUDS = (600, 1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200)
 
@@ -31,7 +32,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
                     "bh8-262: RS-232 supervisory ASCII (pyserial); bh8-280: CAN pucks behind "
                     "an slcan adapter (python-can interface 'slcan', 1 Mbit/s). Runs until "
                     "SIGTERM or SIGINT.")
-    p.add_argument("--model", required=True, choices=("bh8-262", "bh8-280"))
+    p.add_argument("--model", required=True, choices=[m.value for m in HandModel])
     p.add_argument("--object", metavar="SAMPLE", choices=SAMPLES,
                    help=f"object under the palm ({', '.join(SAMPLES)})")
     p.add_argument("--fault", metavar="SPEC", action="append", default=[],
@@ -54,9 +55,10 @@ def run(args: argparse.Namespace) -> int:
     world = World()
     if args.object:
         world.add_object(sample_object(args.object))
-    sim = HandSim(args.model, clock=ScaledClock(args.speed), world=world, faults=faults)
+    model = HandModel(args.model)
+    sim = HandSim(model, clock=ScaledClock(args.speed), world=world, faults=faults)
     stop: Callable[[], None]
-    if args.model == "bh8-262":
+    if model is HandModel.BH8_262:
         from graspd.fake.bh262 import Fake262, Fake262Options
 
         fake = Fake262(sim, faults, Fake262Options(baud=args.baud, echo_cr=not args.no_echo_cr))
