@@ -46,7 +46,15 @@ from typing import Any, TypeVar
 
 from graspd import logs
 from graspd.config import ArmConfig, ExecutorConfig, HandConfig
-from graspd.drivers.api import FINGERS, CloseParams, FingerResult, Hand, Motor, StopReason
+from graspd.drivers.api import (
+    FINGERS,
+    CloseParams,
+    FingerResult,
+    Hand,
+    Motor,
+    Reading,
+    StopReason,
+)
 from graspd.drivers.arm import Arm, ArmError, Pose
 from graspd.errors import CommunicationError, GraspdError, HandError, InputError
 from graspd.plan import Configuration
@@ -399,8 +407,8 @@ class Executor:
 
         held_at = await self._step(action, State.HOLDING, self._do_hold(), {})
         action.steps[-1].detail.update(_readings(held_at))
-        weak = [f"{m.name} strain {held_at[1][m]} < {self.hold_strain_min}"
-                for m in FINGERS if held_at[1][m] < self.hold_strain_min]
+        weak = [f"{m.name} strain {held_at.strains[m]} < {self.hold_strain_min}"
+                for m in FINGERS if held_at.strains[m] < self.hold_strain_min]
         if weak:
             await self._give_up(action, "failed", "no grip after closing: " + "; ".join(weak))
             return
@@ -451,16 +459,16 @@ class Executor:
                              deadline_s=h.close_deadline_s)
         return await self.hand.close_until_contact(params)
 
-    async def _do_hold(self) -> tuple[dict[Motor, float], dict[Motor, int]]:
+    async def _do_hold(self) -> Reading:
         await self.hand.hold(True)
-        return await self.hand.read_positions(), await self.hand.read_strain()
+        return await self.hand.read()
 
-    async def _do_lift(self, down: Pose) -> tuple[dict[Motor, float], dict[Motor, int]]:
+    async def _do_lift(self, down: Pose) -> Reading:
         await self.arm.move_to(down.with_(z_mm=down.z_mm + self.arm_cfg.lift_mm),
                                self.cfg.step_deadline_s)
         if self.cfg.settle_s:
             await asyncio.sleep(self.cfg.settle_s)
-        return await self.hand.read_positions(), await self.hand.read_strain()
+        return await self.hand.read()
 
     async def _do_release(self, pose: Pose, put_down: bool) -> None:
         if put_down and pose.z_mm > self.arm_cfg.grasp_height_mm:
@@ -499,13 +507,12 @@ class Executor:
                                 f"(tolerance {tol:.1f} mm)")
         return fingers, problems
 
-    def _check_grip(self, before: tuple[dict[Motor, float], dict[Motor, int]],
-                    after: tuple[dict[Motor, float], dict[Motor, int]]) -> list[str]:
+    def _check_grip(self, before: Reading, after: Reading) -> list[str]:
         slips = []
         for m in FINGERS:
-            moved = abs(after[0][m] - before[0][m])
-            if after[1][m] < self.hold_strain_min:
-                slips.append(f"{m.name} strain fell to {after[1][m]} "
+            moved = abs(after.positions_deg[m] - before.positions_deg[m])
+            if after.strains[m] < self.hold_strain_min:
+                slips.append(f"{m.name} strain fell to {after.strains[m]} "
                              f"(< {self.hold_strain_min})")
             elif moved > self.cfg.slip_tolerance_deg:
                 slips.append(f"{m.name} slipped {moved:.1f} deg")
@@ -642,9 +649,9 @@ class Executor:
                 log.exception("listener_failed", topic=topic)
 
 
-def _readings(r: tuple[dict[Motor, float], dict[Motor, int]]) -> dict[str, Any]:
-    return {"position_deg": {m.name: round(r[0][m], 2) for m in FINGERS},
-            "strain": {m.name: int(r[1][m]) for m in FINGERS}}
+def _readings(r: Reading) -> dict[str, Any]:
+    return {"position_deg": {m.name: round(r.positions_deg[m], 2) for m in FINGERS},
+            "strain": {m.name: int(r.strains[m]) for m in FINGERS}}
 
 
 def _why(err: BaseException) -> str:

@@ -12,6 +12,7 @@ import contextlib
 import enum
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from graspd.errors import HandError, InputError
 from graspd.kinematics import HandModel, LinkModel
@@ -56,6 +57,13 @@ class CloseParams:
     strain_threshold: int
     tstop_ms: int
     deadline_s: float
+
+
+class Reading(NamedTuple):
+    """Joint angles (deg) and raw strain-gauge values, read one after the other."""
+
+    positions_deg: dict[Motor, float]
+    strains: dict[Motor, int]
 
 
 class Hand(abc.ABC):
@@ -132,6 +140,10 @@ class Hand(abc.ABC):
     @abc.abstractmethod
     async def read_strain(self) -> dict[Motor, int]:
         """Raw strain-gauge values of the three fingers."""
+
+    async def read(self) -> Reading:
+        """The finger positions, then the strains."""
+        return Reading(await self.read_positions(), await self.read_strain())
 
     @abc.abstractmethod
     async def read_temperature(self) -> float:
