@@ -24,7 +24,6 @@ from collections.abc import Callable
 
 import can
 
-from graspd.config import HandConfig
 from graspd.drivers.api import Motor
 from graspd.drivers.bh280 import CanHand
 from graspd.fake.bh280 import VirtualFake
@@ -53,7 +52,7 @@ def _time(fn: Callable[[], object], n: int) -> list[float]:
 async def measure(n: int = 2000) -> dict[str, dict[str, float]]:
     """Run every measurement of the module doc; returns {name: {p50_us, p99_us, max_us}}."""
     fake = VirtualFake(HandSim(HandModel.BH8_280), wake_time_s=0.05)
-    hand = CanHand(fake.open_bus, HandConfig(model=HandModel.BH8_280, can_wake_time_s=0.05))
+    hand = CanHand(fake.open_bus, wake_time_s=0.05)
     try:
         await hand.connect()
         await hand.initialize(10.0)

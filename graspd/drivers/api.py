@@ -10,7 +10,7 @@ from __future__ import annotations
 import abc
 import contextlib
 import enum
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -86,9 +86,20 @@ class Hand(abc.ABC):
     async def initialize(self, deadline_s: float) -> None:
         """Run HI (and, on CAN, wake and check the pucks first); the hand moves to open."""
 
+    _exit_hooks: tuple[Callable[[], None], ...] = ()
+
     @abc.abstractmethod
     async def disconnect(self) -> None:
-        """Stop the motors if still reachable, then close the transport."""
+        """Stop the motors if still reachable, close the transport, then run the exit hooks."""
+
+    def add_exit_hook(self, hook: Callable[[], None]) -> None:
+        """Have :meth:`disconnect` call ``hook`` once the link is closed (not on reconnect):
+        the factory stops the in-process fake a driver talks to this way."""
+        self._exit_hooks = (*self._exit_hooks, hook)
+
+    def _run_exit_hooks(self) -> None:
+        for hook in self._exit_hooks:
+            hook()
 
     async def reconnect(self) -> None:
         """Close the link (stopping the motors if they answer) and connect again.

@@ -21,7 +21,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 from collections.abc import Mapping
-from typing import TYPE_CHECKING
 
 from graspd.drivers.api import (
     FINGERS,
@@ -42,9 +41,6 @@ from graspd.errors import (
 )
 from graspd.kinematics import CountScale, HandModel, LinkModel
 from graspd.protocol import bh262 as codec
-
-if TYPE_CHECKING:
-    from graspd.config import HandConfig
 
 VEL_COUNTS_S_PER_UNIT = 100.0  # MCV/MOV: counts per 10 ms (the fake's reading, see sim.py)
 MCV_RANGE = (16, 4080)
@@ -80,13 +76,6 @@ class SerialHand(Hand):
         self._ct: dict[Motor, int] = {}
         self._mpe: dict[Motor, int] = {}
 
-    @classmethod
-    def from_config(cls, cfg: HandConfig) -> SerialHand:
-        """A driver for ``cfg.serial_port`` at ``cfg.baud`` with the configured deadlines."""
-        return cls(cfg.serial_port, baud=cfg.baud, exchange_timeout_s=cfg.exchange_timeout_s,
-                   resync_quiet_s=cfg.resync_quiet_s, baud_switch_wait_s=cfg.baud_switch_wait_s,
-                   stop_timeout_s=cfg.stop_timeout_s, links=cfg.link_model())
-
     # ---- connection ------------------------------------------------------------------------
 
     async def connect(self) -> None:
@@ -111,11 +100,13 @@ class SerialHand(Hand):
 
     async def disconnect(self) -> None:
         """Stop the motors if the hand still answers, then close the port."""
-        if self._transport is None:
-            return
-        with contextlib.suppress(HandError):
-            await self.stop()
-        self._close_transport()
+        try:
+            if self._transport is not None:
+                with contextlib.suppress(HandError):
+                    await self.stop()
+                self._close_transport()
+        finally:
+            self._run_exit_hooks()
 
     def _close_transport(self) -> None:
         if self._transport is not None:

@@ -45,7 +45,6 @@ from typing import Any, TypeVar
 
 import can
 
-from graspd.config import HandConfig
 from graspd.drivers.api import (
     ALL_MOTORS,
     FINGERS,
@@ -63,7 +62,7 @@ from graspd.errors import (
     HandTimeoutError,
     InputError,
 )
-from graspd.kinematics import CountScale, HandModel
+from graspd.kinematics import CountScale, HandModel, LinkModel
 from graspd.protocol import bh280 as codec
 
 R = TypeVar("R")
@@ -86,10 +85,21 @@ class CanHand(Hand):
 
     model = HandModel.BH8_280
 
-    def __init__(self, open_bus: Callable[[], can.BusABC], cfg: HandConfig | None = None) -> None:
+    def __init__(self, open_bus: Callable[[], can.BusABC], *, host_id: int = 0,
+                 exchange_timeout_s: float = 0.5, wake_time_s: float = 1.0,
+                 wake_window_s: float = 1.0, wake_spacing_s: float = 0.01,
+                 poll_interval_s: float = 0.025, max_temp_c: float = 65.0,
+                 position_tolerance_deg: float = 3.0, links: LinkModel | None = None) -> None:
         self._open_bus = open_bus
-        self.cfg = cfg or HandConfig(model=HandModel.BH8_280)
-        self.links = self.cfg.link_model()
+        self.host_id = host_id
+        self.exchange_timeout_s = exchange_timeout_s
+        self.wake_time_s = wake_time_s
+        self.wake_window_s = wake_window_s
+        self.wake_spacing_s = wake_spacing_s
+        self.poll_interval_s = poll_interval_s
+        self.max_temp_c = max_temp_c
+        self.position_tolerance_deg = position_tolerance_deg
+        self.links = links or LinkModel()
         self._link: PuckLink | None = None
         self._executor: ThreadPoolExecutor | None = None
         self._tables: dict[int, codec.PropertyTable] = {}
@@ -102,14 +112,6 @@ class CanHand(Hand):
         self.role: dict[int, int] = {}
         self.vers: dict[int, int] = {}
         self.initialized = False
-
-    @classmethod
-    def from_config(cls, cfg: HandConfig) -> CanHand:
-        """A hand on ``can.Bus(interface=cfg.can_interface, channel=..., bitrate=...)``."""
-        def open_bus() -> can.BusABC:
-            return can.Bus(interface=cfg.can_interface, channel=cfg.can_channel,
-                           bitrate=cfg.can_bitrate)
-        return cls(open_bus, cfg)
 
     # -- plumbing ------------------------------------------------------------------------------
 
@@ -182,9 +184,9 @@ class CanHand(Hand):
     async def connect(self) -> None:
         if self._link is not None and not self._link.closed:
             return
-        if self.cfg.host_id in codec.HAND_PUCKS:
+        if self.host_id in codec.HAND_PUCKS:
             raise CommunicationError(
-                f"host_id {self.cfg.host_id} is a hand puck's node id (use 0 or 6)")
+                f"host_id {self.host_id} is a hand puck's node id (use 0 or 6)")
         executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="bh280-can")
         loop = asyncio.get_running_loop()
         try:
@@ -193,10 +195,22 @@ class CanHand(Hand):
             executor.shutdown(wait=False)
             raise CommunicationError(f"cannot open the CAN bus: {err}") from err
         self._executor = executor
-        self._link = PuckLink(bus, self.cfg.host_id, self.cfg.exchange_timeout_s)
+        self._link = PuckLink(bus, self.host_id, self.exchange_timeout_s)
         self.initialized = False
 
     async def disconnect(self) -> None:
+        try:
+            await self._close_link()
+        finally:
+            self._run_exit_hooks()
+
+    async def reconnect(self) -> None:
+        """Close and connect again (only ever called by the user of the driver)."""
+        with contextlib.suppress(HandError):
+            await self._close_link()
+        await self.connect()
+
+    async def _close_link(self) -> None:
         if self._link is None:
             return
         try:
@@ -216,7 +230,7 @@ class CanHand(Hand):
 
     async def _wake(self) -> None:
         """STAT 0 -> SET STAT 2 (spaced), wait, require STAT 2 (libbarrett ``Puck::wake``)."""
-        link, cfg = self.link, self.cfg
+        link = self.link
         stat_id = codec.MONITOR_TABLE.id_of("STAT")  # same id in every table
         stats: dict[int, int] = {}
         for puck in codec.HAND_PUCKS:
@@ -224,16 +238,16 @@ class CanHand(Hand):
         asleep = [p for p, s in stats.items() if s != codec.Stat.READY]
         for puck in asleep:
             await self._run(link.set, link.to_puck(puck), stat_id, codec.Stat.READY, False)
-            await asyncio.sleep(cfg.can_wake_spacing_s)
+            await asyncio.sleep(self.wake_spacing_s)
         if not asleep:
             return
-        await asyncio.sleep(cfg.can_wake_time_s)
+        await asyncio.sleep(self.wake_time_s)
         loop = asyncio.get_running_loop()
-        window_end = loop.time() + cfg.can_wake_window_s
+        window_end = loop.time() + self.wake_window_s
         for puck in asleep:
             while True:
                 left = window_end - loop.time()
-                probe = min(cfg.exchange_timeout_s, max(left, 0.001))
+                probe = min(self.exchange_timeout_s, max(left, 0.001))
                 stat = await self._run(link.try_get, puck, stat_id, probe)
                 if stat == codec.Stat.READY:
                     break
@@ -278,7 +292,7 @@ class CanHand(Hand):
         ot, ct = await self._group_get("OT"), await self._group_get("CT")
         self._limits = {p: (ot[p], ct[p]) for p in codec.HAND_PUCKS}
         otemp = await self._group_get("OTEMP")
-        self._temp_limit = {p: min(self.cfg.can_max_temp_c, t if t > 0 else math.inf)
+        self._temp_limit = {p: min(self.max_temp_c, t if t > 0 else math.inf)
                             for p, t in otemp.items()}
 
     async def initialize(self, deadline_s: float) -> None:
@@ -323,13 +337,13 @@ class CanHand(Hand):
             if now >= next_temp:
                 await self._check_temperature()
                 next_temp = now + TEMP_CHECK_EVERY_S
-            await asyncio.sleep(min(self.cfg.can_poll_interval_s, max(deadline - now, 0.0)))
+            await asyncio.sleep(min(self.poll_interval_s, max(deadline - now, 0.0)))
         await self._check_temperature()
 
     async def _check_temperature(self) -> None:
         """Any puck at or above its limit: min(can_max_temp_c, the puck's own OTEMP)."""
         temps = await self._group_get("TEMP")
-        limit = {p: self._temp_limit.get(p, self.cfg.can_max_temp_c) for p in temps}
+        limit = {p: self._temp_limit.get(p, self.max_temp_c) for p in temps}
         hot = {p: t for p, t in temps.items() if t >= limit[p]}
         if hot:
             text = ", ".join(f"puck {p} at {t} °C (limit {limit[p]:g})"
@@ -351,7 +365,7 @@ class CanHand(Hand):
 
     async def _check_arrival(self, targets: Mapping[int, int], what: str) -> None:
         positions = await self._run(self.link.group_positions, self._pid("P"), tuple(targets))
-        tol = self.cfg.can_position_tolerance_deg
+        tol = self.position_tolerance_deg
         for puck, target in targets.items():
             err = self._to_deg(puck, positions[puck].position - target)
             if abs(err) > tol:
@@ -405,7 +419,7 @@ class CanHand(Hand):
             ct = self._limits[puck][1]
             if params.strain_threshold > 0 and sg > params.strain_threshold:
                 reason = StopReason.CONTACT
-            elif abs(self._to_deg(puck, ct - pos)) <= self.cfg.can_position_tolerance_deg:
+            elif abs(self._to_deg(puck, ct - pos)) <= self.position_tolerance_deg:
                 reason = StopReason.LIMIT
             else:
                 reason = StopReason.STALL

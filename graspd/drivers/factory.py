@@ -7,22 +7,29 @@ The only module outside ``graspd.fake`` that knows the fakes exist.
 :class:`~graspd.fake.hand_sim.HandSim` (time scaled by ``cfg.fake_speed``) over a world (the
 given one, or a fresh one with ``cfg.fake_object`` under the palm), starts the protocol front
 end -- the BH8-262 fake on a pty, or the BH8-280 pucks on a private python-can ``virtual``
-channel -- and returns a :class:`FakeHand`: the same real driver, connected to that fake,
-which also exposes ``sim``, ``world`` and ``fake`` and stops the fake when it is disconnected.
-So the daemon and the tests exercise the real protocol code either way.
+channel -- and returns the same real driver, connected to that fake, with an exit hook that
+stops the fake when the driver is disconnected (``make_fake`` also gives the sim, world and
+fake). So the daemon and the tests exercise the real protocol code either way. Only this
+module reads the config to build devices; the drivers take plain keyword arguments.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
-from typing import Any
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import can
 
 from graspd.calibration import Calibration
 from graspd.config import ArmConfig, Config, HandConfig
-from graspd.drivers.api import CloseParams, FingerResult, Hand, Motor
+from graspd.drivers.api import Hand
 from graspd.drivers.arm import Arm, ArmError, ExternalArm
+from graspd.drivers.bh262 import SerialHand
+from graspd.drivers.bh280 import CanHand
 from graspd.drivers.camera import CameraError, FrameSource, make_source
 from graspd.fake.arm import FakeArm
+from graspd.fake.bh262 import Fake262, Fake262Options
+from graspd.fake.bh280 import VirtualFake
 from graspd.fake.clock import ScaledClock
 from graspd.fake.faults import FaultPlan
 from graspd.fake.hand_sim import HandSim
@@ -48,94 +55,64 @@ def make_sim(cfg: HandConfig, world: World | None = None,
                    faults=faults, links=cfg.link_model())
 
 
-class FakeHand(Hand):
-    """A real driver talking to an in-process fake; owns the fake and stops it on disconnect."""
+@dataclass(frozen=True)
+class FakeRig:
+    """A real driver connected to an in-process fake, and the fake's parts (for tests)."""
 
-    def __init__(self, driver: Hand, sim: HandSim, fake: Any,
-                 stop_fake: Callable[[], None]) -> None:
-        self.driver = driver
-        self.model = driver.model
-        self.links = driver.links
-        self.sim = sim
-        self.world = sim.world
-        self.fake = fake
-        self._stop_fake = stop_fake
+    hand: Hand
+    sim: HandSim
+    world: World
+    fake: Fake262 | VirtualFake
 
-    async def connect(self) -> None:
-        await self.driver.connect()
 
-    async def initialize(self, deadline_s: float) -> None:
-        await self.driver.initialize(deadline_s)
+def serial_hand(cfg: HandConfig, url: str) -> SerialHand:
+    """The BH8-262 driver on ``url`` with the configured rate and deadlines."""
+    return SerialHand(url, baud=cfg.baud, exchange_timeout_s=cfg.exchange_timeout_s,
+                      resync_quiet_s=cfg.resync_quiet_s,
+                      baud_switch_wait_s=cfg.baud_switch_wait_s,
+                      stop_timeout_s=cfg.stop_timeout_s, links=cfg.link_model())
 
-    async def disconnect(self) -> None:
-        """Disconnect the driver (it stops the motors), then stop the fake."""
-        try:
-            await self.driver.disconnect()
-        finally:
-            self._stop_fake()
 
-    async def reconnect(self) -> None:
-        """Reconnect the driver and keep the fake running (a reset after a fault)."""
-        await self.driver.reconnect()
+def can_hand(cfg: HandConfig, open_bus: Callable[[], can.BusABC] | None = None) -> CanHand:
+    """The BH8-280 driver on ``open_bus`` (default: the configured python-can bus)."""
+    def configured_bus() -> can.BusABC:
+        return can.Bus(interface=cfg.can_interface, channel=cfg.can_channel,
+                       bitrate=cfg.can_bitrate)
 
-    async def preshape(self, spread_deg: float, finger_deg: Mapping[Motor, float],
-                       deadline_s: float) -> None:
-        await self.driver.preshape(spread_deg, finger_deg, deadline_s)
+    return CanHand(open_bus or configured_bus, host_id=cfg.host_id,
+                   exchange_timeout_s=cfg.exchange_timeout_s, wake_time_s=cfg.can_wake_time_s,
+                   wake_window_s=cfg.can_wake_window_s, wake_spacing_s=cfg.can_wake_spacing_s,
+                   poll_interval_s=cfg.can_poll_interval_s, max_temp_c=cfg.can_max_temp_c,
+                   position_tolerance_deg=cfg.can_position_tolerance_deg,
+                   links=cfg.link_model())
 
-    async def close_until_contact(self, params: CloseParams) -> dict[Motor, FingerResult]:
-        return await self.driver.close_until_contact(params)
 
-    async def open(self, deadline_s: float) -> None:
-        await self.driver.open(deadline_s)
-
-    async def stop(self) -> None:
-        await self.driver.stop()
-
-    async def hold(self, enable: bool) -> None:
-        await self.driver.hold(enable)
-
-    async def read_positions(self) -> dict[Motor, float]:
-        return await self.driver.read_positions()
-
-    async def read_strain(self) -> dict[Motor, int]:
-        return await self.driver.read_strain()
-
-    async def read_temperature(self) -> float:
-        return await self.driver.read_temperature()
-
-    async def get_property(self, motor: Motor | None, name: str) -> int:
-        return await self.driver.get_property(motor, name)
-
-    async def set_property(self, motor: Motor | None, name: str, value: int) -> None:
-        await self.driver.set_property(motor, name, value)
+def make_fake(cfg: HandConfig, world: World | None = None) -> FakeRig:
+    """The real driver for ``cfg.model`` on a started in-process fake; disconnecting the
+    driver stops the fake (an exit hook), reconnecting keeps it."""
+    faults = FaultPlan.parse(cfg.fake_faults)
+    sim = make_sim(cfg, world, faults)
+    assert sim.world is not None
+    fake: Fake262 | VirtualFake
+    hand: Hand
+    if cfg.model is HandModel.BH8_262:
+        fake = Fake262(sim, faults, Fake262Options(baud=cfg.baud, echo_cr=cfg.fake_echo_cr))
+        hand = serial_hand(cfg, fake.open_pty())
+        hand.add_exit_hook(fake.stop)
+    else:
+        fake = VirtualFake(sim, faults, wake_time_s=cfg.can_wake_time_s / max(1.0, cfg.fake_speed))
+        hand = can_hand(cfg, fake.open_bus)
+        hand.add_exit_hook(fake.close)
+    return FakeRig(hand, sim, sim.world, fake)
 
 
 def make_hand(cfg: HandConfig, world: World | None = None) -> Hand:
     """The hand ``cfg`` describes (see the module docstring); not yet connected."""
-    if not cfg.fake:
-        if cfg.model is HandModel.BH8_262:
-            from graspd.drivers.bh262 import SerialHand
-            return SerialHand.from_config(cfg)
-        from graspd.drivers.bh280 import CanHand
-        return CanHand.from_config(cfg)
-    faults = FaultPlan.parse(cfg.fake_faults)
-    sim = make_sim(cfg, world, faults)
+    if cfg.fake:
+        return make_fake(cfg, world).hand
     if cfg.model is HandModel.BH8_262:
-        from graspd.drivers.bh262 import SerialHand
-        from graspd.fake.bh262 import Fake262, Fake262Options
-
-        fake262 = Fake262(sim, faults, Fake262Options(baud=cfg.baud, echo_cr=cfg.fake_echo_cr))
-        path = fake262.open_pty()
-        driver = SerialHand(path, baud=cfg.baud, exchange_timeout_s=cfg.exchange_timeout_s,
-                            resync_quiet_s=cfg.resync_quiet_s,
-                            baud_switch_wait_s=cfg.baud_switch_wait_s,
-                            stop_timeout_s=cfg.stop_timeout_s, links=cfg.link_model())
-        return FakeHand(driver, sim, fake262, fake262.stop)
-    from graspd.drivers.bh280 import CanHand
-    from graspd.fake.bh280 import VirtualFake
-
-    fake280 = VirtualFake(sim, faults, wake_time_s=cfg.can_wake_time_s / max(1.0, cfg.fake_speed))
-    return FakeHand(CanHand(fake280.open_bus, cfg), sim, fake280, fake280.close)
+        return serial_hand(cfg, cfg.serial_port)
+    return can_hand(cfg)
 
 
 def make_arm(cfg: ArmConfig, world: World | None) -> Arm:

@@ -321,7 +321,7 @@ def _clip22(value: int) -> int:
 class VirtualFake:
     """FakePucks on a private python-can ``virtual`` channel; ``open_bus()`` gives host buses.
 
-    This is the in-process fake 280 (e.g. ``CanHand(fake.open_bus, cfg)``); ``close()`` stops the
+    This is the in-process fake 280 (e.g. ``CanHand(fake.open_bus)``); ``close()`` stops the
     pucks and frees the channel.
     """
 

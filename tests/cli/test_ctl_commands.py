@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from helpers.daemon_helpers import daemon, short_tmpdir, wait_state
+from helpers.daemon_helpers import daemon, rig_of, short_tmpdir, wait_state
 
 from graspd.cli import ctl
 
@@ -74,7 +74,7 @@ async def test_refusals_name_the_reason(capsys: pytest.CaptureFixture[str]) -> N
         code, out, _ = await graspctl(capsys, *sock, "reset")
         assert code == 0 and out == "reset: state IDLE\n"
         code, out, _ = await graspctl(capsys, *sock, "get", "TSTOP", "--motor", "2")
-        assert code == 0 and int(out) == svc.hand.sim.get(2, "TSTOP")  # type: ignore[attr-defined]
+        assert code == 0 and int(out) == rig_of(svc).sim.get(2, "TSTOP")
         code, _, err = await graspctl(capsys, *sock, "raw", '{"method": "fly"}')
         assert code == 1 and "(METHOD_NOT_FOUND)" in err
 

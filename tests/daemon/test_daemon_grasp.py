@@ -18,6 +18,7 @@ from helpers.daemon_helpers import (
     daemon,
     daemon_overrides,
     oracle_plan,
+    rig_of,
     short_tmpdir,
     wait_state,
 )
@@ -73,7 +74,7 @@ async def test_estop_during_the_close_latches_until_reset() -> None:
             assert r["state"] == "ESTOP" and "in CLOSING" in r["reason"]
             notes = await action_notes(c, started["action"])
             assert notes[-1]["verdict"] == "aborted"
-            sim = svc.hand.sim  # type: ignore[attr-defined]
+            sim = rig_of(svc).sim
             assert sim.all_stopped()
             with pytest.raises(RemoteError) as e:
                 await c.call("execute", {})
@@ -95,7 +96,7 @@ async def test_hand_unplugged_during_the_close(model: str) -> None:
         await c.call("subscribe", {"topics": ["state"]})
         started = await c.call("execute", {})
         await wait_state(c, "CLOSING")
-        fake = svc.hand.fake  # type: ignore[attr-defined]
+        fake = rig_of(svc).fake
         await asyncio.to_thread(fake.stop if model == "bh8-262" else fake.close)
         fault = await wait_state(c, "FAULT")
         assert "CLOSING" in fault["reason"]
@@ -126,7 +127,7 @@ async def test_object_not_where_the_plan_said() -> None:
         assert done["verdict"] == "failed"
         assert "contacts do not match the plan" in done["reason"]
         assert [p["state"] for p in notes][-3:] == ["CLOSING", "RELEASING", "IDLE"]
-        sim = svc.hand.sim  # type: ignore[attr-defined]
+        sim = rig_of(svc).sim
         assert all(sim.position_deg(m) < 1.0 for m in (1, 2, 3))  # opened again
         assert (await c.call("status"))["state"] == "IDLE"
 

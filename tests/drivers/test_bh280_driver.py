@@ -16,6 +16,7 @@ from graspd.config import HandConfig
 from graspd.drivers.api import FINGERS, CloseParams, Motor, StopReason
 from graspd.drivers.bh280 import CanHand
 from graspd.drivers.bh280_link import check_ids
+from graspd.drivers.factory import can_hand
 from graspd.errors import (
     CommunicationError,
     HandFaultError,
@@ -69,7 +70,7 @@ async def rig_factory() -> AsyncIterator[Callable[..., Rig]]:
         plan = FaultPlan.parse(faults)
         sim = make_sim(world, plan)
         fake = VirtualFake(sim, plan, wake_time_s=WAKE_S)
-        rig = Rig(sim, fake, CanHand(fake.open_bus, config(**cfg)))
+        rig = Rig(sim, fake, can_hand(config(**cfg), fake.open_bus))
         made.append(rig)
         return rig
 
@@ -134,8 +135,8 @@ async def test_full_cycle_on_virtual_bus(rig_factory: Callable[..., Rig]) -> Non
 
 def slcan_hand(path: str, **cfg: object) -> CanHand:
     """CanHand on python-can's slcan interface at ``path`` (no 2 s wait after opening)."""
-    return CanHand(lambda: can.Bus(interface="slcan", channel=path, bitrate=1000000,
-                                   sleep_after_open=0), config(**cfg))
+    return can_hand(config(**cfg), lambda: can.Bus(interface="slcan", channel=path,
+                                                   bitrate=1000000, sleep_after_open=0))
 
 
 async def cycle_and_disconnect(hand: CanHand, sim: HandSim | None) -> None:
@@ -295,7 +296,7 @@ async def test_properties_by_name(rig_factory: Callable[..., Rig]) -> None:
 async def test_from_config_opens_the_configured_interface() -> None:
     sim = make_sim()
     fake = VirtualFake(sim, wake_time_s=WAKE_S)
-    hand = CanHand.from_config(config(can_interface="virtual", can_channel=fake.channel))
+    hand = can_hand(config(can_interface="virtual", can_channel=fake.channel))
     try:
         await hand.connect()
         await hand.initialize(5.0)
@@ -305,8 +306,8 @@ async def test_from_config_opens_the_configured_interface() -> None:
         await hand.disconnect()
         fake.close()
     with pytest.raises(CommunicationError, match="host_id 12"):
-        await CanHand(fake.open_bus, config(host_id=12)).connect()
-    bad = CanHand.from_config(config(can_interface="no-such-interface"))
+        await can_hand(config(host_id=12), fake.open_bus).connect()
+    bad = can_hand(config(can_interface="no-such-interface"))
     with pytest.raises(CommunicationError, match="cannot open"):
         await bad.connect()
     with pytest.raises(CommunicationError, match="not connected"):

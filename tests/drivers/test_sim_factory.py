@@ -9,7 +9,8 @@ import pytest
 from graspd.config import HandConfig, load_config
 from graspd.drivers.api import FINGERS, CloseParams, StopReason
 from graspd.drivers.bh262 import SerialHand
-from graspd.drivers.factory import FakeHand, make_hand
+from graspd.drivers.factory import make_fake, make_hand
+from graspd.fake.bh262 import Fake262
 from graspd.fake.world import World, sample_object
 
 
@@ -18,8 +19,9 @@ async def test_fake_cycle_through_the_factory(model: str) -> None:
     cfg = HandConfig(model=model, fake=True, baud=115200, fake_speed=20.0,
                      exchange_timeout_s=0.3, can_wake_time_s=0.2)
     world = World([sample_object("box")])
-    hand = make_hand(cfg, world)
-    assert isinstance(hand, FakeHand) and hand.world is world and hand.model == model
+    rig = make_fake(cfg, world)
+    hand = rig.hand
+    assert rig.world is world and hand.model == model
     await hand.connect()
     try:
         await hand.initialize(5.0)
@@ -32,17 +34,15 @@ async def test_fake_cycle_through_the_factory(model: str) -> None:
         assert world.objects[0].z_mm == 0.0  # opened: the box dropped
     finally:
         await hand.disconnect()
-    assert hand.sim.all_stopped()
+    assert rig.sim.all_stopped()
 
 
 def test_fake_object_from_the_config() -> None:
-    hand = make_hand(HandConfig(fake=True, fake_object="nut", baud=115200))
-    assert isinstance(hand, FakeHand)
+    rig = make_fake(HandConfig(fake=True, fake_object="nut", baud=115200))
     try:
-        assert hand.world is not None
-        assert [o.name for o in hand.world.objects] == ["nut"]
+        assert [o.name for o in rig.world.objects] == ["nut"]
     finally:
-        hand.fake.stop()
+        rig.fake.stop()
 
 
 def test_real_hand_config_gives_an_unconnected_driver() -> None:
@@ -54,3 +54,15 @@ def test_real_hand_config_gives_an_unconnected_driver() -> None:
 def test_the_shipped_config_loads_with_the_hand_section() -> None:
     cfg = load_config(Path(__file__).resolve().parents[2] / "config" / "graspd.toml")
     assert cfg.hand.link_model().extension_mm(0.0) == pytest.approx(157.157, abs=0.01)
+
+
+@pytest.mark.parametrize("model", ["bh8-262", "bh8-280"])
+async def test_disconnect_stops_the_fake_and_reconnect_keeps_it(model: str) -> None:
+    rig = make_fake(HandConfig(model=model, fake=True, baud=115200, fake_speed=20.0,
+                               exchange_timeout_s=0.3, can_wake_time_s=0.2))
+    thread = rig.fake._thread if isinstance(rig.fake, Fake262) else rig.fake.pucks._thread
+    await rig.hand.connect()
+    await rig.hand.reconnect()
+    assert thread is not None and thread.is_alive()  # the exit hook did not run
+    await rig.hand.disconnect()
+    assert not thread.is_alive()  # it did now: the fake was stopped

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from graspd import logs
-from graspd.config import load_config
+from graspd.config import Config, load_config
 from graspd.daemon.service import Service
 from graspd.drivers.api import (
     FINGERS,
@@ -22,6 +22,7 @@ from graspd.drivers.api import (
     Motor,
     StopReason,
 )
+from graspd.drivers.factory import FakeRig, make_fake
 from graspd.errors import CommunicationError
 from graspd.fake.world import FingerPress, GripState, World
 from graspd.kinematics import LinkModel
@@ -208,13 +209,28 @@ def daemon_overrides(socket_path: Path, model: str) -> dict[str, Any]:
     }
 
 
+_RIGS: dict[int, FakeRig] = {}
+
+
+def recording_hand_factory(cfg: Config, world: World | None) -> Hand:
+    """The daemon's fake hand, remembered so that a test can reach its sim and fake."""
+    rig = make_fake(cfg.hand, world)
+    _RIGS[id(rig.hand)] = rig
+    return rig.hand
+
+
+def rig_of(svc: Service) -> FakeRig:
+    """The fake behind the hand of a daemon started by :func:`daemon`."""
+    return _RIGS[id(svc.hand)]
+
+
 @contextlib.asynccontextmanager
 async def daemon(model: str, **extra: Any) -> AsyncIterator[tuple[Service, RpcClient]]:
     """An all-fake daemon in this event loop (its log on the process's stderr, not stdout)."""
     logs.setup("info", json_lines=True, stream=sys.__stderr__)
     with short_tmpdir() as d:
         cfg = load_config(None, {**daemon_overrides(d / "g.sock", model), **extra})
-        svc = Service(cfg, plan_function=oracle_plan)
+        svc = Service(cfg, plan_function=oracle_plan, hand_factory=recording_hand_factory)
         task = asyncio.create_task(svc.run())
         try:
             async with asyncio.timeout(15.0):
