@@ -154,37 +154,74 @@ class ParallelJawConfig:
 
 
 @dataclass(frozen=True)
-class HandConfig:
-    """The hand driver: which hand, over which transport."""
+class HandSerialConfig:
+    """``[hand.serial]``: the BH8-262 on RS-232."""
 
-    model: HandModel = opt(HandModel.BH8_262, "hand protocol", choices=tuple(HandModel))
-    fake: bool = opt(False, "drive an in-process protocol-faithful fake instead of a device")
-    serial_port: str = opt("/dev/ttyS0", "BH8-262 serial device")
+    port: str = opt("/dev/ttyS0", "BH8-262 serial device")
     baud: int = opt(9600, "BH8-262 serial rate (the hand's saved BAUD x 100)", 600, 115200)
-    can_interface: str = opt("socketcan", "python-can interface for the BH8-280")
-    can_channel: str = opt("can0", "python-can channel for the BH8-280")
-    can_bitrate: int = opt(1000000, "CAN bit rate", 10000, 1000000)
-    host_id: int = opt(0, "CAN node id the host sends as (libbarrett 0, BHand API 6)", 0, 31)
-    exchange_timeout_s: float = opt(0.5, "deadline for one request/reply exchange", 0.001, 60)
-    init_deadline_s: float = opt(20.0, "deadline for HI (initialisation)", 0.1, 300)
-    # BH8-280 (CAN) driver
-    can_wake_time_s: float = opt(
-        1.0, "BH8-280: wait after SET STAT 2 before checking the pucks (libbarrett 1.0 s)", 0, 10)
-    can_wake_window_s: float = opt(
-        1.0, "BH8-280: after that wait, how long a puck may take to report STAT 2", 0.001, 10)
-    can_wake_spacing_s: float = opt(
-        0.01, "BH8-280: pause between SET STAT 2 to successive pucks (bus-off risk)", 0, 1)
-    can_poll_interval_s: float = opt(
-        0.025, "BH8-280: MODE polling period while waiting for a move (pyHand 25 ms)", 0.001, 1)
-    can_max_temp_c: float = opt(
-        65.0, "BH8-280: a puck hotter than this is a fault; the motors are stopped", 20, 150)
-    can_position_tolerance_deg: float = opt(
-        3.0, "BH8-280: a move ending farther than this from its target is a fault", 0.01, 45)
-    # BH8-262 (serial) driver
     resync_quiet_s: float = opt(
         0.05, "BH8-262: after a prompt, silence this long ends a resync (stray bytes)", 0.001, 5)
     baud_switch_wait_s: float = opt(
         1.0, "BH8-262: wait after PSET BAUD before the host talks at the new rate", 0, 10)
+
+
+@dataclass(frozen=True)
+class HandCanConfig:
+    """``[hand.can]``: the BH8-280 on CAN."""
+
+    interface: str = opt("socketcan", "python-can interface for the BH8-280")
+    channel: str = opt("can0", "python-can channel for the BH8-280")
+    bitrate: int = opt(1000000, "CAN bit rate", 10000, 1000000)
+    host_id: int = opt(0, "CAN node id the host sends as (libbarrett 0, BHand API 6)", 0, 31)
+    wake_time_s: float = opt(
+        1.0, "BH8-280: wait after SET STAT 2 before checking the pucks (libbarrett 1.0 s)", 0, 10)
+    wake_window_s: float = opt(
+        1.0, "BH8-280: after that wait, how long a puck may take to report STAT 2", 0.001, 10)
+    wake_spacing_s: float = opt(
+        0.01, "BH8-280: pause between SET STAT 2 to successive pucks (bus-off risk)", 0, 1)
+    poll_interval_s: float = opt(
+        0.025, "BH8-280: MODE polling period while waiting for a move (pyHand 25 ms)", 0.001, 1)
+    max_temp_c: float = opt(
+        65.0, "BH8-280: a puck hotter than this is a fault; the motors are stopped", 20, 150)
+    position_tolerance_deg: float = opt(
+        3.0, "BH8-280: a move ending farther than this from its target is a fault", 0.01, 45)
+
+
+@dataclass(frozen=True)
+class HandLinksConfig:
+    """``[hand.links]``: the finger link model (reference section 3.3; kinematics.LinkModel)."""
+
+    knuckle_mm: float = opt(50.0, "pivot to proximal joint (part of the extension)", 1, 200)
+    proximal_mm: float = opt(70.0, "proximal (inner) link length", 1, 200)
+    distal_mm: float = opt(50.0, "distal link length to the fingertip contact", 1, 200)
+    coupling: float = opt(0.3333333333, "outer angle per inner-joint angle", 0, 2)
+    offset_deg: float = opt(42.0, "outer-link angle offset (DH Phi3)", -90, 90)
+
+    def link_model(self) -> LinkModel:
+        """The finger link model these values describe."""
+        return LinkModel(self.knuckle_mm, self.proximal_mm, self.distal_mm, self.coupling,
+                         self.offset_deg)
+
+
+@dataclass(frozen=True)
+class HandSimConfig:
+    """``[hand.sim]``: the in-process fake hand (``hand.fake = true``) and its world."""
+
+    speed: float = opt(1.0, "simulated time runs this many times faster than real", 0.01, 1000)
+    object: str = opt("", "sample object under the palm (box, bar, disc, nut; empty = none)")
+    faults: str = opt("", "fault plan spec (graspd.fake.faults), empty = none")
+    echo_cr: bool = opt(True, "BH8-262 fake: echo the CR that ends a command")
+    fingertip_radius_mm: float = opt(8.0, "fake world: fingertip disc radius", 0.1, 50)
+
+
+@dataclass(frozen=True)
+class HandConfig:
+    """The hand driver: which hand, its deadlines and motion defaults; transports in tables."""
+
+    model: HandModel = opt(HandModel.BH8_262, "hand protocol", choices=tuple(HandModel))
+    fake: bool = opt(False, "drive an in-process protocol-faithful fake instead of a device")
+    exchange_timeout_s: float = opt(0.5, "deadline for one request/reply exchange", 0.001, 60)
+    init_deadline_s: float = opt(20.0, "deadline for HI (initialisation)", 0.1, 300)
     stop_timeout_s: float = opt(1.0, "deadline for the stop (T) exchange", 0.01, 30)
     # motion defaults (both models)
     preshape_deadline_s: float = opt(10.0, "deadline of a preshape move", 0.1, 300)
@@ -196,27 +233,17 @@ class HandConfig:
         0.25, "contact threshold as a fraction of the gauge's full scale (262 255, 280 4095)",
         0.001, 1)
     tstop_ms: int = opt(50, "TSTOP: a stalled motor is stopped after this long", 0, 65535)
-    # finger link model (reference section 3.3; kinematics.LinkModel)
-    knuckle_mm: float = opt(50.0, "pivot to proximal joint (part of the extension)", 1, 200)
-    proximal_mm: float = opt(70.0, "proximal (inner) link length", 1, 200)
-    distal_mm: float = opt(50.0, "distal link length to the fingertip contact", 1, 200)
-    distal_coupling: float = opt(0.3333333333, "outer angle per inner-joint angle", 0, 2)
-    distal_offset_deg: float = opt(42.0, "outer-link angle offset (DH Phi3)", -90, 90)
-    # the in-process fake hand (fake = true) and `graspd fake-hand`
-    fake_speed: float = opt(1.0, "simulated time runs this many times faster than real", 0.01,
-                            1000)
-    fake_object: str = opt("", "sample object under the palm (box, bar, disc, nut; empty = none)")
-    fake_faults: str = opt("", "fault plan spec (graspd.fake.faults), empty = none")
-    fake_echo_cr: bool = opt(True, "BH8-262 fake: echo the CR that ends a command")
-    fingertip_radius_mm: float = opt(8.0, "fake world: fingertip disc radius", 0.1, 50)
+    serial: HandSerialConfig = field(default_factory=HandSerialConfig)
+    can: HandCanConfig = field(default_factory=HandCanConfig)
+    links: HandLinksConfig = field(default_factory=HandLinksConfig)
+    sim: HandSimConfig = field(default_factory=HandSimConfig)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "model", HandModel(self.model))  # TOML gives the value
 
     def link_model(self) -> LinkModel:
-        """The finger link model these values describe."""
-        return LinkModel(self.knuckle_mm, self.proximal_mm, self.distal_mm,
-                         self.distal_coupling, self.distal_offset_deg)
+        """The finger link model ``[hand.links]`` describes."""
+        return self.links.link_model()
 
     def strain_full_scale(self) -> int:
         """Full scale of the strain gauges: 8-bit on the 262, 12-bit on the 280 (ref. 1.7, 2.5)."""
@@ -225,6 +252,27 @@ class HandConfig:
     def strain_threshold_counts(self) -> int:
         """``contact_strain_frac`` in raw SG counts of this hand model."""
         return max(1, round(self.contact_strain_frac * self.strain_full_scale()))
+
+
+# Keys that moved when [hand] became nested tables: a file or flag using one gets a one-line
+# error naming the new key, never a silent default.
+MOVED_KEYS = {
+    **{f"hand.{old}": f"hand.serial.{new}" for old, new in (
+        ("serial_port", "port"), ("baud", "baud"), ("resync_quiet_s", "resync_quiet_s"),
+        ("baud_switch_wait_s", "baud_switch_wait_s"))},
+    **{f"hand.{old}": f"hand.can.{new}" for old, new in (
+        ("can_interface", "interface"), ("can_channel", "channel"), ("can_bitrate", "bitrate"),
+        ("host_id", "host_id"), ("can_wake_time_s", "wake_time_s"),
+        ("can_wake_window_s", "wake_window_s"), ("can_wake_spacing_s", "wake_spacing_s"),
+        ("can_poll_interval_s", "poll_interval_s"), ("can_max_temp_c", "max_temp_c"),
+        ("can_position_tolerance_deg", "position_tolerance_deg"))},
+    **{f"hand.{old}": f"hand.links.{new}" for old, new in (
+        ("knuckle_mm", "knuckle_mm"), ("proximal_mm", "proximal_mm"), ("distal_mm", "distal_mm"),
+        ("distal_coupling", "coupling"), ("distal_offset_deg", "offset_deg"))},
+    **{f"hand.{old}": f"hand.sim.{new}" for old, new in (
+        ("fake_speed", "speed"), ("fake_object", "object"), ("fake_faults", "faults"),
+        ("fake_echo_cr", "echo_cr"), ("fingertip_radius_mm", "fingertip_radius_mm"))},
+}
 
 
 @dataclass(frozen=True)
@@ -404,6 +452,9 @@ def _build(cls: type[Any], table: Mapping[str, Any], where: str) -> Any:
     kwargs: dict[str, Any] = {}
     for key, value in table.items():
         if key not in fields:
+            moved = MOVED_KEYS.get(f"{where}{key}")
+            if moved is not None:
+                raise ConfigError(f"config: {where}{key} moved to {moved}")
             raise ConfigError(f"config: unknown key {where}{key}")
         hint = hints[key]
         if dataclasses.is_dataclass(hint):

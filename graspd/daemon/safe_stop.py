@@ -45,10 +45,10 @@ def stop_serial(hand: HandConfig, settle_s: float = 0.2) -> None:
     import serial
 
     try:
-        port = serial.serial_for_url(hand.serial_port, baudrate=hand.baud, timeout=settle_s,
+        port = serial.serial_for_url(hand.serial.port, baudrate=hand.serial.baud, timeout=settle_s,
                                      write_timeout=1.0)
     except (serial.SerialException, OSError, ValueError) as err:
-        raise CommunicationError(f"safe stop: cannot open {hand.serial_port}: {err}") from err
+        raise CommunicationError(f"safe stop: cannot open {hand.serial.port}: {err}") from err
     try:
         port.write(bh262_codec.CTRL_C)
         port.flush()
@@ -58,7 +58,7 @@ def stop_serial(hand: HandConfig, settle_s: float = 0.2) -> None:
         port.flush()
         port.read(64)  # the echo and prompt, if the hand is there; not waited for beyond this
     except (serial.SerialException, OSError) as err:
-        raise CommunicationError(f"safe stop: writing to {hand.serial_port} failed: {err}") \
+        raise CommunicationError(f"safe stop: writing to {hand.serial.port} failed: {err}") \
             from err
     finally:
         port.close()
@@ -67,19 +67,19 @@ def stop_serial(hand: HandConfig, settle_s: float = 0.2) -> None:
 def stop_can(hand: HandConfig) -> None:
     import can
 
-    can_id, data = bh280_stop_frame(hand.host_id)
+    can_id, data = bh280_stop_frame(hand.can.host_id)
     try:
-        bus = can.Bus(interface=hand.can_interface, channel=hand.can_channel,
-                      bitrate=hand.can_bitrate)
+        bus = can.Bus(interface=hand.can.interface, channel=hand.can.channel,
+                      bitrate=hand.can.bitrate)
     except (can.CanError, OSError, ValueError) as err:
         raise CommunicationError(
-            f"safe stop: cannot open CAN {hand.can_interface}:{hand.can_channel}: {err}") \
+            f"safe stop: cannot open CAN {hand.can.interface}:{hand.can.channel}: {err}") \
             from err
     try:
         bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False),
                  timeout=1.0)
     except (can.CanError, OSError) as err:
-        raise CommunicationError(f"safe stop: sending on {hand.can_channel} failed: {err}") \
+        raise CommunicationError(f"safe stop: sending on {hand.can.channel} failed: {err}") \
             from err
     finally:
         bus.shutdown()
@@ -92,9 +92,9 @@ def safe_stop(cfg: Config) -> str:
         return "fake hand: nothing to stop outside the daemon"
     if hand.model is HandModel.BH8_262:
         stop_serial(hand)
-        return f"sent Ctrl-C, T to {hand.serial_port}"
+        return f"sent Ctrl-C, T to {hand.serial.port}"
     stop_can(hand)
-    return f"sent MODE=0 to the hand group on {hand.can_interface}:{hand.can_channel}"
+    return f"sent MODE=0 to the hand group on {hand.can.interface}:{hand.can.channel}"
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -10,8 +10,8 @@ from another task gets onto the bus within one exchange.
 
 What it does, following libbarrett and the BHand API (reference sections 2.7, 2.8, 4.4):
 
-* ``initialize``: GET STAT of each puck; SET STAT 2 to sleeping ones, ``can_wake_spacing_s``
-  apart; wait ``can_wake_time_s``; require STAT 2 within ``can_wake_window_s``. Then GET ROLE
+* ``initialize``: GET STAT of each puck; SET STAT 2 to sleeping ones, ``wake_spacing_s``
+  apart; wait ``wake_time_s``; require STAT 2 within ``wake_window_s``. Then GET ROLE
   (must be BHAND), VERS (>= 132 picks the id table), CTS, IPNM; check that HOLD, CMD, MODE, P,
   T and SG have the same ids on all pucks; read HOLD, TSTOP (0 is replaced by pyHand's 50/150,
   since a move never ends with TSTOP 0), MV, MCV, OT and CT; then CMD=HI to F1, F2, F3 and wait,

@@ -4,8 +4,8 @@ The only module outside ``graspd.fake`` that knows the fakes exist.
 
 ``make_hand(cfg)`` with ``cfg.fake = false`` returns ``SerialHand`` (bh8-262) or ``CanHand``
 (bh8-280) for the configured port / bus. With ``cfg.fake = true`` it builds a
-:class:`~graspd.fake.hand_sim.HandSim` (time scaled by ``cfg.fake_speed``) over a world (the
-given one, or a fresh one with ``cfg.fake_object`` under the palm), starts the protocol front
+:class:`~graspd.fake.hand_sim.HandSim` (time scaled by ``cfg.sim.speed``) over a world (the
+given one, or a fresh one with ``cfg.sim.object`` under the palm), starts the protocol front
 end -- the BH8-262 fake on a pty, or the BH8-280 pucks on a private python-can ``virtual``
 channel -- and returns the same real driver, connected to that fake, with an exit hook that
 stops the fake when the driver is disconnected (``make_fake`` also gives the sim, world and
@@ -40,17 +40,17 @@ from graspd.samples import Sample
 
 
 def make_world(cfg: HandConfig) -> World:
-    """A world with ``cfg.fake_object`` (if any) centred under the palm at the table origin."""
-    world = World(geometry=HandGeometry(fingertip_radius_mm=cfg.fingertip_radius_mm))
-    if cfg.fake_object:
-        world.add_object(sample_object(cfg.fake_object))
+    """A world with ``cfg.sim.object`` (if any) centred under the palm at the table origin."""
+    world = World(geometry=HandGeometry(fingertip_radius_mm=cfg.sim.fingertip_radius_mm))
+    if cfg.sim.object:
+        world.add_object(sample_object(cfg.sim.object))
     return world
 
 
 def make_sim(cfg: HandConfig, world: World | None = None,
              faults: FaultPlan | None = None) -> HandSim:
     """The simulated hand for ``cfg`` (its model, link model, time scale, stall faults)."""
-    return HandSim(cfg.model, clock=ScaledClock(cfg.fake_speed),
+    return HandSim(cfg.model, clock=ScaledClock(cfg.sim.speed),
                    world=world if world is not None else make_world(cfg),
                    faults=faults, links=cfg.link_model())
 
@@ -67,40 +67,40 @@ class FakeRig:
 
 def serial_hand(cfg: HandConfig, url: str) -> SerialHand:
     """The BH8-262 driver on ``url`` with the configured rate and deadlines."""
-    return SerialHand(url, baud=cfg.baud, exchange_timeout_s=cfg.exchange_timeout_s,
-                      resync_quiet_s=cfg.resync_quiet_s,
-                      baud_switch_wait_s=cfg.baud_switch_wait_s,
+    return SerialHand(url, baud=cfg.serial.baud, exchange_timeout_s=cfg.exchange_timeout_s,
+                      resync_quiet_s=cfg.serial.resync_quiet_s,
+                      baud_switch_wait_s=cfg.serial.baud_switch_wait_s,
                       stop_timeout_s=cfg.stop_timeout_s, links=cfg.link_model())
 
 
 def can_hand(cfg: HandConfig, open_bus: Callable[[], can.BusABC] | None = None) -> CanHand:
     """The BH8-280 driver on ``open_bus`` (default: the configured python-can bus)."""
-    def configured_bus() -> can.BusABC:
-        return can.Bus(interface=cfg.can_interface, channel=cfg.can_channel,
-                       bitrate=cfg.can_bitrate)
+    c = cfg.can
 
-    return CanHand(open_bus or configured_bus, host_id=cfg.host_id,
-                   exchange_timeout_s=cfg.exchange_timeout_s, wake_time_s=cfg.can_wake_time_s,
-                   wake_window_s=cfg.can_wake_window_s, wake_spacing_s=cfg.can_wake_spacing_s,
-                   poll_interval_s=cfg.can_poll_interval_s, max_temp_c=cfg.can_max_temp_c,
-                   position_tolerance_deg=cfg.can_position_tolerance_deg,
-                   links=cfg.link_model())
+    def configured_bus() -> can.BusABC:
+        return can.Bus(interface=c.interface, channel=c.channel, bitrate=c.bitrate)
+
+    return CanHand(open_bus or configured_bus, host_id=c.host_id,
+                   exchange_timeout_s=cfg.exchange_timeout_s, wake_time_s=c.wake_time_s,
+                   wake_window_s=c.wake_window_s, wake_spacing_s=c.wake_spacing_s,
+                   poll_interval_s=c.poll_interval_s, max_temp_c=c.max_temp_c,
+                   position_tolerance_deg=c.position_tolerance_deg, links=cfg.link_model())
 
 
 def make_fake(cfg: HandConfig, world: World | None = None) -> FakeRig:
     """The real driver for ``cfg.model`` on a started in-process fake; disconnecting the
     driver stops the fake (an exit hook), reconnecting keeps it."""
-    faults = FaultPlan.parse(cfg.fake_faults)
+    faults = FaultPlan.parse(cfg.sim.faults)
     sim = make_sim(cfg, world, faults)
     assert sim.world is not None
     fake: Fake262 | VirtualFake
     hand: Hand
     if cfg.model is HandModel.BH8_262:
-        fake = Fake262(sim, faults, Fake262Options(baud=cfg.baud, echo_cr=cfg.fake_echo_cr))
+        fake = Fake262(sim, faults, Fake262Options(baud=cfg.serial.baud, echo_cr=cfg.sim.echo_cr))
         hand = serial_hand(cfg, fake.open_pty())
         hand.add_exit_hook(fake.stop)
     else:
-        fake = VirtualFake(sim, faults, wake_time_s=cfg.can_wake_time_s / max(1.0, cfg.fake_speed))
+        fake = VirtualFake(sim, faults, wake_time_s=cfg.can.wake_time_s / max(1.0, cfg.sim.speed))
         hand = can_hand(cfg, fake.open_bus)
         hand.add_exit_hook(fake.close)
     return FakeRig(hand, sim, sim.world, fake)
@@ -111,7 +111,7 @@ def make_hand(cfg: HandConfig, world: World | None = None) -> Hand:
     if cfg.fake:
         return make_fake(cfg, world).hand
     if cfg.model is HandModel.BH8_262:
-        return serial_hand(cfg, cfg.serial_port)
+        return serial_hand(cfg, cfg.serial.port)
     return can_hand(cfg)
 
 

@@ -21,8 +21,8 @@ STEP = re.compile(r"^\[ *\d+ ms\]   (PRESHAPING|APPROACHING|CLOSING|HOLDING|LIFT
 @pytest.mark.parametrize("model", ["bh8-262", "bh8-280"])
 async def test_demo_holds_the_object_and_says_so(model: str, tmp_path: Path,
                                                  capsys: pytest.CaptureFixture[str]) -> None:
-    cfg = load_config(None, {**DEMO_OVERRIDES, "hand.model": model, "hand.fake_speed": 25.0,
-                             "hand.can_wake_time_s": 0.1, "hand.baud": 115200,
+    cfg = load_config(None, {**DEMO_OVERRIDES, "hand.model": model, "hand.sim.speed": 25.0,
+                             "hand.can.wake_time_s": 0.1, "hand.serial.baud": 115200,
                              "scene.sample": "rectangle", "arm.speed_mm_s": 3000.0,
                              "executor.settle_s": 0.05})
     out = tmp_path / "demo.png"
@@ -44,7 +44,7 @@ def test_demo_command_exit_status_matches_its_verdict(tmp_path: Path) -> None:
     out = tmp_path / "d.png"
     fast = tmp_path / "fast.toml"  # a quick arm and line: the same job in a fifth of the time
     fast.write_text("[arm]\nspeed_mm_s = 3000.0\nturn_speed_deg_s = 3600.0\n"
-                    "[executor]\nsettle_s = 0.05\n[hand]\nbaud = 115200\n")
+                    "[executor]\nsettle_s = 0.05\n[hand.serial]\nbaud = 115200\n")
     proc = subprocess.run([sys.executable, "-m", "graspd", "demo", "--hand", "bh8-262",
                            "--speed", "20", "--out", str(out), "--config", str(fast)],
                           capture_output=True, text=True, timeout=120)

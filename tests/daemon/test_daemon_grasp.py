@@ -63,7 +63,7 @@ async def test_full_grasp_over_the_socket(model: str) -> None:
 
 
 async def test_estop_during_the_close_latches_until_reset() -> None:
-    async with daemon("bh8-280", **{"hand.fake_speed": 2.0}) as (svc, c):
+    async with daemon("bh8-280", **{"hand.sim.speed": 2.0}) as (svc, c):
         await c.call("plan")
         await c.call("subscribe", {"topics": ["state"]})
         started = await c.call("execute", {})
@@ -90,7 +90,7 @@ async def test_estop_during_the_close_latches_until_reset() -> None:
 
 @pytest.mark.parametrize("model", ["bh8-262", "bh8-280"])
 async def test_hand_unplugged_during_the_close(model: str) -> None:
-    async with daemon(model, **{"hand.fake_speed": 2.0, "hand.exchange_timeout_s": 0.2}) \
+    async with daemon(model, **{"hand.sim.speed": 2.0, "hand.exchange_timeout_s": 0.2}) \
             as (svc, c):
         await c.call("plan")
         await c.call("subscribe", {"topics": ["state"]})

@@ -18,7 +18,7 @@ def test_bh262_gets_ctrl_c_then_t_on_its_port() -> None:
     master, slave = pty.openpty()
     name = os.ttyname(slave)
     try:
-        cfg = load_config(None, {"hand.model": "bh8-262", "hand.serial_port": name})
+        cfg = load_config(None, {"hand.model": "bh8-262", "hand.serial.port": name})
         assert "sent Ctrl-C, T" in safe_stop(cfg)
         got = b""
         while select.select([master], [], [], 0.2)[0]:
@@ -32,8 +32,8 @@ def test_bh262_gets_ctrl_c_then_t_on_its_port() -> None:
 def test_bh280_gets_mode_idle_on_the_hand_group() -> None:
     rx = can.Bus(interface="virtual", channel="safe-stop-test", receive_own_messages=False)
     try:
-        cfg = load_config(None, {"hand.model": "bh8-280", "hand.can_interface": "virtual",
-                                 "hand.can_channel": "safe-stop-test"})
+        cfg = load_config(None, {"hand.model": "bh8-280", "hand.can.interface": "virtual",
+                                 "hand.can.channel": "safe-stop-test"})
         safe_stop(cfg)
         msg = rx.recv(1.0)
         assert msg is not None
@@ -50,7 +50,7 @@ def test_fake_hand_needs_nothing_and_a_missing_port_is_one_line(
     cfg.write_text('[hand]\nfake = true\n')
     assert main(["--config", str(cfg)]) == 0
     assert "nothing to stop" in capsys.readouterr().out
-    cfg.write_text('[hand]\nserial_port = "/dev/nonexistent-tty"\n')
+    cfg.write_text('[hand.serial]\nport = "/dev/nonexistent-tty"\n')
     assert main(["--config", str(cfg)]) == 1
     err = capsys.readouterr().err
     assert err.startswith("graspd safe stop: error: safe stop: cannot open /dev/nonexistent-tty")

@@ -23,7 +23,7 @@ from typing import Any
 import pytest
 from helpers.daemon_helpers import short_tmpdir
 
-from graspd.config import HandConfig, load_config
+from graspd.config import HandConfig, HandSimConfig, load_config
 from graspd.drivers.factory import make_sim
 from graspd.fake.bh262 import Fake262, Fake262Options
 from graspd.fake.faults import FaultPlan
@@ -56,7 +56,7 @@ class Notify:
 
 @pytest.fixture
 def hand() -> Iterator[tuple[HandSim, str]]:
-    sim = make_sim(HandConfig(model="bh8-262", fake_speed=25.0))
+    sim = make_sim(HandConfig(model="bh8-262", sim=HandSimConfig(speed=25.0)))
     fake = Fake262(sim, FaultPlan(), Fake262Options(baud=9600))
     path = fake.open_pty()
     try:
@@ -85,7 +85,8 @@ def write_config(d: Path, serial_port: str) -> Path:
 [hand]
 model = "bh8-262"
 fake = false
-serial_port = "{serial_port}"
+[hand.serial]
+port = "{serial_port}"
 [camera]
 source = "scene"
 rate_hz = 10.0
@@ -255,7 +256,7 @@ def test_log_lines_for_people_and_for_journald() -> None:
 
 
 def test_sigterm_during_hand_initialisation_stops_cleanly() -> None:
-    sim = make_sim(HandConfig(model="bh8-262", fake_speed=0.02))  # HI takes minutes
+    sim = make_sim(HandConfig(model="bh8-262", sim=HandSimConfig(speed=0.02)))  # HI takes minutes
     fake = Fake262(sim, FaultPlan(), Fake262Options(baud=9600))
     port = fake.open_pty()
     try:

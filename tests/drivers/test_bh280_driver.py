@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import can
 import pytest
 
-from graspd.config import HandConfig
+from graspd.config import HandCanConfig, HandConfig
 from graspd.drivers.api import FINGERS, CloseParams, Motor, StopReason
 from graspd.drivers.bh280 import CanHand
 from graspd.drivers.bh280_link import check_ids
@@ -39,12 +39,13 @@ CT_DEG = 195000 / (4096 * 125 / 360)  # pyHand's close target, in degrees
 THRESHOLD = 1000  # strain counts (of 4095)
 
 
-def config(**kw: object) -> HandConfig:
-    base: dict[str, object] = dict(
-        model="bh8-280", can_wake_time_s=WAKE_S, can_wake_window_s=0.5,
-        can_wake_spacing_s=0.001, exchange_timeout_s=0.15, can_poll_interval_s=0.005)
-    base.update(kw)
-    return HandConfig(**base)  # type: ignore[arg-type]
+def config(exchange_timeout_s: float = 0.15, **can: object) -> HandConfig:
+    """A BH8-280 config with fast waits; ``can`` are ``[hand.can]`` keys."""
+    fast: dict[str, object] = dict(wake_time_s=WAKE_S, wake_window_s=0.5, wake_spacing_s=0.001,
+                                   poll_interval_s=0.005)
+    fast.update(can)
+    return HandConfig(model="bh8-280", exchange_timeout_s=exchange_timeout_s,
+                      can=HandCanConfig(**fast))  # type: ignore[arg-type]
 
 
 @dataclass
@@ -165,7 +166,7 @@ async def test_full_cycle_against_the_fake_hand_process() -> None:
         assert proc.stdout is not None
         path = (await asyncio.wait_for(proc.stdout.readline(), 60.0)).decode().strip()
         await cycle_and_disconnect(
-            slcan_hand(path, can_wake_time_s=1.0, can_wake_window_s=2.0,
+            slcan_hand(path, wake_time_s=1.0, wake_window_s=2.0,
                        exchange_timeout_s=0.5), None)  # the process's pucks wake in 1 s
     finally:
         if proc.returncode is None:
@@ -296,7 +297,7 @@ async def test_properties_by_name(rig_factory: Callable[..., Rig]) -> None:
 async def test_from_config_opens_the_configured_interface() -> None:
     sim = make_sim()
     fake = VirtualFake(sim, wake_time_s=WAKE_S)
-    hand = can_hand(config(can_interface="virtual", can_channel=fake.channel))
+    hand = can_hand(config(interface="virtual", channel=fake.channel))
     try:
         await hand.connect()
         await hand.initialize(5.0)
@@ -307,7 +308,7 @@ async def test_from_config_opens_the_configured_interface() -> None:
         fake.close()
     with pytest.raises(CommunicationError, match="host_id 12"):
         await can_hand(config(host_id=12), fake.open_bus).connect()
-    bad = can_hand(config(can_interface="no-such-interface"))
+    bad = can_hand(config(interface="no-such-interface"))
     with pytest.raises(CommunicationError, match="cannot open"):
         await bad.connect()
     with pytest.raises(CommunicationError, match="not connected"):

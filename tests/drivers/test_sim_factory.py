@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from graspd.config import HandConfig, load_config
+from graspd.config import HandCanConfig, HandConfig, HandSerialConfig, HandSimConfig, load_config
 from graspd.drivers.api import FINGERS, CloseParams, StopReason
 from graspd.drivers.bh262 import SerialHand
 from graspd.drivers.factory import make_fake, make_hand
@@ -14,10 +14,15 @@ from graspd.fake.bh262 import Fake262
 from graspd.fake.world import World, sample_object
 
 
+def fast_fake(model: str) -> HandConfig:
+    return HandConfig(model=model, fake=True, exchange_timeout_s=0.3,  # type: ignore[arg-type]
+                      serial=HandSerialConfig(baud=115200), can=HandCanConfig(wake_time_s=0.2),
+                      sim=HandSimConfig(speed=20.0))
+
+
 @pytest.mark.parametrize("model", ["bh8-262", "bh8-280"])
 async def test_fake_cycle_through_the_factory(model: str) -> None:
-    cfg = HandConfig(model=model, fake=True, baud=115200, fake_speed=20.0,
-                     exchange_timeout_s=0.3, can_wake_time_s=0.2)
+    cfg = fast_fake(model)
     world = World([sample_object("box")])
     rig = make_fake(cfg, world)
     hand = rig.hand
@@ -38,7 +43,8 @@ async def test_fake_cycle_through_the_factory(model: str) -> None:
 
 
 def test_fake_object_from_the_config() -> None:
-    rig = make_fake(HandConfig(fake=True, fake_object="nut", baud=115200))
+    rig = make_fake(HandConfig(fake=True, serial=HandSerialConfig(baud=115200),
+                               sim=HandSimConfig(object="nut")))
     try:
         assert [o.name for o in rig.world.objects] == ["nut"]
     finally:
@@ -46,7 +52,7 @@ def test_fake_object_from_the_config() -> None:
 
 
 def test_real_hand_config_gives_an_unconnected_driver() -> None:
-    hand = make_hand(HandConfig(serial_port="/dev/ttyS9", baud=38400))
+    hand = make_hand(HandConfig(serial=HandSerialConfig(port="/dev/ttyS9", baud=38400)))
     assert isinstance(hand, SerialHand) and hand.url == "/dev/ttyS9" and hand.baud == 38400
     assert not hand.connected
 
@@ -58,8 +64,7 @@ def test_the_shipped_config_loads_with_the_hand_section() -> None:
 
 @pytest.mark.parametrize("model", ["bh8-262", "bh8-280"])
 async def test_disconnect_stops_the_fake_and_reconnect_keeps_it(model: str) -> None:
-    rig = make_fake(HandConfig(model=model, fake=True, baud=115200, fake_speed=20.0,
-                               exchange_timeout_s=0.3, can_wake_time_s=0.2))
+    rig = make_fake(fast_fake(model))
     thread = rig.fake._thread if isinstance(rig.fake, Fake262) else rig.fake.pucks._thread
     await rig.hand.connect()
     await rig.hand.reconnect()

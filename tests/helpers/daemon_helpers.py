@@ -199,8 +199,8 @@ def daemon_overrides(socket_path: Path, model: str) -> dict[str, Any]:
     """A fast all-fake daemon: rectangle sample, fake hand at 25x, a quick arm."""
     return {
         "daemon.socket": str(socket_path), "hand.model": model, "hand.fake": True,
-        "hand.fake_speed": 25.0, "hand.baud": 115200,
-        "hand.can_wake_time_s": 0.1,  # the BH8-280 driver waits 1 s for the pucks by default
+        "hand.sim.speed": 25.0, "hand.serial.baud": 115200,
+        "hand.can.wake_time_s": 0.1,  # the BH8-280 driver waits 1 s for the pucks by default
         "scene.sample": "rectangle", "camera.source": "scene",
         "camera.rate_hz": 20.0, "arm.kind": "fake", "arm.speed_mm_s": 3000.0,
         "arm.turn_speed_deg_s": 3600.0, "arm.tick_s": 0.005, "executor.settle_s": 0.05,

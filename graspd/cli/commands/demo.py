@@ -62,7 +62,7 @@ def add_parser(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     overrides = dict(DEMO_OVERRIDES)
     overrides.update({"hand.model": args.hand, "scene.sample": args.sample,
-                      "hand.fake_speed": args.speed})
+                      "hand.sim.speed": args.speed})
     cfg = load_config(args.config, overrides)
     logs.setup("warning")  # the demo's own lines go to stdout; the log's warnings to stderr
     return asyncio.run(demo(cfg, out=args.out, rank=args.rank))
