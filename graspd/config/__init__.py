@@ -3,6 +3,7 @@ loader (:mod:`.loader`). Import what you need from here."""
 
 from graspd.config.loader import config_from_mapping, load_config, render_toml
 from graspd.config.sections import (
+    MOVED_KEYS,
     ArmConfig,
     BarrettConfig,
     CalibrationConfig,
@@ -10,8 +11,12 @@ from graspd.config.sections import (
     Config,
     DaemonConfig,
     ExecutorConfig,
+    HandCanConfig,
     HandConfig,
+    HandLinksConfig,
     HandModelConfig,
+    HandSerialConfig,
+    HandSimConfig,
     ParallelJawConfig,
     PlannerConfig,
     SceneConfig,
@@ -19,7 +24,25 @@ from graspd.config.sections import (
 )
 
 __all__ = [
-    "ArmConfig", "BarrettConfig", "CalibrationConfig", "CameraConfig", "Config", "DaemonConfig",
-    "ExecutorConfig", "HandConfig", "HandModelConfig", "ParallelJawConfig", "PlannerConfig",
-    "SceneConfig", "VisionConfig", "config_from_mapping", "load_config", "render_toml",
+    "MOVED_KEYS",
+    "ArmConfig",
+    "BarrettConfig",
+    "CalibrationConfig",
+    "CameraConfig",
+    "Config",
+    "DaemonConfig",
+    "ExecutorConfig",
+    "HandCanConfig",
+    "HandConfig",
+    "HandLinksConfig",
+    "HandModelConfig",
+    "HandSerialConfig",
+    "HandSimConfig",
+    "ParallelJawConfig",
+    "PlannerConfig",
+    "SceneConfig",
+    "VisionConfig",
+    "config_from_mapping",
+    "load_config",
+    "render_toml",
 ]

@@ -14,13 +14,13 @@ from pathlib import Path
 from typing import Any
 
 from graspd.config.schema import build, render
-from graspd.config.sections import Config
+from graspd.config.sections import MOVED_KEYS, Config
 from graspd.errors import ConfigError
 
 
 def config_from_mapping(data: Mapping[str, Any]) -> Config:
     """Build and validate a :class:`Config` from parsed TOML."""
-    return typing.cast(Config, build(Config, data))
+    return typing.cast(Config, build(Config, data, moved=MOVED_KEYS))
 
 
 def load_config(path: str | Path | None = None,

@@ -7,6 +7,7 @@ import re
 from pathlib import Path
 from typing import Any
 
+import pytest
 from helpers.daemon_helpers import action_notes, daemon
 
 from graspd.daemon.wire import ActionDone, ActionJson, ActionStep, Hello, Status
@@ -33,6 +34,7 @@ def test_the_documented_hello_and_status_have_the_typed_keys() -> None:
     assert set(status["action"]) == keys(ActionJson)
 
 
+@pytest.mark.pty
 async def test_what_the_daemon_sends_has_the_typed_keys() -> None:
     async with daemon("bh8-262") as (_, c):
         assert set(c.hello) == keys(Hello)

@@ -28,9 +28,10 @@ from graspd.daemon.executor import Action, Executor, Target
 from graspd.daemon.methods import pick_configuration
 from graspd.daemon.planning import PlanFunction, default_plan_function
 from graspd.daemon.service import default_hand_factory
-from graspd.drivers.arm import make_arm
+from graspd.drivers.factory import make_arm, make_frames
 from graspd.errors import GraspdError
-from graspd.fake.scene import build_world, place, scene_source
+from graspd.fake.scene import build_world, place
+from graspd.kinematics import HandModel
 from graspd.plan import Configuration, Plan
 from graspd.rpc.jsonrpc import RpcError
 from graspd.samples import SAMPLES
@@ -45,7 +46,7 @@ def add_parser(subparsers: Any) -> None:
         "demo", help="plan and execute a grasp on the fake hand, arm and scene",
         description="Synthetic scene, fake arm, fake hand through the real driver: plan, "
                     "execute the best reachable grasp, print each step and the verdict.")
-    p.add_argument("--hand", choices=("bh8-262", "bh8-280"), help="hand model (default: the "
+    p.add_argument("--hand", choices=[m.value for m in HandModel], help="hand model (default: the "
                    "config's, bh8-262)")
     p.add_argument("--sample", choices=sorted(SAMPLES), help="bundled object (default: nut)")
     p.add_argument("--out", help="write the annotated picture here (PNG)")
@@ -59,7 +60,7 @@ def add_parser(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     overrides = dict(DEMO_OVERRIDES)
     overrides.update({"hand.model": args.hand, "scene.sample": args.sample,
-                      "hand.fake_speed": args.speed})
+                      "hand.sim.speed": args.speed})
     cfg = load_config(args.config, overrides)
     logs.setup("warning")  # the demo's own lines go to stdout; the log's warnings to stderr
     return asyncio.run(demo(cfg, out=args.out, rank=args.rank))
@@ -124,7 +125,7 @@ async def demo(cfg: Config, out: str | None = None, rank: int | None = None,
     x, y = place(cfg.scene, cal)
     pr.line(f"scene: {sample.name} ({sample.description}) at ({x:.0f}, {y:.0f}) mm; camera "
             f"{cfg.scene.width_px}x{cfg.scene.height_px} px at {cal.mm_per_px:g} mm/px")
-    frames = scene_source(world, sample, cfg.camera, cfg.scene, cal)
+    frames = make_frames(cfg, cal, world, sample)
     hand = default_hand_factory(cfg, world)
     arm = make_arm(cfg.arm, world)
     ex = Executor(hand, arm, cfg.executor, cfg.arm, cfg.hand,
