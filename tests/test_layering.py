@@ -170,30 +170,12 @@ RULES: dict[str, Rule] = {
     "at most 8 modules at the top of graspd": top_level,
 }
 
-# Broken today by code the devices and daemon branches are moving: the lead removes each mark
-# when the branch that fixes it is merged (strict: a fixed rule makes its xfail fail).
-BROKEN_TODAY = {
-    "daemon reaches fake only through drivers.factory",
-    "drivers import fake only in factory.py",
-    "drivers read config only in factory.py",
-    "fake imports no drivers, daemon, rpc, cli",
-    "no cycles between layer packages",
-}
-
-
-def _case(name: str) -> object:
-    if name in BROKEN_TODAY:
-        return pytest.param(name, marks=pytest.mark.xfail(
-            strict=True, reason="fixed by the devices/daemon branch"))
-    return name
-
-
 @pytest.fixture(scope="module")
 def tree_imports() -> Imports:
     return imports_of(sources_of(PACKAGE))
 
 
-@pytest.mark.parametrize("rule", [_case(n) for n in RULES])
+@pytest.mark.parametrize("rule", list(RULES))
 def test_graspd_keeps_the_layering_rule(rule: str, tree_imports: Imports) -> None:
     assert RULES[rule](tree_imports) == []
 

@@ -9,6 +9,7 @@ with its doc, range and default.
 from __future__ import annotations
 
 import dataclasses
+import enum
 import math
 import types
 import typing
@@ -29,7 +30,9 @@ def opt(default: Any, doc: str, lo: float | None = None, hi: float | None = None
 
 
 def choices_of(hint: Any) -> tuple[Any, ...] | None:
-    """The values a ``Literal`` hint allows, or None for any other hint."""
+    """The values a ``Literal`` or a string-enum hint allows, or None for any other hint."""
+    if isinstance(hint, type) and issubclass(hint, enum.StrEnum):
+        return tuple(m.value for m in hint)
     return typing.get_args(hint) if typing.get_origin(hint) is Literal else None
 
 
@@ -66,6 +69,8 @@ def check_value(key: str, f: dataclasses.Field[Any], hint: Any, value: Any) -> A
     lo, hi, choices = f.metadata.get("lo"), f.metadata.get("hi"), choices_of(hint)
     if choices is not None and value not in choices:
         raise ConfigError(f"config: {key} = {value!r} is not one of {', '.join(choices)}")
+    if isinstance(hint, type) and issubclass(hint, enum.StrEnum):
+        value = hint(value)
     side = out_of_range(value, lo, hi)
     if side is Bound.BELOW:
         raise ConfigError(f"config: {key} = {value!r} is below its minimum {lo:g}")
@@ -74,19 +79,26 @@ def check_value(key: str, f: dataclasses.Field[Any], hint: Any, value: Any) -> A
     return value
 
 
-def build(cls: type[Any], table: Mapping[str, Any], where: str = "") -> Any:
-    """Build a section dataclass from a TOML table, rejecting unknown keys."""
+def build(cls: type[Any], table: Mapping[str, Any], where: str = "",
+          moved: Mapping[str, str] | None = None) -> Any:
+    """Build a section dataclass from a TOML table, rejecting unknown keys.
+
+    ``moved`` maps old dotted keys to their new names, so an old file gets told where to go.
+    """
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     kwargs: dict[str, Any] = {}
     for key, value in table.items():
         if key not in fields:
+            new = (moved or {}).get(f"{where}{key}")
+            if new is not None:
+                raise ConfigError(f"config: {where}{key} moved to {new}")
             raise ConfigError(f"config: unknown key {where}{key}{did_you_mean(key, fields)}")
         hint = hints[key]
         if dataclasses.is_dataclass(hint):
             if not isinstance(value, dict):
                 raise ConfigError(f"config: [{where}{key}] must be a table")
-            kwargs[key] = build(hint, value, f"{where}{key}.")  # type: ignore[arg-type]
+            kwargs[key] = build(hint, value, f"{where}{key}.", moved)  # type: ignore[arg-type]
         else:
             kwargs[key] = check_value(f"{where}{key}", fields[key], hint, value)
     obj = cls(**kwargs)

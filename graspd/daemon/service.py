@@ -48,11 +48,10 @@ from graspd.daemon.planning import (
 from graspd.daemon.telemetry import FrameEncoder, HandTelemetry
 from graspd.daemon.wire import ActionEvent, FrameAnnounce, LoopLag, StateChange
 from graspd.drivers.api import Hand
-from graspd.drivers.arm import Arm, make_arm
-from graspd.drivers.camera import Frame, FrameSource, make_source
+from graspd.drivers.arm import Arm
+from graspd.drivers.camera import Frame, FrameSource
+from graspd.drivers.factory import World, make_arm, make_frames, make_scene
 from graspd.errors import CameraError, GraspdError
-from graspd.fake.scene import build_world, scene_source
-from graspd.fake.world import World
 from graspd.rpc.server import BindError, Client, ControlServer, Limits
 
 log = logs.get("service")
@@ -66,11 +65,6 @@ def default_hand_factory(cfg: Config, world: World | None) -> Hand:
     from graspd.drivers.factory import make_hand
 
     return make_hand(cfg.hand, world)
-
-
-def needs_world(cfg: Config) -> bool:
-    """The fake world exists when the fake hand, the fake arm or the scene camera need it."""
-    return cfg.hand.fake or cfg.arm.kind == "fake" or cfg.camera.source == "scene"
 
 
 def socket_path(cfg: Config, override: str | None = None) -> Path:
@@ -87,15 +81,9 @@ class Service:
         self.socket = socket_path(cfg, socket_override)
         self.cal = Calibration.from_config(cfg.calibration)
         self.plan_function = plan_function
-        self.world: World | None = None
-        if needs_world(cfg):
-            self.world, sample = build_world(cfg.scene, self.cal)
-        if cfg.camera.source == "scene":
-            assert self.world is not None
-            self.frames: FrameSource = scene_source(self.world, sample, cfg.camera, cfg.scene,
-                                                    self.cal)
-        else:
-            self.frames = make_source(cfg.camera, cfg.vision.max_image_px)
+        self.world: World | None
+        self.world, sample = make_scene(cfg, self.cal)
+        self.frames: FrameSource = make_frames(cfg, self.cal, self.world, sample)
         self.hand: Hand = hand_factory(cfg, self.world)
         self.arm: Arm = make_arm(cfg.arm, self.world)
         self.executor = Executor(self.hand, self.arm, cfg.executor, cfg.arm, cfg.hand,

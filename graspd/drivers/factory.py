@@ -1,128 +1,159 @@
-"""Build the configured hand: a real driver on a device, or a real driver on an in-process fake.
+"""Build the configured devices: the hand, the arm and the frame source, real or fake.
+
+The only module outside ``graspd.fake`` that knows the fakes exist.
 
 ``make_hand(cfg)`` with ``cfg.fake = false`` returns ``SerialHand`` (bh8-262) or ``CanHand``
 (bh8-280) for the configured port / bus. With ``cfg.fake = true`` it builds a
-:class:`~graspd.fake.hand_sim.HandSim` (time scaled by ``cfg.fake_speed``) over a world (the
-given one, or a fresh one with ``cfg.fake_object`` under the palm), starts the protocol front
+:class:`~graspd.fake.hand_sim.HandSim` (time scaled by ``cfg.sim.speed``) over a world (the
+given one, or a fresh one with ``cfg.sim.object`` under the palm), starts the protocol front
 end -- the BH8-262 fake on a pty, or the BH8-280 pucks on a private python-can ``virtual``
-channel -- and returns a :class:`FakeHand`: the same real driver, connected to that fake,
-which also exposes ``sim``, ``world`` and ``fake`` and stops the fake when it is disconnected.
-So the daemon and the tests exercise the real protocol code either way.
+channel -- and returns the same real driver, connected to that fake, with an exit hook that
+stops the fake when the driver is disconnected (``make_fake`` also gives the sim, world and
+fake). So the daemon and the tests exercise the real protocol code either way. Only this
+module reads the config to build devices; the drivers take plain keyword arguments.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
-from typing import Any
+from collections.abc import Callable
+from dataclasses import dataclass
 
-from graspd.config import HandConfig
-from graspd.drivers.api import CloseParams, FingerResult, Hand, Motor
+import can
+
+from graspd.calibration import Calibration
+from graspd.config import ArmConfig, Config, HandConfig
+from graspd.drivers.api import Hand
+from graspd.drivers.arm import Arm, ArmError, ExternalArm
+from graspd.drivers.bh262 import SerialHand
+from graspd.drivers.bh280 import CanHand
+from graspd.drivers.camera import (
+    CameraError,
+    CameraGrabber,
+    FrameSource,
+    Grabber,
+    ReplayGrabber,
+)
+from graspd.fake.arm import FakeArm
+from graspd.fake.bh262 import Fake262, Fake262Options
+from graspd.fake.bh280 import VirtualFake
+from graspd.fake.clock import ScaledClock
 from graspd.fake.faults import FaultPlan
-from graspd.fake.hand_sim import HandSim, ScaledClock
+from graspd.fake.hand_sim import HandSim
+from graspd.fake.scene import build_world, scene_grabber
 from graspd.fake.world import HandGeometry, World, sample_object
+from graspd.kinematics import HandModel
+from graspd.samples import Sample
+
+
+def needs_world(cfg: Config) -> bool:
+    """The fake world exists when the fake hand, the fake arm or the scene camera need it."""
+    return cfg.hand.fake or cfg.arm.kind == "fake" or cfg.camera.source == "scene"
+
+
+def make_scene(cfg: Config, cal: Calibration) -> tuple[World | None, Sample | None]:
+    """The fake world with the configured sample on the table, when anything fake needs it."""
+    if not needs_world(cfg):
+        return None, None
+    return build_world(cfg.scene, cal)
 
 
 def make_world(cfg: HandConfig) -> World:
-    """A world with ``cfg.fake_object`` (if any) centred under the palm at the table origin."""
-    world = World(geometry=HandGeometry(fingertip_radius_mm=cfg.fingertip_radius_mm))
-    if cfg.fake_object:
-        world.add_object(sample_object(cfg.fake_object))
+    """A world with ``cfg.sim.object`` (if any) centred under the palm at the table origin."""
+    world = World(geometry=HandGeometry(fingertip_radius_mm=cfg.sim.fingertip_radius_mm))
+    if cfg.sim.object:
+        world.add_object(sample_object(cfg.sim.object))
     return world
 
 
 def make_sim(cfg: HandConfig, world: World | None = None,
              faults: FaultPlan | None = None) -> HandSim:
     """The simulated hand for ``cfg`` (its model, link model, time scale, stall faults)."""
-    return HandSim(cfg.model, clock=ScaledClock(cfg.fake_speed),
+    return HandSim(cfg.model, clock=ScaledClock(cfg.sim.speed),
                    world=world if world is not None else make_world(cfg),
                    faults=faults, links=cfg.link_model())
 
 
-class FakeHand(Hand):
-    """A real driver talking to an in-process fake; owns the fake and stops it on disconnect."""
+@dataclass(frozen=True)
+class FakeRig:
+    """A real driver connected to an in-process fake, and the fake's parts (for tests)."""
 
-    def __init__(self, driver: Hand, sim: HandSim, fake: Any,
-                 stop_fake: Callable[[], None]) -> None:
-        self.driver = driver
-        self.model = driver.model
-        self.links = driver.links
-        self.sim = sim
-        self.world = sim.world
-        self.fake = fake
-        self._stop_fake = stop_fake
+    hand: Hand
+    sim: HandSim
+    world: World
+    fake: Fake262 | VirtualFake
 
-    async def connect(self) -> None:
-        await self.driver.connect()
 
-    async def initialize(self, deadline_s: float) -> None:
-        await self.driver.initialize(deadline_s)
+def serial_hand(cfg: HandConfig, url: str) -> SerialHand:
+    """The BH8-262 driver on ``url`` with the configured rate and deadlines."""
+    return SerialHand(url, baud=cfg.serial.baud, exchange_timeout_s=cfg.exchange_timeout_s,
+                      resync_quiet_s=cfg.serial.resync_quiet_s,
+                      baud_switch_wait_s=cfg.serial.baud_switch_wait_s,
+                      stop_timeout_s=cfg.stop_timeout_s, links=cfg.link_model())
 
-    async def disconnect(self) -> None:
-        """Disconnect the driver (it stops the motors), then stop the fake."""
-        try:
-            await self.driver.disconnect()
-        finally:
-            self._stop_fake()
 
-    async def reconnect(self) -> None:
-        """Reconnect the driver and keep the fake running (a reset after a fault)."""
-        await self.driver.reconnect()
+def can_hand(cfg: HandConfig, open_bus: Callable[[], can.BusABC] | None = None) -> CanHand:
+    """The BH8-280 driver on ``open_bus`` (default: the configured python-can bus)."""
+    c = cfg.can
 
-    async def preshape(self, spread_deg: float, finger_deg: Mapping[Motor, float],
-                       deadline_s: float) -> None:
-        await self.driver.preshape(spread_deg, finger_deg, deadline_s)
+    def configured_bus() -> can.BusABC:
+        return can.Bus(interface=c.interface, channel=c.channel, bitrate=c.bitrate)
 
-    async def close_until_contact(self, params: CloseParams) -> dict[Motor, FingerResult]:
-        return await self.driver.close_until_contact(params)
+    return CanHand(open_bus or configured_bus, host_id=c.host_id,
+                   exchange_timeout_s=cfg.exchange_timeout_s, wake_time_s=c.wake_time_s,
+                   wake_window_s=c.wake_window_s, wake_spacing_s=c.wake_spacing_s,
+                   poll_interval_s=c.poll_interval_s, max_temp_c=c.max_temp_c,
+                   position_tolerance_deg=c.position_tolerance_deg, links=cfg.link_model())
 
-    async def open(self, deadline_s: float) -> None:
-        await self.driver.open(deadline_s)
 
-    async def stop(self) -> None:
-        await self.driver.stop()
-
-    async def hold(self, enable: bool) -> None:
-        await self.driver.hold(enable)
-
-    async def read_positions(self) -> dict[Motor, float]:
-        return await self.driver.read_positions()
-
-    async def read_strain(self) -> dict[Motor, int]:
-        return await self.driver.read_strain()
-
-    async def read_temperature(self) -> float:
-        return await self.driver.read_temperature()
-
-    async def get_property(self, motor: Motor | None, name: str) -> int:
-        return await self.driver.get_property(motor, name)
-
-    async def set_property(self, motor: Motor | None, name: str, value: int) -> None:
-        await self.driver.set_property(motor, name, value)
+def make_fake(cfg: HandConfig, world: World | None = None) -> FakeRig:
+    """The real driver for ``cfg.model`` on a started in-process fake; disconnecting the
+    driver stops the fake (an exit hook), reconnecting keeps it."""
+    faults = FaultPlan.parse(cfg.sim.faults)
+    sim = make_sim(cfg, world, faults)
+    assert sim.world is not None
+    fake: Fake262 | VirtualFake
+    hand: Hand
+    if cfg.model is HandModel.BH8_262:
+        fake = Fake262(sim, faults, Fake262Options(baud=cfg.serial.baud, echo_cr=cfg.sim.echo_cr))
+        hand = serial_hand(cfg, fake.open_pty())
+        hand.add_exit_hook(fake.stop)
+    else:
+        fake = VirtualFake(sim, faults, wake_time_s=cfg.can.wake_time_s / max(1.0, cfg.sim.speed))
+        hand = can_hand(cfg, fake.open_bus)
+        hand.add_exit_hook(fake.close)
+    return FakeRig(hand, sim, sim.world, fake)
 
 
 def make_hand(cfg: HandConfig, world: World | None = None) -> Hand:
     """The hand ``cfg`` describes (see the module docstring); not yet connected."""
-    if not cfg.fake:
-        if cfg.model == "bh8-262":
-            from graspd.drivers.bh262 import SerialHand
-            return SerialHand.from_config(cfg)
-        from graspd.drivers.bh280 import CanHand
-        return CanHand.from_config(cfg)
-    faults = FaultPlan.parse(cfg.fake_faults)
-    sim = make_sim(cfg, world, faults)
-    if cfg.model == "bh8-262":
-        from graspd.drivers.bh262 import SerialHand
-        from graspd.fake.bh262 import Fake262, Fake262Options
+    if cfg.fake:
+        return make_fake(cfg, world).hand
+    if cfg.model is HandModel.BH8_262:
+        return serial_hand(cfg, cfg.serial.port)
+    return can_hand(cfg)
 
-        fake262 = Fake262(sim, faults, Fake262Options(baud=cfg.baud, echo_cr=cfg.fake_echo_cr))
-        path = fake262.open_pty()
-        driver = SerialHand(path, baud=cfg.baud, exchange_timeout_s=cfg.exchange_timeout_s,
-                            resync_quiet_s=cfg.resync_quiet_s,
-                            baud_switch_wait_s=cfg.baud_switch_wait_s,
-                            stop_timeout_s=cfg.stop_timeout_s, links=cfg.link_model())
-        return FakeHand(driver, sim, fake262, fake262.stop)
-    from graspd.drivers.bh280 import CanHand
-    from graspd.fake.bh280 import VirtualFake
 
-    fake280 = VirtualFake(sim, faults, wake_time_s=cfg.can_wake_time_s / max(1.0, cfg.fake_speed))
-    return FakeHand(CanHand(fake280.open_bus, cfg), sim, fake280, fake280.close)
+def make_arm(cfg: ArmConfig, world: World | None) -> Arm:
+    """The arm the config names; the fake one needs the fake world."""
+    if cfg.kind == "external":
+        return ExternalArm(cfg.external_address, cfg.external_timeout_s)
+    if world is None:
+        raise ArmError("arm: the fake arm needs the fake world (hand.fake = true)")
+    return FakeArm(world, cfg.speed_mm_s, cfg.turn_speed_deg_s, cfg.tick_s)
+
+
+def make_frames(cfg: Config, cal: Calibration, world: World | None,
+                sample: Sample | None) -> FrameSource:
+    """The configured frame source: a camera, a replay, or the synthetic scene over ``world``."""
+    cam, max_px = cfg.camera, cfg.vision.max_image_px
+    grabber: Grabber
+    if cam.source == "camera":
+        grabber = CameraGrabber(cam.device, cam.width_px, cam.height_px, cam.auto_exposure,
+                                cam.exposure, max_px)
+    elif cam.source == "replay":
+        grabber = ReplayGrabber.from_spec(cam.replay, cam.replay_loop, max_px)
+    elif world is None or sample is None:
+        raise CameraError("scene: the synthetic scene needs the fake world and its sample")
+    else:
+        grabber = scene_grabber(world, sample, cfg.scene, cal)
+    return FrameSource(grabber, rate_hz=cam.rate_hz, frame_timeout_s=cam.frame_timeout_s)

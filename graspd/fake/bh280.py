@@ -46,10 +46,11 @@ from dataclasses import dataclass, field
 
 import can
 
-from graspd.drivers.bh280_link import ERR_BUSERROR, ERR_BUSOFF, ERR_PROT
 from graspd.fake.faults import FaultPlan
-from graspd.fake.hand_sim import MOTORS, HandSim, SimFault
+from graspd.fake.hand_sim import HandSim, SimFault
+from graspd.fake.hand_spec import MOTORS
 from graspd.protocol import bh280 as codec
+from graspd.protocol.bh280 import ERR_BUSERROR, ERR_BUSOFF, ERR_PROT
 
 VERS = 175
 CMD_NAMES = {codec.Cmd.HI: "HI", codec.Cmd.C: "C", codec.Cmd.O: "O", codec.Cmd.M: "M",
@@ -320,7 +321,7 @@ def _clip22(value: int) -> int:
 class VirtualFake:
     """FakePucks on a private python-can ``virtual`` channel; ``open_bus()`` gives host buses.
 
-    This is the in-process fake 280 (e.g. ``CanHand(fake.open_bus, cfg)``); ``close()`` stops the
+    This is the in-process fake 280 (e.g. ``CanHand(fake.open_bus)``); ``close()`` stops the
     pucks and frees the channel.
     """
 

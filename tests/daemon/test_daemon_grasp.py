@@ -18,6 +18,7 @@ from helpers.daemon_helpers import (
     daemon,
     daemon_overrides,
     oracle_plan,
+    rig_of,
     short_tmpdir,
     wait_state,
 )
@@ -65,7 +66,7 @@ async def test_full_grasp_over_the_socket(model: str) -> None:
 
 @pytest.mark.slow
 async def test_estop_during_the_close_latches_until_reset() -> None:
-    async with daemon("bh8-280", **{"hand.fake_speed": 2.0}) as (svc, c):
+    async with daemon("bh8-280", **{"hand.sim.speed": 2.0}) as (svc, c):
         await c.call("plan")
         await c.call("subscribe", {"topics": ["state"]})
         started = await c.call("execute", {})
@@ -76,7 +77,7 @@ async def test_estop_during_the_close_latches_until_reset() -> None:
             assert r["state"] == "ESTOP" and "in CLOSING" in r["reason"]
             notes = await action_notes(c, started["action"])
             assert notes[-1]["verdict"] == "aborted"
-            sim = svc.hand.sim  # type: ignore[attr-defined]
+            sim = rig_of(svc).sim
             assert sim.all_stopped()
             with pytest.raises(RemoteError) as e:
                 await c.call("execute", {})
@@ -94,13 +95,13 @@ async def test_estop_during_the_close_latches_until_reset() -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize("model", ["bh8-262", "bh8-280"])
 async def test_hand_unplugged_during_the_close(model: str) -> None:
-    async with daemon(model, **{"hand.fake_speed": 2.0, "hand.exchange_timeout_s": 0.2}) \
+    async with daemon(model, **{"hand.sim.speed": 2.0, "hand.exchange_timeout_s": 0.2}) \
             as (svc, c):
         await c.call("plan")
         await c.call("subscribe", {"topics": ["state"]})
         started = await c.call("execute", {})
         await wait_state(c, "CLOSING")
-        fake = svc.hand.fake  # type: ignore[attr-defined]
+        fake = rig_of(svc).fake
         await asyncio.to_thread(fake.stop if model == "bh8-262" else fake.close)
         fault = await wait_state(c, "FAULT")
         assert "CLOSING" in fault["reason"]
@@ -132,7 +133,7 @@ async def test_object_not_where_the_plan_said() -> None:
         assert done["verdict"] == "failed"
         assert "contacts do not match the plan" in done["reason"]
         assert [p["state"] for p in notes][-3:] == ["CLOSING", "RELEASING", "IDLE"]
-        sim = svc.hand.sim  # type: ignore[attr-defined]
+        sim = rig_of(svc).sim
         assert all(sim.position_deg(m) < 1.0 for m in (1, 2, 3))  # opened again
         assert (await c.call("status"))["state"] == "IDLE"
 
@@ -206,7 +207,7 @@ async def test_continuous_planning_publishes_plans_of_new_frames() -> None:
 
 @pytest.mark.pty
 async def test_a_grasp_with_the_external_arm_controller() -> None:
-    from graspd.drivers.arm import FakeArm
+    from graspd.fake.arm import FakeArm
     from graspd.fake.arm_controller import ArmControllerServer
 
     with short_tmpdir() as d:

@@ -25,7 +25,7 @@ SCREENSHOT = Path(__file__).resolve().parents[2] / "docs" / "view.png"
 
 
 async def test_page_shows_the_frame_executes_to_held_and_estops(tmp_path: Any) -> None:
-    async with daemon("bh8-262", **{"hand.fake_speed": 5.0}) as (svc, _):
+    async with daemon("bh8-262", **{"hand.sim.speed": 5.0}) as (svc, _):
         link = DaemonLink(svc.socket)
         server = TestServer(make_app(link, ViewSettings(TOKEN, host_names("127.0.0.1"))),
                             host="127.0.0.1")
