@@ -9,6 +9,8 @@ The rules (the target of issue 9; the README's "Where things are" lists them per
 * the daemon reaches graspd.fake only through graspd.drivers.factory;
 * in drivers/, only factory.py imports graspd.fake or reads graspd.config;
 * fake imports no drivers, daemon, rpc or cli, and of the planner only its plane geometry;
+* view (the page and the exporter) is a client of the control socket: the shared top level
+  and rpc only, never the daemon it talks to;
 * no cycles between the layer packages; at most 8 modules at the top of graspd/.
 
 Every import counts, also those inside functions and under ``TYPE_CHECKING``: a deferred
@@ -166,6 +168,8 @@ RULES: dict[str, Rule] = {
     "fake uses only the plane geometry of the planner": _only(
         "graspd.fake", lambda t: not _in(t, "graspd.planner") or t in {
             "graspd.planner", "graspd.planner.geometry"}),
+    "view is a socket client: shared top level and rpc only": _only(
+        "graspd.view", lambda t: shared(t) or _in(t, "graspd.rpc")),
     "no cycles between layer packages": cycles,
     "at most 8 modules at the top of graspd": top_level,
 }
@@ -206,6 +210,8 @@ CLEAN = {
     "graspd.drivers.serial": "from graspd.protocol import codec",
     "graspd.daemon": "",
     "graspd.daemon.service": "def f():\n    from graspd.drivers.factory import make_hand",
+    "graspd.view": "",
+    "graspd.view.app": "from graspd.rpc.jsonrpc import Code\nfrom graspd import logs",
 }
 
 VIOLATIONS = {
@@ -228,6 +234,8 @@ VIOLATIONS = {
                                                   "from graspd.drivers import serial"),
     "fake uses only the plane geometry of the planner": ("graspd.fake.world",
                                                          "import graspd.planner.pipeline"),
+    "view is a socket client: shared top level and rpc only": (
+        "graspd.view.app", "from graspd.daemon.service import Service"),
     "no cycles between layer packages": ("graspd.vision.io", "from graspd.fake import world"),
     "at most 8 modules at the top of graspd": ("graspd.extra", ""),
 }

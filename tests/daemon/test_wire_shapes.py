@@ -10,7 +10,15 @@ from typing import Any
 import pytest
 from helpers.daemon_helpers import action_notes, daemon
 
-from graspd.daemon.wire import ActionDone, ActionJson, ActionStep, Hello, Status
+from graspd.daemon.wire import (
+    ActionDone,
+    ActionJson,
+    ActionStep,
+    FrameResult,
+    HandReading,
+    Hello,
+    Status,
+)
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "socket-protocol.md"
 
@@ -45,3 +53,15 @@ async def test_what_the_daemon_sends_has_the_typed_keys() -> None:
         assert set(notes[-1]) == keys(ActionDone)
         status = await c.call("status")
         assert set(status) == keys(Status) and set(status["action"]) == keys(ActionJson)
+
+
+def test_the_documented_hand_state_and_frame_have_the_typed_keys() -> None:
+    assert set(doc_example("### `hand.state`")) == keys(HandReading)
+    assert set(doc_example("### `frame`")) == keys(FrameResult)
+
+
+@pytest.mark.pty  # the daemon on the fake BH8-262
+async def test_hand_state_and_frame_replies_have_the_typed_keys() -> None:
+    async with daemon("bh8-262") as (_, c):
+        assert set(await c.call("hand.state")) == keys(HandReading)
+        assert set(await c.call("frame", {"annotate": True})) == keys(FrameResult)
