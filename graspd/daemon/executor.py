@@ -52,6 +52,7 @@ from graspd.daemon.wire import (
     ActionDone,
     ActionEvent,
     ActionJson,
+    Counters,
     ExecutorStatus,
     StateChange,
     StepJson,
@@ -71,7 +72,10 @@ from graspd.errors import (
     CommunicationError,
     GraspdError,
     HandError,
+    HandFaultError,
+    HandTimeoutError,
     InputError,
+    ProtocolError,
     Refusal,
     Refused,
 )
@@ -126,6 +130,21 @@ MOVING = frozenset({State.INITIALIZING, State.PRESHAPING, State.APPROACHING, Sta
 
 class StepFailed(GraspdError):
     """A step could not be completed (deadline, unexpected hand answer)."""
+
+
+# A fault's kind, from what raised it (first match wins): the counters of ``status``.
+FAULT_KINDS: tuple[tuple[type[BaseException], str], ...] = (
+    (HandTimeoutError, "hand_timeout"), (CommunicationError, "hand_link"),
+    (ProtocolError, "hand_protocol"), (HandFaultError, "hand_fault"), (HandError, "hand"),
+    (ArmError, "arm"), (StepFailed, "deadline"), (TimeoutError, "deadline"),
+    (InputError, "input"))
+
+
+def fault_kind(err: BaseException) -> str:
+    """The kind of a fault; a step deadline hit while the hand did not answer is the hand's."""
+    if isinstance(err, StepFailed) and isinstance(err.__context__, HandTimeoutError):
+        return "hand_timeout"
+    return next((kind for cls, kind in FAULT_KINDS if isinstance(err, cls)), "internal")
 
 
 @dataclass(frozen=True)
@@ -207,6 +226,9 @@ class Executor:
         self._task: asyncio.Task[None] | None = None
         self._hand_lock = asyncio.Lock()  # actions, property access, health checks
         self._connected_once = False
+        self.counters: Counters = {"faults": {}, "hand_timeouts": 0, "estops": 0,
+                                   "actions": {}}
+        self._fault_kind: str | None = None  # what the next entry into FAULT is counted as
 
     # -- status -----------------------------------------------------------------------------
 
@@ -217,7 +239,9 @@ class Executor:
     def status(self) -> ExecutorStatus:
         return {"state": self.state.value, "reason": self.reason,
                 "estop": self.state is State.ESTOP, "hand": self.hand.model,
-                "action": self.action.to_json() if self.action else None}
+                "action": self.action.to_json() if self.action else None,
+                "counters": {**self.counters, "faults": dict(self.counters["faults"]),
+                             "actions": dict(self.counters["actions"])}}
 
     def home(self) -> Pose:
         h = [*self.arm_cfg.home_mm, 0.0, 0.0, 0.0][:3]
@@ -334,6 +358,7 @@ class Executor:
         if self.state is State.ESTOP:
             return
         if running or previous is State.HELD:
+            self._fault_kind = "stop"
             self._set(State.FAULT, f"stopped by {source} in {previous.value}")
             self._finish_running(Verdict.ABORTED, f"stopped in {previous.value}")
 
@@ -358,6 +383,7 @@ class Executor:
                     await self.arm.pose()
         except (HandError, ArmError, TimeoutError) as err:
             if self.state in (State.IDLE, State.HELD):
+                self._fault_kind = fault_kind(err)
                 await self._stop_all()
                 self._set(State.FAULT, f"{what} lost while {self.state.value}: {_why(err)}")
 
@@ -583,9 +609,11 @@ class Executor:
         except asyncio.CancelledError:
             raise  # estop / stop / shutdown: they report
         except (HandError, InputError, ArmError, StepFailed, TimeoutError) as err:
+            self._fault_kind = fault_kind(err)
             await self._fault(_why(err))
         except Exception as err:  # a bug must still leave the hand stopped
             log.exception("executor_bug")
+            self._fault_kind = "internal"
             await self._fault(f"internal error: {err}")
 
     async def _step(self, action: Action, state: State, coro: Awaitable[T],
@@ -648,6 +676,7 @@ class Executor:
             async with asyncio.timeout(self.cfg.stop_timeout_s + 1.0):
                 return await coro
         except CommunicationError as err:
+            self._fault_kind = fault_kind(err)
             await self._stop_all()
             self._set(State.FAULT, f"hand lost: {_why(err)}")
             raise
@@ -664,6 +693,8 @@ class Executor:
             step.duration_ms = action.elapsed_ms() - step.started_ms
         log.info("action_done", action=action.id, kind=action.kind.value, verdict=verdict.value,
                  reason=reason, elapsed_ms=round(action.elapsed_ms(), 1))
+        key = f"{action.kind.value}:{verdict.value}"
+        self.counters["actions"][key] = self.counters["actions"].get(key, 0) + 1
         done: ActionDone = {"action": action.id, "state": self.state.value, "event": "done",
                             "t_ms": round(action.elapsed_ms(), 2), **action.to_json()}
         self._emit("action", done)
@@ -671,6 +702,7 @@ class Executor:
     def _set(self, state: State, reason: str | None = None, action: Action | None = None) -> None:
         previous = self.state
         self.state = state
+        self._count(previous, state)
         if state in (State.FAULT, State.ESTOP, State.DISCONNECTED):
             self.reason = reason
         elif state in (State.IDLE, State.INITIALIZING):
@@ -680,6 +712,19 @@ class Executor:
         self._emit("state", {"state": state.value, "previous": previous.value,
                              "reason": reason if reason is not None else self.reason,
                              "action": action.id if action else None})
+
+    def _count(self, previous: State, state: State) -> None:
+        """Entries into FAULT (by kind) and ESTOP, for ``status.counters``."""
+        c = self.counters
+        if state is State.FAULT and previous is not State.FAULT:
+            kind = self._fault_kind or "other"
+            c["faults"][kind] = c["faults"].get(kind, 0) + 1
+            if kind == "hand_timeout":
+                c["hand_timeouts"] += 1
+        if state is not State.FAULT:
+            self._fault_kind = None
+        if state is State.ESTOP and previous is not State.ESTOP:
+            c["estops"] += 1
 
     def _emit(self, topic: str, params: StateChange | ActionEvent) -> None:
         if self.listener is not None:

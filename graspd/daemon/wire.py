@@ -118,6 +118,18 @@ class LoopLag(TypedDict):
     max_while_planning: float
 
 
+class Counters(TypedDict):
+    """Counts since the daemon started: entries into FAULT by kind (``hand_timeout``,
+    ``hand_link``, ``hand_protocol``, ``hand_fault``, ``hand``, ``arm``, ``deadline``,
+    ``input``, ``internal``, ``stop``: a stop request while moving or holding, ``other``),
+    hand exchange timeouts, E-stops, finished actions by ``kind:verdict``."""
+
+    faults: dict[str, int]
+    hand_timeouts: int
+    estops: int
+    actions: dict[str, int]
+
+
 class ExecutorStatus(TypedDict):
     """The executor's part of ``status``."""
 
@@ -126,6 +138,7 @@ class ExecutorStatus(TypedDict):
     estop: bool
     hand: str
     action: ActionJson | None
+    counters: Counters
 
 
 class Status(ExecutorStatus):

@@ -1,28 +1,27 @@
 """``graspd metrics``: the daemon's figures in the Prometheus exposition format.
 
 A client of the control socket (like the view), so the daemon stays free of HTTP. It keeps one
-:class:`DaemonLink`, counts what the notifications say (plans and their time, actions by
-verdict, faults by kind, E-stops) and reads ``status`` at every scrape for the gauges (loop
-lag, frames and frame age, clients). Served by prometheus-client on ``/metrics`` of an HTTP
-server bound to 127.0.0.1 by default, and/or written atomically every ``interval_s`` to a
-``.prom`` file for the node exporter's textfile collector.
-
-Counters start at 0 when the exporter starts (Prometheus' ``rate`` handles restarts); while the
-daemon is away ``graspd_up`` is 0 and the gauges are absent.
+:class:`DaemonLink` and reads ``status`` at every scrape: the daemon's own counters (faults by
+kind, hand exchange timeouts, E-stops, actions by verdict; they count since the daemon
+started, so an exporter restart loses nothing) and the gauges (loop lag, frames and frame age,
+clients). Plan times come from the ``plan`` notifications into a histogram (that one starts
+empty with the exporter). Served by prometheus-client on ``/metrics`` of an HTTP server bound
+to 127.0.0.1 by default, and/or written atomically every ``interval_s`` to a ``.prom`` file for
+the node exporter's textfile collector. While the daemon is away ``graspd_up`` is 0 and the
+rest is absent.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
-import re
 import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 from aiohttp import web
-from prometheus_client import CollectorRegistry, Counter, Histogram, generate_latest
+from prometheus_client import CollectorRegistry, Histogram, generate_latest
 from prometheus_client.core import CounterMetricFamily, GaugeMetricFamily, Metric
 from prometheus_client.exposition import CONTENT_TYPE_LATEST
 from prometheus_client.registry import Collector
@@ -34,20 +33,6 @@ from graspd.view.backend import DaemonLink
 log = logs.get("metrics")
 
 PLAN_BUCKETS_S = (0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0)
-# A fault's kind from its reason (the executor's one-line "what failed"); first match wins.
-FAULT_KINDS = (("timeout", re.compile(r"timed out|timeout|no reply|within|deadline", re.I)),
-               ("link", re.compile(r"not connected|link lost|closed|unplugged|bus.?off", re.I)),
-               ("protocol", re.compile(r"protocol|garbage|unexpected|parse", re.I)),
-               ("arm", re.compile(r"\barm\b", re.I)),
-               ("camera", re.compile(r"camera", re.I)),
-               ("hand", re.compile(r"ERR|temperature|puck|hand", re.I)))
-
-
-def fault_kind(reason: str | None) -> str:
-    for kind, pattern in FAULT_KINDS:
-        if reason and pattern.search(reason):
-            return kind
-    return "other"
 
 
 class Exporter(Collector):
@@ -58,42 +43,16 @@ class Exporter(Collector):
         self.registry = CollectorRegistry(auto_describe=True)
         self.plan_seconds = Histogram("graspd_plan_seconds", "time to compute a plan",
                                       buckets=PLAN_BUCKETS_S, registry=self.registry)
-        self.actions = Counter("graspd_actions", "finished actions by kind and verdict",
-                               ["kind", "verdict"], registry=self.registry)
-        self.faults = Counter("graspd_faults", "entries into FAULT by kind", ["kind"],
-                              registry=self.registry)
-        self.timeouts = Counter("graspd_hand_exchange_timeouts",
-                                "faults whose reason is a hand exchange without a reply in time",
-                                registry=self.registry)
-        self.estops = Counter("graspd_estops", "entries into ESTOP", registry=self.registry)
         self.registry.register(self)
         self.status: dict[str, Any] | None = None
         self.status_at = 0.0
         self.scrape_ms = 0.0
-        self._kinds: dict[int, str] = {}
 
     # -- events -----------------------------------------------------------------------------
 
     def observe(self, event: str, p: dict[str, Any]) -> None:
         if event == "plan" and isinstance(p.get("compute_ms"), int | float):
             self.plan_seconds.observe(float(p["compute_ms"]) / 1000.0)
-        elif event == "action":
-            if isinstance(p.get("action"), int) and p.get("event") == "step" and p.get("kind"):
-                self._kinds[p["action"]] = str(p["kind"])
-            if p.get("event") == "done":
-                aid = p.get("action")
-                kind = p.get("kind") or (self._kinds.pop(aid, None) if isinstance(aid, int)
-                                         else None) or (
-                    "release" if p.get("verdict") == "released" else "grasp")
-                self.actions.labels(str(kind), str(p.get("verdict"))).inc()
-        elif event == "state" and p.get("state") != p.get("previous"):
-            if p.get("state") == "FAULT":
-                kind = fault_kind(p.get("reason"))
-                self.faults.labels(kind).inc()
-                if kind == "timeout":
-                    self.timeouts.inc()
-            elif p.get("state") == "ESTOP":
-                self.estops.inc()
 
     async def follow(self) -> None:
         """Count the notifications for as long as the exporter runs."""
@@ -157,6 +116,7 @@ class Exporter(Collector):
         uptime = GaugeMetricFamily("graspd_uptime_seconds", "time since the daemon started")
         uptime.add_metric([], float(s.get("uptime_s") or 0))
         yield uptime
+        yield from counter_families(s.get("counters") or {})
 
     async def exposition(self) -> bytes:
         t0 = time.perf_counter()
@@ -197,3 +157,24 @@ async def textfile_loop(exporter: Exporter, path: Path, interval_s: float) -> No
     while True:
         write_textfile(path, await exporter.exposition())
         await asyncio.sleep(interval_s)
+
+
+def counter_families(c: dict[str, Any]) -> Iterator[Metric]:
+    """The daemon's ``status.counters`` as Prometheus counters."""
+    faults = CounterMetricFamily("graspd_faults", "entries into FAULT by kind", labels=["kind"])
+    for kind, n in sorted((c.get("faults") or {}).items()):
+        faults.add_metric([kind], float(n))
+    yield faults
+    timeouts = CounterMetricFamily("graspd_hand_exchange_timeouts",
+                                   "faults because the hand did not answer an exchange in time")
+    timeouts.add_metric([], float(c.get("hand_timeouts") or 0))
+    yield timeouts
+    estops = CounterMetricFamily("graspd_estops", "entries into ESTOP")
+    estops.add_metric([], float(c.get("estops") or 0))
+    yield estops
+    actions = CounterMetricFamily("graspd_actions", "finished actions by kind and verdict",
+                                  labels=["kind", "verdict"])
+    for key, n in sorted((c.get("actions") or {}).items()):
+        kind, _, verdict = key.partition(":")
+        actions.add_metric([kind, verdict], float(n))
+    yield actions

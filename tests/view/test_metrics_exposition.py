@@ -11,7 +11,7 @@ from helpers.daemon_helpers import action_notes, daemon
 from prometheus_client.parser import text_string_to_metric_families
 
 from graspd.view.backend import DaemonLink
-from graspd.view.metrics import Exporter, fault_kind, make_app
+from graspd.view.metrics import Exporter, make_app
 
 
 def samples(text: str) -> dict[tuple[str, tuple[tuple[str, str], ...]], float]:
@@ -37,9 +37,9 @@ async def test_exposition_after_a_grasp_a_stop_and_an_estop() -> None:
             await action_notes(c, started["action"])
             assert (await c.call("stop"))["state"] == "FAULT"  # stop while held
             await c.call("estop")
-            # The exporter's own stream lags ours by a hop: wait for what it must have counted.
+            # The exporter's plan histogram comes from its own notification stream.
             async with asyncio.timeout(10):
-                while exporter.estops._value.get() < 1:
+                while not exporter.plan_seconds._sum.get():
                     await asyncio.sleep(0.02)
             r = await client.get("/metrics")
             assert r.status == 200 and r.headers["Content-Type"].startswith("text/plain")
@@ -54,8 +54,9 @@ async def test_exposition_after_a_grasp_a_stop_and_an_estop() -> None:
             assert m[("graspd_frames_total", ())] >= plan["frame_id"]
             assert m[("graspd_frame_age_seconds", ())] >= 0.0
             assert ("graspd_event_loop_lag_seconds", (("which", "max"),)) in m
-            faults = {k: v for k, v in m.items() if k[0] == "graspd_faults_total"}
-            assert sum(faults.values()) == 1.0, faults
+            assert m[("graspd_faults_total", (("kind", "stop"),))] == 1.0
+            assert sum(v for k, v in m.items() if k[0] == "graspd_faults_total") == 1.0
+            assert m[("graspd_hand_exchange_timeouts_total", ())] == 0.0
         finally:
             await client.close()
 
@@ -72,8 +73,3 @@ async def test_daemon_away_is_up_zero(tmp_path: Any) -> None:
         await client.close()
 
 
-def test_fault_kinds_from_reasons() -> None:
-    assert fault_kind("CLOSING: hand: no reply to 'C' within 0.2 s") == "timeout"
-    assert fault_kind("hand lost: hand: not connected") == "link"
-    assert fault_kind("arm: refused the move") == "arm"
-    assert fault_kind(None) == "other"
