@@ -48,6 +48,7 @@ MOTION = frozenset({"execute", "open", "reset"})
 ANYONE = frozenset({"stop", "estop", "plan"})
 STATIC = {"view.js": "text/javascript", "view.css": "text/css"}
 SSE_KEEPALIVE_S = 15.0
+CLOSE = "_close"  # tells the event streams that the server is shutting down
 FORBIDDEN_CODES = {int(Code.NOT_PERMITTED)}
 
 
@@ -175,6 +176,8 @@ async def events(request: web.Request) -> web.StreamResponse:
             except TimeoutError:
                 await resp.write(b": keep-alive\n\n")
                 continue
+            if event == CLOSE:
+                break
             await _send(resp, event, params)
     except (ConnectionResetError, asyncio.CancelledError):
         pass
@@ -236,5 +239,9 @@ def make_app(link: DaemonLink, settings: ViewSettings) -> web.Application:
         yield
         await link.close()
 
+    async def end_streams(app: web.Application) -> None:
+        link.publish(CLOSE, {})  # an open event stream would hold the shutdown for a minute
+
     app.cleanup_ctx.append(lifecycle)
+    app.on_shutdown.append(end_streams)
     return app

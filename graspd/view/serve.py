@@ -13,6 +13,7 @@ from aiohttp import web
 from graspd.errors import ConfigError
 
 LOOPBACK = ("127.0.0.1", "::1", "localhost")
+SHUTDOWN_S = 2.0  # requests still running then are cancelled
 
 
 def check_host(key: str, host: str, allow_remote: bool) -> None:
@@ -26,7 +27,8 @@ async def serve(app: web.Application, host: str, port: int,
                 started: Callable[[int], None],
                 also: Callable[[], Coroutine[Any, Any, None]] | None = None) -> int:
     """Serve ``app`` (and run ``also`` beside it) until a signal; 0."""
-    runner = web.AppRunner(app, handle_signals=False, access_log=None)
+    runner = web.AppRunner(app, handle_signals=False, access_log=None,
+                           shutdown_timeout=SHUTDOWN_S)
     await runner.setup()
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()

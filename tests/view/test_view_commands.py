@@ -29,7 +29,7 @@ def start(*argv: str) -> tuple[subprocess.Popen[str], str]:
 
 def stop(proc: subprocess.Popen[str]) -> int:
     proc.send_signal(signal.SIGTERM)
-    return proc.wait(20)
+    return proc.wait(10)
 
 
 @pytest.mark.parametrize("command", ["view", "metrics"])
@@ -45,6 +45,22 @@ def test_serves_loopback_and_stops_on_sigterm(command: str, tmp_path: Path) -> N
             assert len(token) >= 24 and (tmp_path / "token").stat().st_mode & 0o777 == 0o640
     finally:
         assert stop(proc) == 0
+
+
+def test_an_open_event_stream_does_not_hold_the_stop(tmp_path: Path) -> None:
+    """SIGTERM ends the event streams (aiohttp would wait a minute for them per stop)."""
+    proc, url = start("view", "--socket", str(tmp_path / "none.sock"), "--port", "0",
+                      "--token-file", str(tmp_path / "token"))
+    try:
+        stream = urllib.request.urlopen(url + "events", timeout=10)
+        assert stream.readline().startswith(b"event: link")
+        assert stop(proc) == 0  # within stop()'s 10 s; aiohttp's default would wait 60 s
+        stream.read()  # the rest of the first event, then the end (a timeout if it stayed open)
+        assert stream.read(1) == b""
+        stream.close()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
 
 
 @pytest.mark.parametrize("command", ["view", "metrics"])
