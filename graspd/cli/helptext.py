@@ -61,7 +61,7 @@ examples:
 exit status: 0 fitted (and written with --write), 1 no board found or bad input, 2 bad usage.
 
 examples:
-  graspd calibrate board.png --board 9x6 --square-mm 25
+  graspd calibrate board.png --board 9x6 --square-mm 25 --out found.png   # look first
   graspd calibrate board.png --board 9x6 --square-mm 25 --config graspd.toml --write
 """,
     "bench": """\

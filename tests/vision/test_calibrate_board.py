@@ -175,3 +175,28 @@ def test_write_creates_a_missing_file(tmp_path: Path) -> None:
     write_calibration(path, H, 0.5)
     cfg = load_config(path)
     assert cfg.calibration.homography == H.tolist() and cfg.calibration.mm_per_px == 0.5
+
+
+def test_cli_out_draws_the_corners_the_axes_and_a_legend(
+        tmp_path: Path, board: np.ndarray, capsys: pytest.CaptureFixture[str]) -> None:
+    from graspd.draw.calibration import CORNER, X_AXIS, Y_AXIS
+
+    image, pic = tmp_path / "board.png", tmp_path / "found.png"
+    cv2.imwrite(str(image), board)
+    argv = ["calibrate", str(image), "--board", f"{COLS}x{ROWS}", "--square-mm", "20",
+            "--out", str(pic)]
+    assert main(argv) == 0
+    assert f"wrote {pic}" in capsys.readouterr().out.splitlines()
+    drawn = cv2.imread(str(pic), cv2.IMREAD_COLOR)
+    assert drawn is not None and drawn.shape[0] == 480
+
+    def near(px: np.ndarray, colour: tuple[int, int, int], r: int = 6) -> bool:
+        x, y = (round(float(v)) for v in px)
+        patch = drawn[y - r:y + r + 1, x - r:x + r + 1].reshape(-1, 3).astype(int)
+        return bool(np.any(np.abs(patch - np.array(colour)).sum(axis=1) < 90))
+
+    truth = Calibration(M_TRUE, 1.0)  # table mm -> image px, independent of the fit
+    for p in truth.px_to_mm(_corners_mm()):
+        assert near(p, CORNER)
+    assert near(truth.px_to_mm(np.array([[40.0, 0.0]]))[0], X_AXIS, 3)
+    assert near(truth.px_to_mm(np.array([[0.0, 40.0]]))[0], Y_AXIS, 3)

@@ -43,6 +43,8 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     p.add_argument("--config", metavar="F", help="configuration file (TOML) to read and write")
     p.add_argument("--write", action="store_true",
                    help="store homography and mm_per_px in F's [calibration] section")
+    p.add_argument("--out", metavar="PIC.png",
+                   help="write a picture of the found corners, the table axes and the residuals")
     p.set_defaults(func=run)
 
 
@@ -68,6 +70,12 @@ def run(args: argparse.Namespace) -> int:
     print("homography (image px -> table mm):")
     for row in H:
         print("  [" + ", ".join(f"{v: .9g}" for v in row) + "]")
+    if args.out:
+        from graspd.draw.calibration import draw_calibration
+        from graspd.draw.plan import write_image
+
+        write_image(Path(args.out), draw_calibration(loaded.grey, fit))
+        print(f"wrote {args.out}")
     if args.write:
         assert config_path is not None
         write_calibration(config_path, H, mm_per_px)
