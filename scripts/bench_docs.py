@@ -25,11 +25,17 @@ def main() -> int:
     ap.add_argument("--runs", type=int, default=20)
     ap.add_argument("--warmup", type=int, default=3)
     args = ap.parse_args()
+    plot = DOCS / "bench-scaling.png"
+    if plot.exists() and not bench.plot_available():
+        # The tables would be renewed and the plot not: refuse rather than leave it stale.
+        print(f"bench_docs: matplotlib is missing, so {plot} cannot be renewed with the "
+              "tables; pip install 'graspd[plot]' and run again", file=sys.stderr)
+        return 1
     report = bench.run_bench(load_config(None), runs=args.runs, warmup=args.warmup,
                              progress=lambda m: print(f"bench: {m} ...", file=sys.stderr))
     DOCS.mkdir(exist_ok=True)
     if bench.plot_available():
-        bench.plot_scaling(report, DOCS / "bench-scaling.png")
+        bench.plot_scaling(report, plot)
         report.notes.append("scaling plot: docs/bench-scaling.png")
     (DOCS / "bench.json").write_text(json.dumps(bench.report_json(report), indent=2) + "\n")
     block = f"{BEGIN}\n{bench.format_report(report)}{END}"
