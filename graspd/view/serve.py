@@ -23,6 +23,16 @@ def check_host(key: str, host: str, allow_remote: bool) -> None:
                           "true to serve other interfaces")
 
 
+def stop_on_signals() -> asyncio.Event:
+    """An event that SIGTERM or SIGINT sets (a clean stop instead of a default death)."""
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for signum in (signal.SIGTERM, signal.SIGINT):
+        with contextlib.suppress(NotImplementedError, RuntimeError):
+            loop.add_signal_handler(signum, stop.set)
+    return stop
+
+
 async def serve(app: web.Application, host: str, port: int,
                 started: Callable[[int], None],
                 also: Callable[[], Coroutine[Any, Any, None]] | None = None) -> int:
@@ -30,11 +40,7 @@ async def serve(app: web.Application, host: str, port: int,
     runner = web.AppRunner(app, handle_signals=False, access_log=None,
                            shutdown_timeout=SHUTDOWN_S)
     await runner.setup()
-    stop = asyncio.Event()
-    loop = asyncio.get_running_loop()
-    for signum in (signal.SIGTERM, signal.SIGINT):
-        with contextlib.suppress(NotImplementedError, RuntimeError):
-            loop.add_signal_handler(signum, stop.set)
+    stop = stop_on_signals()
     extra: asyncio.Task[None] | None = None
     try:
         site = web.TCPSite(runner, host, port, reuse_address=True)

@@ -7,6 +7,7 @@ import re
 import signal
 import subprocess
 import sys
+import time
 import urllib.request
 from pathlib import Path
 
@@ -43,6 +44,27 @@ def test_serves_loopback_and_stops_on_sigterm(command: str, tmp_path: Path) -> N
         if command == "view":
             token = (tmp_path / "token").read_text().strip()
             assert len(token) >= 24 and (tmp_path / "token").stat().st_mode & 0o777 == 0o640
+    finally:
+        assert stop(proc) == 0
+
+
+def test_metrics_textfile_only(tmp_path: Path) -> None:
+    """--no-http --textfile: the node exporter's file, replaced atomically, and a clean stop."""
+    from prometheus_client.parser import text_string_to_metric_families
+
+    prom = tmp_path / "graspd.prom"
+    proc = subprocess.Popen([sys.executable, "-m", "graspd", "metrics", "--no-http",
+                             "--textfile", str(prom), "--interval", "0.1", "--socket",
+                             str(tmp_path / "none.sock")], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        assert proc.stdout.readline().startswith(f"graspd metrics: writing {prom}")
+        while not prom.exists():
+            assert proc.poll() is None, proc.communicate()
+            time.sleep(0.02)
+        names = {f.name for f in text_string_to_metric_families(prom.read_text())}
+        assert {"graspd_up", "graspd_exporter_scrape_seconds"} <= names
     finally:
         assert stop(proc) == 0
 

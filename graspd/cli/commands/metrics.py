@@ -47,7 +47,7 @@ def add_parser(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     from graspd.view.backend import DaemonLink
     from graspd.view.metrics import Exporter, make_app, textfile_loop
-    from graspd.view.serve import serve
+    from graspd.view.serve import serve, stop_on_signals
 
     cfg = load_config(args.config)
     logs.setup(cfg.daemon.log_level)
@@ -71,14 +71,17 @@ def run(args: argparse.Namespace) -> int:
                 await textfile_loop(exporter, textfile, interval)
 
         if args.no_http:
+            stop = stop_on_signals()
             exporter.link.start()
-            follow = asyncio.create_task(exporter.follow())
+            tasks = [asyncio.create_task(exporter.follow()), asyncio.create_task(also())]
             print(f"graspd metrics: writing {textfile} every {interval:g} s "
                   f"(daemon {sock})", flush=True)
             try:
-                await also()
+                await stop.wait()
             finally:
-                follow.cancel()
+                for t in tasks:
+                    t.cancel()
+                await asyncio.gather(*tasks, return_exceptions=True)
                 await exporter.link.close()
             return 0
 

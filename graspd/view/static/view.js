@@ -95,6 +95,9 @@ function showPlan(r) {
     td.appendChild(b); tr.appendChild(td); body.appendChild(tr);
   }
   tokenState();
+  // Predicted success only when the plan has it: otherwise the column stays hidden.
+  const hasP = configs.some((c) => (c.success_probability ?? (c.quality || {}).success_probability) != null);
+  for (const row of $("configs").rows) if (row.cells[3]) row.cells[3].hidden = !hasP;
   const rej = plan.rejections || {};
   $("rejections").textContent = configs.length ? "" : "Nothing graspable: " + (Object.entries(rej)
     .map(([stage, why]) => stage + ": " + Object.entries(why).map(([k, n]) => k + " " + n).join(", "))
