@@ -30,7 +30,8 @@ async function post(name, body) {
                                             credentials: "same-origin" });
     const j = await r.json();
     if (!r.ok) { say(name + " refused: " + j.error, true); return null; }
-    say(name + ": " + (j.state || "done"));
+    say(name + ": " + (j.action ? `action #${j.action} started` + (j.rank ? ` (rank ${j.rank})` : "")
+                                : (j.state || "done")));
     if (name === "plan") showPlan(j);
     return j;
   } catch (e) { say(name + " failed: " + e, true); return null; }
