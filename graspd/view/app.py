@@ -49,6 +49,7 @@ ANYONE = frozenset({"stop", "estop", "plan"})
 STATIC = {"view.js": "text/javascript", "view.css": "text/css"}
 SSE_KEEPALIVE_S = 15.0
 CLOSE = "_close"  # tells the event streams that the server is shutting down
+MAX_STREAMS = 32  # event streams at once (each has its bounded queue); more get 503
 FORBIDDEN_CODES = {int(Code.NOT_PERMITTED)}
 
 
@@ -159,6 +160,8 @@ async def hand(request: web.Request) -> web.Response:
 async def events(request: web.Request) -> web.StreamResponse:
     """Server-sent events: one ``event: NAME`` / ``data: JSON`` per notification."""
     link = request.app[LINK_KEY]
+    if len(link.listeners) >= MAX_STREAMS:
+        return _error(503, f"too many event streams ({MAX_STREAMS}); close another page")
     resp = web.StreamResponse(headers={"Content-Type": "text/event-stream",
                                        "Cache-Control": "no-store", "X-Accel-Buffering": "no"})
     await resp.prepare(request)

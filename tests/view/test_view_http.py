@@ -155,3 +155,23 @@ async def test_no_daemon_is_a_503_with_the_reason(tmp_path: Any) -> None:
         assert r.status == 503
     finally:
         await client.close()
+
+
+async def test_event_streams_are_bounded(tmp_path: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    import graspd.view.app as app_module
+
+    monkeypatch.setattr(app_module, "MAX_STREAMS", 2)
+    link = DaemonLink(tmp_path / "none.sock")
+    client = TestClient(TestServer(make_app(link, ViewSettings(TOKEN, host_names("127.0.0.1"))),
+                                   host="127.0.0.1"))
+    await client.start_server()
+    try:
+        streams = [await client.get("/events") for _ in range(2)]
+        for s in streams:
+            assert s.status == 200 and (await s.content.readline()).startswith(b"event: link")
+        r = await client.get("/events")
+        assert r.status == 503 and "too many event streams" in (await r.json())["error"]
+        for s in streams:
+            s.close()
+    finally:
+        await client.close()
