@@ -10,6 +10,8 @@
       open                       release: put the object down, open, retract
       stop | estop | reset
       get NAME [--motor M]       read a hand property;  set NAME VALUE [--motor M]
+      hand [--json]              one reading: joint angles, strain, temperature
+      frame OUT [--annotate]     save the latest frame (.jpg or .png), the plan drawn on it
       raw JSON                   send one request object, print the reply
 
 Exit status: 0 done (for ``execute``: the object is held), 1 refused or failed (one line on
@@ -20,11 +22,13 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import base64
 import json
 import os
 import sys
 import time
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any, cast
 
 from graspd import __version__
@@ -132,6 +136,19 @@ def format_event(n: Notification) -> str:
     return f"{stamp} {method} {json.dumps(p)}"
 
 
+def format_hand(h: dict[str, Any]) -> str:
+    pos, strain = h.get("positions_deg") or {}, h.get("strain") or {}
+    lines = [f"{'(stale: ' + str(h.get('why')) + ') ' if h.get('stale') else ''}"
+             f"state {h.get('state')}, temperature "
+             + ", ".join(f"{k} {v:.1f} C" for k, v in (h.get("temperature_c") or {}).items())]
+    for m in ("F1", "F2", "F3", "SPREAD"):
+        if m in pos:
+            lines.append(f"  {m:<6} {pos[m]:7.2f} deg" + (f"  strain {strain[m]:5d} of "
+                                                         f"{h.get('strain_full_scale')}"
+                                                         if m in strain else ""))
+    return "\n".join(lines)
+
+
 def format_steps(done: ActionDone) -> str:
     lines = []
     for s in done.get("steps", []):
@@ -218,6 +235,21 @@ async def _dispatch(client: RpcClient, args: argparse.Namespace) -> int:
         await client.call("hand.set", {"name": args.name, "motor": args.motor,
                                        "value": args.value}, timeout_s=t)
         return EXIT_OK
+    if cmd == "hand":
+        h = await client.call("hand.state", timeout_s=t)
+        print(json.dumps(h, indent=2) if args.json else format_hand(h))
+        return EXIT_OK
+    if cmd == "frame":
+        fmt = "png" if args.out.lower().endswith(".png") else "jpeg"
+        r = await client.call("frame", {"annotate": args.annotate, "format": fmt}, timeout_s=t)
+        try:
+            Path(args.out).write_bytes(base64.b64decode(r["data"]))
+        except OSError as err:
+            raise GraspdError(f"frame: cannot write {args.out}: {err.strerror or err}") \
+                from None
+        print(f"wrote {args.out}: frame {r['frame_id']}, {r['width']}x{r['height']}"
+              + (f", plan of frame {r['plan_frame_id']}" if r["annotated"] else ""))
+        return EXIT_OK
     if cmd == "raw":
         try:
             req = json.loads(args.json_request)
@@ -268,6 +300,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("name")
     s.add_argument("value", type=int)
     s.add_argument("--motor", type=int, choices=(1, 2, 3, 4))
+    s = sub.add_parser("hand", help="one hand reading: joint angles, strain, temperature")
+    s.add_argument("--json", action="store_true")
+    s = sub.add_parser("frame", help="save the latest camera frame")
+    s.add_argument("out", metavar="OUT", help="file to write (.png lossless, else JPEG)")
+    s.add_argument("--annotate", action="store_true", help="draw the latest plan on it")
     s = sub.add_parser("raw", help="send one request object")
     s.add_argument("json_request", metavar="JSON")
     return p

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 MAIN = """\
 exit status: 0 done, 1 a one-line error (bad input, refused, failed), 2 bad usage,
-130 interrupted. "no object found" is an answer (0), not an error.
+130 interrupted, 141 the reader of the output went away (piped into head).
+"no object found" is an answer (0), not an error.
 
 examples:
   graspd plan                                   # list the bundled samples
@@ -83,11 +84,13 @@ examples:
 
 CTL = """\
 exit status: 0 done (execute: the object is held), 1 refused or failed (one line on stderr
-says why), 2 bad usage, 3 the daemon is not running or not reachable.
+says why), 2 bad usage, 3 the daemon is not running or not reachable, 141 the reader of the
+output went away.
 
 examples:
   graspctl --config config/demo.toml status
   graspctl plan && graspctl execute 1          # grasp with rank 1, follow it to the verdict
   graspctl watch --json | jq .                 # every state, plan and action event
   graspctl estop; graspctl reset               # reset re-initialises the hand (about 20 s)
+  graspctl hand; graspctl frame now.png --annotate
 """

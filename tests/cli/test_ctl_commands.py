@@ -106,3 +106,23 @@ async def test_watch_prints_live_state_changes() -> None:
             except TimeoutError:
                 proc.kill()
                 await proc.wait()
+
+
+@pytest.mark.pty
+async def test_hand_and_frame(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    import cv2
+
+    async with daemon("bh8-262") as (svc, _):
+        sock = ["--socket", str(svc.socket)]
+        code, out, _ = await graspctl(capsys, *sock, "hand")
+        lines = out.splitlines()
+        assert code == 0 and lines[0].startswith("state IDLE, temperature hand ")
+        assert [ln.split()[0] for ln in lines[1:]] == ["F1", "F2", "F3", "SPREAD"]
+        code, out, _ = await graspctl(capsys, *sock, "hand", "--json")
+        assert code == 0 and json.loads(out)["stale"] is False
+        pic = tmp_path / "now.png"
+        code, out, _ = await graspctl(capsys, *sock, "frame", str(pic))
+        assert code == 0 and out.startswith(f"wrote {pic}: frame ")
+        img = cv2.imread(str(pic), cv2.IMREAD_UNCHANGED)
+        frame = svc.frames.latest
+        assert img is not None and frame is not None and img.shape == frame.image.shape
