@@ -24,6 +24,9 @@ from graspd.rpc.jsonrpc import Code
 log = logs.get("view.link")
 
 WANTED_TOPICS = ("state", "plan", "action", "hand", "frame")
+# Subscribed only while a listener (an open page) wants them: the hand topic makes the daemon
+# read the hand, which a serial BH8-262 link pays for.
+ON_DEMAND_TOPICS = frozenset({"hand"})
 RECONNECT_MAX_S = 5.0
 
 
@@ -69,6 +72,7 @@ class DaemonLink:
         self.listeners: set[Listener] = set()
         self.connected = asyncio.Event()
         self._task: asyncio.Task[None] | None = None
+        self._demands: set[asyncio.Task[None]] = set()
 
     def start(self) -> None:
         self._task = asyncio.create_task(self._run(), name="daemon-link")
@@ -84,10 +88,29 @@ class DaemonLink:
     def listen(self) -> Listener:
         lst = Listener(self.listener_queue_max)
         self.listeners.add(lst)
+        if len(self.listeners) == 1:
+            self._demand("subscribe")
         return lst
 
     def unlisten(self, lst: Listener) -> None:
-        self.listeners.discard(lst)
+        if lst in self.listeners:
+            self.listeners.discard(lst)
+            if not self.listeners:
+                self._demand("unsubscribe")
+
+    def _demand(self, method: str) -> None:
+        """(Un)subscribe the on-demand topics as the first listener comes, the last goes."""
+        topics = [t for t in self.subscribed if t in ON_DEMAND_TOPICS]
+        client = self.client
+        if topics and client is not None and not client.closed:
+            task = asyncio.create_task(self._quietly(client, method, topics))
+            self._demands.add(task)
+            task.add_done_callback(self._demands.discard)
+
+    @staticmethod
+    async def _quietly(client: RpcClient, method: str, topics: list[str]) -> None:
+        with contextlib.suppress(DaemonUnavailable, RemoteError, TimeoutError):
+            await client.call(method, {"topics": topics}, timeout_s=5.0)
 
     def publish(self, event: str, params: dict[str, Any]) -> None:
         for lst in list(self.listeners):
@@ -132,8 +155,9 @@ class DaemonLink:
         self.hello = client.hello
         offered = client.hello.get("topics") or []
         self.subscribed = [t for t in self.topics if t in offered]
-        if self.subscribed:
-            await client.call("subscribe", {"topics": self.subscribed})
+        now = [t for t in self.subscribed if t not in ON_DEMAND_TOPICS or self.listeners]
+        if now:
+            await client.call("subscribe", {"topics": now})
         self.status = await client.call("status")
         self.error = None
         self.connects += 1

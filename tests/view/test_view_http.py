@@ -175,3 +175,23 @@ async def test_event_streams_are_bounded(tmp_path: Any, monkeypatch: pytest.Monk
             s.close()
     finally:
         await client.close()
+
+
+async def test_the_hand_topic_only_while_a_page_is_open() -> None:
+    """The hand topic makes the daemon read the hand: the view asks for it only for a page."""
+    async with daemon("bh8-262") as (svc, _):
+        client = await view_client(svc.socket)
+        try:
+            assert svc.server.subscribers("state") == 1  # the view itself
+            assert svc.server.subscribers("hand") == 0
+            stream = await client.get("/events")
+            events = sse(stream)
+            reading = await until(events, "hand")
+            assert reading["stale"] is False and "F1" in reading["positions_deg"]
+            assert svc.server.subscribers("hand") == 1
+            stream.close()
+            async with asyncio.timeout(10):
+                while svc.server.subscribers("hand"):
+                    await asyncio.sleep(0.02)
+        finally:
+            await client.close()
