@@ -176,6 +176,9 @@ class HandConfig:
         0.01, "BH8-280: pause between SET STAT 2 to successive pucks (bus-off risk)", 0, 1)
     can_poll_interval_s: float = opt(
         0.025, "BH8-280: MODE polling period while waiting for a move (pyHand 25 ms)", 0.001, 1)
+    max_temp_c: float = opt(
+        65.0, "a hand at or above this (TEMP, degrees C) is a fault: checked after every step "
+        "and by the health check", 20, 150)
     can_max_temp_c: float = opt(
         65.0, "BH8-280: a puck hotter than this is a fault; the motors are stopped", 20, 150)
     can_position_tolerance_deg: float = opt(

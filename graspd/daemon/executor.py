@@ -48,7 +48,7 @@ from graspd import logs
 from graspd.config import ArmConfig, ExecutorConfig, HandConfig
 from graspd.drivers.api import FINGERS, CloseParams, FingerResult, Hand, Motor, StopReason
 from graspd.drivers.arm import Arm, ArmError, Pose
-from graspd.errors import CommunicationError, GraspdError, HandError, InputError
+from graspd.errors import CommunicationError, GraspdError, HandError, HandFaultError, InputError
 from graspd.plan import Configuration
 
 log = logs.get("executor")
@@ -174,6 +174,7 @@ class Executor:
         self._task: asyncio.Task[None] | None = None
         self._hand_lock = asyncio.Lock()  # actions, property access, health checks
         self._connected_once = False
+        self._last_health = time.monotonic()  # the last temperature read (health or step)
 
     # -- status -----------------------------------------------------------------------------
 
@@ -320,20 +321,33 @@ class Executor:
         return await self.start()
 
     async def check_health(self) -> None:
-        """Between actions, ask the hand and the arm something; a lost link enters FAULT."""
+        """Between actions, ask the hand (its temperature) and the arm; a failure enters FAULT.
+
+        Skipped while the hand lock is taken; property reads run it themselves when it is
+        overdue (``_between_actions``), so a flood of ``hand.get`` cannot starve it.
+        """
         if self.state not in (State.IDLE, State.HELD) or self._hand_lock.locked():
             return
+        async with self._hand_lock:
+            await self._health_locked()
+
+    async def _health_locked(self) -> None:
         what = "hand"
         try:
-            async with self._hand_lock:
-                async with asyncio.timeout(self.cfg.stop_timeout_s):
-                    await self.hand.read_temperature()
-                    what = "arm"
-                    await self.arm.pose()
+            await self._check_temperature()
+            what = "arm"
+            async with asyncio.timeout(self.cfg.stop_timeout_s):
+                await self.arm.pose()
+        except HandFaultError as err:
+            await self._stop_all()
+            self._set(State.FAULT, f"hand fault while {self.state.value}: {_why(err)}")
         except (HandError, ArmError, TimeoutError) as err:
             if self.state in (State.IDLE, State.HELD):
                 await self._stop_all()
                 self._set(State.FAULT, f"{what} lost while {self.state.value}: {_why(err)}")
+
+    def _health_due(self) -> bool:
+        return time.monotonic() - self._last_health >= self.cfg.health_interval_s
 
     async def get_property(self, motor: Motor | None, name: str) -> int:
         """Read a property between actions (waits for a health check, not for an action)."""
@@ -366,6 +380,10 @@ class Executor:
         try:
             if self.busy:
                 raise Refused(Refusal.BUSY, f"busy: {self.state.value}")
+            if self._health_due() and self.state in (State.IDLE, State.HELD):
+                await self._health_locked()
+                if self.state not in (State.IDLE, State.HELD):
+                    raise Refused(Refusal.STATE, f"{self.state.value}: {self.reason}")
             yield
         finally:
             self._hand_lock.release()
@@ -552,13 +570,26 @@ class Executor:
                               "t_ms": round(step.started_ms, 2), "detail": detail})
         t0 = time.monotonic()
         try:
-            async with asyncio.timeout(self.cfg.step_deadline_s):
+            async with asyncio.timeout(self.cfg.step_deadline_s) as deadline:
                 value = await coro
         except TimeoutError:
+            if not deadline.expired():
+                raise  # the driver's own (HandTimeoutError): it says which command failed
             raise StepFailed(f"{state.value} did not finish within "
                              f"{self.cfg.step_deadline_s:g} s") from None
         step.duration_ms = (time.monotonic() - t0) * 1000.0
+        await self._check_temperature()
         return value
+
+    async def _check_temperature(self) -> None:
+        """A hand at or above ``hand.max_temp_c`` is a fault (its motors stop on their own)."""
+        self._last_health = time.monotonic()
+        async with asyncio.timeout(self.cfg.stop_timeout_s):
+            temp_c = await self.hand.read_temperature()
+        limit_c = self.hand_cfg.max_temp_c
+        if temp_c >= limit_c:
+            raise HandFaultError(f"{self.hand.model}: over temperature, {temp_c:.1f} C "
+                                 f"(hand.max_temp_c = {limit_c:g} C)")
 
     async def _fault(self, reason: str) -> None:
         failed_in = self.state

@@ -39,7 +39,7 @@ SPREAD = 4
 
 COMMANDS = frozenset({"HI", "C", "O", "M", "HOME", "IC", "IO", "T", "TC", "TO", "FSET", "FGET",
                       "PSET", "PGET", "FDEF", "FLOAD", "FSAVE", "LOOP", "RESET"})
-_NAME = re.compile(r"^[A-Z][A-Z0-9]{0,7}$")
+_NAME = re.compile(r"[A-Z][A-Z0-9]{0,7}")  # fullmatch: "$" would pass "P\n"
 ERR16 = 16  # "Couldn't reach position" (MAN 475711 p.39)
 
 
@@ -83,7 +83,7 @@ def parse_prefix(text: str) -> tuple[tuple[int, ...], str]:
 
 
 def _check_name(name: str) -> str:
-    if not _NAME.match(name):
+    if not _NAME.fullmatch(name):
         raise ValueError(f"bad property name {name!r}")
     return name
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import enum
 import json
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -15,7 +16,7 @@ from typing import Any
 PROTOCOL_MAJOR = 1
 PROTOCOL_MINOR = 0
 
-RequestId = int | str | None
+RequestId = int | float | str | None
 
 
 class Code(enum.IntEnum):
@@ -67,39 +68,119 @@ class BadRequest(RpcError):
 def parse_request(line: bytes) -> Request:
     """Parse one line (without or with its newline) into a :class:`Request`.
 
-    Raises :class:`BadRequest` with -32700 for bytes that are not JSON and -32600 for JSON that
-    is not a single JSON-RPC 2.0 request. Array params are refused (-32602): every graspd method
-    takes named parameters.
+    Raises :class:`BadRequest` with -32700 for bytes that are not JSON (``NaN`` and
+    ``Infinity`` are not JSON; nor is a number of more than ``MAX_NUMBER_DIGITS`` digits or
+    nesting deeper than ``MAX_DEPTH``), -32600 for JSON that is not a single JSON-RPC 2.0
+    request (a string with a lone surrogate included: no reply could carry it), and -32602
+    for params that are not an object: every graspd method takes named parameters.
     """
-    try:
-        obj = json.loads(line.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise BadRequest(Code.PARSE_ERROR, f"parse error: {err}") from None
+    obj = _loads(line)
     if isinstance(obj, list):
         raise BadRequest(Code.INVALID_REQUEST, "invalid request: batches are not supported")
     if not isinstance(obj, dict):
         raise BadRequest(Code.INVALID_REQUEST, "invalid request: expected a JSON object")
     rid = obj.get("id")
-    if "id" in obj and (isinstance(rid, bool) or not isinstance(rid, int | str | None)):
+    if "id" in obj and (isinstance(rid, bool) or not isinstance(rid, int | float | str | None)):
         raise BadRequest(Code.INVALID_REQUEST, "invalid request: id must be a number or a string")
+    if isinstance(rid, str) and not _encodable(rid):
+        raise BadRequest(Code.INVALID_REQUEST, "invalid request: id is not valid Unicode")
     if obj.get("jsonrpc") != "2.0":
         raise BadRequest(Code.INVALID_REQUEST, 'invalid request: "jsonrpc" must be "2.0"', rid)
     method = obj.get("method")
     if not isinstance(method, str) or not method:
         raise BadRequest(Code.INVALID_REQUEST, 'invalid request: "method" must be a string', rid)
+    if not _encodable(method):
+        raise BadRequest(Code.INVALID_REQUEST, 'invalid request: "method" is not valid Unicode',
+                         rid)
     params = obj.get("params", {})
-    if isinstance(params, list):
+    if not isinstance(params, dict):
         raise BadRequest(Code.INVALID_PARAMS, "invalid params: pass params by name (an object)",
                          rid)
-    if not isinstance(params, dict):
-        raise BadRequest(Code.INVALID_REQUEST, 'invalid request: "params" must be an object', rid)
     return Request(rid, method, params, notification="id" not in obj)
 
 
+MAX_NUMBER_DIGITS = 1000  # below Python's int-string cap (4300); params check ranges after
+MAX_DEPTH = 32  # arrays and objects inside each other; below the recursion limit
+
+
+def _loads(line: bytes) -> Any:
+    try:
+        text = line.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise BadRequest(Code.PARSE_ERROR, f"parse error: not UTF-8 ({err.reason})") from None
+    _check_depth(text)
+    try:
+        return json.loads(text, parse_constant=_no_constant, parse_int=_int, parse_float=_float)
+    except (ValueError, RecursionError) as err:  # JSONDecodeError is a ValueError
+        raise BadRequest(Code.PARSE_ERROR, f"parse error: {_one_line(err)}") from None
+
+
+def _check_depth(text: str) -> None:
+    """Refuse nesting deeper than MAX_DEPTH before the recursive decoder sees it."""
+    if text.count("[") + text.count("{") <= MAX_DEPTH:
+        return
+    depth = 0
+    in_string = escaped = False
+    for ch in text:
+        if in_string:
+            if escaped:
+                escaped = False
+            elif ch == "\\":
+                escaped = True
+            elif ch == '"':
+                in_string = False
+        elif ch == '"':
+            in_string = True
+        elif ch in "[{":
+            depth += 1
+            if depth > MAX_DEPTH:
+                raise BadRequest(Code.PARSE_ERROR,
+                                 f"parse error: nested deeper than {MAX_DEPTH} levels")
+        elif ch in "]}":
+            depth -= 1
+
+
+def _no_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not a JSON number")
+
+
+def _int(text: str) -> int:
+    if len(text) > MAX_NUMBER_DIGITS:
+        raise ValueError(f"a number of {len(text)} digits (at most {MAX_NUMBER_DIGITS})")
+    return int(text)
+
+
+def _float(text: str) -> float:
+    if len(text) > MAX_NUMBER_DIGITS:
+        raise ValueError(f"a number of {len(text)} characters (at most {MAX_NUMBER_DIGITS})")
+    value = float(text)
+    if math.isinf(value):
+        raise ValueError(f"{text} is too large for a number")
+    return value
+
+
+def _encodable(text: str) -> bool:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
+
+
+def _one_line(err: BaseException) -> str:
+    return " ".join(str(err).split()) or type(err).__name__
+
+
 def encode(message: Mapping[str, Any]) -> bytes:
-    """One compact UTF-8 JSON line."""
-    return json.dumps(message, separators=(",", ":"), ensure_ascii=False,
-                      allow_nan=False).encode() + b"\n"
+    """One compact UTF-8 JSON line; strings that are not valid Unicode are sent escaped.
+
+    Raises ValueError for values that are not JSON (NaN, infinities).
+    """
+    try:
+        return json.dumps(message, separators=(",", ":"), ensure_ascii=False,
+                          allow_nan=False).encode() + b"\n"
+    except UnicodeEncodeError:  # a lone surrogate somewhere: \uXXXX escapes are valid JSON
+        return json.dumps(message, separators=(",", ":"), allow_nan=False).encode() + b"\n"
 
 
 def result(request_id: RequestId, value: Any) -> dict[str, Any]:
@@ -154,7 +235,8 @@ def check_params(method: str, params: Mapping[str, Any], spec: Mapping[str, Para
         if not ok:
             names = " or ".join(_json_type(k) for k in kinds)
             raise RpcError(Code.INVALID_PARAMS,
-                           f"invalid params: {method} {name!r} must be {names}, not {value!r}")
+                           f"invalid params: {method} {name!r} must be {names}, "
+                           f"not {_short(value)}")
         if p.choices is not None and value not in p.choices:
             raise RpcError(Code.INVALID_PARAMS,
                            f"invalid params: {method} {name!r} must be one of "
@@ -162,7 +244,32 @@ def check_params(method: str, params: Mapping[str, Any], spec: Mapping[str, Para
         number = isinstance(value, int | float) and not isinstance(value, bool)
         if number and ((p.lo is not None and value < p.lo) or (p.hi is not None and value > p.hi)):
             raise RpcError(Code.INVALID_PARAMS,
-                           f"invalid params: {method} {name!r} = {value!r} is out of range")
+                           f"invalid params: {method} {name!r} = {_short(value)} is out of range")
+        if not _numbers_in_range(value):
+            raise RpcError(Code.INVALID_PARAMS,
+                           f"invalid params: {method} {name!r} holds a number beyond "
+                           f"+-{MAX_SAFE_NUMBER:.0e}")
+
+
+MAX_SAFE_NUMBER = 2**53  # JSON's interoperable integer range; no parameter needs more
+
+
+def _numbers_in_range(value: Any) -> bool:
+    """Every number in ``value`` (a list or dict at any depth) within +-MAX_SAFE_NUMBER."""
+    if isinstance(value, bool):
+        return True
+    if isinstance(value, int | float):
+        return abs(value) <= MAX_SAFE_NUMBER
+    if isinstance(value, list):
+        return all(_numbers_in_range(v) for v in value)
+    if isinstance(value, dict):
+        return all(_numbers_in_range(v) for v in value.values())
+    return True
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
 def _json_type(kind: type) -> str:

@@ -9,6 +9,12 @@ What it guarantees, whatever a client does (``docs/socket-protocol.md``):
 * each client has a bounded outgoing queue and a writer task of its own; a client that stops
   reading (queue full, or a write blocked past ``client_write_timeout_s``) is disconnected, so
   no client can stall the daemon or the others;
+* a connection that sends no request within ``first_request_timeout_s`` is closed, so idle
+  connections cannot hold the slots; beyond ``max_clients``, ``estop_reserve`` more connections
+  are admitted to send one ``estop`` or ``stop`` (anything else: -32002, then closed), so a stop
+  always gets through;
+* whatever a line holds, the connection gets a reply or is closed, and its descriptor is
+  released: nothing a client sends escapes the connection handler;
 * each request runs as its own task, so an ``estop`` is served while a ``plan`` of the same
   client is still computing; at most ``max_inflight`` requests per client at once (-32002);
 * the socket is created mode 0660 (umask around the bind); the peer's pid/uid/gid
@@ -89,6 +95,12 @@ class Limits:
     max_inflight: int = 8
     max_errors_per_client: int = 10
     request_timeout_s: float = 60.0
+    first_request_timeout_s: float = 10.0
+    estop_reserve: int = 8
+
+
+RESERVED_METHODS = frozenset({"estop", "stop"})
+"""What a connection beyond ``max_clients`` (in the reserve) may ask, once."""
 
 
 class Client:
@@ -99,6 +111,9 @@ class Client:
         self.peer = peer
         self.topics: set[str] = set()
         self.errors = 0
+        self.requests = 0  # valid requests seen (the first-request timeout stops at one)
+        self.reserve = False  # admitted beyond max_clients: one estop / stop only
+        self.connected_at = asyncio.get_running_loop().time()
         self.closed = False
         self.close_reason = ""
         self._writer = writer
@@ -112,7 +127,15 @@ class Client:
         """Queue one message without waiting; a full queue drops this client. True if queued."""
         if self.closed:
             return False
-        data = message if isinstance(message, bytes) else jsonrpc.encode(message)
+        if isinstance(message, bytes):
+            data = message
+        else:
+            try:
+                data = jsonrpc.encode(message)
+            except ValueError as err:  # NaN or an infinity in a reply: a server bug, said so
+                log.error("unencodable_reply", error=str(err), **self.peer.fields())
+                data = jsonrpc.encode(jsonrpc.error(message.get("id"), Code.INTERNAL_ERROR,
+                                                    "internal error: reply is not JSON"))
         try:
             self._queue.put_nowait(data)
         except asyncio.QueueFull:
@@ -254,16 +277,21 @@ class ControlServer:
         peer = _peer(cid, writer)
         client = Client(cid, writer, peer, self.limits)
         try:
-            if len(self._clients) >= self.limits.max_clients:
+            full = len(self._clients) >= self.limits.max_clients
+            if full and self._reserved() >= self.limits.estop_reserve:
                 client.send(jsonrpc.error(None, Code.BUSY, "too many clients"))
                 client.close_after_flush("too many clients")
                 return
+            client.reserve = full
             self._clients[cid] = client
-            log.debug("client_connected", **peer.fields())
+            log.debug("client_connected", reserve=full, **peer.fields())
             client.send(jsonrpc.notification("hello", self._hello()))
             await self._read_loop(reader, client)
         except asyncio.CancelledError:
             client.abort("server closing")
+        except Exception:  # a server bug: say so once, and never keep the descriptor
+            log.exception("connection_failed", **peer.fields())
+            client.abort("internal error")
         finally:
             self._clients.pop(cid, None)
             await client.wait_closed()
@@ -271,10 +299,16 @@ class ControlServer:
             if task is not None:
                 self._handlers.discard(task)
 
+    def _reserved(self) -> int:
+        return sum(1 for c in self._clients.values() if c.reserve)
+
     async def _read_loop(self, reader: asyncio.StreamReader, client: Client) -> None:
         while not client.closed:
             try:
-                line = await reader.readline()
+                line = await self._next_line(reader, client)
+            except TimeoutError:
+                client.abort("no request in time")
+                return
             except ValueError:
                 # Over the limit: the rest of the long line would come back as a line of its
                 # own, so answer once and close (daemon-conventions 6.2).
@@ -294,17 +328,36 @@ class ControlServer:
                 continue
             if not line.endswith(b"\n"):
                 # EOF in the middle of a line: answer it like any other, then stop.
-                self._handle_line(client, line)
+                self._answer(client, line)
                 await client.finish_requests()
                 client.close_after_flush("eof")
                 return
+            self._answer(client, line)
+
+    def _answer(self, client: Client, line: bytes) -> None:
+        """Handle one line; a server bug is logged and answered, and the connection lives on."""
+        try:
             self._handle_line(client, line)
+        except Exception as err:
+            log.exception("line_failed", **client.peer.fields())
+            client.send(jsonrpc.error(None, Code.INTERNAL_ERROR, f"internal error: {err}"))
+
+    async def _next_line(self, reader: asyncio.StreamReader, client: Client) -> bytes:
+        """The next line; a client that has sent no request yet gets a deadline for one."""
+        if client.requests or client.closed:
+            return await reader.readline()
+        async with asyncio.timeout_at(client.connected_at + self.limits.first_request_timeout_s):
+            return await reader.readline()
 
     def _handle_line(self, client: Client, line: bytes) -> None:
         try:
             req = jsonrpc.parse_request(line)
         except jsonrpc.BadRequest as err:
             self._malformed(client, err.request_id, err.code, err.message)
+            return
+        client.requests += 1
+        if client.reserve:
+            self._handle_reserved(client, req)
             return
         method = self._methods.get(req.method)
         if method is None:
@@ -335,6 +388,20 @@ class ControlServer:
         task = asyncio.create_task(self._run(client, req, method), name=f"rpc-{req.method}")
         client._inflight.add(task)
         task.add_done_callback(client._inflight.discard)
+
+    def _handle_reserved(self, client: Client, req: jsonrpc.Request) -> None:
+        """A connection beyond max_clients: run one estop / stop, refuse the rest, close."""
+        method = self._methods.get(req.method)
+        if req.method in RESERVED_METHODS and method is not None and not req.params:
+            log.info("request", method=req.method, reserve=True, **client.peer.fields())
+            task = asyncio.create_task(self._run(client, req, method), name=f"rpc-{req.method}")
+            client._inflight.add(task)
+            task.add_done_callback(client._inflight.discard)
+            task.add_done_callback(lambda _: client.close_after_flush("too many clients"))
+            return
+        client.send(jsonrpc.error(req.id, Code.BUSY,
+                                  "too many clients: only estop or stop is served"))
+        client.close_after_flush("too many clients")
 
     def _malformed(self, client: Client, rid: jsonrpc.RequestId, code: int, message: str) -> None:
         """Answer a line that is not a request; a client sending many of them is closed."""
