@@ -133,7 +133,11 @@ class FrameSource:
 
     @property
     def fault(self) -> str | None:
-        """Why the source is not delivering, or None while frames keep coming."""
+        """Why the source is not delivering, or None while frames keep coming.
+
+        The text changes only when the kind of fault does (not with the time since the last
+        frame: ``status`` has that as ``camera.age_s``), so it is reported once per kind.
+        """
         with self._lock:
             latest, error = self._latest, self._error
         if error:
@@ -144,7 +148,7 @@ class FrameSource:
         since = latest.time if latest is not None else self._started
         if now - since > self.frame_timeout_s:
             what = "no frame yet" if latest is None else "no new frame"
-            return f"{self.name}: {what} for {now - since:.1f} s"
+            return f"{self.name}: {what} for more than {self.frame_timeout_s:g} s"
         return None
 
     async def wait_frame(self, newer_than: int = 0, timeout_s: float | None = None) -> Frame:
@@ -192,6 +196,10 @@ class FrameSource:
                     return
                 except (GraspdError, OSError) as err:
                     log.warning("grab_failed", source=self.name, error=str(err))
+                    got = None
+                except Exception as err:  # a decoder's own error (cv2.error, ...): skip it
+                    log.error("grab_failed", source=self.name, error=f"{type(err).__name__}: "
+                              f"{' '.join(str(err).split())}")
                     got = None
                 if got is None:
                     self._stop.wait(self.retry_s)

@@ -147,6 +147,8 @@ class Fake262:
         self.faults = faults or FaultPlan()
         self.options = options or Fake262Options()
         self.exchanges = 0
+        self._t0_s = sim.now()  # fault plans' @Ts count from here
+        self._last_t_s = float("-inf")
         self.path = ""
         self.unplugged = False
         self._master = -1
@@ -291,13 +293,20 @@ class Fake262:
         line = bytes(buf)
         buf.clear()
         self.exchanges += 1
-        faults = self.faults.at(self.exchanges)
+        faults = self._exchange_faults()
         if faults.overtemp:
             self.sim.force_overtemp()
         reply = self._execute(line, faults)
         self._deliver(reply, faults)
         if self._new_baud is not None and self._line is not None:
             self._line.baud, self._new_baud = self._new_baud, None
+
+    def _exchange_faults(self) -> ExchangeFaults:
+        """This exchange's faults: by its number, and by simulated time since creation."""
+        t_s = self.sim.now() - self._t0_s
+        faults = self.faults.at(self.exchanges, t_s, self._last_t_s)
+        self._last_t_s = t_s
+        return faults
 
     def _deliver(self, reply: bytes, faults: ExchangeFaults) -> None:
         if faults.unplug:
@@ -497,7 +506,7 @@ class Fake262:
             return
         self._loop_buf = bytearray()
         self.exchanges += 1
-        faults = self.faults.at(self.exchanges)
+        faults = self._exchange_faults()
         if faults.overtemp:
             self.sim.force_overtemp()
         reply = self._loop_block(cfg, header, bytes(buf[1:]))

@@ -47,7 +47,7 @@ from dataclasses import dataclass, field
 import can
 
 from graspd.drivers.bh280_link import ERR_BUSERROR, ERR_BUSOFF, ERR_PROT
-from graspd.fake.faults import FaultPlan
+from graspd.fake.faults import ExchangeFaults, FaultPlan
 from graspd.fake.hand_sim import MOTORS, HandSim, SimFault
 from graspd.protocol import bh280 as codec
 
@@ -96,6 +96,8 @@ class FakePucks:
         self.wake_time_s = wake_time_s
         self.pucks = {p: _Puck(p, never_wakes=p in self.faults.nowake) for p in pucks}
         self.exchanges = 0
+        self._t0_s = sim.now()  # fault plans' @Ts count from here
+        self._last_t_s = float("-inf")
         self.replies_sent = 0
         self.dead = False  # unplugged or bus-off: deaf and mute for good
         self._pending: list[_Pending] = []
@@ -158,6 +160,13 @@ class FakePucks:
                     and not msg.is_remote_frame:
                 self.handle(msg.arbitration_id, bytes(msg.data))
 
+    def _exchange_faults(self) -> ExchangeFaults:
+        """This exchange's faults: by its number, and by simulated time since creation."""
+        t_s = self.sim.now() - self._t0_s
+        faults = self.faults.at(self.exchanges, t_s, self._last_t_s)
+        self._last_t_s = t_s
+        return faults
+
     def _finish_wake(self, p: _Puck, now: float) -> None:
         if p.wake_at is not None and now >= p.wake_at:
             p.wake_at = None
@@ -187,7 +196,7 @@ class FakePucks:
         if not targets:
             return
         self.exchanges += 1
-        fault = self.faults.at(self.exchanges)
+        fault = self._exchange_faults()
         now = time.monotonic()
         if fault.overtemp:
             self.sim.force_overtemp()

@@ -26,6 +26,11 @@ item                   effect
                        is refused (262: ERR 7 / 280: puck ERROR set), until it cools
 =====================  ============================================================
 
+``WHEN`` is an exchange number ``N`` or a time ``Ts`` (``drop@2.5s``): simulated seconds
+after the front end was created; a timed item applies to the first exchange at or after that
+time (the front end passes each exchange's time and the previous one's to :meth:`FaultPlan.at`),
+so a test can aim a fault at a phase of a grasp without counting exchanges.
+
 Parse errors are one-line :class:`graspd.errors.InputError` messages. The plan is immutable;
 front ends keep their own exchange counter and ask :meth:`FaultPlan.at` what to do.
 """
@@ -39,6 +44,7 @@ from graspd.errors import InputError
 
 _EXCHANGE_KINDS = ("drop", "garbage", "unplug", "busoff", "errorframe", "overtemp")
 _KINDS = (*_EXCHANGE_KINDS, "delay_ms", "nowake", "stall")
+_TIMED_KINDS = (*_EXCHANGE_KINDS, "delay_ms")
 _ITEM = re.compile(r"^(?P<kind>[a-z_]+)(?:=(?P<value>[^@]+))?(?:@(?P<when>.+))?$")
 
 
@@ -63,6 +69,15 @@ _NO_FAULTS = ExchangeFaults()
 
 
 @dataclass(frozen=True)
+class TimedFault:
+    """An exchange fault aimed at a time: the first exchange at or after ``t_s``."""
+
+    kind: str
+    t_s: float
+    delay_s: float = 0.0
+
+
+@dataclass(frozen=True)
 class FaultPlan:
     """A parsed fault spec (see the module doc); the empty plan injects nothing."""
 
@@ -75,20 +90,29 @@ class FaultPlan:
     overtemp: int | None = None
     nowake: frozenset[int] = frozenset()
     stall_deg: dict[int, float] = field(default_factory=dict)
+    timed: tuple[TimedFault, ...] = ()
     spec: str = ""
 
-    def at(self, exchange: int) -> ExchangeFaults:
-        """The faults for exchange number ``exchange`` (1-based)."""
+    def at(self, exchange: int, t_s: float | None = None,
+           previous_t_s: float = float("-inf")) -> ExchangeFaults:
+        """The faults for exchange number ``exchange`` (1-based), made at simulated ``t_s``.
+
+        A timed item applies when ``previous_t_s < its time <= t_s`` (``previous_t_s``: the
+        time of the exchange before), i.e. to the first exchange at or after its time.
+        """
         if not self.spec:
             return _NO_FAULTS
+        due = {f.kind: f for f in self.timed
+               if t_s is not None and previous_t_s < f.t_s <= t_s}
         return ExchangeFaults(
-            drop=exchange in self.drop,
-            delay_s=self.delay_s.get(exchange, 0.0),
-            garbage=exchange in self.garbage,
-            unplug=self.unplug == exchange,
-            busoff=self.busoff == exchange,
-            errorframe=exchange in self.errorframe,
-            overtemp=self.overtemp == exchange,
+            drop=exchange in self.drop or "drop" in due,
+            delay_s=self.delay_s.get(exchange, due["delay_ms"].delay_s if "delay_ms" in due
+                                     else 0.0),
+            garbage=exchange in self.garbage or "garbage" in due,
+            unplug=self.unplug == exchange or "unplug" in due,
+            busoff=self.busoff == exchange or "busoff" in due,
+            errorframe=exchange in self.errorframe or "errorframe" in due,
+            overtemp=self.overtemp == exchange or "overtemp" in due,
         )
 
     def __bool__(self) -> bool:
@@ -106,12 +130,15 @@ class FaultPlan:
         nowake: set[int] = set()
         stall: dict[int, float] = {}
         single: dict[str, int] = {}
+        timed: list[TimedFault] = []
         for item in re.split(r"[,\s]+", spec.strip()):
             m = _ITEM.match(item)
             if m is None or m["kind"] not in _KINDS:
                 raise InputError(f"fault spec: cannot parse {item!r} (kinds: {', '.join(_KINDS)})")
             kind, value, when = m["kind"], m["value"], m["when"]
-            if kind in _EXCHANGE_KINDS:
+            if when is not None and kind in _TIMED_KINDS and re.fullmatch(r"[0-9.]+s", when):
+                timed.append(_timed(item, kind, value, when))
+            elif kind in _EXCHANGE_KINDS:
                 if (value is None) == (when is None):
                     raise InputError(f"fault spec: {item!r} needs exactly one exchange, as "
                                      f"{kind}@N")
@@ -153,7 +180,24 @@ class FaultPlan:
         return cls(drop=frozenset(drop), delay_s=delay, garbage=frozenset(garbage),
                    unplug=single.get("unplug"), busoff=single.get("busoff"),
                    errorframe=frozenset(errorframe), overtemp=single.get("overtemp"),
-                   nowake=frozenset(nowake), stall_deg=stall, spec=spec.strip())
+                   nowake=frozenset(nowake), stall_deg=stall, timed=tuple(timed),
+                   spec=spec.strip())
+
+
+def _timed(item: str, kind: str, value: str | None, when: str) -> TimedFault:
+    t_s = _number(item, when.removesuffix("s"))
+    if t_s < 0:
+        raise InputError(f"fault spec: {item!r}: the time must be 0 s or more")
+    if kind != "delay_ms":
+        if value is not None:
+            raise InputError(f"fault spec: {item!r} must be {kind}@Ts")
+        return TimedFault(kind, t_s)
+    if value is None:
+        raise InputError(f"fault spec: {item!r} must be delay_ms=MS@Ts")
+    ms = _number(item, value)
+    if not 0 <= ms <= 600_000:
+        raise InputError(f"fault spec: {item!r}: delay must be 0..600000 ms")
+    return TimedFault(kind, t_s, ms / 1000.0)
 
 
 def _positive_int(item: str, text: str) -> int:

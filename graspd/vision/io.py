@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 
 from graspd.calibration import Calibration
 from graspd.errors import InputError
+from graspd.vision import header
 
 Grey = NDArray[np.uint8]
 
@@ -57,17 +58,11 @@ class LoadedImage:
         return Calibration(H, cal.mm_per_px / float(np.sqrt(sx * sy)))
 
 
-def read_image(path: str | Path, max_image_px: int = 4096) -> LoadedImage:
+def read_image(path: str | Path, max_image_px: int = 4096,
+               max_input_mpx: float = header.MAX_INPUT_MPX) -> LoadedImage:
     """Read an image file as a grey frame; every failure is a one-line :class:`InputError`."""
     p = Path(path)
-    try:
-        data = np.fromfile(p, dtype=np.uint8)
-    except FileNotFoundError:
-        raise InputError(f"image: no such file {p}") from None
-    except IsADirectoryError:
-        raise InputError(f"image: {p} is a directory, not an image file") from None
-    except OSError as err:
-        raise InputError(f"image: cannot read {p}: {err.strerror or err}") from None
+    data = header.read_checked_image(p, max_input_mpx)
     if data.size == 0:
         raise InputError(f"image: {p} is empty (0 bytes)")
     decoded = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)

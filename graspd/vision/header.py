@@ -1,0 +1,150 @@
+"""Image files checked before decoding: a regular file, of bounded size, of bounded pixel count.
+
+A few kilobytes of PNG can declare 30000 x 30000 pixels; decoding it (and converting it to
+float) would allocate tens of GiB. So the file is opened without blocking (a FIFO or a device
+would hang a plain read), refused unless it is a regular file under ``MAX_FILE_BYTES``, and its
+width and height are read from the header (PNG IHDR, JPEG SOFn, BMP info header, TIFF IFD0)
+and refused above the pixel limit, all before OpenCV sees a byte. A format whose header is not
+recognised is left to the decoder, whose own pixel cap (OpenCV's ``CV_IO_MAX_IMAGE_PIXELS``,
+2**30) still applies.
+"""
+
+from __future__ import annotations
+
+import os
+import stat
+import struct
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from graspd.errors import InputError
+
+MAX_FILE_BYTES = 512 * 2**20  # no camera frame or sample comes near; /dev/zero would
+MAX_INPUT_MPX = 40.0  # vision.max_input_mpx's default
+
+
+def read_checked_image(path: Path, max_input_mpx: float = MAX_INPUT_MPX) -> NDArray[np.uint8]:
+    """The bytes of an image file, refused unless regular, bounded and within the pixel limit."""
+    data = read_file(path, "image")
+    check_pixels(data, round(max_input_mpx * 1e6), f"image: {path}")
+    return np.frombuffer(data, dtype=np.uint8)
+
+
+def read_file(path: str | Path, what: str, max_bytes: int = MAX_FILE_BYTES) -> bytes:
+    """The bytes of a regular file of at most ``max_bytes``; anything else a one-line error.
+
+    Opened with O_NONBLOCK so that a FIFO with no writer is refused instead of blocking.
+    """
+    p = Path(path)
+    try:
+        fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    except FileNotFoundError:
+        raise InputError(f"{what}: no such file {p}") from None
+    except IsADirectoryError:
+        raise InputError(f"{what}: {p} is a directory, not a file") from None
+    except OSError as err:
+        raise InputError(f"{what}: cannot read {p}: {err.strerror or err}") from None
+    try:
+        st = os.fstat(fd)
+        if stat.S_ISDIR(st.st_mode):
+            raise InputError(f"{what}: {p} is a directory, not a file")
+        if not stat.S_ISREG(st.st_mode):
+            raise InputError(f"{what}: {p} is not a regular file (a FIFO, socket or device)")
+        if st.st_size > max_bytes:
+            raise InputError(f"{what}: {p} is {st.st_size} bytes, over the {max_bytes} limit")
+        with os.fdopen(fd, "rb", closefd=False) as f:
+            data = f.read(max_bytes + 1)
+    except OSError as err:
+        raise InputError(f"{what}: cannot read {p}: {err.strerror or err}") from None
+    finally:
+        os.close(fd)
+    if len(data) > max_bytes:  # grew while we read
+        raise InputError(f"{what}: {p} is over the {max_bytes}-byte limit")
+    return data
+
+
+def image_size(data: bytes) -> tuple[int, int] | None:
+    """(width, height) from a PNG, JPEG, BMP or TIFF header; None for other or cut headers."""
+    try:
+        if data.startswith(b"\x89PNG\r\n\x1a\n"):
+            return _png(data)
+        if data.startswith(b"\xff\xd8"):
+            return _jpeg(data)
+        if data.startswith(b"BM"):
+            return _bmp(data)
+        if data[:4] in (b"II*\x00", b"MM\x00*"):
+            return _tiff(data)
+    except (struct.error, IndexError):
+        return None
+    return None
+
+
+def check_pixels(data: bytes, max_pixels: int, what: str) -> None:
+    """Refuse an image whose header declares more than ``max_pixels`` (before decoding)."""
+    size = image_size(data)
+    if size is None:
+        return
+    w, h = size
+    if w * h > max_pixels:
+        raise InputError(f"{what}: {w}x{h} pixels ({w * h / 1e6:.1f} Mpx) is over the limit of "
+                         f"{max_pixels / 1e6:g} Mpx (vision.max_input_mpx); refused before "
+                         "decoding")
+
+
+def _png(data: bytes) -> tuple[int, int] | None:
+    if data[12:16] != b"IHDR":
+        return None
+    w, h = struct.unpack(">II", data[16:24])
+    return int(w), int(h)
+
+
+_SOF = frozenset({0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD, 0xCE, 0xCF})
+
+
+def _jpeg(data: bytes) -> tuple[int, int] | None:
+    i = 2
+    while i + 4 <= len(data):
+        if data[i] != 0xFF:
+            return None
+        marker = data[i + 1]
+        if marker == 0xFF:  # fill byte
+            i += 1
+            continue
+        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:  # no length
+            i += 2
+            continue
+        (length,) = struct.unpack(">H", data[i + 2:i + 4])
+        if marker in _SOF:
+            h, w = struct.unpack(">HH", data[i + 5:i + 9])
+            return int(w), int(h)
+        if marker == 0xDA or length < 2:  # scan data before any frame header
+            return None
+        i += 2 + length
+    return None
+
+
+def _bmp(data: bytes) -> tuple[int, int] | None:
+    (header,) = struct.unpack("<I", data[14:18])
+    if header == 12:  # OS/2 BITMAPCOREHEADER
+        w, h = struct.unpack("<HH", data[18:22])
+        return int(w), int(h)
+    w, h = struct.unpack("<ii", data[18:26])
+    return abs(int(w)), abs(int(h))
+
+
+def _tiff(data: bytes) -> tuple[int, int] | None:
+    e = "<" if data[:2] == b"II" else ">"
+    (ifd,) = struct.unpack(e + "I", data[4:8])
+    (count,) = struct.unpack(e + "H", data[ifd:ifd + 2])
+    dims: dict[int, int] = {}
+    for k in range(count):
+        entry = data[ifd + 2 + 12 * k: ifd + 14 + 12 * k]
+        tag, kind = struct.unpack(e + "HH", entry[:4])
+        if tag in (256, 257):  # ImageWidth, ImageLength: SHORT (3) or LONG (4)
+            fmt = e + ("H" if kind == 3 else "I")
+            (dims[tag],) = struct.unpack(fmt, entry[8:8 + struct.calcsize(fmt)])
+    if 256 in dims and 257 in dims:
+        return dims[256], dims[257]
+    return None
