@@ -11,8 +11,9 @@ What it guarantees, whatever a client does (``docs/socket-protocol.md``):
   no client can stall the daemon or the others;
 * a connection that sends no request within ``first_request_timeout_s`` is closed, so idle
   connections cannot hold the slots; beyond ``max_clients``, ``estop_reserve`` more connections
-  are admitted to send one ``estop`` or ``stop`` (anything else: -32002, then closed), so a stop
-  always gets through;
+  are admitted to send one ``estop`` or ``stop`` (anything else: -32002, then closed); a new
+  connection evicts the reserve's oldest one that has sent nothing, so a stop always gets
+  through;
 * whatever a line holds, the connection gets a reply or is closed, and its descriptor is
   released: nothing a client sends escapes the connection handler;
 * each request runs as its own task, so an ``estop`` is served while a ``plan`` of the same
@@ -278,7 +279,7 @@ class ControlServer:
         client = Client(cid, writer, peer, self.limits)
         try:
             full = len(self._clients) >= self.limits.max_clients
-            if full and self._reserved() >= self.limits.estop_reserve:
+            if full and not self._make_reserve_room():
                 client.send(jsonrpc.error(None, Code.BUSY, "too many clients"))
                 client.close_after_flush("too many clients")
                 return
@@ -299,8 +300,21 @@ class ControlServer:
             if task is not None:
                 self._handlers.discard(task)
 
-    def _reserved(self) -> int:
-        return sum(1 for c in self._clients.values() if c.reserve)
+    def _make_reserve_room(self) -> bool:
+        """Room in the estop reserve, evicting its oldest connection that sent nothing yet.
+
+        An estop client sends at once, so idle connections cannot keep the reserve full.
+        """
+        reserve = [c for c in self._clients.values() if c.reserve]
+        if len(reserve) < self.limits.estop_reserve:
+            return True
+        idle = [c for c in reserve if c.requests == 0]
+        if not idle:
+            return False
+        oldest = min(idle, key=lambda c: c.connected_at)
+        self._clients.pop(oldest.id, None)
+        oldest.abort("reserve slot taken by a newer connection")
+        return True
 
     async def _read_loop(self, reader: asyncio.StreamReader, client: Client) -> None:
         while not client.closed:
