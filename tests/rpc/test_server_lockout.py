@@ -17,26 +17,12 @@ from typing import Any
 
 import pytest
 from helpers.daemon_helpers import short_tmpdir
+from helpers.hostile import HOSTILE
 
 from graspd.rpc.jsonrpc import Code
 from graspd.rpc.server import Call, ControlServer, Limits, Method
 
 DOCUMENTED = {int(c) for c in Code}
-HOSTILE = [
-    b'{"jsonrpc":"2.0","id":"\\ud800","method":"status"}',
-    b'{"jsonrpc":"2.0","id":1,"method":"\\ud800"}',
-    b'{"jsonrpc":"2.0","id":"\\udfff","method":"estop"}',
-    b'{"jsonrpc":"2.0","id":' + b"9" * 5000 + b',"method":"status"}',
-    b'{"jsonrpc":"2.0","id":1,"method":"status","params":{"x":' + b"[" * 20000 + b"]" * 20000
-    + b"}}",
-    b"[" * 30000,
-    b'{"jsonrpc":"2.0","id":NaN,"method":"status"}',
-    b'{"jsonrpc":"2.0","id":1,"method":"status","params":{"x":Infinity}}',
-    b'{"jsonrpc":"2.0","id":1,"method":"status","params":{"x":1e999}}',
-    b'{"jsonrpc":"2.0","id":1,"method":"status","params":7}',
-    b'{"jsonrpc":"2.0","id":1.5,"method":"status"}',
-    b"\xff\xfe\x00garbage",
-]
 
 
 async def status(call: Call, params: dict[str, Any]) -> Any:
@@ -139,6 +125,7 @@ async def test_a_thousand_hostile_lines_under_a_low_descriptor_limit_leave_estop
         assert await settle_fds(baseline) == baseline
         reply = await exchange(server.path, b'{"jsonrpc":"2.0","id":9,"method":"estop"}')
         assert reply == [{"jsonrpc": "2.0", "id": 9, "result": {"state": "ESTOP"}}]
+        assert estop.count == 1  # HOSTILE[2], a valid estop with a surrogate id, never ran
     finally:
         resource.setrlimit(resource.RLIMIT_NOFILE, (soft, hard))
 
