@@ -48,12 +48,14 @@ class BoardCalibration:
 
 def parse_board(spec: str) -> tuple[int, int]:
     """``"8x6"`` -> (8, 6) inner corners; anything else is an :class:`InputError`."""
-    m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", spec)
+    m = re.fullmatch(r"\s*(\d{1,6})\s*[xX]\s*(\d{1,6})\s*", spec)  # int() of 5000 digits fails
+    shown = spec if len(spec) <= 24 else spec[:21] + "..."
     if not m:
-        raise InputError(f"calibrate: --board {spec!r} is not COLSxROWS (inner corners, e.g. 8x6)")
+        raise InputError(f"calibrate: --board {shown!r} is not COLSxROWS (inner corners, e.g. "
+                         "8x6)")
     cols, rows = int(m.group(1)), int(m.group(2))
     if cols < 2 or rows < 2 or cols > 100 or rows > 100:
-        raise InputError(f"calibrate: --board {spec!r} needs 2 to 100 inner corners each way")
+        raise InputError(f"calibrate: --board {shown!r} needs 2 to 100 inner corners each way")
     return cols, rows
 
 
@@ -85,12 +87,24 @@ def _oriented_grid(grid: Array) -> Array:
     return np.ascontiguousarray(candidates[0][2])
 
 
+MIN_SQUARE_PX = 4  # a chessboard square smaller than this cannot be found
+
+
 def calibrate_board(grey: Grey, cols: int, rows: int, square_mm: float) -> BoardCalibration:
     """Find a ``cols`` x ``rows`` (inner corners) chessboard and fit the homography."""
     if not (square_mm > 0 and math.isfinite(square_mm)):
         raise InputError(f"calibrate: --square-mm must be positive, not {square_mm:g}")
+    h, w = grey.shape
+    need = [MIN_SQUARE_PX * (n + 1) for n in sorted((cols, rows))]
+    small, large = sorted((w, h))
+    if small < need[0] or large < need[1]:
+        raise InputError(f"calibrate: a {w}x{h} image cannot show a board of {cols}x{rows} inner "
+                         f"corners (at least {need[0]}x{need[1]} px: {MIN_SQUARE_PX} px a square)")
     flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
-    found, corners = cv2.findChessboardCorners(grey, (cols, rows), flags=flags)
+    try:
+        found, corners = cv2.findChessboardCorners(grey, (cols, rows), flags=flags)
+    except cv2.error:  # OpenCV's own asserts on degenerate images: no board to be found
+        found = False
     if not found:
         raise InputError(f"calibrate: no chessboard with {cols}x{rows} inner corners found "
                          f"(check --board counts inner corners and the whole board is visible)")
@@ -105,6 +119,5 @@ def calibrate_board(grey: Grey, cols: int, rows: int, square_mm: float) -> Board
         raise InputError("calibrate: the board corners do not determine a homography")
     H = H / H[2, 2]
     residual = np.hypot(*(Calibration(H, 1.0).px_to_mm(px) - mm).T)
-    h, w = grey.shape
     return BoardCalibration(H, local_scale(H, (w / 2, h / 2)), px, mm,
                             float(np.sqrt(np.mean(residual**2))), float(residual.max()))
