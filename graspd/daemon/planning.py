@@ -14,7 +14,10 @@ import asyncio
 import concurrent.futures
 import contextlib
 import multiprocessing
+import os
 import signal
+import threading
+import time
 from collections.abc import Callable
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
@@ -32,7 +35,23 @@ PlanFunction = Callable[[np.ndarray, Config], Plan]
 
 
 def _child_init() -> None:
+    """In the worker: ignore SIGINT, and exit once the daemon is gone (SIGKILL included).
+
+    Its exit also frees multiprocessing's resource tracker, which lives while any process
+    holds its pipe open.
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), name="parent-watch",
+                     daemon=True).start()
+
+
+PARENT_POLL_S = 0.5  # how soon a worker notices its daemon died
+
+
+def _exit_with_parent(parent_pid: int) -> None:
+    while os.getppid() == parent_pid:
+        time.sleep(PARENT_POLL_S)
+    os._exit(0)
 
 
 def _plan_and_json(fn: PlanFunction, image: np.ndarray, cfg: Config
