@@ -8,7 +8,6 @@ import subprocess
 import sys
 import time
 
-
 OWNER = """
 import multiprocessing.resource_tracker as rt, sys, time
 from graspd.daemon.planning import PlannerWorker, _warm_up
