@@ -187,12 +187,12 @@ class SerialHand(Hand):
             except TimeoutError as err:
                 await self._stop_after_failure(link)
                 raise HandTimeoutError(
-                    f"BH8-262: no reply to {what or line.decode().strip()!r} within "
+                    f"BH8-262 on {self.url}: no reply to {_named(line, what)} within "
                     f"{timeout_s:.2f} s") from err
             except ProtocolError as err:
                 await self._stop_after_failure(link)
                 raise ProtocolError(
-                    f"BH8-262: bad reply to {what or line.decode().strip()!r}: {err}") from err
+                    f"BH8-262 on {self.url}: bad reply to {_named(line, what)}: {err}") from err
             except CommunicationError:
                 self._needs_resync = True
                 raise
@@ -399,3 +399,9 @@ class SerialHand(Hand):
         await asyncio.sleep(self.baud_switch_wait_s)
         async with self._lock:
             await self._resync(self.exchange_timeout_s)
+
+
+def _named(line: bytes, what: str) -> str:
+    """The command as sent, and what it is for when that is not obvious: ``'123C' (close)``."""
+    sent = repr(line.decode("ascii", "replace").strip())
+    return f"{sent} ({what})" if what else sent

@@ -124,7 +124,12 @@ class CanHand(Hand):
         if self._executor is None or self._link is None or self._link.closed:
             raise CommunicationError("BH8-280 is not connected")
         loop = asyncio.get_running_loop()
-        return await loop.run_in_executor(self._executor, functools.partial(fn, *args))
+        try:
+            return await loop.run_in_executor(self._executor, functools.partial(fn, *args))
+        except HandError as err:  # the link says which puck; the fault must say which hand
+            if str(err).startswith("BH8-280"):
+                raise
+            raise type(err)(f"BH8-280: {err}") from err
 
     def _table(self) -> codec.PropertyTable:
         if not self._tables:
