@@ -10,9 +10,12 @@ from __future__ import annotations
 import time
 from typing import Any
 
+import pytest
 from helpers.daemon_helpers import action_notes, daemon, wait_state
 
 from graspd.fake.faults import ExchangeFaults
+
+pytestmark = pytest.mark.pty
 
 
 async def test_a_dropped_close_reply_faults_naming_the_command_and_the_port() -> None:

@@ -8,6 +8,8 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 OWNER = """
 import multiprocessing.resource_tracker as rt, sys, time
 from graspd.daemon.planning import PlannerWorker, _warm_up
@@ -29,6 +31,7 @@ def alive(pid: int) -> bool:
         return False
 
 
+@pytest.mark.subprocess
 def test_worker_and_tracker_exit_when_the_daemon_is_killed() -> None:
     owner = subprocess.Popen([sys.executable, "-c", OWNER], stdout=subprocess.PIPE, text=True,
                              env={**os.environ})

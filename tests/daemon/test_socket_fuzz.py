@@ -187,7 +187,7 @@ def test_after_the_fuzzing_no_traceback_and_no_descriptor_left(fuzzed: DaemonThr
     end = time.monotonic() + 10.0
     while fds() > fuzzed.baseline_fds and time.monotonic() < end:
         time.sleep(0.01)
-    assert fds() == fuzzed.baseline_fds
+    assert fds() <= fuzzed.baseline_fds  # (earlier tests' leftovers may close meanwhile)
     assert set(KINDS) == {"request", "notification", "envelope", "not-an-object", "raw-bytes",
                           "hostile"}, KINDS
     text = fuzzed.log.getvalue()

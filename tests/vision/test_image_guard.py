@@ -62,6 +62,7 @@ def test_a_file_over_the_byte_limit_is_refused(tmp_path: Path) -> None:
         read_file(path, "image", max_bytes=1024)
 
 
+@pytest.mark.subprocess
 def test_graspd_plan_refuses_a_bomb_under_a_memory_limit(tmp_path: Path) -> None:
     """Under a 1.5 GiB address-space limit: a one-line error, no traceback, no MemoryError."""
     path = tmp_path / "bomb.png"

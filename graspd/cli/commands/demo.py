@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -24,12 +25,9 @@ from graspd import logs
 from graspd.calibration import Calibration
 from graspd.config import Config, load_config
 from graspd.daemon.executor import Action, Executor, Target
-from graspd.daemon.service import (
-    PlanFunction,
-    default_hand_factory,
-    default_plan_function,
-    pick_configuration,
-)
+from graspd.daemon.methods import pick_configuration
+from graspd.daemon.planning import PlanFunction, default_plan_function
+from graspd.daemon.service import default_hand_factory
 from graspd.drivers.arm import make_arm
 from graspd.errors import GraspdError
 from graspd.fake.scene import build_world, place, scene_source
@@ -77,7 +75,7 @@ class Printer:
     def line(self, text: str) -> None:
         print(f"[{(time.monotonic() - self.t0) * 1000:7.0f} ms] {text}", flush=True)
 
-    def executor_event(self, topic: str, p: dict[str, Any]) -> None:
+    def executor_event(self, topic: str, p: Mapping[str, Any]) -> None:
         if topic != "action":
             return
         if p.get("event") == "step":
