@@ -13,6 +13,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from graspd.config.files import read_regular
 from graspd.config.schema import build, render
 from graspd.config.sections import Config
 from graspd.errors import ConfigError
@@ -31,15 +32,7 @@ def load_config(path: str | Path | None = None,
     """
     data: dict[str, Any] = {}
     if path is not None:
-        p = Path(path)
-        try:
-            data = tomllib.loads(p.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise ConfigError(f"config: no such file {p}") from None
-        except (OSError, UnicodeDecodeError) as err:
-            raise ConfigError(f"config: cannot read {p}: {err}") from None
-        except tomllib.TOMLDecodeError as err:
-            raise ConfigError(f"config: {p} is not valid TOML: {err}") from None
+        data = parse_toml(read_regular(path, "config", MAX_CONFIG_BYTES, ConfigError), path)
     for dotted, value in (overrides or {}).items():
         if value is None:
             continue
@@ -49,6 +42,31 @@ def load_config(path: str | Path | None = None,
             node = node.setdefault(s, {})
         node[key] = value
     return config_from_mapping(data)
+
+
+MAX_CONFIG_BYTES = 1 << 20  # the full commented config is about 12 kB
+
+
+def parse_toml(raw: bytes, path: str | Path) -> dict[str, Any]:
+    """TOML text as a dict; anything tomllib cannot take is a one-line ConfigError.
+
+    Besides bad syntax: a number over Python's 4300-digit int limit (ValueError) and arrays
+    nested past the recursion limit (RecursionError) are refused, not a traceback.
+    """
+    try:
+        return tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"config: {path} is not UTF-8 ({err.reason})") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"config: {path} is not valid TOML: {err}") from None
+    except ValueError as err:
+        raise ConfigError(f"config: {path}: a number is too long ({_head(err)})") from None
+    except RecursionError:
+        raise ConfigError(f"config: {path}: arrays or tables nested too deeply") from None
+
+
+def _head(err: BaseException) -> str:
+    return str(err).split(":")[0]
 
 
 def render_toml(cfg: Config | None = None) -> str:

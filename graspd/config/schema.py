@@ -20,9 +20,11 @@ from graspd.checks import Bound, is_number, out_of_range
 from graspd.errors import ConfigError
 
 
-def opt(default: Any, doc: str, lo: float | None = None, hi: float | None = None) -> Any:
-    """A config field with its one-line doc and its allowed range (a ``Literal`` hint: choices)."""
-    meta = {"doc": doc, "lo": lo, "hi": hi}
+def opt(default: Any, doc: str, lo: float | None = None, hi: float | None = None, *,
+        lengths: tuple[int, ...] | None = None) -> Any:
+    """A config field with its one-line doc and its allowed range (a ``Literal`` hint: choices);
+    ``lengths``: the lengths a list may have."""
+    meta = {"doc": doc, "lo": lo, "hi": hi, "lengths": lengths}
     if isinstance(default, list | dict):
         return field(default_factory=lambda: type(default)(default), metadata=meta)
     return field(default=default, metadata=meta)
@@ -38,40 +40,54 @@ def check_value(key: str, f: dataclasses.Field[Any], hint: Any, value: Any) -> A
     origin = typing.get_origin(hint)
     if hint is bool:
         if not isinstance(value, bool):
-            raise ConfigError(f"config: {key} must be true or false, not {value!r}")
+            raise ConfigError(f"config: {key} must be true or false, not {_shown(value)}")
     elif hint is int:
         if not (is_number(value) and isinstance(value, int)):
-            raise ConfigError(f"config: {key} must be an integer, not {value!r}")
+            raise ConfigError(f"config: {key} must be an integer, not {_shown(value)}")
     elif hint is float:
         if not is_number(value):
-            raise ConfigError(f"config: {key} must be a number, not {value!r}")
-        value = float(value)
+            raise ConfigError(f"config: {key} must be a number, not {_shown(value)}")
+        try:
+            value = float(value)
+        except OverflowError:
+            raise ConfigError(f"config: {key} is too large for a number") from None
         if not math.isfinite(value):
-            raise ConfigError(f"config: {key} must be finite, not {value!r}")
+            raise ConfigError(f"config: {key} must be finite, not {_shown(value)}")
     elif hint is str or choices_of(hint) is not None:
         if not isinstance(value, str):
-            raise ConfigError(f"config: {key} must be a string, not {value!r}")
+            raise ConfigError(f"config: {key} must be a string, not {_shown(value)}")
     elif origin is list:
         if not isinstance(value, list):
-            raise ConfigError(f"config: {key} must be a list, not {value!r}")
+            raise ConfigError(f"config: {key} must be a list, not {_shown(value)}")
+        lengths = f.metadata.get("lengths")
+        if lengths is not None and len(value) not in lengths:
+            raise ConfigError(f"config: {key} must have {' or '.join(map(str, lengths))} "
+                              f"elements, not {len(value)}")
         (inner,) = typing.get_args(hint)
-        value = [check_value(f"{key}[{i}]", f, inner, v) for i, v in enumerate(value)]
+        inner_field = dataclasses.field(metadata={**f.metadata, "lengths": None})
+        value = [check_value(f"{key}[{i}]", inner_field, inner, v) for i, v in enumerate(value)]
     elif origin is dict:
         if not isinstance(value, dict):
-            raise ConfigError(f"config: {key} must be a table, not {value!r}")
+            raise ConfigError(f"config: {key} must be a table, not {_shown(value)}")
     elif isinstance(hint, types.UnionType | typing._UnionGenericAlias):  # type: ignore[attr-defined]
         # Only "X | None" is used; TOML has no null, so a present value is an X.
         (inner,) = [a for a in typing.get_args(hint) if a is not type(None)]
         value = check_value(key, f, inner, value)
     lo, hi, choices = f.metadata.get("lo"), f.metadata.get("hi"), choices_of(hint)
     if choices is not None and value not in choices:
-        raise ConfigError(f"config: {key} = {value!r} is not one of {', '.join(choices)}")
+        raise ConfigError(f"config: {key} = {_shown(value)} is not one of {', '.join(choices)}")
     side = out_of_range(value, lo, hi)
     if side is Bound.BELOW:
-        raise ConfigError(f"config: {key} = {value!r} is below its minimum {lo:g}")
+        raise ConfigError(f"config: {key} = {_shown(value)} is below its minimum {lo:g}")
     if side is Bound.ABOVE:
-        raise ConfigError(f"config: {key} = {value!r} is above its maximum {hi:g}")
+        raise ConfigError(f"config: {key} = {_shown(value)} is above its maximum {hi:g}")
     return value
+
+
+def _shown(value: Any) -> str:
+    """``repr(value)``, cut to one short line (a 4000-digit number is not a message)."""
+    text = repr(value)
+    return text if len(text) <= 40 else f"{text[:30]}... ({len(text)} characters)"
 
 
 def build(cls: type[Any], table: Mapping[str, Any], where: str = "") -> Any:

@@ -34,6 +34,9 @@ class VisionConfig:
     min_hole_area_mm2: float = opt(10.0, "holes smaller than this are filled", 0, 1e7)
     subpixel: bool = opt(True, "refine contour points to the grey-level edge")
     max_image_px: int = opt(4096, "larger images are downscaled to this longest side", 64, 20000)
+    max_input_mpx: float = opt(
+        40.0, "images of more megapixels are refused before decoding (decompression bombs)",
+        0.01, 1000)
 
 
 @dataclass(frozen=True)
@@ -41,9 +44,15 @@ class CalibrationConfig:
     """Pixels to table millimetres."""
 
     mm_per_px: float = opt(0.5, "uniform scale, millimetres per pixel", 1e-4, 1e3)
-    origin_px: list[float] = opt([0.0, 0.0], "pixel that is the table origin")
+    origin_px: list[float] = opt([0.0, 0.0], "pixel that is the table origin", lengths=(2,))
     homography: list[list[float]] = opt(
-        [], "3x3 image-to-table homography (mm); empty = use mm_per_px and origin_px")
+        [], "3x3 image-to-table homography (mm); empty = use mm_per_px and origin_px",
+        lengths=(0, 3))
+
+    def validate(self) -> None:
+        if any(len(row) != 3 for row in self.homography):
+            raise ConfigError("config: calibration.homography must be 3 rows of 3 numbers, not "
+                              f"rows of {', '.join(str(len(r)) for r in self.homography)}")
 
 
 @dataclass(frozen=True)
@@ -230,7 +239,8 @@ class SceneConfig:
     width_px: int = opt(640, "rendered image width", 32, 8192)
     height_px: int = opt(480, "rendered image height", 32, 8192)
     place_mm: list[float] = opt(
-        [], "table point [x, y] where the sample's centroid goes; empty = the middle of the view")
+        [], "table point [x, y] where the sample's centroid goes; empty = the middle of the view",
+        lengths=(0, 2))
     rotate_deg: float = opt(0.0, "rotation of the sample about its centroid", -360, 360)
     noise_grey: float = opt(2.0, "sensor noise sigma in grey levels (0 = a clean render)", 0, 64)
     seed: int = opt(0, "noise generator seed (a given seed renders the same frames)", 0, 2**31)
@@ -246,7 +256,8 @@ class ArmConfig:
     turn_speed_deg_s: float = opt(180.0, "fake arm: wrist rotation speed", 1, 5000)
     tick_s: float = opt(0.02, "fake arm: interval between palm pose updates", 0.001, 1)
     home_mm: list[float] = opt([0.0, 0.0, 250.0],
-                               "palm pose [x, y, z] the arm starts at and retracts to")
+                               "palm pose [x, y, z] the arm starts at and retracts to",
+                               lengths=(3,))
     approach_height_mm: float = opt(
         150.0, "palm height above the table where the wrist is aligned, before descending",
         0, 2000)
@@ -285,8 +296,8 @@ class DaemonConfig:
 
     socket: str = opt("/run/graspd/graspd.sock", "control socket path (~ and $VARS expanded)")
     operator_group: str = opt(
-        "graspd", "group whose members may move the hand and write properties (uid 0 and the "
-        "daemon's own uid may too)")
+        "graspd-operator", "group whose members may move the hand and write properties (uid 0 "
+        "and the daemon's own uid may too); the socket's own group may only connect and read")
     planning: Literal["on_demand", "continuous"] = opt(
         "on_demand", "plan when asked, or on every new frame while idle")
     planner_worker: Literal["process", "thread"] = opt(
@@ -298,7 +309,12 @@ class DaemonConfig:
                                 0, 86400)
     require_hand_at_start: bool = opt(
         True, "exit with an error when the hand cannot be initialised at start (else FAULT)")
-    max_clients: int = opt(128, "connections beyond this are refused", 1, 10000)
+    max_clients: int = opt(128, "connections beyond this go to the estop reserve", 1, 10000)
+    estop_reserve: int = opt(
+        8, "connections beyond max_clients that may send one estop or stop", 1, 1000)
+    first_request_timeout_s: float = opt(
+        10.0, "a connection that sends no request for this long after connecting is closed",
+        0.1, 3600)
     max_line_bytes: int = opt(65536, "longest request line; longer ones close the connection",
                               256, 16777216)
     client_queue_max: int = opt(256, "outgoing messages queued per client before it is dropped",
@@ -311,6 +327,10 @@ class DaemonConfig:
     request_timeout_s: float = opt(60.0, "deadline of any one request (plan included)",
                                    0.1, 3600)
     log_level: Literal["debug", "info", "warning", "error"] = opt("info", "least level logged")
+
+    def validate(self) -> None:
+        if "\0" in self.socket:
+            raise ConfigError("config: daemon.socket must not contain a NUL character")
 
 
 @dataclass(frozen=True)

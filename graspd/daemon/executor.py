@@ -251,10 +251,10 @@ class Executor:
         """Open the link afresh (a reset after a fault may follow an unplug)."""
         await self.hand.reconnect()  # every exchange in it has the driver's own deadline
 
-    async def shutdown(self) -> None:
-        """Stop everything and close the links (service exit)."""
+    async def shutdown(self) -> list[str]:
+        """Stop everything and close the links (service exit); what failed to stop, if any."""
         await self._cancel_task()
-        await self._stop_all()
+        failed = await self._stop_all()
         with contextlib.suppress(HandError, ArmError, TimeoutError):
             async with asyncio.timeout(self.cfg.stop_timeout_s):
                 await self.hand.disconnect()
@@ -262,6 +262,7 @@ class Executor:
             async with asyncio.timeout(self.cfg.stop_timeout_s):
                 await self.arm.close()
         self._set(State.DISCONNECTED, "shut down")
+        return failed
 
     # -- requests ---------------------------------------------------------------------------
 
@@ -631,16 +632,22 @@ class Executor:
         self._set(State.FAULT, f"{failed_in.value}: {reason}", action=self.action)
         self._finish_running(Verdict.FAILED, f"fault in {failed_in.value}: {reason}")
 
-    async def _stop_all(self) -> None:
-        """Stop hand and arm concurrently, each under the stop deadline; never raises."""
-        async def one(what: str, call: Callable[[], Awaitable[None]]) -> None:
+    async def _stop_all(self) -> list[str]:
+        """Stop hand and arm concurrently, each under the stop deadline; never raises.
+
+        Returns what failed ("hand: why", "arm: why"), empty when both stopped.
+        """
+        async def one(what: str, call: Callable[[], Awaitable[None]]) -> str | None:
             try:
                 async with asyncio.timeout(self.cfg.stop_timeout_s):
                     await call()
             except (GraspdError, TimeoutError, OSError) as err:
                 log.error("stop_failed", what=what, error=_why(err))
+                return f"{what}: {_why(err) if str(err) else 'no answer in time'}"
+            return None
 
-        await asyncio.gather(one("hand", self.hand.stop), one("arm", self.arm.stop))
+        results = await asyncio.gather(one("hand", self.hand.stop), one("arm", self.arm.stop))
+        return [r for r in results if r is not None]
 
     def _cancel_nowait(self) -> None:
         if self._task is not None and not self._task.done():

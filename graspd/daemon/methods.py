@@ -54,7 +54,6 @@ class SocketMethods:
 
     def __init__(self, svc: Service) -> None:
         self.svc = svc
-        self._operator_gid, self._operator_members = _group(svc.cfg.daemon.operator_group)
 
     def table(self) -> dict[str, Method]:
         motor = Param((int, type(None)), lo=1, hi=4, doc="1-3 fingers, 4 spread, null global")
@@ -88,16 +87,21 @@ class SocketMethods:
                 "topics": list(TOPICS)}
 
     def authorize(self, peer: Peer) -> bool:
-        """Operator rights: uid 0, the daemon's own uid, or the operator group (primary or not)."""
+        """Operator rights: uid 0, the daemon's own uid, or the operator group (primary or not).
+
+        The group is looked up on every call (only operator requests ask), so a user removed
+        from it loses the rights at once, without a restart.
+        """
         if peer.uid in (0, os.getuid()):
             return True
-        if self._operator_gid is not None and peer.gid == self._operator_gid:
+        gid, members = _group(self.svc.cfg.daemon.operator_group)
+        if gid is not None and peer.gid == gid:
             return True
         try:
             name = pwd.getpwuid(peer.uid).pw_name
         except KeyError:
             return False
-        return name in self._operator_members
+        return name in members
 
     def error_reply(self, err: Exception) -> RpcError | None:
         """The code and message for a handler's exception; None: not ours (the server's own).

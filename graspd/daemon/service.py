@@ -8,7 +8,8 @@ Life of ``graspd run`` (as ``systemd/graspd.service`` runs it: ``Type=notify``, 
 
     bind the socket (0660) -> start the frame source -> initialise the hand (INITIALIZING)
     -> READY=1 (STATUS= says IDLE or FAULT) -> serve until SIGTERM / SIGINT
-    -> STOPPING=1 -> stop and disconnect the hand and arm -> close the socket -> exit 0
+    -> STOPPING=1 -> stop and disconnect the hand and arm -> STATUS= says whether they stopped
+    -> close the socket -> exit 0, or 1 when the hand or the arm did not stop
 
 * Planning runs in one worker process (or thread: ``daemon.planner_worker``), so the event
   loop keeps serving (an ``estop`` included) while a plan is computed; concurrent ``plan``
@@ -94,7 +95,8 @@ class Service:
             self.frames: FrameSource = scene_source(self.world, sample, cfg.camera, cfg.scene,
                                                     self.cal)
         else:
-            self.frames = make_source(cfg.camera, cfg.vision.max_image_px)
+            self.frames = make_source(cfg.camera, cfg.vision.max_image_px,
+                                      cfg.vision.max_input_mpx)
         self.hand: Hand = hand_factory(cfg, self.world)
         self.arm: Arm = make_arm(cfg.arm, self.world)
         self.executor = Executor(self.hand, self.arm, cfg.executor, cfg.arm, cfg.hand,
@@ -107,7 +109,7 @@ class Service:
             authorize=self.methods.authorize, errors=self.methods.error_reply,
             limits=Limits(d.max_clients, d.max_line_bytes, d.client_queue_max,
                           d.client_write_timeout_s, d.max_inflight, d.max_errors_per_client,
-                          d.request_timeout_s))
+                          d.request_timeout_s, d.first_request_timeout_s, d.estop_reserve))
         self.started = time.monotonic()
         self.loop_lag_ms: LoopLag = {"last": 0.0, "max": 0.0, "max_while_planning": 0.0}
         self.planner = PlannerWorker(d.planner_worker, plan_function)
@@ -124,7 +126,8 @@ class Service:
         self._stop.set()
 
     async def run(self) -> int:
-        """Serve until SIGTERM/SIGINT and return 0; a failed start raises its GraspdError."""
+        """Serve until SIGTERM/SIGINT; 0, or 1 if the final stop failed. A failed start raises
+        its GraspdError."""
         loop = asyncio.get_running_loop()
         # The planner thread holds the GIL in its pure-Python stretches; a short switch
         # interval hands it back to the event loop sooner (loop lag while planning).
@@ -134,7 +137,9 @@ class Service:
             with contextlib.suppress(NotImplementedError, RuntimeError):
                 loop.add_signal_handler(signum, self.request_stop)
         tasks: list[asyncio.Task[None]] = []
+        failed: list[str] = []
         try:
+            check_descriptors(self.cfg.daemon.max_clients + self.cfg.daemon.estop_reserve)
             await self._bind()
             self.planner.start()
             self.frames.start()
@@ -147,27 +152,33 @@ class Service:
             await asyncio.wait({init, stop}, return_when=asyncio.FIRST_COMPLETED)
             if not init.done():  # SIGTERM during HI: shutdown() below cancels it
                 init.cancel()
-                return 0
-            stop.cancel()
-            if not init.result() and self.cfg.daemon.require_hand_at_start:
-                raise GraspdError(f"hand: {self.executor.reason}")
-            tasks.append(asyncio.create_task(self.planning.continuous(), name="planner"))
-            sd_notify.ready(self._status_line())
-            log.info("ready", socket=str(self.socket), state=self.executor.state.value,
-                     hand=self.hand.model, fake=self.cfg.hand.fake,
-                     camera=self.frames.name, planning=self.cfg.daemon.planning)
-            await self._stop.wait()
+            else:
+                stop.cancel()
+                if not init.result() and self.cfg.daemon.require_hand_at_start:
+                    raise GraspdError(f"hand: {self.executor.reason}")
+                tasks.append(asyncio.create_task(self.planning.continuous(), name="planner"))
+                sd_notify.ready(self._status_line())
+                log.info("ready", socket=str(self.socket), state=self.executor.state.value,
+                         hand=self.hand.model, fake=self.cfg.hand.fake,
+                         camera=self.frames.name, planning=self.cfg.daemon.planning)
+                await self._stop.wait()
         except GraspdError as err:
             log.error("start_failed", error=str(err))
             raise
         finally:
-            sd_notify.stopping("stopping: hand stopped, socket closing")
+            sd_notify.stopping("stopping: stopping the hand and the arm")
             log.info("stopping")
             for t in tasks:
                 t.cancel()
             await asyncio.gather(*tasks, return_exceptions=True)
-            await self.executor.shutdown()
-            log.info("hand_stopped", state=self.executor.state.value)
+            failed = await self.executor.shutdown()
+            if failed:
+                log.error("stop_incomplete", failed=failed)
+                sd_notify.status("stopping: STOP FAILED (" + "; ".join(failed) + "), socket "
+                                 "closing")
+            else:
+                log.info("hand_stopped", state=self.executor.state.value)
+                sd_notify.status("stopping: hand and arm stopped, socket closing")
             self.frames.stop(join_s=0.5)
             await self.server.close()
             self.planner.close()
@@ -176,7 +187,7 @@ class Service:
                     loop.remove_signal_handler(signum)
             sys.setswitchinterval(switch_s)
             log.info("stopped")
-        return 0
+        return 1 if failed else 0
 
     async def _bind(self) -> None:
         """Start the control server; a socket that cannot be bound fails the start."""
@@ -253,3 +264,22 @@ class Service:
         if self.frames.fault:
             parts.append(f"camera fault: {self.frames.fault}")
         return ", ".join(parts)
+
+
+DESCRIPTOR_HEADROOM = 64  # hand, camera, planner pipes, logs, the listening socket, ...
+
+
+def check_descriptors(sockets: int) -> None:
+    """Raise RLIMIT_NOFILE's soft limit as far as needed (up to the hard one), else refuse to
+    start: ``sockets`` clients must never meet EMFILE (accept would fail, estop included)."""
+    import resource
+
+    need = sockets + DESCRIPTOR_HEADROOM
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    if soft != resource.RLIM_INFINITY and soft < need:
+        if hard != resource.RLIM_INFINITY and hard < need:
+            raise GraspdError(f"daemon: {sockets} client sockets (max_clients + estop_reserve) "
+                              f"need {need} descriptors; RLIMIT_NOFILE allows {hard} "
+                              "(raise LimitNOFILE or lower daemon.max_clients)")
+        resource.setrlimit(resource.RLIMIT_NOFILE, (need, hard))
+

@@ -31,6 +31,7 @@ from graspd import logs
 from graspd.calibration import Calibration
 from graspd.config import CameraConfig
 from graspd.errors import CameraError, GraspdError, InputError, SourceEnded
+from graspd.vision.header import MAX_INPUT_MPX
 from graspd.vision.io import read_image, to_grey
 from graspd.vision.render import render_polygons
 
@@ -295,23 +296,25 @@ class ReplayGrabber(Grabber):
     """Image files in name order, looping (or ending) after the last."""
 
     def __init__(self, files: Sequence[Path], loop: bool = True, max_image_px: int = 4096,
-                 name: str = "replay") -> None:
+                 name: str = "replay", max_input_mpx: float = MAX_INPUT_MPX) -> None:
         if not files:
             raise CameraError(f"{name}: no image files to replay")
         self.files = list(files)
         self.loop = loop
         self.max_image_px = max_image_px
+        self.max_input_mpx = max_input_mpx
         self.name = name
         self._next = 0
 
     @classmethod
-    def from_spec(cls, spec: str, loop: bool = True, max_image_px: int = 4096) -> ReplayGrabber:
+    def from_spec(cls, spec: str, loop: bool = True, max_image_px: int = 4096,
+                  max_input_mpx: float = MAX_INPUT_MPX) -> ReplayGrabber:
         if not spec:
             raise CameraError("replay: camera.replay is empty (a directory or a glob of images)")
         files = replay_files(spec)
         if not files:
             raise CameraError(f"replay: no image files match {spec!r}")
-        return cls(files, loop, max_image_px, name=f"replay {spec}")
+        return cls(files, loop, max_image_px, name=f"replay {spec}", max_input_mpx=max_input_mpx)
 
     def grab(self) -> tuple[Grey, str] | None:
         if self._next >= len(self.files):
@@ -321,7 +324,7 @@ class ReplayGrabber(Grabber):
         path = self.files[self._next]
         self._next += 1
         try:
-            img = read_image(path, self.max_image_px)
+            img = read_image(path, self.max_image_px, self.max_input_mpx)
         except InputError as err:
             raise CameraError(str(err)) from err
         return img.grey, str(path)
@@ -354,14 +357,16 @@ class SceneGrabber(Grabber):
         return img, self.name
 
 
-def make_source(cam: CameraConfig, max_image_px: int = 4096) -> FrameSource:
+def make_source(cam: CameraConfig, max_image_px: int = 4096,
+                max_input_mpx: float = MAX_INPUT_MPX) -> FrameSource:
     """The camera or replay source the config names (``graspd.fake.scene`` makes the scene one)."""
     grabber: Grabber
     if cam.source == "camera":
         grabber = CameraGrabber(cam.device, cam.width_px, cam.height_px, cam.auto_exposure,
                                 cam.exposure, max_image_px)
     elif cam.source == "replay":
-        grabber = ReplayGrabber.from_spec(cam.replay, cam.replay_loop, max_image_px)
+        grabber = ReplayGrabber.from_spec(cam.replay, cam.replay_loop, max_image_px,
+                                          max_input_mpx)
     else:
         raise CameraError("scene: the synthetic scene is made by graspd.fake.scene.scene_source")
     return FrameSource(grabber, rate_hz=cam.rate_hz, frame_timeout_s=cam.frame_timeout_s)

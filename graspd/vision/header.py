@@ -1,9 +1,9 @@
 """Image files checked before decoding: a regular file, of bounded size, of bounded pixel count.
 
 A few kilobytes of PNG can declare 30000 x 30000 pixels; decoding it (and converting it to
-float) would allocate tens of GiB. So the file is opened without blocking (a FIFO or a device
-would hang a plain read), refused unless it is a regular file under ``MAX_FILE_BYTES``, and its
-width and height are read from the header (PNG IHDR, JPEG SOFn, BMP info header, TIFF IFD0)
+float) would allocate tens of GiB. So the file is read as a bounded regular file
+(:func:`graspd.config.files.read_regular`: no FIFO, no device, at most ``MAX_FILE_BYTES``), and
+its width and height are read from the header (PNG IHDR, JPEG SOFn, BMP info header, TIFF IFD0)
 and refused above the pixel limit, all before OpenCV sees a byte. A format whose header is not
 recognised is left to the decoder, whose own pixel cap (OpenCV's ``CV_IO_MAX_IMAGE_PIXELS``,
 2**30) still applies.
@@ -11,14 +11,13 @@ recognised is left to the decoder, whose own pixel cap (OpenCV's ``CV_IO_MAX_IMA
 
 from __future__ import annotations
 
-import os
-import stat
 import struct
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
+from graspd.config.files import read_regular
 from graspd.errors import InputError
 
 MAX_FILE_BYTES = 512 * 2**20  # no camera frame or sample comes near; /dev/zero would
@@ -27,42 +26,9 @@ MAX_INPUT_MPX = 40.0  # vision.max_input_mpx's default
 
 def read_checked_image(path: Path, max_input_mpx: float = MAX_INPUT_MPX) -> NDArray[np.uint8]:
     """The bytes of an image file, refused unless regular, bounded and within the pixel limit."""
-    data = read_file(path, "image")
+    data = read_regular(path, "image", MAX_FILE_BYTES)
     check_pixels(data, round(max_input_mpx * 1e6), f"image: {path}")
     return np.frombuffer(data, dtype=np.uint8)
-
-
-def read_file(path: str | Path, what: str, max_bytes: int = MAX_FILE_BYTES) -> bytes:
-    """The bytes of a regular file of at most ``max_bytes``; anything else a one-line error.
-
-    Opened with O_NONBLOCK so that a FIFO with no writer is refused instead of blocking.
-    """
-    p = Path(path)
-    try:
-        fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
-    except FileNotFoundError:
-        raise InputError(f"{what}: no such file {p}") from None
-    except IsADirectoryError:
-        raise InputError(f"{what}: {p} is a directory, not a file") from None
-    except OSError as err:
-        raise InputError(f"{what}: cannot read {p}: {err.strerror or err}") from None
-    try:
-        st = os.fstat(fd)
-        if stat.S_ISDIR(st.st_mode):
-            raise InputError(f"{what}: {p} is a directory, not a file")
-        if not stat.S_ISREG(st.st_mode):
-            raise InputError(f"{what}: {p} is not a regular file (a FIFO, socket or device)")
-        if st.st_size > max_bytes:
-            raise InputError(f"{what}: {p} is {st.st_size} bytes, over the {max_bytes} limit")
-        with os.fdopen(fd, "rb", closefd=False) as f:
-            data = f.read(max_bytes + 1)
-    except OSError as err:
-        raise InputError(f"{what}: cannot read {p}: {err.strerror or err}") from None
-    finally:
-        os.close(fd)
-    if len(data) > max_bytes:  # grew while we read
-        raise InputError(f"{what}: {p} is over the {max_bytes}-byte limit")
-    return data
 
 
 def image_size(data: bytes) -> tuple[int, int] | None:

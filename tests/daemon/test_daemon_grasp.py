@@ -94,8 +94,9 @@ async def test_estop_during_the_close_latches_until_reset() -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize("model", ["bh8-262", "bh8-280"])
 async def test_hand_unplugged_during_the_close(model: str) -> None:
-    async with daemon(model, **{"hand.fake_speed": 2.0, "hand.exchange_timeout_s": 0.2}) \
-            as (svc, c):
+    # The hand is gone at exit, so the final stop fails and the daemon exits 1 saying so.
+    async with daemon(model, exit_code=1,
+                      **{"hand.fake_speed": 2.0, "hand.exchange_timeout_s": 0.2}) as (svc, c):
         await c.call("plan")
         await c.call("subscribe", {"topics": ["state"]})
         started = await c.call("execute", {})
@@ -240,7 +241,8 @@ async def test_a_grasp_with_the_external_arm_controller() -> None:
             await c.close()
         finally:
             svc.request_stop()
-            assert await asyncio.wait_for(task, 15.0) == 0
+            # The faulted controller refuses the final stop: the daemon exits 1, saying so.
+            assert await asyncio.wait_for(task, 15.0) == 1
             await ctl.close()
 
 

@@ -209,8 +209,10 @@ def daemon_overrides(socket_path: Path, model: str) -> dict[str, Any]:
 
 
 @contextlib.asynccontextmanager
-async def daemon(model: str, **extra: Any) -> AsyncIterator[tuple[Service, RpcClient]]:
-    """An all-fake daemon in this event loop (its log on the process's stderr, not stdout)."""
+async def daemon(model: str, exit_code: int = 0, **extra: Any
+                 ) -> AsyncIterator[tuple[Service, RpcClient]]:
+    """An all-fake daemon in this event loop (its log on the process's stderr, not stdout);
+    ``exit_code``: what its run must return (1: the test leaves a hand that cannot stop)."""
     logs.setup("info", json_lines=True, stream=sys.__stderr__)
     with short_tmpdir() as d:
         cfg = load_config(None, {**daemon_overrides(d / "g.sock", model), **extra})
@@ -230,7 +232,7 @@ async def daemon(model: str, **extra: Any) -> AsyncIterator[tuple[Service, RpcCl
                 await client.close()
         finally:
             svc.request_stop()
-            assert await asyncio.wait_for(task, 15.0) == 0
+            assert await asyncio.wait_for(task, 15.0) == exit_code
 
 
 async def action_notes(client: RpcClient, action: int, timeout_s: float = 20.0

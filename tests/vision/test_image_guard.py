@@ -13,8 +13,9 @@ import cv2
 import numpy as np
 import pytest
 
+from graspd.config.files import read_regular
 from graspd.errors import InputError
-from graspd.vision.header import image_size, read_file
+from graspd.vision.header import image_size
 from graspd.vision.io import read_image
 
 
@@ -52,14 +53,14 @@ def test_a_fifo_is_refused_not_waited_on(tmp_path: Path) -> None:
 
 def test_a_device_is_refused() -> None:
     with pytest.raises(InputError, match="not a regular file"):
-        read_file("/dev/zero", "image")
+        read_regular("/dev/zero", "image", 1024)
 
 
 def test_a_file_over_the_byte_limit_is_refused(tmp_path: Path) -> None:
     path = tmp_path / "big.png"
     path.write_bytes(b"\0" * 2048)
-    with pytest.raises(InputError, match="over the 1024 limit"):
-        read_file(path, "image", max_bytes=1024)
+    with pytest.raises(InputError, match="over the 1024-byte limit"):
+        read_regular(path, "image", 1024)
 
 
 @pytest.mark.subprocess

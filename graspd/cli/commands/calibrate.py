@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     config_path = Path(args.config) if args.config else None
     exists = config_path is not None and config_path.exists()
     cfg = load_config(config_path if exists or not args.write else None)  # --write may create
-    loaded = read_image(args.image, cfg.vision.max_image_px)
+    loaded = read_image(args.image, cfg.vision.max_image_px, cfg.vision.max_input_mpx)
     for note in loaded.notes:
         print(note)
     fit = calibrate_board(loaded.grey, cols, rows, args.square_mm)

@@ -63,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
     if args.top is not None and args.top < 0:
         raise InputError(f"plan: --top must be 0 or more, not {args.top}")
     cfg = load_config(args.config, overrides)
-    loaded = read_image(path, cfg.vision.max_image_px)
+    loaded = read_image(path, cfg.vision.max_image_px, cfg.vision.max_input_mpx)
     cal = loaded.calibration_for(Calibration.from_config(cfg.calibration))
     plan = plan_image(loaded.grey, cfg, path=str(path), calibration=cal, keep_all=args.all)
     plan.notes[:0] = loaded.notes
