@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from graspd.config.files import write_atomic
 from graspd.draw.hand import draw_configurations
 from graspd.errors import InputError
 from graspd.plan import Plan
@@ -69,10 +70,7 @@ def write_annotated(path: str | Path, image: NDArray[np.generic], plan: Plan, **
     if not ok:
         raise InputError(f"annotate: cannot encode an image as {p.suffix or '(no extension)'}"
                          f" for {p}; use .png or .jpg")
-    try:
-        p.write_bytes(data.tobytes())
-    except OSError as err:
-        raise InputError(f"annotate: cannot write {p}: {err.strerror or err}") from None
+    write_atomic(p, data.tobytes(), "annotate")
 
 
 def to_bgr(image: NDArray[np.generic]) -> Image:

@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 
 from graspd.config import load_config
+from graspd.config.files import write_atomic
 from graspd.errors import InputError
 
 
@@ -65,7 +65,4 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _write(path: str, text: str) -> None:
-    try:
-        Path(path).write_text(text, encoding="utf-8")
-    except OSError as err:
-        raise InputError(f"bench: cannot write {path}: {err.strerror or err}") from err
+    write_atomic(path, text, "bench")

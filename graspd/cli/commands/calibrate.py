@@ -11,9 +11,7 @@ old file, so a failed write changes nothing.
 from __future__ import annotations
 
 import argparse
-import os
 import re
-import tempfile
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from graspd.config import config_from_mapping, load_config
+from graspd.config.files import write_atomic
 from graspd.errors import ConfigError, InputError
 from graspd.vision.calibrate import calibrate_board, parse_board
 from graspd.vision.io import read_image
@@ -100,20 +99,8 @@ def write_calibration(path: Path, H: np.ndarray, mm_per_px: float) -> None:
 
 
 def _replace_file(path: Path, text: str) -> None:
-    """Write ``text`` to a temporary file beside ``path`` and rename it over ``path``."""
-    try:
-        mode = path.stat().st_mode & 0o777 if path.exists() else 0o644
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent or Path("."))
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as f:
-                f.write(text)
-            os.chmod(tmp, mode)
-            os.replace(tmp, path)
-        except BaseException:
-            os.unlink(tmp)
-            raise
-    except OSError as err:
-        raise InputError(f"calibrate: cannot write {path}: {err.strerror or err}") from None
+    """Replace ``path`` by ``text``: fsync'd temporary file, rename, fsync'd directory."""
+    write_atomic(path, text, "calibrate")
 
 
 # -- a careful rewrite of one TOML table's plain assignments ----------------------------------

@@ -24,6 +24,7 @@ import numpy as np
 from graspd import logs
 from graspd.calibration import Calibration
 from graspd.config import Config, load_config
+from graspd.config.files import write_atomic
 from graspd.daemon.executor import Action, Executor, Target
 from graspd.daemon.methods import pick_configuration
 from graspd.daemon.planning import PlanFunction, default_plan_function
@@ -203,10 +204,7 @@ def write_picture(out: str | None, image: np.ndarray, plan: Plan, config: Config
     ok, data = cv2.imencode(Path(out).suffix or ".png", canvas)
     if not ok:
         raise GraspdError(f"demo: cannot encode {out}; use .png or .jpg")
-    try:
-        Path(out).write_bytes(data.tobytes())
-    except OSError as err:
-        raise GraspdError(f"demo: cannot write {out}: {err.strerror or err}") from None
+    write_atomic(out, data.tobytes(), "demo")
     pr.line(f"picture: {out}")
 
 
