@@ -35,7 +35,7 @@ class VisionConfig:
     subpixel: bool = opt(True, "refine contour points to the grey-level edge")
     max_image_px: int = opt(4096, "larger images are downscaled to this longest side", 64, 20000)
     max_input_mpx: float = opt(
-        40.0, "images of more megapixels are refused before decoding (decompression bombs)",
+        25.0, "images of more megapixels are refused before decoding (decompression bombs)",
         0.01, 1000)
 
 

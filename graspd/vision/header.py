@@ -21,7 +21,7 @@ from graspd.config.files import read_regular
 from graspd.errors import InputError
 
 MAX_FILE_BYTES = 512 * 2**20  # no camera frame or sample comes near; /dev/zero would
-MAX_INPUT_MPX = 40.0  # vision.max_input_mpx's default
+MAX_INPUT_MPX = 25.0  # vision.max_input_mpx's default
 
 
 def read_checked_image(path: Path, max_input_mpx: float = MAX_INPUT_MPX) -> NDArray[np.uint8]:
@@ -54,7 +54,7 @@ def check_pixels(data: bytes, max_pixels: int, what: str) -> None:
         return
     w, h = size
     if w * h > max_pixels:
-        raise InputError(f"{what}: {w}x{h} pixels ({w * h / 1e6:.1f} Mpx) is over the limit of "
+        raise InputError(f"{what}: {w}x{h} pixels ({w * h / 1e6:.2f} Mpx) is over the limit of "
                          f"{max_pixels / 1e6:g} Mpx (vision.max_input_mpx); refused before "
                          "decoding")
 
