@@ -50,7 +50,7 @@ from graspd.daemon.wire import ActionEvent, LoopLag, StateChange
 from graspd.drivers.api import Hand
 from graspd.drivers.arm import Arm, make_arm
 from graspd.drivers.camera import FrameSource, make_source
-from graspd.errors import GraspdError
+from graspd.errors import GraspdError, InputError
 from graspd.fake.scene import build_world, scene_source
 from graspd.fake.world import World
 from graspd.rpc.server import BindError, Client, ControlServer, Limits
@@ -73,8 +73,18 @@ def needs_world(cfg: Config) -> bool:
     return cfg.hand.fake or cfg.arm.kind == "fake" or cfg.camera.source == "scene"
 
 
+UNIX_PATH_MAX_BYTES = 107  # sun_path holds 108 bytes with the terminating NUL
+
+
 def socket_path(cfg: Config, override: str | None = None) -> Path:
-    return Path(os.path.expandvars(os.path.expanduser(override or cfg.daemon.socket)))
+    """The control socket's path (~ and $VARS expanded); a path no socket can have is refused."""
+    text = os.path.expandvars(os.path.expanduser(override or cfg.daemon.socket))
+    if "\0" in text:
+        raise InputError("daemon: the socket path must not contain a NUL character")
+    if len(os.fsencode(text)) > UNIX_PATH_MAX_BYTES:
+        raise InputError(f"daemon: the socket path is {len(os.fsencode(text))} bytes; a Unix "
+                         f"socket path has at most {UNIX_PATH_MAX_BYTES}")
+    return Path(text)
 
 
 class Service:
