@@ -15,13 +15,13 @@ from typing import Any
 
 from graspd.config.files import read_regular
 from graspd.config.schema import build, render
-from graspd.config.sections import Config
+from graspd.config.sections import MOVED_KEYS, Config
 from graspd.errors import ConfigError
 
 
 def config_from_mapping(data: Mapping[str, Any]) -> Config:
     """Build and validate a :class:`Config` from parsed TOML."""
-    return typing.cast(Config, build(Config, data))
+    return typing.cast(Config, build(Config, data, moved=MOVED_KEYS))
 
 
 def load_config(path: str | Path | None = None,

@@ -22,43 +22,43 @@ from collections.abc import Sequence
 
 from graspd.config import Config, HandConfig, load_config
 from graspd.errors import CommunicationError, GraspdError
+from graspd.kinematics import HandModel
 from graspd.protocol import bh262 as bh262_codec
 from graspd.protocol import bh280 as bh280_codec
 
 MODE_PROPERTY = "MODE"
-MODE_IDLE = 0
 
 
 def bh262_stop_bytes() -> bytes:
     """What stops a BH8-262 from any mode: leave RealTime, then terminate every motor."""
-    return bh262_codec.CTRL_C + bh262_codec.encode_command("T")
+    return bh262_codec.CTRL_C + bh262_codec.STOP
 
 
 def bh280_stop_frame(host_id: int) -> tuple[int, bytes]:
     """CAN id and payload of ``SET MODE = 0`` to the hand group."""
     prop = bh280_codec.MOTOR_TABLE.id_of(MODE_PROPERTY)
     return (bh280_codec.group_id(bh280_codec.Group.HAND, host_id),
-            bh280_codec.encode_set(prop, MODE_IDLE, wide=False))
+            bh280_codec.encode_set(prop, bh280_codec.Mode.IDLE, wide=False))
 
 
 def stop_serial(hand: HandConfig, settle_s: float = 0.2) -> None:
     import serial
 
     try:
-        port = serial.serial_for_url(hand.serial_port, baudrate=hand.baud, timeout=settle_s,
+        port = serial.serial_for_url(hand.serial.port, baudrate=hand.serial.baud, timeout=settle_s,
                                      write_timeout=1.0)
     except (serial.SerialException, OSError, ValueError) as err:
-        raise CommunicationError(f"safe stop: cannot open {hand.serial_port}: {err}") from err
+        raise CommunicationError(f"safe stop: cannot open {hand.serial.port}: {err}") from err
     try:
         port.write(bh262_codec.CTRL_C)
         port.flush()
         time.sleep(settle_s)  # let the hand leave RealTime before the supervisory T
         port.reset_input_buffer()
-        port.write(bh262_codec.encode_command("T"))
+        port.write(bh262_codec.STOP)
         port.flush()
         port.read(64)  # the echo and prompt, if the hand is there; not waited for beyond this
     except (serial.SerialException, OSError) as err:
-        raise CommunicationError(f"safe stop: writing to {hand.serial_port} failed: {err}") \
+        raise CommunicationError(f"safe stop: writing to {hand.serial.port} failed: {err}") \
             from err
     finally:
         port.close()
@@ -67,19 +67,19 @@ def stop_serial(hand: HandConfig, settle_s: float = 0.2) -> None:
 def stop_can(hand: HandConfig) -> None:
     import can
 
-    can_id, data = bh280_stop_frame(hand.host_id)
+    can_id, data = bh280_stop_frame(hand.can.host_id)
     try:
-        bus = can.Bus(interface=hand.can_interface, channel=hand.can_channel,
-                      bitrate=hand.can_bitrate)
+        bus = can.Bus(interface=hand.can.interface, channel=hand.can.channel,
+                      bitrate=hand.can.bitrate)
     except (can.CanError, OSError, ValueError) as err:
         raise CommunicationError(
-            f"safe stop: cannot open CAN {hand.can_interface}:{hand.can_channel}: {err}") \
+            f"safe stop: cannot open CAN {hand.can.interface}:{hand.can.channel}: {err}") \
             from err
     try:
         bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False),
                  timeout=1.0)
     except (can.CanError, OSError) as err:
-        raise CommunicationError(f"safe stop: sending on {hand.can_channel} failed: {err}") \
+        raise CommunicationError(f"safe stop: sending on {hand.can.channel} failed: {err}") \
             from err
     finally:
         bus.shutdown()
@@ -90,11 +90,11 @@ def safe_stop(cfg: Config) -> str:
     hand = cfg.hand
     if hand.fake:
         return "fake hand: nothing to stop outside the daemon"
-    if hand.model == "bh8-262":
+    if hand.model is HandModel.BH8_262:
         stop_serial(hand)
-        return f"sent Ctrl-C, T to {hand.serial_port}"
+        return f"sent Ctrl-C, T to {hand.serial.port}"
     stop_can(hand)
-    return f"sent MODE=0 to the hand group on {hand.can_interface}:{hand.can_channel}"
+    return f"sent MODE=0 to the hand group on {hand.can.interface}:{hand.can.channel}"
 
 
 def main(argv: Sequence[str] | None = None) -> int:

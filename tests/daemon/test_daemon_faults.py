@@ -11,7 +11,7 @@ import time
 from typing import Any
 
 import pytest
-from helpers.daemon_helpers import action_notes, daemon, wait_state
+from helpers.daemon_helpers import action_notes, daemon, rig_of, wait_state
 
 from graspd.fake.faults import ExchangeFaults
 
@@ -20,7 +20,7 @@ pytestmark = pytest.mark.pty
 
 async def test_a_dropped_close_reply_faults_naming_the_command_and_the_port() -> None:
     async with daemon("bh8-262", **{"hand.close_deadline_s": 1.0}) as (svc, c):
-        fake: Any = svc.hand.fake  # type: ignore[attr-defined]
+        fake: Any = rig_of(svc).fake
         dropped_at: list[float] = []
         execute, deliver = fake._execute, fake._deliver
         last: list[bytes] = [b""]
@@ -45,7 +45,7 @@ async def test_a_dropped_close_reply_faults_naming_the_command_and_the_port() ->
                                    "(close) within 1.00 s")
         notes = await action_notes(c, started["action"])
         assert notes[-1]["verdict"] == "failed"
-        assert svc.hand.sim.all_stopped()  # type: ignore[attr-defined]
+        assert rig_of(svc).sim.all_stopped()
         print(f"dropped close reply -> FAULT in {took_s:.3f} s (hand.close_deadline_s = 1.0)")
 
 
@@ -55,10 +55,10 @@ async def test_an_overheating_bh8_262_faults_instead_of_ending_held() -> None:
         await c.call("subscribe", {"topics": ["state"]})
         started = await c.call("execute", {})
         await wait_state(c, "LIFTING")
-        svc.hand.sim.force_overtemp()  # type: ignore[attr-defined]
+        rig_of(svc).sim.force_overtemp()
         fault = await wait_state(c, "FAULT")
         assert fault["reason"].startswith("LIFTING: bh8-262: over temperature, ")
         assert fault["reason"].endswith(" C (hand.max_temp_c = 65 C)")
         notes = await action_notes(c, started["action"])
         assert notes[-1]["verdict"] == "failed"
-        assert svc.hand.sim.all_stopped()  # type: ignore[attr-defined]
+        assert rig_of(svc).sim.all_stopped()

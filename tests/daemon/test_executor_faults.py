@@ -18,8 +18,8 @@ from helpers.grasp_targets import BOX_AT, box_configuration
 from graspd.config import ArmConfig, ExecutorConfig, HandConfig
 from graspd.daemon.executor import Executor, State, Target
 from graspd.drivers.api import CloseParams, FingerResult, Motor
-from graspd.drivers.arm import FakeArm
 from graspd.errors import CommunicationError, HandTimeoutError
+from graspd.fake.arm import FakeArm
 from graspd.fake.world import World, sample_object
 
 DROPPED = "BH8-262: no reply to 'C' within 0.50 s"

@@ -12,7 +12,7 @@ from helpers.grasp_targets import BOX_AT, PLANNED_MM, box_configuration
 from graspd.config import ArmConfig, ExecutorConfig, HandConfig
 from graspd.daemon.executor import Executor, Refusal, Refused, State, Target
 from graspd.drivers.api import Motor
-from graspd.drivers.arm import FakeArm
+from graspd.fake.arm import FakeArm
 from graspd.fake.world import World, sample_object
 
 
