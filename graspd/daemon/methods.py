@@ -11,6 +11,7 @@ from __future__ import annotations
 import grp
 import os
 import pwd
+import re
 import time
 from typing import TYPE_CHECKING, Any
 
@@ -224,13 +225,14 @@ class SocketMethods:
 
     async def hand_get(self, call: Call, params: dict[str, Any]) -> PropertyResult:
         m = params.get("motor")
-        value = await self.svc.executor.get_property(Motor(m) if m else None, params["name"])
+        name = _property_name("hand.get", params)
+        value = await self.svc.executor.get_property(Motor(m) if m else None, name)
         return {"name": params["name"], "motor": m, "value": value}
 
     async def hand_set(self, call: Call, params: dict[str, Any]) -> PropertyResult:
         m = params.get("motor")
-        await self.svc.executor.set_property(Motor(m) if m else None, params["name"],
-                                             params["value"])
+        await self.svc.executor.set_property(Motor(m) if m else None,
+                                             _property_name("hand.set", params), params["value"])
         return {"name": params["name"], "motor": m, "value": params["value"]}
 
     def _state_reply(self) -> StateResult:
@@ -283,6 +285,18 @@ def only_object(plan_json: dict[str, Any], object_id: int) -> dict[str, Any]:
             "pairs": keep(plan_json["pairs"]), "triplets": keep(plan_json["triplets"]),
             "configurations": [c for c in plan_json["configurations"]
                                if c["object"] == object_id]}
+
+
+PROPERTY_NAME = re.compile(r"[A-Za-z][A-Za-z0-9]{0,7}")  # both hands' names: ASCII, <= 8
+
+
+def _property_name(method: str, params: dict[str, Any]) -> str:
+    """The ``name`` parameter, refused (-32602) unless it can be a property name at all."""
+    name: str = params["name"]
+    if not PROPERTY_NAME.fullmatch(name):
+        raise RpcError(Code.INVALID_PARAMS, f"invalid params: {method} 'name' must be a "
+                       "property name (a letter, then up to 7 letters or digits)")
+    return name
 
 
 def _group(name: str) -> tuple[int | None, frozenset[str]]:

@@ -35,7 +35,7 @@ DOCUMENTED = {int(c) for c in Code}
 DAEMON_HOSTILE = [
     b'{"jsonrpc":"2.0","id":1,"method":"plan","params":{"near_px":[' + b"7" * 400 + b",1]}}",
     b'{"jsonrpc":"2.0","id":1,"method":"hand.get","params":{"name":"P\\n","motor":1}}',
-    b'{"jsonrpc":"2.0","id":1,"method":"hand.get","params":{"name":"\\ud800"}}',
+    b'{"jsonrpc":"2.0","id":1,"method":"hand.get","params":{"name":"\\ud800","motor":1}}',
     b'{"jsonrpc":"2.0","id":1,"method":"plan","params":{"object":' + b"9" * 900 + b"}}",
     b'{"jsonrpc":"2.0","id":1,"method":"subscribe","params":{"topics":[[[[]]]]}}',
 ]
@@ -126,20 +126,39 @@ def fds() -> int:
     return len(os.listdir("/proc/self/fd"))
 
 
+def expected_id(line: bytes) -> Any:
+    """The id a reply to ``line`` will carry, if it looks like a request with one (else None)."""
+    try:
+        obj = json.loads(line)
+    except (ValueError, RecursionError):
+        return None
+    rid = obj.get("id") if isinstance(obj, dict) else None
+    return rid if isinstance(rid, int | float | str) and not isinstance(rid, bool) else None
+
+
 def converse(path: Path, line: bytes) -> tuple[list[dict[str, Any]], bool]:
-    """Send ``line`` and the status probe; the replies (no notifications) and if it closed."""
+    """Send ``line`` and the status probe; the replies (no notifications) and if it closed.
+
+    Requests run concurrently, so the reply to ``line`` may come after the probe's: when
+    ``line`` has an id, both are waited for (a reply with a null id counts as line's).
+    """
+    want = expected_id(line)
     with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
         s.settimeout(20.0)
         s.connect(str(path))
         s.sendall(line + b"\n" + PROBE)
         f = s.makefile("rb")
         replies: list[dict[str, Any]] = []
+        probed = answered = False
         for raw_line in f:
             msg = json.loads(raw_line)
             if "method" in msg:
                 continue  # hello, state notifications
             replies.append(msg)
-            if msg.get("id") == "probe":
+            probed = probed or msg.get("id") == "probe"
+            answered = answered or want is None or msg.get("id") in (want, None)
+            if probed and answered:
+                replies.sort(key=lambda m: m.get("id") == "probe")  # the probe's last
                 return replies, False
         return replies, True
 
@@ -162,6 +181,15 @@ def test_each_hostile_literal_gets_a_documented_reply(fuzzed: DaemonThread, line
     for msg in replies:
         check_reply(msg)
     assert closed or replies[-1]["id"] == "probe"
+
+
+@pytest.mark.parametrize("line", DAEMON_HOSTILE, ids=lambda b: b[:48].decode("latin-1"))
+def test_bad_parameters_get_invalid_params_not_an_internal_error(fuzzed: DaemonThread,
+                                                                 line: bytes) -> None:
+    """A 400-digit near_px, a property name "P\\n" (``$`` matched before it), a lone surrogate
+    as a name, a 900-digit object, nested topics: -32602 each, and nothing reaches the hand."""
+    replies, _ = converse(fuzzed.socket, line)
+    assert replies[0]["error"]["code"] == Code.INVALID_PARAMS, replies
 
 
 @settings(max_examples=400, deadline=None,
