@@ -36,7 +36,8 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     p.add_argument("--object", metavar="SAMPLE", choices=SAMPLES,
                    help=f"object under the palm ({', '.join(SAMPLES)})")
     p.add_argument("--fault", metavar="SPEC", action="append", default=[],
-                   help="fault plan items, e.g. 'drop@3,delay_ms=300@4' (repeatable)")
+                   help="fault plan items by exchange or simulated time, e.g. "
+                        "'drop@3,delay_ms=300@4,overtemp@2.5s' (repeatable)")
     p.add_argument("--baud", type=int, default=9600, metavar="N",
                    help="bh8-262: the rate the hand starts at (its saved BAUD), default 9600")
     p.add_argument("--speed", type=float, default=1.0, metavar="X",
