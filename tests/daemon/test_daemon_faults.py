@@ -13,7 +13,7 @@ from typing import Any
 import pytest
 from helpers.daemon_helpers import action_notes, daemon, rig_of, wait_state
 
-from graspd.fake.faults import ExchangeFaults
+from graspd.fake.faults import ExchangeFaults, FaultPlan
 
 pytestmark = pytest.mark.pty
 
@@ -62,3 +62,16 @@ async def test_an_overheating_bh8_262_faults_instead_of_ending_held() -> None:
         notes = await action_notes(c, started["action"])
         assert notes[-1]["verdict"] == "failed"
         assert rig_of(svc).sim.all_stopped()
+
+
+async def test_a_reply_delayed_by_a_timed_fault_is_caught_by_the_idle_health_check() -> None:
+    # The late reply still holds the line at exit, so the final stop fails too: exit 1.
+    async with daemon("bh8-262", exit_code=1) as (svc, c):
+        rig = rig_of(svc)
+        fake: Any = rig.fake
+        await c.call("subscribe", {"topics": ["state"]})
+        # Aimed by simulated time (no exchange counting): 2 s of sim time from now.
+        fake.faults = FaultPlan.parse(f"delay_ms=5000@{rig.sim.now() - fake._t0_s + 2.0:.3f}s")
+        fault = await wait_state(c, "FAULT")
+        assert fault["reason"] == (f"hand lost while IDLE: BH8-262 on {fake.path}: no reply to "
+                                   "'PGET TEMP' within 0.50 s")
