@@ -375,7 +375,8 @@ class Executor:
                 self._set(State.FAULT, f"{what} lost while {self.state.value}: {_why(err)}")
 
     def _health_due(self) -> bool:
-        return time.monotonic() - self._last_health >= self.cfg.health_interval_s
+        interval = self.cfg.health_interval_s  # 0: never
+        return bool(interval) and time.monotonic() - self._last_health >= interval
 
     async def get_property(self, motor: Motor | None, name: str) -> int:
         """Read a property between actions (waits for a health check, not for an action)."""

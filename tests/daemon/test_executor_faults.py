@@ -149,11 +149,25 @@ async def test_property_reads_cannot_starve_the_health_check() -> None:
     world = World([sample_object("box", *BOX_AT)])
     hand = FaultyHand(world, "", "hot")
     arm = FakeArm(world, speed_mm_s=5000.0, turn_speed_deg_s=5000.0, tick_s=0.002)
+    ex = Executor(hand, arm, ExecutorConfig(health_interval_s=1e-9),
+                  ArmConfig(home_mm=[0.0, 0.0, 250.0]),
+                  HandConfig(model="bh8-262", init_deadline_s=1.0))
+    assert await ex.start()
+    before = hand.temperatures_read
+    for _ in range(5):  # a 1 ns interval: every read finds the health check overdue
+        await ex.get_property(Motor.F1, "P")
+    assert hand.temperatures_read - before == 5
+
+
+async def test_a_zero_health_interval_means_never_even_for_property_reads() -> None:
+    world = World([sample_object("box", *BOX_AT)])
+    hand = FaultyHand(world, "", "hot")
+    arm = FakeArm(world, speed_mm_s=5000.0, turn_speed_deg_s=5000.0, tick_s=0.002)
     ex = Executor(hand, arm, ExecutorConfig(health_interval_s=0.0),
                   ArmConfig(home_mm=[0.0, 0.0, 250.0]),
                   HandConfig(model="bh8-262", init_deadline_s=1.0))
     assert await ex.start()
     before = hand.temperatures_read
-    for _ in range(5):  # interval 0: every read is overdue
-        await ex.get_property(Motor.F1, "P")
-    assert hand.temperatures_read - before == 5
+    await ex.get_property(Motor.F1, "P")
+    assert hand.temperatures_read == before
+
