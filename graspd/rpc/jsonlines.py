@@ -81,7 +81,7 @@ class JsonLinesPeer:
             while line := await self._reader.readline():
                 try:
                     msg = json.loads(line)
-                except ValueError:
+                except (ValueError, RecursionError):  # not JSON, or nested past the limit
                     continue
                 if not isinstance(msg, dict):
                     continue
