@@ -3,7 +3,8 @@
 A few kilobytes of PNG can declare 30000 x 30000 pixels; decoding it (and converting it to
 float) would allocate tens of GiB. So the file is read as a bounded regular file
 (:func:`graspd.config.files.read_regular`: no FIFO, no device, at most ``MAX_FILE_BYTES``), and
-its width and height are read from the header (PNG IHDR, JPEG SOFn, BMP info header, TIFF IFD0)
+its width and height are read from the header (PNG IHDR, JPEG SOFn, BMP info header, TIFF IFD0,
+WebP, PNM/PAM/PFM, Sun raster, Radiance HDR)
 and refused above the pixel limit, all before OpenCV sees a byte. A format whose header is not
 recognised is left to the decoder, whose own pixel cap (OpenCV's ``CV_IO_MAX_IMAGE_PIXELS``,
 2**30) still applies.
@@ -32,7 +33,8 @@ def read_checked_image(path: Path, max_input_mpx: float = MAX_INPUT_MPX) -> NDAr
 
 
 def image_size(data: bytes) -> tuple[int, int] | None:
-    """(width, height) from a PNG, JPEG, BMP or TIFF header; None for other or cut headers."""
+    """(width, height) from a PNG, JPEG, BMP, TIFF, WebP, PNM/PAM/PFM, Sun raster or
+    Radiance header; None for other formats or cut headers."""
     try:
         if data.startswith(b"\x89PNG\r\n\x1a\n"):
             return _png(data)
@@ -42,7 +44,16 @@ def image_size(data: bytes) -> tuple[int, int] | None:
             return _bmp(data)
         if data[:4] in (b"II*\x00", b"MM\x00*"):
             return _tiff(data)
-    except (struct.error, IndexError):
+        if data[:4] == b"RIFF" and data[8:12] == b"WEBP":
+            return _webp(data)
+        if data[:4] == b"\x59\xa6\x6a\x95":  # Sun raster
+            w, h = struct.unpack(">II", data[4:12])
+            return int(w), int(h)
+        if data[:1] == b"P" and data[1:2] in b"1234567Ff":
+            return _pnm(data)
+        if data.startswith((b"#?RADIANCE", b"#?RGBE")):
+            return _hdr(data)
+    except (struct.error, IndexError, ValueError):
         return None
     return None
 
@@ -114,3 +125,42 @@ def _tiff(data: bytes) -> tuple[int, int] | None:
     if 256 in dims and 257 in dims:
         return dims[256], dims[257]
     return None
+
+
+def _webp(data: bytes) -> tuple[int, int] | None:
+    chunk = data[12:16]
+    if chunk == b"VP8X":  # 24-bit canvas size minus one
+        w = int.from_bytes(data[24:27], "little") + 1
+        h = int.from_bytes(data[27:30], "little") + 1
+        return w, h
+    if chunk == b"VP8L":  # 14-bit sizes minus one, after the 0x2f signature
+        bits = int.from_bytes(data[21:25], "little")
+        return (bits & 0x3FFF) + 1, ((bits >> 14) & 0x3FFF) + 1
+    if chunk == b"VP8 ":  # key frame: 14-bit sizes after the start code
+        w, h = struct.unpack("<HH", data[26:30])
+        return w & 0x3FFF, h & 0x3FFF
+    return None
+
+
+def _pnm(data: bytes) -> tuple[int, int] | None:
+    """Netpbm: ``P1``..``P6`` and ``PF``/``Pf`` give width and height as the first two
+    numbers after the magic (comments start with #); ``P7`` (PAM) names them."""
+    head = data[:1024]
+    if head[1:2] == b"7":
+        fields = dict(ln.split(None, 1) for ln in head.split(b"\n")[1:]
+                      if ln and not ln.startswith(b"#") and len(ln.split(None, 1)) == 2)
+        return int(fields[b"WIDTH"]), int(fields[b"HEIGHT"])
+    words = [w for ln in head[2:].split(b"\n") for w in ln.split(b"#", 1)[0].split()]
+    return int(words[0]), int(words[1])
+
+
+def _hdr(data: bytes) -> tuple[int, int] | None:
+    """Radiance: after the header's blank line, a resolution line such as ``-Y 480 +X 640``."""
+    head = data[:4096]
+    end = head.find(b"\n\n")
+    if end < 0:
+        return None
+    words = head[end + 2:].split(b"\n", 1)[0].split()
+    size = {words[0][1:]: int(words[1]), words[2][1:]: int(words[3])}
+    return size[b"X"], size[b"Y"]
+

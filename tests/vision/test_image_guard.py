@@ -19,10 +19,12 @@ from graspd.vision.header import image_size
 from graspd.vision.io import read_image
 
 
-@pytest.mark.parametrize("ext", [".png", ".jpg", ".bmp", ".tif"])
+@pytest.mark.parametrize("ext", [".png", ".jpg", ".bmp", ".tif", ".webp", ".ppm", ".pgm",
+                                 ".pbm", ".pfm", ".ras", ".hdr"])
 @pytest.mark.parametrize(("w", "h"), [(1, 1), (37, 5), (640, 480)])
 def test_header_sizes_match_what_opencv_wrote(ext: str, w: int, h: int) -> None:
-    ok, data = cv2.imencode(ext, np.zeros((h, w, 3), np.uint8))
+    image = np.zeros((h, w) if ext in (".pgm", ".pbm") else (h, w, 3), np.uint8)
+    ok, data = cv2.imencode(ext, image.astype(np.float32) if ext in (".pfm", ".hdr") else image)
     assert ok
     assert image_size(data.tobytes()) == (w, h)
 
@@ -76,3 +78,12 @@ def test_graspd_plan_refuses_a_bomb_under_a_memory_limit(tmp_path: Path) -> None
     assert "Traceback" not in run.stderr
     assert "30000x30000 pixels" in run.stderr
     assert len(run.stderr.strip().splitlines()) == 1
+
+
+def test_pam_and_lossy_webp_headers() -> None:
+    pam = b"P7\nWIDTH 37\nHEIGHT 5\nDEPTH 1\nMAXVAL 255\nTUPLTYPE GRAYSCALE\nENDHDR\n"
+    assert image_size(pam + b"\0" * 185) == (37, 5)
+    ok, data = cv2.imencode(".webp", np.zeros((5, 37, 3), np.uint8), [cv2.IMWRITE_WEBP_QUALITY, 50])
+    assert ok and data.tobytes()[12:16] == b"VP8 "
+    assert image_size(data.tobytes()) == (37, 5)
+
