@@ -229,6 +229,7 @@ class Executor:
         self.counters: Counters = {"faults": {}, "hand_timeouts": 0, "estops": 0,
                                    "actions": {}}
         self._fault_kind: str | None = None  # what the next entry into FAULT is counted as
+        self._last_health = time.monotonic()  # the last temperature read (health or step)
 
     # -- status -----------------------------------------------------------------------------
 
@@ -281,10 +282,10 @@ class Executor:
         """Open the link afresh (a reset after a fault may follow an unplug)."""
         await self.hand.reconnect()  # every exchange in it has the driver's own deadline
 
-    async def shutdown(self) -> None:
-        """Stop everything and close the links (service exit)."""
+    async def shutdown(self) -> list[str]:
+        """Stop everything and close the links (service exit); what failed to stop, if any."""
         await self._cancel_task()
-        await self._stop_all()
+        failed = await self._stop_all()
         with contextlib.suppress(HandError, ArmError, TimeoutError):
             async with asyncio.timeout(self.cfg.stop_timeout_s):
                 await self.hand.disconnect()
@@ -292,6 +293,7 @@ class Executor:
             async with asyncio.timeout(self.cfg.stop_timeout_s):
                 await self.arm.close()
         self._set(State.DISCONNECTED, "shut down")
+        return failed
 
     # -- requests ---------------------------------------------------------------------------
 
@@ -371,21 +373,35 @@ class Executor:
         return await self.start()
 
     async def check_health(self) -> None:
-        """Between actions, ask the hand and the arm something; a lost link enters FAULT."""
+        """Between actions, ask the hand (its temperature) and the arm; a failure enters FAULT.
+
+        Skipped while the hand lock is taken; property reads run it themselves when it is
+        overdue (``_between_actions``), so a flood of ``hand.get`` cannot starve it.
+        """
         if self.state not in (State.IDLE, State.HELD) or self._hand_lock.locked():
             return
+        async with self._hand_lock:
+            await self._health_locked()
+
+    async def _health_locked(self) -> None:
         what = "hand"
         try:
-            async with self._hand_lock:
-                async with asyncio.timeout(self.cfg.stop_timeout_s):
-                    await self.hand.read_temperature()
-                    what = "arm"
-                    await self.arm.pose()
+            await self._check_temperature()
+            what = "arm"
+            async with asyncio.timeout(self.cfg.stop_timeout_s):
+                await self.arm.pose()
+        except HandFaultError as err:
+            await self._stop_all()
+            self._set(State.FAULT, f"hand fault while {self.state.value}: {_why(err)}")
         except (HandError, ArmError, TimeoutError) as err:
             if self.state in (State.IDLE, State.HELD):
                 self._fault_kind = fault_kind(err)
                 await self._stop_all()
                 self._set(State.FAULT, f"{what} lost while {self.state.value}: {_why(err)}")
+
+    def _health_due(self) -> bool:
+        interval = self.cfg.health_interval_s  # 0: never
+        return bool(interval) and time.monotonic() - self._last_health >= interval
 
     async def get_property(self, motor: Motor | None, name: str) -> int:
         """Read a property between actions (waits for a health check, not for an action)."""
@@ -428,6 +444,10 @@ class Executor:
             raise self._busy() from None
         try:
             self._refuse(estop=False)
+            if self._health_due() and self.state in (State.IDLE, State.HELD):
+                await self._health_locked()
+                if self.state not in (State.IDLE, State.HELD):
+                    raise Refused(Refusal.STATE, f"{self.state.value}: {self.reason}")
             yield
         finally:
             self._hand_lock.release()
@@ -626,13 +646,26 @@ class Executor:
                               "t_ms": round(step.started_ms, 2), "detail": detail})
         t0 = time.monotonic()
         try:
-            async with asyncio.timeout(self.cfg.step_deadline_s):
+            async with asyncio.timeout(self.cfg.step_deadline_s) as deadline:
                 value = await coro
         except TimeoutError:
+            if not deadline.expired():
+                raise  # the driver's own (HandTimeoutError): it says which command failed
             raise StepFailed(f"{state.value} did not finish within "
                              f"{self.cfg.step_deadline_s:g} s") from None
         step.duration_ms = (time.monotonic() - t0) * 1000.0
+        await self._check_temperature()
         return value
+
+    async def _check_temperature(self) -> None:
+        """A hand at or above ``hand.max_temp_c`` is a fault (its motors stop on their own)."""
+        self._last_health = time.monotonic()
+        async with asyncio.timeout(self.cfg.stop_timeout_s):
+            temp_c = await self.hand.read_temperature()
+        limit_c = self.hand_cfg.max_temp_c
+        if temp_c >= limit_c:
+            raise HandFaultError(f"{self.hand.model}: over temperature, {temp_c:.1f} C "
+                                 f"(hand.max_temp_c = {limit_c:g} C)")
 
     async def _fault(self, reason: str) -> None:
         failed_in = self.state
@@ -647,16 +680,22 @@ class Executor:
         self._set(State.FAULT, f"{failed_in.value}: {reason}", action=self.action)
         self._finish_running(Verdict.FAILED, f"fault in {failed_in.value}: {reason}")
 
-    async def _stop_all(self) -> None:
-        """Stop hand and arm concurrently, each under the stop deadline; never raises."""
-        async def one(what: str, call: Callable[[], Awaitable[None]]) -> None:
+    async def _stop_all(self) -> list[str]:
+        """Stop hand and arm concurrently, each under the stop deadline; never raises.
+
+        Returns what failed ("hand: why", "arm: why"), empty when both stopped.
+        """
+        async def one(what: str, call: Callable[[], Awaitable[None]]) -> str | None:
             try:
                 async with asyncio.timeout(self.cfg.stop_timeout_s):
                     await call()
             except (GraspdError, TimeoutError, OSError) as err:
                 log.error("stop_failed", what=what, error=_why(err))
+                return f"{what}: {_why(err) if str(err) else 'no answer in time'}"
+            return None
 
-        await asyncio.gather(one("hand", self.hand.stop), one("arm", self.arm.stop))
+        results = await asyncio.gather(one("hand", self.hand.stop), one("arm", self.arm.stop))
+        return [r for r in results if r is not None]
 
     def _cancel_nowait(self) -> None:
         if self._task is not None and not self._task.done():

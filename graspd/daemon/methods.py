@@ -11,6 +11,7 @@ from __future__ import annotations
 import grp
 import os
 import pwd
+import re
 import time
 from typing import TYPE_CHECKING, Any
 
@@ -57,7 +58,6 @@ class SocketMethods:
 
     def __init__(self, svc: Service) -> None:
         self.svc = svc
-        self._operator_gid, self._operator_members = _group(svc.cfg.daemon.operator_group)
 
     def table(self) -> dict[str, Method]:
         motor = Param((int, type(None)), lo=1, hi=4, doc="1-3 fingers, 4 spread, null global")
@@ -95,16 +95,21 @@ class SocketMethods:
                 "topics": list(TOPICS)}
 
     def authorize(self, peer: Peer) -> bool:
-        """Operator rights: uid 0, the daemon's own uid, or the operator group (primary or not)."""
+        """Operator rights: uid 0, the daemon's own uid, or the operator group (primary or not).
+
+        The group is looked up on every call (only operator requests ask), so a user removed
+        from it loses the rights at once, without a restart.
+        """
         if peer.uid in (0, os.getuid()):
             return True
-        if self._operator_gid is not None and peer.gid == self._operator_gid:
+        gid, members = _group(self.svc.cfg.daemon.operator_group)
+        if gid is not None and peer.gid == gid:
             return True
         try:
             name = pwd.getpwuid(peer.uid).pw_name
         except KeyError:
             return False
-        return name in self._operator_members
+        return name in members
 
     def error_reply(self, err: Exception) -> RpcError | None:
         """The code and message for a handler's exception; None: not ours (the server's own).
@@ -227,13 +232,14 @@ class SocketMethods:
 
     async def hand_get(self, call: Call, params: dict[str, Any]) -> PropertyResult:
         m = params.get("motor")
-        value = await self.svc.executor.get_property(Motor(m) if m else None, params["name"])
+        name = _property_name("hand.get", params)
+        value = await self.svc.executor.get_property(Motor(m) if m else None, name)
         return {"name": params["name"], "motor": m, "value": value}
 
     async def hand_set(self, call: Call, params: dict[str, Any]) -> PropertyResult:
         m = params.get("motor")
-        await self.svc.executor.set_property(Motor(m) if m else None, params["name"],
-                                             params["value"])
+        await self.svc.executor.set_property(Motor(m) if m else None,
+                                             _property_name("hand.set", params), params["value"])
         return {"name": params["name"], "motor": m, "value": params["value"]}
 
     async def hand_state(self, call: Call, params: dict[str, Any]) -> HandReading:
@@ -320,6 +326,18 @@ def only_object(plan_json: dict[str, Any], object_id: int) -> dict[str, Any]:
             "pairs": keep(plan_json["pairs"]), "triplets": keep(plan_json["triplets"]),
             "configurations": [c for c in plan_json["configurations"]
                                if c["object"] == object_id]}
+
+
+PROPERTY_NAME = re.compile(r"[A-Za-z][A-Za-z0-9]{0,7}")  # both hands' names: ASCII, <= 8
+
+
+def _property_name(method: str, params: dict[str, Any]) -> str:
+    """The ``name`` parameter, refused (-32602) unless it can be a property name at all."""
+    name: str = params["name"]
+    if not PROPERTY_NAME.fullmatch(name):
+        raise RpcError(Code.INVALID_PARAMS, f"invalid params: {method} 'name' must be a "
+                       "property name (a letter, then up to 7 letters or digits)")
+    return name
 
 
 def _group(name: str) -> tuple[int | None, frozenset[str]]:

@@ -21,6 +21,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from graspd.config.files import write_atomic
 from graspd.draw.hand import closing_directions, draw_configuration, rank_colour, ranked
 from graspd.draw.labels import Label, drawn_mask, place_labels
 from graspd.draw.legend import TEXT, Colour, Image, Mark, draw_legend
@@ -109,10 +110,7 @@ def write_image(p: Path, canvas: Image) -> None:
     if not ok:
         raise InputError(f"annotate: cannot encode an image as {p.suffix or '(no extension)'}"
                          f" for {p}; use .png or .jpg")
-    try:
-        p.write_bytes(data.tobytes())
-    except OSError as err:
-        raise InputError(f"annotate: cannot write {p}: {err.strerror or err}") from None
+    write_atomic(p, data.tobytes(), "annotate")
 
 
 def to_bgr(image: NDArray[np.generic]) -> Image:

@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 
 from graspd import logs
 from graspd.errors import CameraError, GraspdError, InputError, SourceEnded
+from graspd.vision.header import MAX_INPUT_MPX
 from graspd.vision.io import read_image, to_grey
 
 log = logs.get("frames")
@@ -125,7 +126,11 @@ class FrameSource:
 
     @property
     def fault(self) -> str | None:
-        """Why the source is not delivering, or None while frames keep coming."""
+        """Why the source is not delivering, or None while frames keep coming.
+
+        The text changes only when the kind of fault does (not with the time since the last
+        frame: ``status`` has that as ``camera.age_s``), so it is reported once per kind.
+        """
         with self._lock:
             latest, error = self._latest, self._error
         if error:
@@ -136,7 +141,7 @@ class FrameSource:
         since = latest.time if latest is not None else self._started
         if now - since > self.frame_timeout_s:
             what = "no frame yet" if latest is None else "no new frame"
-            return f"{self.name}: {what} for {now - since:.1f} s"
+            return f"{self.name}: {what} for more than {self.frame_timeout_s:g} s"
         return None
 
     async def wait_frame(self, newer_than: int = 0, timeout_s: float | None = None) -> Frame:
@@ -184,6 +189,10 @@ class FrameSource:
                     return
                 except (GraspdError, OSError) as err:
                     log.warning("grab_failed", source=self.name, error=str(err))
+                    got = None
+                except Exception as err:  # a decoder's own error (cv2.error, ...): skip it
+                    log.error("grab_failed", source=self.name, error=f"{type(err).__name__}: "
+                              f"{' '.join(str(err).split())}")
                     got = None
                 if got is None:
                     self._stop.wait(self.retry_s)
@@ -287,23 +296,25 @@ class ReplayGrabber(Grabber):
     """Image files in name order, looping (or ending) after the last."""
 
     def __init__(self, files: Sequence[Path], loop: bool = True, max_image_px: int = 4096,
-                 name: str = "replay") -> None:
+                 name: str = "replay", max_input_mpx: float = MAX_INPUT_MPX) -> None:
         if not files:
             raise CameraError(f"{name}: no image files to replay")
         self.files = list(files)
         self.loop = loop
         self.max_image_px = max_image_px
+        self.max_input_mpx = max_input_mpx
         self.name = name
         self._next = 0
 
     @classmethod
-    def from_spec(cls, spec: str, loop: bool = True, max_image_px: int = 4096) -> ReplayGrabber:
+    def from_spec(cls, spec: str, loop: bool = True, max_image_px: int = 4096,
+                  max_input_mpx: float = MAX_INPUT_MPX) -> ReplayGrabber:
         if not spec:
             raise CameraError("replay: camera.replay is empty (a directory or a glob of images)")
         files = replay_files(spec)
         if not files:
             raise CameraError(f"replay: no image files match {spec!r}")
-        return cls(files, loop, max_image_px, name=f"replay {spec}")
+        return cls(files, loop, max_image_px, name=f"replay {spec}", max_input_mpx=max_input_mpx)
 
     def grab(self) -> tuple[Grey, str] | None:
         if self._next >= len(self.files):
@@ -313,7 +324,7 @@ class ReplayGrabber(Grabber):
         path = self.files[self._next]
         self._next += 1
         try:
-            img = read_image(path, self.max_image_px)
+            img = read_image(path, self.max_image_px, self.max_input_mpx)
         except InputError as err:
             raise CameraError(str(err)) from err
         return img.grey, str(path)

@@ -151,7 +151,8 @@ def make_frames(cfg: Config, cal: Calibration, world: World | None,
         grabber = CameraGrabber(cam.device, cam.width_px, cam.height_px, cam.auto_exposure,
                                 cam.exposure, max_px)
     elif cam.source == "replay":
-        grabber = ReplayGrabber.from_spec(cam.replay, cam.replay_loop, max_px)
+        grabber = ReplayGrabber.from_spec(cam.replay, cam.replay_loop, max_px,
+                                          cfg.vision.max_input_mpx)
     elif world is None or sample is None:
         raise CameraError("scene: the synthetic scene needs the fake world and its sample")
     else:
