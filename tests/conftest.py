@@ -1,4 +1,5 @@
-"""A check that the tests which open a pty or start a process carry the marker that says so.
+"""A check that the tests which open a pty or start a process carry the marker that says so;
+and the skip of the ``ros`` tests where rclpy is not installed.
 
 The markers ``pty``, ``subprocess`` and ``slow`` are registered (with ``--strict-markers``)
 in pyproject.toml's ``[tool.pytest.ini_options]``. So ``pytest -m "not pty and not
@@ -8,6 +9,7 @@ that opens a pty or starts a process without its marker fails, so the selections
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import subprocess
 from collections.abc import Callable, Generator
@@ -33,6 +35,17 @@ def _record(owner: Any, name: str, marker: str) -> None:
         return original(*args, **kwargs)
 
     setattr(owner, name, wrapper)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Skip the ``ros`` tests, saying why, when this Python has no rclpy."""
+    if importlib.util.find_spec("rclpy") is not None:
+        return
+    skip = pytest.mark.skip(reason="rclpy is not installed: pip install 'graspd[ros]' "
+                                   "(.ci/run runs these in its ROS venv)")
+    for item in items:
+        if item.get_closest_marker("ros") is not None:
+            item.add_marker(skip)
 
 
 @pytest.hookimpl(hookwrapper=True)

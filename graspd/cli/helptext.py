@@ -50,6 +50,19 @@ examples:
   graspd run --config config/demo.toml
   systemctl start graspd          # systemd/graspd.service
 """,
+    "ros-bridge": """\
+Topics and services are under ros.namespace (default /bhand); graspd.ros.node lists them. The
+bridge keeps retrying while the daemon is away (said on /diagnostics) and never replays a
+command; execute, open and reset need the bridge's user to be a daemon operator.
+
+exit status: 0 stopped by SIGTERM/SIGINT, 1 rclpy missing (the line says how to install it)
+or a bad config.
+
+examples:
+  pip install 'graspd[ros]'
+  graspd ros-bridge --config config/demo.toml
+  ros2 service call /bhand/execute_rank_2 std_srvs/srv/Trigger
+""",
     "fake-hand": """\
 exit status: 0 stopped by SIGTERM/SIGINT, 1 bad option, 2 bad usage.
 

@@ -12,8 +12,8 @@ from graspd.cli import helptext, pipes
 from graspd.errors import GraspdError
 
 # Sub-command modules under graspd.cli.commands, in the order ``graspd --help`` lists them.
-COMMANDS = ("plan", "demo", "run", "view", "metrics", "config", "fake_hand", "calibrate",
-            "bench")
+COMMANDS = ("plan", "demo", "run", "view", "metrics", "ros_bridge", "config", "fake_hand",
+            "calibrate", "bench")
 
 
 def build_parser() -> argparse.ArgumentParser:

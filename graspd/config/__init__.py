@@ -19,6 +19,7 @@ from graspd.config.sections import (
     HandSimConfig,
     ParallelJawConfig,
     PlannerConfig,
+    RosConfig,
     SceneConfig,
     VisionConfig,
 )
@@ -40,6 +41,7 @@ __all__ = [
     "HandSimConfig",
     "ParallelJawConfig",
     "PlannerConfig",
+    "RosConfig",
     "SceneConfig",
     "VisionConfig",
     "config_from_mapping",

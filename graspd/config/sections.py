@@ -385,6 +385,49 @@ class MetricsConfig:
     interval_s: float = opt(15.0, "seconds between two textfile writes", 0.1, 3600)
 
 
+# The JointState names of Robotnik's bhand_node (bhand_controller/config/bhand.yaml; the URDF
+# joints of its bhand_description), in the order F1, F1_TIP, F2, F2_TIP, F3, F3_TIP, SPREAD_1,
+# SPREAD_2: github.com/RobotnikAutomation/barrett_hand.
+BHAND_JOINT_NAMES = ["bh_j12_joint", "bh_j13_joint", "bh_j22_joint", "bh_j23_joint",
+                     "bh_j32_joint", "bh_j33_joint", "bh_j11_joint", "bh_j21_joint"]
+
+
+@dataclass(frozen=True)
+class RosConfig:
+    """``graspd ros-bridge``: the daemon as a ROS 2 node, a client of the control socket."""
+
+    node_name: str = opt("graspd", "ROS node name of the bridge")
+    namespace: str = opt("bhand", "namespace of its topics and services (Barrett's wrappers "
+                                  "use bhand); diagnostics go to /diagnostics")
+    joint_names: list[str] = opt(
+        BHAND_JOINT_NAMES, "joint_states names for F1, F1_TIP, F2, F2_TIP, F3, F3_TIP, "
+        "SPREAD_1, SPREAD_2 (Robotnik's bhand URDF names)")
+    effort_poly: list[float] = opt(
+        [1.0, 0.0], "joint_states effort from strain: polynomial in the strain as a fraction "
+        "of the gauge's full scale, highest power first; [1, 0] publishes that fraction "
+        "(uncalibrated); Robotnik's BH8-280 fit in N m is [18.911, -28.641, 15.414, -2.85]")
+    plan_frame: str = opt("graspd_table", "frame_id of the plan markers: the table plane, "
+                                          "x/y as the calibration's table axes, metres")
+    image_rate_hz: float = opt(
+        2.0, "most annotated frames published per second, only while someone subscribes "
+        "(0 = none)", 0, 30)
+    status_interval_s: float = opt(1.0, "status poll and diagnostics period", 0.05, 60)
+    reconnect_interval_s: float = opt(1.0, "wait between attempts to reach the daemon",
+                                      0.05, 60)
+    rank_services: int = opt(10, "execute_rank_1 .. execute_rank_N services (0 = none)",
+                             0, 100)
+    call_timeout_s: float = opt(30.0, "deadline of one daemon request made for a service",
+                                0.1, 600)
+
+    def validate(self) -> None:
+        if len(self.joint_names) != len(BHAND_JOINT_NAMES):
+            raise ConfigError(f"config: ros.joint_names needs {len(BHAND_JOINT_NAMES)} names "
+                              f"(F1, F1_TIP, F2, F2_TIP, F3, F3_TIP, SPREAD_1, SPREAD_2), "
+                              f"not {len(self.joint_names)}")
+        if not self.effort_poly:
+            raise ConfigError("config: ros.effort_poly needs at least one coefficient")
+
+
 @dataclass(frozen=True)
 class Config:
     """The whole configuration; each attribute is one ``[section]`` of the TOML file."""
@@ -403,4 +446,5 @@ class Config:
     daemon: DaemonConfig = field(default_factory=DaemonConfig)
     view: ViewConfig = field(default_factory=ViewConfig)
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
+    ros: RosConfig = field(default_factory=RosConfig)
 

@@ -16,11 +16,16 @@ def add_parser(subparsers: Any) -> None:
         "run", help="run the daemon (control socket, planner, hand)",
         description="Serve the control socket, plan on the camera's frames and execute grasps. "
                     "Stops cleanly (hand stopped) on SIGTERM or SIGINT.")
-    p.add_argument("--config", help="TOML config (default: built-in defaults)")
+    add_config_args(p, "default: built-in defaults")
+    p.set_defaults(func=run)
+
+
+def add_config_args(p: argparse.ArgumentParser, config_help: str) -> None:
+    """--config, --socket and --log-level, as the daemon and the bridge take them."""
+    p.add_argument("--config", help=f"TOML config ({config_help})")
     p.add_argument("--socket", help="control socket path (overrides daemon.socket)")
     p.add_argument("--log-level", choices=("debug", "info", "warning", "error"),
                    help="overrides daemon.log_level")
-    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
