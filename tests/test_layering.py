@@ -10,7 +10,7 @@ The rules (the target of issue 9; the README's "Where things are" lists them per
 * in drivers/, only factory.py imports graspd.fake or reads graspd.config;
 * fake imports no drivers, daemon, rpc or cli, and of the planner only its plane geometry;
 * view (the page and the exporter) is a client of the control socket: the shared top level
-  and rpc only, never the daemon it talks to;
+  and rpc only, never the daemon it talks to; so is ros (the ROS 2 bridge);
 * no cycles between the layer packages; at most 8 modules at the top of graspd/.
 
 Every import counts, also those inside functions and under ``TYPE_CHECKING``: a deferred
@@ -170,6 +170,8 @@ RULES: dict[str, Rule] = {
             "graspd.planner", "graspd.planner.geometry"}),
     "view is a socket client: shared top level and rpc only": _only(
         "graspd.view", lambda t: shared(t) or _in(t, "graspd.rpc")),
+    "ros is a socket client: shared top level and rpc only": _only(
+        "graspd.ros", lambda t: shared(t) or _in(t, "graspd.rpc")),
     "no cycles between layer packages": cycles,
     "at most 8 modules at the top of graspd": top_level,
 }
@@ -212,6 +214,8 @@ CLEAN = {
     "graspd.daemon.service": "def f():\n    from graspd.drivers.factory import make_hand",
     "graspd.view": "",
     "graspd.view.app": "from graspd.rpc.jsonrpc import Code\nfrom graspd import logs",
+    "graspd.ros": "",
+    "graspd.ros.node": "from graspd.rpc.client import RpcClient\nfrom graspd.ros import convert",
 }
 
 VIOLATIONS = {
@@ -236,6 +240,8 @@ VIOLATIONS = {
                                                          "import graspd.planner.pipeline"),
     "view is a socket client: shared top level and rpc only": (
         "graspd.view.app", "from graspd.daemon.service import Service"),
+    "ros is a socket client: shared top level and rpc only": (
+        "graspd.ros.node", "def f():\n    from graspd.daemon import wire"),
     "no cycles between layer packages": ("graspd.vision.io", "from graspd.fake import world"),
     "at most 8 modules at the top of graspd": ("graspd.extra", ""),
 }

@@ -1,34 +1,11 @@
 """The rclpy node of ``graspd ros-bridge``: topics, services and the gripper action.
 
-Names are relative to ``ros.namespace`` (default ``bhand``, as Barrett's wrappers use), except
-``/diagnostics``. QoS: sensor data (``joint_states``, ``image/compressed``) best effort; the
-state, action progress, plan markers and diagnostics reliable and transient local, so a node
-that starts later gets the latest at once.
-
-=========================  ==================================  ===============================
-name                       type                                what
-=========================  ==================================  ===============================
-``joint_states``           sensor_msgs/JointState              each fresh ``hand`` reading
-``/diagnostics``           diagnostic_msgs/DiagnosticArray     every ``status`` poll; the link
-``state``                  std_msgs/String (JSON)              each ``state`` notification
-``action``                 std_msgs/String (JSON)              each ``action`` notification
-``plan_markers``           visualization_msgs/MarkerArray      each new plan, in ``plan_frame``
-``image/compressed``       sensor_msgs/CompressedImage         annotated frames (if subscribed)
-``initialize`` ``reset``   std_srvs/Trigger                    the daemon's ``reset`` (HI)
-``open`` ``stop``          std_srvs/Trigger                    ``open`` / ``stop``
-``estop``                  std_srvs/Trigger                    ``estop`` (any peer, any state)
-``plan``                   std_srvs/Trigger                    ``plan`` (a fresh one)
-``execute_best``           std_srvs/Trigger                    ``execute`` without a rank
-``execute_rank_<N>``       std_srvs/Trigger                    ``execute`` with rank N
-``gripper_command``        control_msgs/GripperCommand         position > 0 opens, 0 grasps
-=========================  ==================================  ===============================
-
-A given rank is executed by calling ``execute_rank_<N>`` (N = 1 .. ``ros.rank_services``):
-std_srvs has no request with an integer, a service type of our own would need a compiled
-interface package that a pip extra cannot ship, and a ``rank`` parameter set before a call
-is racy between two callers. Each service sends its request once; the reply's ``message`` is
-the daemon's answer in one line (``NOT_PERMITTED: ...`` when the bridge's user is not an
-operator), and ``success`` is false for any refusal or an unreachable daemon.
+``docs/ros.md`` lists them with their types and QoS: names under ``ros.namespace`` (default
+``bhand``) but ``/diagnostics``; sensor data (``joint_states``, ``image/compressed``) best
+effort; state, action progress, plan markers and diagnostics reliable and transient local, so a
+node that starts later gets the latest at once. Every service is a std_srvs/Trigger that sends
+its request once (``execute_rank_<N>`` for a given rank: std_srvs has no integer request, and a
+type of our own would need a compiled interface package that a pip extra cannot ship).
 """
 
 from __future__ import annotations
@@ -124,6 +101,7 @@ class Bridge:
         self._done: dict[int, dict[str, Any]] = {}
         self._waiting: dict[int, Future[dict[str, Any]]] = {}
         self._lock = threading.Lock()
+        self.crashed: str | None = None
 
     # -- setup ----------------------------------------------------------------------------
 
@@ -158,12 +136,16 @@ class Bridge:
         finally:
             node.destroy_node()
             rclpy.try_shutdown()
-        return 0
+        return 1 if self.crashed else 0
 
     def _link_thread(self) -> None:
         asyncio.set_event_loop(self.loop)
         try:
             self.loop.run_until_complete(self.link.run())
+        except Exception as err:  # a bug: end the node rather than serve without a link
+            self.crashed = f"{type(err).__name__}: {err}"
+            log.error("daemon link failed; the bridge stops", error=self.crashed)
+            self.ros["rclpy"].try_shutdown()
         finally:
             self.loop.close()
 

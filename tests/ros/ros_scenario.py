@@ -175,8 +175,10 @@ def drive(daemon: subprocess.Popen[bytes], bridge: subprocess.Popen[bytes],
     out["execute_best"] = call("execute_best")[:2]
     out["held"] = spin_until(seen_state("HELD"), 60.0)
     held = next((at, s) for at, s in states if s["state"] == "HELD") if out["held"] else None
-    if held:
-        out["state_latency_ms"] = (held[0] - float(held[1]["time"])) * 1000.0
+    lags = [(at - float(st["time"])) * 1000.0 for at, st in states if st.get("previous")]
+    if lags:  # every state change of the grasp, daemon's change -> the test node's callback
+        out["state_latency_ms"] = {"n": len(lags), "median": statistics.median(lags),
+                                   "max": max(lags)}
     if held:
         # The joint_states of the held hand against the daemon's own reading of it.
         spin_until(lambda: joints[-1][1].header.stamp.sec > int(held[1]["time"]) + 1, 10.0)

@@ -5,6 +5,7 @@ tests/ros/ros_scenario.py; here its report is checked against the daemon's own a
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
 import os
@@ -42,6 +43,7 @@ def test_bridge_serves_the_daemon_to_a_ros_node() -> None:
     with short_tmpdir() as d:
         proc = subprocess.run(["unshare", "--net", sys.executable, str(SCENARIO), str(d)],
                               capture_output=True, text=True, timeout=300, env=env)
+        bridge_log = (d / "bridge.log").read_text()
         logs = "".join(f"\n--- {p.name}\n{p.read_text()[-3000:]}" for p in sorted(d.glob("*.log")))
     assert proc.returncode == 0, proc.stderr[-3000:] + logs
     out = json.loads(proc.stdout.splitlines()[-1])
@@ -84,3 +86,5 @@ def test_bridge_serves_the_daemon_to_a_ros_node() -> None:
     assert out["reconnected"]
     assert out["after_reconnect"]["action"] is None  # neither the open nor anything else ran
     assert out["bridge_alive"] and out["bridge_exit"] == 0
+    if importlib.util.find_spec("control_msgs") is None:
+        assert "gripper_command action skipped: control_msgs is not importable" in bridge_log

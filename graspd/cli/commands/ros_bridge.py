@@ -32,6 +32,7 @@ def run(args: argparse.Namespace) -> int:
     from graspd.ros.node import Bridge  # imports rclpy only when run
 
     cfg = load_config(args.config)
-    logs.setup(args.log_level or cfg.daemon.log_level)
     socket = args.socket or os.path.expandvars(os.path.expanduser(cfg.daemon.socket))
-    return Bridge(cfg, socket).run()
+    bridge = Bridge(cfg, socket)  # says how to install rclpy when it is missing
+    logs.setup(args.log_level or cfg.daemon.log_level)
+    return bridge.run()
