@@ -77,21 +77,49 @@ def main(workdir: Path) -> dict[str, Any]:
     bridge = subprocess.Popen([*graspd, "ros-bridge", "--config", str(cfg)],
                               stderr=(workdir / "bridge.log").open("wb"))
     PROCS.append(bridge)
+    # A second bridge as a user who may reach the socket (its group) but is no operator.
+    workdir.chmod(0o755)
+    guest_cfg = workdir / "guest.toml"
+    guest_cfg.write_text(CONFIG.format(socket=socket) + 'namespace = "guest"\n')
+    (workdir / "guest").mkdir(mode=0o777)
+    (workdir / "guest").chmod(0o777)
+    as_guest = ["setpriv", "--reuid", "65534", "--regid", "0", "--clear-groups"]
+    probe = subprocess.run([*as_guest, sys.executable, "-c", "import rclpy, graspd.ros.node"],
+                           env=guest_env(workdir / "guest"), capture_output=True, text=True)
+    guest: subprocess.Popen[bytes] | None = None
+    if probe.returncode == 0:
+        guest = subprocess.Popen([*as_guest, *graspd, "ros-bridge", "--config", str(guest_cfg)],
+                                 env=guest_env(workdir / "guest"),
+                                 stderr=(workdir / "guest.log").open("wb"))
+        PROCS.append(guest)
     out: dict[str, Any] = {}
     try:
-        out = drive(daemon, bridge, start_daemon, [*graspd[:1], "-m", "graspd.cli.ctl",
-                                                    "--socket", str(socket)])
+        out = drive(daemon, bridge, guest is not None, start_daemon,
+                    [*graspd[:1], "-m", "graspd.cli.ctl", "--socket", str(socket)])
+        if guest is None:
+            out["guest_unavailable"] = (probe.stderr.strip().splitlines() or ["?"])[-1]
     finally:
         for p in PROCS:
             if p.poll() is None:
-                p.send_signal(signal.SIGINT if p is bridge else signal.SIGTERM)
+                p.send_signal(signal.SIGINT if p in (bridge, guest) else signal.SIGTERM)
         out["bridge_exit"] = bridge.wait(15)
+        out["guest_exit"] = guest.wait(15) if guest else None
         for p in PROCS:
             p.wait(15)
     return out
 
 
-def drive(daemon: subprocess.Popen[bytes], bridge: subprocess.Popen[bytes],
+def guest_env(home: Path) -> dict[str, str]:
+    """Another user's environment: Fast DDS over UDP only. Its shared-memory transport, which
+    ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST turns on, loses the replies between two users (the
+    service is discovered, the call never answered). The namespace has only loopback anyway."""
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOCALHOST_ONLY")}
+    return {**env, "FASTDDS_BUILTIN_TRANSPORTS": "UDPv4", "HOME": str(home),
+            "ROS_LOG_DIR": str(home)}
+
+
+def drive(daemon: subprocess.Popen[bytes], bridge: subprocess.Popen[bytes], with_guest: bool,
           start_daemon: Callable[[], subprocess.Popen[bytes]], ctl: list[str]) -> dict[str, Any]:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -129,6 +157,9 @@ def drive(daemon: subprocess.Popen[bytes], bridge: subprocess.Popen[bytes],
                              qos_profile_sensor_data)
     clients = {n: node.create_client(Trigger, f"/bhand/{n}")
                for n in ("plan", "execute_best", "estop", "open", "reset", "execute_rank_1")}
+    if with_guest:
+        clients |= {f"guest/{n}": node.create_client(Trigger, f"/guest/{n}")
+                    for n in ("open", "estop")}
 
     def spin_until(pred: Callable[[], bool], timeout_s: float) -> bool:
         deadline = time.monotonic() + timeout_s
@@ -190,7 +221,9 @@ def drive(daemon: subprocess.Popen[bytes], bridge: subprocess.Popen[bytes],
         out["held_joints"] = {"names": list(m.name), "positions": list(m.position),
                               "efforts": list(m.effort)}
     out["rank_1_while_held"] = call("execute_rank_1")[:2]  # the daemon refuses: busy / held
-    out["estop"] = call("estop")[:2]
+    if with_guest:
+        out["guest_open"] = call("guest/open")[:2]  # not an operator: refused
+    out["estop"] = call("guest/estop" if with_guest else "estop")[:2]  # E-stop from anyone
     out["estopped"] = spin_until(seen_state("ESTOP"), 10.0)
     rtts = [call("estop")[2] for _ in range(10)]
     out["estop_rtt_ms"] = {"median": statistics.median(rtts), "max": max(rtts)}

@@ -13,6 +13,7 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 from helpers.daemon_helpers import short_tmpdir
@@ -36,7 +37,9 @@ def private_network() -> None:
         pytest.skip(f"cannot make a private network namespace: {probe.stderr.strip()}")
 
 
-def test_bridge_serves_the_daemon_to_a_ros_node() -> None:
+@pytest.fixture(scope="module")
+def scenario() -> tuple[dict[str, Any], str]:
+    """One run of the scenario: its report and the bridge's log."""
     private_network()
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
         p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p)}
@@ -46,8 +49,11 @@ def test_bridge_serves_the_daemon_to_a_ros_node() -> None:
         bridge_log = (d / "bridge.log").read_text()
         logs = "".join(f"\n--- {p.name}\n{p.read_text()[-3000:]}" for p in sorted(d.glob("*.log")))
     assert proc.returncode == 0, proc.stderr[-3000:] + logs
-    out = json.loads(proc.stdout.splitlines()[-1])
+    return json.loads(proc.stdout.splitlines()[-1]), bridge_log
 
+
+def test_bridge_serves_the_daemon_to_a_ros_node(scenario: tuple[dict[str, Any], str]) -> None:
+    out, bridge_log = scenario
     assert out["first_joint_state"] and out["joint_names"] == BHAND_JOINT_NAMES
     assert out["joint_states_hz"] > 5  # the daemon's hand topic runs at 20 Hz here
     assert out["link_ok"] and out["markers"]
@@ -88,3 +94,16 @@ def test_bridge_serves_the_daemon_to_a_ros_node() -> None:
     assert out["bridge_alive"] and out["bridge_exit"] == 0
     if importlib.util.find_spec("control_msgs") is None:
         assert "gripper_command action skipped: control_msgs is not importable" in bridge_log
+
+
+def test_a_bridge_of_a_non_operator_may_stop_but_not_move(
+        scenario: tuple[dict[str, Any], str]) -> None:
+    out, _ = scenario
+    if out.get("guest_unavailable"):
+        pytest.skip(f"the scenario could not run a bridge as uid 65534: "
+                    f"{out['guest_unavailable']}")
+    ok, msg = out["guest_open"]
+    assert not ok and msg.startswith("NOT_PERMITTED: ")
+    ok, msg = out["estop"]  # sent through the guest's bridge
+    assert ok and "uid 65534" in msg
+    assert out["guest_exit"] == 0
