@@ -48,6 +48,8 @@ MOTION = frozenset({"execute", "open", "reset"})
 ANYONE = frozenset({"stop", "estop", "plan"})
 STATIC = {"view.js": "text/javascript", "view.css": "text/css"}
 SSE_KEEPALIVE_S = 15.0
+CLOSE = "_close"  # tells the event streams that the server is shutting down
+MAX_STREAMS = 32  # event streams at once (each has its bounded queue); more get 503
 FORBIDDEN_CODES = {int(Code.NOT_PERMITTED)}
 
 
@@ -158,6 +160,8 @@ async def hand(request: web.Request) -> web.Response:
 async def events(request: web.Request) -> web.StreamResponse:
     """Server-sent events: one ``event: NAME`` / ``data: JSON`` per notification."""
     link = request.app[LINK_KEY]
+    if len(link.listeners) >= MAX_STREAMS:
+        return _error(503, f"too many event streams ({MAX_STREAMS}); close another page")
     resp = web.StreamResponse(headers={"Content-Type": "text/event-stream",
                                        "Cache-Control": "no-store", "X-Accel-Buffering": "no"})
     await resp.prepare(request)
@@ -175,6 +179,8 @@ async def events(request: web.Request) -> web.StreamResponse:
             except TimeoutError:
                 await resp.write(b": keep-alive\n\n")
                 continue
+            if event == CLOSE:
+                break
             await _send(resp, event, params)
     except (ConnectionResetError, asyncio.CancelledError):
         pass
@@ -236,5 +242,9 @@ def make_app(link: DaemonLink, settings: ViewSettings) -> web.Application:
         yield
         await link.close()
 
+    async def end_streams(app: web.Application) -> None:
+        link.publish(CLOSE, {})  # an open event stream would hold the shutdown for a minute
+
     app.cleanup_ctx.append(lifecycle)
+    app.on_shutdown.append(end_streams)
     return app

@@ -7,6 +7,7 @@ import re
 import signal
 import subprocess
 import sys
+import time
 import urllib.request
 from pathlib import Path
 
@@ -29,7 +30,7 @@ def start(*argv: str) -> tuple[subprocess.Popen[str], str]:
 
 def stop(proc: subprocess.Popen[str]) -> int:
     proc.send_signal(signal.SIGTERM)
-    return proc.wait(20)
+    return proc.wait(10)
 
 
 @pytest.mark.parametrize("command", ["view", "metrics"])
@@ -45,6 +46,43 @@ def test_serves_loopback_and_stops_on_sigterm(command: str, tmp_path: Path) -> N
             assert len(token) >= 24 and (tmp_path / "token").stat().st_mode & 0o777 == 0o640
     finally:
         assert stop(proc) == 0
+
+
+def test_metrics_textfile_only(tmp_path: Path) -> None:
+    """--no-http --textfile: the node exporter's file, replaced atomically, and a clean stop."""
+    from prometheus_client.parser import text_string_to_metric_families
+
+    prom = tmp_path / "graspd.prom"
+    proc = subprocess.Popen([sys.executable, "-m", "graspd", "metrics", "--no-http",
+                             "--textfile", str(prom), "--interval", "0.1", "--socket",
+                             str(tmp_path / "none.sock")], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        assert proc.stdout.readline().startswith(f"graspd metrics: writing {prom}")
+        while not prom.exists():
+            assert proc.poll() is None, proc.communicate()
+            time.sleep(0.02)
+        names = {f.name for f in text_string_to_metric_families(prom.read_text())}
+        assert {"graspd_up", "graspd_exporter_scrape_seconds"} <= names
+    finally:
+        assert stop(proc) == 0
+
+
+def test_an_open_event_stream_does_not_hold_the_stop(tmp_path: Path) -> None:
+    """SIGTERM ends the event streams (aiohttp would wait a minute for them per stop)."""
+    proc, url = start("view", "--socket", str(tmp_path / "none.sock"), "--port", "0",
+                      "--token-file", str(tmp_path / "token"))
+    try:
+        stream = urllib.request.urlopen(url + "events", timeout=10)
+        assert stream.readline().startswith(b"event: link")
+        assert stop(proc) == 0  # within stop()'s 10 s; aiohttp's default would wait 60 s
+        stream.read()  # the rest of the first event, then the end (a timeout if it stayed open)
+        assert stream.read(1) == b""
+        stream.close()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
 
 
 @pytest.mark.parametrize("command", ["view", "metrics"])

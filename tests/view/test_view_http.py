@@ -155,3 +155,43 @@ async def test_no_daemon_is_a_503_with_the_reason(tmp_path: Any) -> None:
         assert r.status == 503
     finally:
         await client.close()
+
+
+async def test_event_streams_are_bounded(tmp_path: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    import graspd.view.app as app_module
+
+    monkeypatch.setattr(app_module, "MAX_STREAMS", 2)
+    link = DaemonLink(tmp_path / "none.sock")
+    client = TestClient(TestServer(make_app(link, ViewSettings(TOKEN, host_names("127.0.0.1"))),
+                                   host="127.0.0.1"))
+    await client.start_server()
+    try:
+        streams = [await client.get("/events") for _ in range(2)]
+        for s in streams:
+            assert s.status == 200 and (await s.content.readline()).startswith(b"event: link")
+        r = await client.get("/events")
+        assert r.status == 503 and "too many event streams" in (await r.json())["error"]
+        for s in streams:
+            s.close()
+    finally:
+        await client.close()
+
+
+async def test_the_hand_topic_only_while_a_page_is_open() -> None:
+    """The hand topic makes the daemon read the hand: the view asks for it only for a page."""
+    async with daemon("bh8-262") as (svc, _):
+        client = await view_client(svc.socket)
+        try:
+            assert svc.server.subscribers("state") == 1  # the view itself
+            assert svc.server.subscribers("hand") == 0
+            stream = await client.get("/events")
+            events = sse(stream)
+            reading = await until(events, "hand")
+            assert reading["stale"] is False and "F1" in reading["positions_deg"]
+            assert svc.server.subscribers("hand") == 1
+            stream.close()
+            async with asyncio.timeout(10):
+                while svc.server.subscribers("hand"):
+                    await asyncio.sleep(0.02)
+        finally:
+            await client.close()

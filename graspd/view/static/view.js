@@ -30,7 +30,8 @@ async function post(name, body) {
                                             credentials: "same-origin" });
     const j = await r.json();
     if (!r.ok) { say(name + " refused: " + j.error, true); return null; }
-    say(name + ": " + (j.state || "done"));
+    say(name + ": " + (j.action ? `action #${j.action} started` + (j.rank ? ` (rank ${j.rank})` : "")
+                                : (j.state || "done")));
     if (name === "plan") showPlan(j);
     return j;
   } catch (e) { say(name + " failed: " + e, true); return null; }
@@ -95,6 +96,9 @@ function showPlan(r) {
     td.appendChild(b); tr.appendChild(td); body.appendChild(tr);
   }
   tokenState();
+  // Predicted success only when the plan has it: otherwise the column stays hidden.
+  const hasP = configs.some((c) => (c.success_probability ?? (c.quality || {}).success_probability) != null);
+  for (const row of $("configs").rows) if (row.cells[3]) row.cells[3].hidden = !hasP;
   const rej = plan.rejections || {};
   $("rejections").textContent = configs.length ? "" : "Nothing graspable: " + (Object.entries(rej)
     .map(([stage, why]) => stage + ": " + Object.entries(why).map(([k, n]) => k + " " + n).join(", "))
