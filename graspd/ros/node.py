@@ -192,7 +192,10 @@ class Bridge:
             log.info("service called", method=method, params=params)
             ok, result = self.request(method, params)
             response.success = ok
-            response.message = describe(method, result) if ok else str(result)
+            try:
+                response.message = describe(method, result) if ok else str(result)
+            except (KeyError, TypeError):  # a result of another shape: say it as it came
+                response.message = json.dumps(result)
             if ok and method == "plan":
                 self._plan = result["plan"]
                 self._publish_markers(None)
@@ -203,8 +206,11 @@ class Bridge:
 
     def request(self, method: str, params: dict[str, Any] | None = None) -> tuple[bool, Any]:
         """One daemon request from a ROS thread: (True, result) or (False, one-line refusal)."""
-        fut = asyncio.run_coroutine_threadsafe(
-            self.link.call(method, params, self.rcfg.call_timeout_s), self.loop)
+        try:
+            fut = asyncio.run_coroutine_threadsafe(
+                self.link.call(method, params, self.rcfg.call_timeout_s), self.loop)
+        except RuntimeError:  # the link's loop has ended: the bridge is stopping
+            return False, "the bridge is stopping (not sent)"
         try:
             return True, fut.result(self.rcfg.call_timeout_s + 5.0)
         except (RemoteError, DaemonUnavailable) as err:
