@@ -180,3 +180,15 @@ def plan_markers(plan: Mapping[str, Any], cal: Calibration,
                                              0.0)],
                               (0.1, 0.8, 0.2, 1.0), (0.004, 0.008, 0.01)))
     return out
+
+
+def gripper_method(position_m: float) -> str:
+    """The daemon method for a GripperCommand goal: a gap above 0 opens, 0 grasps (the best
+    plan; the hand closes until contact, so no target gap applies)."""
+    return "open" if position_m > 0.0 else "execute"
+
+
+def gripper_outcome(verdict: str | None) -> tuple[bool, bool]:
+    """(reached_goal, stalled) of a GripperCommand result from the action's verdict: held or
+    released reached the goal; held also means the fingers stalled on the object."""
+    return verdict in ("held", "released"), verdict == "held"

@@ -231,14 +231,12 @@ class Bridge:
             return
 
         def execute(goal: Any) -> Any:
-            cmd = goal.request.command
-            method = "open" if cmd.position > 0.0 else "execute"
+            method = convert.gripper_method(float(goal.request.command.position))
             result = control.GripperCommand.Result()
             ok, started = self.request(method)
             done = self.wait_done(int(started["action"])) if ok else None
-            verdict = done.get("verdict") if done else None
-            result.reached_goal = verdict in ("held", "released")
-            result.stalled = verdict == "held"
+            result.reached_goal, result.stalled = convert.gripper_outcome(
+                done.get("verdict") if done else None)
             if result.reached_goal:
                 goal.succeed()
             else:

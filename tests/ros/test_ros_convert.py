@@ -143,3 +143,12 @@ def test_without_rclpy_the_command_says_how_to_install(monkeypatch: pytest.Monke
     assert err.count("\n") == 1
     assert err.startswith("graspd: error: ros-bridge needs ROS 2's Python packages "
                           "(graspd_no_such_ros_module is missing): pip install 'graspd[ros]'")
+
+
+def test_gripper_command_maps_to_open_or_the_best_grasp() -> None:
+    assert convert.gripper_method(0.085) == "open"
+    assert convert.gripper_method(0.0) == "execute"
+    assert convert.gripper_outcome("held") == (True, True)
+    assert convert.gripper_outcome("released") == (True, False)
+    for failed in ("failed", "dropped", "aborted", None):
+        assert convert.gripper_outcome(failed) == (False, False)
