@@ -35,7 +35,8 @@ async def test_page_shows_the_frame_executes_to_held_and_estops(tmp_path: Any) -
                 url = f"http://127.0.0.1:{server.port}/#token={TOKEN}"
                 await tab.send("Page.navigate", url=url)
                 first_ms = await tab.wait_for("window.graspd && window.graspd.firstFrameMs")
-                assert await tab.js("document.getElementById('frame').naturalWidth") > 0
+                # the next frame may be loading into the same <img>: wait for a decoded one
+                assert await tab.wait_for("document.getElementById('frame').naturalWidth > 0")
                 await tab.wait_for("document.getElementById('state').textContent == 'IDLE'")
                 await tab.js("document.getElementById('plan').click()")
                 await tab.wait_for("document.querySelectorAll('#configs tbody tr').length")

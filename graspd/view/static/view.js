@@ -55,15 +55,19 @@ async function loadFrame() {
       const blob = await r.blob();
       const url = URL.createObjectURL(blob);
       const img = $("frame");
-      await new Promise((ok) => { img.onload = ok; img.onerror = ok; img.src = url; });
+      const shown = await new Promise((ok) => {
+        img.onload = () => ok(true); img.onerror = () => ok(false); img.src = url;
+      });
       if (img.dataset.url) URL.revokeObjectURL(img.dataset.url);
       img.dataset.url = url;
       shownId = r.headers.get("X-Frame-Id");
       img.dataset.frameId = shownId;
       const when = new Date(parseFloat(r.headers.get("X-Frame-Time")) * 1000);
       $("frame-caption").textContent = "frame " + shownId + " at " + when.toLocaleTimeString();
-      window.graspd.frames++;
-      if (window.graspd.firstFrameMs === null) window.graspd.firstFrameMs = performance.now() - t0;
+      if (shown) {
+        window.graspd.frames++;
+        if (window.graspd.firstFrameMs === null) window.graspd.firstFrameMs = performance.now() - t0;
+      }
     } else {
       const j = await r.json().catch(() => ({}));
       $("frame-caption").textContent = "no frame: " + (j.error || r.status);
