@@ -13,6 +13,8 @@ import json
 import sys
 from pathlib import Path
 
+from graspd.bench import plot
+from graspd.bench import report as output
 from graspd.bench import run as bench
 from graspd.config import load_config
 
@@ -28,11 +30,11 @@ def main() -> int:
     report = bench.run_bench(load_config(None), runs=args.runs, warmup=args.warmup,
                              progress=lambda m: print(f"bench: {m} ...", file=sys.stderr))
     DOCS.mkdir(exist_ok=True)
-    if bench.plot_available():
-        bench.plot_scaling(report, DOCS / "bench-scaling.png")
+    if plot.plot_available():
+        plot.plot_scaling(report, DOCS / "bench-scaling.png")
         report.notes.append("scaling plot: docs/bench-scaling.png")
-    (DOCS / "bench.json").write_text(json.dumps(bench.report_json(report), indent=2) + "\n")
-    block = f"{BEGIN}\n{bench.format_report(report)}{END}"
+    (DOCS / "bench.json").write_text(json.dumps(output.report_json(report), indent=2) + "\n")
+    block = f"{BEGIN}\n{output.format_report(report)}{END}"
     md = DOCS / "bench.md"
     old = md.read_text() if md.exists() else f"# Benchmark\n\n{BEGIN}\n{END}\n"
     if BEGIN in old and END in old:

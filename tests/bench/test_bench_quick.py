@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from graspd.bench import metrics, plot
 from graspd.bench import run as bench
 from graspd.calibration import Calibration
 from graspd.cli.main import main
@@ -18,7 +19,7 @@ from graspd.planner.baseline import baseline_objects
 from graspd.planner.pipeline import plan_image
 from graspd.vision.render import render_polygons, signed_area
 
-STAGE_KEYS = [f"{s}_ms" for s in bench.STAGES]
+STAGE_KEYS = [f"{s}_ms" for s in metrics.STAGES]
 COUNT_KEYS = ["regions", "pairs", "possible_pairs", "triplets", "possible_triplets",
               "configurations"]
 
@@ -84,7 +85,7 @@ def test_quick_markdown_has_the_papers_tables(quick_json: dict) -> None:
 
 
 def test_timings_median_and_p90_of_stage_sums() -> None:
-    t = bench.Timings([{"vision": v, "regions": 1.0} for v in (1.0, 2.0, 3.0, 4.0, 10.0)])
+    t = metrics.Timings([{"vision": v, "regions": 1.0} for v in (1.0, 2.0, 3.0, 4.0, 10.0)])
     assert t.median("vision") == 3.0
     assert t.median("vision", "regions") == 4.0
     assert t.p90("vision") == pytest.approx(4.0 + 0.6 * 6.0)  # linear between 4 and 10
@@ -141,7 +142,7 @@ def test_plot_writes_a_png_or_says_matplotlib_is_missing(tmp_path: Path,
                                                         ) -> None:
     png = tmp_path / "scaling.png"
     code = main(["bench", "--quick", "--no-baseline", "--plot", str(png)])
-    if bench.plot_available():
+    if plot.plot_available():
         assert code == 0 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     else:
         assert code == 1 and "matplotlib" in capsys.readouterr().err and not png.exists()
@@ -166,6 +167,6 @@ def test_configuration_epsilon_uses_each_fingers_region_normal() -> None:
                 theta_deg=0.0, contacts_mm=t.contacts_mm[[2, 0, 1]], focus_mm=t.focus_mm,
                 FL=0.0, FE=0.0, CD=0.0, Q=0.0, feasible=feasible))
     plan.configurations = confs
-    got = bench.configuration_epsilons(plan, cfg)
+    got = metrics.configuration_epsilons(plan, cfg)
     # the same contacts in another finger order: each triplet's own epsilon, infeasible skipped
     assert got == pytest.approx([t.epsilon for t in plan.triplets], rel=1e-9)

@@ -36,11 +36,13 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
 
 
 def run(args: argparse.Namespace) -> int:
+    from graspd.bench import plot
+    from graspd.bench import report as output
     from graspd.bench import run as bench
 
     if args.runs < 1 or args.warmup < 0 or args.profile < 0:
         raise InputError("bench: --runs must be >= 1, --warmup and --profile >= 0")
-    if args.plot and not bench.plot_available():
+    if args.plot and not plot.plot_available():
         raise InputError("bench: --plot needs matplotlib, which is not installed "
                          "(pip install 'graspd[plot]')")
     cfg = load_config(args.config)
@@ -49,14 +51,14 @@ def run(args: argparse.Namespace) -> int:
         baseline=not args.no_baseline, scaling=not args.no_scaling,
         progress=lambda msg: print(f"bench: {msg} ...", file=sys.stderr, flush=True))
     if args.plot:
-        bench.plot_scaling(report, args.plot)
+        plot.plot_scaling(report, args.plot)
         report.notes.append(f"scaling plot written to {args.plot}")
-    text = bench.format_report(report)
+    text = output.format_report(report)
     print(text, end="")
     if args.markdown:
         _write(args.markdown, text)
     if args.json:
-        _write(args.json, json.dumps(bench.report_json(report), indent=2) + "\n")
+        _write(args.json, json.dumps(output.report_json(report), indent=2) + "\n")
     for f in report.samples if args.profile else []:
         image, scfg = bench.sample_image(f.name, cfg)
         print(f"\ncProfile, {f.name}, top {args.profile} by own time:")
