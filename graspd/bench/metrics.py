@@ -26,9 +26,9 @@ METHOD_STAGES = ("regions", "pairs", "triplets")  # the region method, against t
 SYNTHESIS_STAGES = ("regions", "pairs", "triplets", "hand")
 
 TARGET_SYNTHESIS_MAX_REGIONS = 26
-TARGET_TOTAL_MS = 10.0
-TARGET_BASELINE_RATIO = 100.0
-TARGET_EPSILON_RATIO = 0.8
+TARGET_TOTAL_MS = 5.0
+TARGET_BASELINE_RATIO = 100.0  # baseline time / synthesis time including the hand step
+TARGET_EPSILON_RATIO = 0.9  # best epsilon at the hand's own contacts / the baseline's best
 
 
 @dataclass(frozen=True)
@@ -189,14 +189,16 @@ def targets(report: BenchReport) -> dict[str, Any]:
     """The issue's targets: met (True), missed (False) or not measured (None), and where missed.
 
     Synthesis vs image processing is judged on every sample and star of up to 26 regions, the
-    10 ms on the bundled samples at 640x480, the ratios on the samples' baselines.
+    total time on the bundled samples at 640x480, the ratios on the samples' baselines: the
+    time ratio with the hand step included, the epsilon ratio at the contacts the hand makes
+    (a sample with no usable configuration misses it).
     """
     small = [f for f in report.samples + report.scaling_regions
              if f.regions <= TARGET_SYNTHESIS_MAX_REGIONS]
     at_vga = [f for f in report.samples if (f.width, f.height) == (640, 480)]
     based = [(f.name, f.baseline.ratios()) for f in report.samples if f.baseline]
 
-    def judged(items: list[tuple[str, float | None]], ok: Callable[[float], bool]
+    def judged(items: Sequence[tuple[str, float | None]], ok: Callable[[float], bool]
                ) -> tuple[bool | None, list[str]]:
         known = [(n, v) for n, v in items if v is not None]
         return (all(ok(v) for _, v in known) if known else None,
@@ -206,19 +208,20 @@ def targets(report: BenchReport) -> dict[str, Any]:
                              - f.timings.median("vision")) for f in small], lambda d: d <= 0)
     tot, tot_miss = judged([(f.name, f.timings.median("total")) for f in at_vga],
                            lambda t: t <= TARGET_TOTAL_MS)
-    rat, rat_miss = judged([(n, q["baseline_ratio"]) for n, q in based],
+    rat, rat_miss = judged([(n, q["baseline_ratio_with_hand"]) for n, q in based],
                            lambda r: r >= TARGET_BASELINE_RATIO)
-    eps, eps_miss = judged([(n, q["epsilon_ratio"]) for n, q in based],
-                           lambda e: e >= TARGET_EPSILON_RATIO)
-    ratios = [q["baseline_ratio"] for _, q in based if q["baseline_ratio"] is not None]
-    epss = [q["epsilon_ratio"] for _, q in based if q["epsilon_ratio"] is not None]
+    hand = [(n, q["epsilon_ratio_configurations"] or 0.0) for n, q in based]
+    eps, eps_miss = judged(hand, lambda e: e >= TARGET_EPSILON_RATIO)
+    ratios = [q["baseline_ratio_with_hand"] for _, q in based
+              if q["baseline_ratio_with_hand"] is not None]
+    epss = [e for _, e in hand]
     return {
         "synthesis_le_vision_up_to_26_regions": syn, "synthesis_misses": syn_miss,
         "total_640x480_ms_max": rounded(max((f.timings.median("total") for f in at_vga),
                                        default=None)),
-        "total_640x480_within_10ms": tot, "total_misses": tot_miss,
+        "total_640x480_within_5ms": tot, "total_misses": tot_miss,
         "baseline_ratio_min": rounded(min(ratios) if ratios else None, 2),
         "baseline_ratio_ge_100": rat, "baseline_ratio_misses": rat_miss,
         "epsilon_ratio_min": rounded(min(epss) if epss else None),
-        "epsilon_ratio_ge_0_8": eps, "epsilon_ratio_misses": eps_miss,
+        "epsilon_ratio_ge_0_9": eps, "epsilon_ratio_misses": eps_miss,
     }

@@ -192,13 +192,13 @@ def format_report(report: BenchReport) -> str:
           f"- synthesis <= image processing up to {TARGET_SYNTHESIS_MAX_REGIONS} regions: "
           f"{_verdict(t['synthesis_le_vision_up_to_26_regions'], t['synthesis_misses'])}",
           f"- whole pipeline at 640x480 <= {TARGET_TOTAL_MS:g} ms: "
-          f"{_verdict(t['total_640x480_within_10ms'], t['total_misses'])} (worst "
+          f"{_verdict(t['total_640x480_within_5ms'], t['total_misses'])} (worst "
           f"{_num(t['total_640x480_ms_max'], '.2f')} ms)",
-          f"- baseline >= {TARGET_BASELINE_RATIO:g}x slower: "
+          f"- baseline >= {TARGET_BASELINE_RATIO:g}x slower than the synthesis incl. hand: "
           f"{_verdict(t['baseline_ratio_ge_100'], t['baseline_ratio_misses'])}"
           f" (least {_num(t['baseline_ratio_min'], '.0f')}x)",
-          f"- region best ε >= {TARGET_EPSILON_RATIO:g} of the baseline's: "
-          f"{_verdict(t['epsilon_ratio_ge_0_8'], t['epsilon_ratio_misses'])}"
+          f"- best ε at the hand's own contacts >= {TARGET_EPSILON_RATIO:g} of the baseline's: "
+          f"{_verdict(t['epsilon_ratio_ge_0_9'], t['epsilon_ratio_misses'])}"
           f" (least {_num(t['epsilon_ratio_min'], '.3f')})"]
     L += [f"- note: {n}" for n in report.notes]
     return "\n".join(L) + "\n"

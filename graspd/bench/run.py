@@ -49,7 +49,11 @@ IMAGE_SIZES = ((320, 240), (640, 480), (800, 600), (1024, 768), (1280, 720), (19
 SCALING_FOV_MM = 240.0  # the image height covers this much table at every size
 SCALING_STAR_MM = (100.0, 50.0)  # outer and inner radius of the scaling stars
 SIZE_SAMPLE = "ponce"  # the object of the image-size sweep: the paper's synthetic figure
-SPACING_FRACTIONS = (1.0, 0.5)  # baseline spacings swept, as fractions of min_region_mm
+# The baseline samples contacts every min_region_mm * BASELINE_SPACING: half the shortest
+# region, so every region holds at least two samples (at min_region_mm, the coarsest spacing
+# allowed, a short region may hold one, which favours the baseline's time, not its quality).
+BASELINE_SPACING = 0.5
+SPACING_FRACTIONS = (1.0, 0.5, 0.25)  # baseline spacings swept, as fractions of min_region_mm
 
 QUICK_SAMPLE = "nut"  # the sample of --quick: small, with a hole
 
@@ -108,7 +112,10 @@ def time_plan(image: Grey, cfg: Config, runs: int, warmup: int) -> tuple[Plan, T
 
 def baseline_figures(plan: Plan, cfg: Config, timings: Timings, runs: int,
                      spacing_mm: float | None = None) -> BaselineFigures:
-    """Run the brute-force baseline on the plan's objects and set it beside the plan."""
+    """Run the brute-force baseline on the plan's objects and set it beside the plan
+    (contacts every ``spacing_mm``, by default ``BASELINE_SPACING`` of min_region_mm)."""
+    if spacing_mm is None:
+        spacing_mm = cfg.planner.min_region_mm * BASELINE_SPACING
     results: list[BaselineResult] = []
     times = []
     for _ in range(max(1, runs)):
@@ -120,7 +127,7 @@ def baseline_figures(plan: Plan, cfg: Config, timings: Timings, runs: int,
         return max(values, default=0.0)
 
     return BaselineFigures(
-        spacing_mm=cfg.planner.min_region_mm if spacing_mm is None else spacing_mm,
+        spacing_mm=spacing_mm,
         points=sum(r.points for r in results),
         dropped=sum(r.samples.dropped for r in results),
         pairs_tested=sum(r.pairs_tested for r in results),

@@ -52,7 +52,7 @@ def test_quick_json_has_every_figure_with_sane_types(quick_json: dict) -> None:
     b = s["baseline"]
     assert b["points"] > 0 and b["triplets_possible"] == math.comb(b["points"], 3)
     assert 0 <= b["triplets_pruned"] <= b["triplets_possible"] - b["triplets_fc"]
-    assert b["spacing_mm"] == Config().planner.min_region_mm
+    assert b["spacing_mm"] == Config().planner.min_region_mm * bench.BASELINE_SPACING
     assert s["width"] == 640 and s["height"] == 480 and s["runs"] == 1
 
 
@@ -71,8 +71,8 @@ def test_quick_json_has_machine_scaling_and_targets(quick_json: dict) -> None:
         assert all(isinstance(row[k], float) for k in STAGE_KEYS)
     # the same object at two sizes: the same regions, found on either frame
     assert len({row["regions"] for row in sweep["image_size"]}) == 1
-    assert set(quick_json["targets"]) >= {"total_640x480_within_10ms", "baseline_ratio_ge_100",
-                                          "epsilon_ratio_ge_0_8"}
+    assert set(quick_json["targets"]) >= {"total_640x480_within_5ms", "baseline_ratio_ge_100",
+                                          "epsilon_ratio_ge_0_9"}
 
 
 def test_quick_markdown_has_the_papers_tables(quick_json: dict) -> None:
