@@ -89,6 +89,12 @@ class PlannerConfig:
         0, 60)
     normal_tolerance_deg: float = opt(
         1.0, "extra error allowed on every region normal when verifying force closure", 0, 45)
+    contacts: str = opt(
+        "refined", "pair and triplet contacts: focus (the paper's: feasible-region centres, the"
+        " focus projected) or refined (moved within the regions to the largest epsilon that"
+        " stays robustly force closure; docs/contacts.md)", choices=("focus", "refined"))
+    refine_margin_mm: float = opt(
+        2.0, "refined contacts stay this far inside their region's ends", 0, 100)
 
 
 @dataclass(frozen=True)

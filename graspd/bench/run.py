@@ -232,6 +232,7 @@ def run_bench(cfg: Config, samples: Sequence[str] | None = None, runs: int = 20,
         runs, warmup = 1, 0
     report = BenchReport(datetime.now(UTC).isoformat(timespec="seconds"), machine_info(),
                          runs, warmup, quick)
+    report.notes.append(f"planner.contacts = {cfg.planner.contacts}")
     baseline_runs = (1 if quick else min(3, runs)) if baseline else 0
     for name in names:
         say(f"sample {name}")

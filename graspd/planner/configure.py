@@ -50,7 +50,8 @@ def configure(objects: Sequence[SceneObject], regions: Sequence[Region], pairs: 
     """
     hand = make_hand(cfg)
     scene = Scene(regions={r.id: r for r in regions}, objects={o.id: o for o in objects},
-                  beta_deg=cfg.planner.beta_deg, forces_in_cones=cfg.hand_model.forces_in_cones)
+                  beta_deg=cfg.planner.beta_deg, forces_in_cones=cfg.hand_model.forces_in_cones,
+                  refine=cfg.planner if cfg.planner.contacts == "refined" else None)
     _check_references(pairs, triplets, scene)
     counts = counts if counts is not None else StageCounts()
     t0 = time.perf_counter()

@@ -54,6 +54,21 @@ class RegionArrays:
         np.maximum(near[:, :-1], e[:, 1:], out=near[:, :-1])
         return near
 
+    def error_bin(self, regions: IntArray, u_mm: Array) -> IntArray:
+        """The error bin of arc length u along each region (0 when there are no bins)."""
+        bins = self.normal_error_deg.shape[1]
+        if bins == 0:
+            return np.zeros(np.shape(u_mm), dtype=np.intp)
+        at = (u_mm / np.maximum(self.length[regions], 1e-12) * bins).astype(np.intp)
+        return np.minimum(np.maximum(at, 0, out=at), bins - 1, out=at)
+
+    def error_near(self, regions: IntArray) -> Array:
+        """Per region (...,) the bound of each bin, as ``normal_error_at`` reads it, (..., bins);
+        one bin of 0 when the regions have none."""
+        if self.normal_error_deg.shape[1] == 0:
+            return np.zeros((*np.shape(regions), 1))
+        return np.asarray(self._error_near[regions])
+
     def normal_error_at(self, regions: IntArray, u_mm: Array) -> Array:
         """Bound (degrees) on the true normal's deviation at arc length u along each region.
 
@@ -63,8 +78,7 @@ class RegionArrays:
         bins = self.normal_error_deg.shape[1]
         if bins == 0:
             return np.zeros(np.shape(u_mm))
-        at = (u_mm / np.maximum(self.length[regions], 1e-12) * bins).astype(np.intp)
-        np.minimum(np.maximum(at, 0, out=at), bins - 1, out=at)
+        at = self.error_bin(regions, u_mm)
         return np.asarray(self._error_near.take(np.asarray(regions) * bins + at))
 
 

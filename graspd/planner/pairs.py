@@ -17,7 +17,8 @@ Every compatible pair is then verified by the exact force-closure test (``forcec
 bound on its region's normal error at that point (``Region.normal_error_deg``) plus
 ``normal_tolerance_deg``, so the grasp stays in force closure for any true surface normal
 within that angle of the region's (``geometry.verified_epsilon``). The reported ε is the
-nominal one.
+nominal one. With ``contacts = "refined"`` the contacts then move within their regions to the
+largest ε that passes the same test (``refine``).
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ from graspd.planner.geometry import (
     region_arrays,
     verified_epsilon,
 )
+from graspd.planner.refine import refine
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -79,6 +81,10 @@ def find_pairs(regions: Sequence[Region], obj: SceneObject, cfg: PlannerConfig,
     eps = verified_epsilon(contacts, normals, g.normal_error_at(ij, u), obj, cfg)
     closed = eps > forceclosure.MIN_EPSILON
     rej["not force closure"] += len(closed) - int(np.count_nonzero(closed))
+    if cfg.contacts == "refined":
+        contacts, eps = contacts.copy(), eps.copy()
+        sel = closed.nonzero()[0]
+        contacts[sel], eps[sel] = refine(contacts[sel], ij[sel], eps[sel], g, obj, cfg)
 
     toward = dot2(contacts[:, 1] - contacts[:, 0], normals[:, 0] - normals[:, 1])
     ids = np.array([r.id for r in regions])

@@ -22,7 +22,9 @@ pre-filter, the interior projections of every *pair* of regions are intersected 
 The focus is the centroid of the polygon, and each contact is the focus projected on its
 region, clamped to the segment: since the focus lies in the region's interior projection, the
 clamped point still sees it within β of the normal. Survivors are verified by the exact
-force-closure test, as for pairs (``geometry.verified_epsilon``).
+force-closure test, as for pairs (``geometry.verified_epsilon``). With ``contacts =
+"refined"`` the contacts of the best ``refine.MAX_TRIPLETS`` then move within their regions to
+the largest ε that passes the same test (``refine``); the focus stays the polygon's centroid.
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ from graspd.config import PlannerConfig
 from graspd.plan import Region, SceneObject, Triplet
 from graspd.planner import forceclosure, halfplanes
 from graspd.planner.geometry import RegionArrays, region_arrays, verified_epsilon
+from graspd.planner.refine import MAX_TRIPLETS, refine_best
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -128,6 +131,11 @@ def find_triplets(regions: Sequence[Region], obj: SceneObject, cfg: PlannerConfi
                            obj, cfg, focus=focus)
     closed = eps > forceclosure.MIN_EPSILON
     rej["not force closure"] += len(closed) - int(np.count_nonzero(closed))
+    if cfg.contacts == "refined":
+        sel = closed.nonzero()[0]
+        contacts, eps = contacts.copy(), eps.copy()
+        contacts[sel], eps[sel] = refine_best(contacts[sel], idx[sel], eps[sel], g, obj, cfg,
+                                              MAX_TRIPLETS, focus[sel])
 
     ids = np.array([r.id for r in regions])
     return [Triplet(obj.id, (r0, r1, r2), c, f, e) for (r0, r1, r2), c, f, e in zip(

@@ -15,7 +15,7 @@ from helpers.hand_shapes import (
     triplet_on,
 )
 
-from graspd.config import Config, load_config
+from graspd.config import Config, PlannerConfig, load_config
 from graspd.plan import Triplet
 from graspd.planner.configure import configure
 from graspd.planner.hands import BarrettHand, Reason, Scene, make_hand
@@ -23,6 +23,10 @@ from graspd.planner.hands.barrett import configuration_focus, forward, solve_tri
 from graspd.planner.quality import criteria, desired_directions
 
 W = 50.0
+
+
+# The paper's hand step: the virtual finger only (refined contacts add two-on-one-face tripods).
+FOCUS = Config(planner=PlannerConfig(contacts="focus"))
 
 
 def _angle_diff_deg(a: float, b: float) -> float:
@@ -102,7 +106,7 @@ def test_box_gives_a_spread_zero_virtual_finger_grasp() -> None:
     box = make_object(np.array([[0, 0], [150, 0], [150, 140], [0, 140]], float))
     regions = edge_regions(box)  # 0: top face y=0, 2: bottom face y=140
     pair = pair_on(box, regions[0], regions[2])
-    confs, rejected = configure([box], regions, [pair], [], Config())
+    confs, rejected = configure([box], regions, [pair], [], FOCUS)
     assert len(confs) == 2 and not rejected
     for c in confs:
         assert c.spread_deg == 0.0

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from helpers.hand_shapes import edge_regions, make_object, pair_on
 
-from graspd.config import Config, load_config
+from graspd.config import Config, PlannerConfig, load_config
 from graspd.planner.configure import configure
 from graspd.planner.hands import Reason
 from graspd.planner.reachability import (
@@ -14,6 +14,9 @@ from graspd.planner.reachability import (
     segment_distance,
     sweep_clearance,
 )
+
+# The paper's hand step: the virtual finger only (refined contacts add two-on-one-face tripods).
+FOCUS = Config(planner=PlannerConfig(contacts="focus"))
 
 
 def c_shape(slot_mm: float, depth_mm: float = 60.0) -> np.ndarray:
@@ -31,7 +34,7 @@ def test_finger_inside_a_narrow_opening_is_rejected_as_figure_14c() -> None:
         regions = edge_regions(obj)  # 3: the slot's back wall, 7: the left face
         pair = pair_on(obj, regions[3], regions[7])
         assert pair.epsilon > 0
-        confs, rejected = configure([obj], regions, [pair], [], Config(), keep_all=True)
+        confs, rejected = configure([obj], regions, [pair], [], FOCUS, keep_all=True)
         thumb_in_slot = next(c for c in confs if c.thumb == 0)
         other = next(c for c in confs if c.thumb == 1)
         assert other.reason == Reason.NO_ROOM  # F1 and F2 cannot share the slot's wall
@@ -51,14 +54,16 @@ def test_other_objects_are_obstacles_on_the_closing_path() -> None:
                         object_id=1, first_contour_id=1)
     regions = edge_regions(box)
     pair = pair_on(box, regions[0], regions[2])
-    cfg = load_config(overrides={"barrett.preshape_clearance_mm": 40.0})
+    cfg = load_config(overrides={"barrett.preshape_clearance_mm": 40.0,
+                                     "planner.contacts": "focus"})
     confs, rejected = configure([box], regions, [pair], [], cfg)
     assert len(confs) == 2
     confs, rejected = configure([box, plate], regions, [pair], [], cfg, keep_all=True)
     assert all(c.rank == 0 and c.reason == Reason.CLOSING for c in confs)
     assert rejected == {Reason.CLOSING: 2}
     # Closer, the plate is under the preshape itself.
-    cfg = load_config(overrides={"barrett.preshape_clearance_mm": 15.0})
+    cfg = load_config(overrides={"barrett.preshape_clearance_mm": 15.0,
+                                     "planner.contacts": "focus"})
     confs, rejected = configure([box, plate], regions, [pair], [], cfg, keep_all=True)
     assert rejected == {Reason.PRESHAPE: 2}
 

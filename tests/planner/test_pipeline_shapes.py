@@ -20,9 +20,11 @@ CENTER = (96.0, 72.0)  # the middle of a 640 x 480 frame at 0.3 mm/px
 
 
 def config(mm_per_px: float = MM_PER_PX) -> Config:
+    """The paper's contacts (focus), so the expectations below are the paper's method's."""
     cfg = Config()
     return dataclasses.replace(cfg, calibration=dataclasses.replace(
-        cfg.calibration, mm_per_px=mm_per_px))
+        cfg.calibration, mm_per_px=mm_per_px), planner=dataclasses.replace(
+        cfg.planner, contacts="focus"))
 
 
 def render_plan(rings: list[np.ndarray], mm_per_px: float = MM_PER_PX, *, dark: bool = True,

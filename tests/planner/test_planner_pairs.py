@@ -16,7 +16,7 @@ from graspd.planner import forceclosure
 from graspd.planner.pairs import find_pairs
 from graspd.planner.regions import find_regions
 
-CFG = PlannerConfig()
+CFG = PlannerConfig(contacts="focus")  # the paper's contacts: feasible-region centres
 CENTER = np.array([100.0, 100.0])
 
 

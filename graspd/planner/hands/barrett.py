@@ -42,6 +42,7 @@ the centre of the grip.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import Counter
 from collections.abc import Sequence
@@ -49,8 +50,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from graspd.config import BarrettConfig
+from graspd.config import BarrettConfig, PlannerConfig
 from graspd.plan import Pair, Triplet
+from graspd.planner.forceclosure import MIN_EPSILON
+from graspd.planner.geometry import region_arrays
 from graspd.planner.hands.base import (
     GraspSet,
     HandModel,
@@ -75,9 +78,11 @@ from graspd.planner.optimize import (
     search,
 )
 from graspd.planner.quality import Array, criteria, normalised_sum, unit
+from graspd.planner.refine import scored, search_contacts
 
 _DIAGNOSE_STEPS = 3  # rejection reasons are looked for on a grid this many steps coarser
 _ISOSCELES_REL = 1e-9  # |c3c1| and |c3c2| equal to this relative precision: the isosceles case
+_FACE_MIN_SPREAD_MM = 1.0  # two fingers on one face: at least w + this apart (w: phi = 0)
 
 
 def axes(theta_rad: Array) -> tuple[Array, Array]:
@@ -266,6 +271,16 @@ class BarrettHand(HandModel):
 
     def from_pairs(self, pairs: Sequence[tuple[int, Pair]], scene: Scene,
                    infeasible: bool = True) -> tuple[GraspSet, Counter[str]]:
+        virtual, rejected = self._virtual_finger(pairs, scene, infeasible)
+        if scene.refine is None:
+            return virtual, rejected
+        sq = [(i, p) for i, p in pairs if p.kind == "squeeze"]
+        face, rej_f = self._face_tripods(sq, scene, scene.refine, infeasible)
+        rejected.update(rej_f)
+        return GraspSet.join([virtual, face]), rejected
+
+    def _virtual_finger(self, pairs: Sequence[tuple[int, Pair]], scene: Scene,
+                        infeasible: bool) -> tuple[GraspSet, Counter[str]]:
         rejected: Counter[str] = Counter()
         sq = [(i, p) for i, p in pairs if p.kind == "squeeze"]
         if len(sq) < len(pairs):
@@ -319,6 +334,97 @@ class BarrettHand(HandModel):
             finger_source=np.stack([other, other, thumb], axis=1)[keep],
             feasible=feasible[keep], reason=tuple(reasons[k] for k in keep.tolist())), rejected
 
+    # -- pairs: two fingers on one face, a wrist width apart or more ------------------------
+
+    def _face_tripods(self, pairs: Sequence[tuple[int, Pair]], scene: Scene,
+                      cfg: PlannerConfig, infeasible: bool) -> tuple[GraspSet, Counter[str]]:
+        """Configurations of squeeze pairs with F1 and F2 on one face, more than a wrist width
+        apart, and the thumb on the other region between them, placed for the largest robust
+        epsilon.
+
+        The placement (``refine.search_contacts`` over the thumb's arc length u_t and the
+        fingers' separation s): F1 and F2 symmetric about the thumb's foot on the face line,
+        so the tripod is the isosceles one, its thumb axis square to the face and its spread
+        free; w < s <= w + 2 p tan(0.9 beta) (p the thumb's distance from the face line: the
+        spread that reaches s with the palm no farther than the thumb contact keeps F1's and
+        F2's pushes inside their cones), and a fingertip radius inside the face's ends, as
+        the virtual finger's room. The hand then solves those three contacts as a tripod
+        with the thumb fixed (the wrist search of triplets), so its contacts are exactly the
+        searched ones. Faces too short for both fingertips are no candidates; a candidate
+        without a robust force-closure placement counts as FACE.
+        """
+        r, w = self.cfg.fingertip_radius_mm, self.w
+        cand = [(i, p, th) for i, p in pairs for th in (0, 1)
+                if scene.regions[p.regions[1 - th]].length_mm >= w + 2 * r]
+        rejected: Counter[str] = Counter()
+        if not cand:
+            return GraspSet.empty(3), rejected
+        ids = sorted({rid for _, p, _ in cand for rid in p.regions})
+        g = region_arrays([scene.regions[i] for i in ids])
+        row_of = {rid: k for k, rid in enumerate(ids)}
+        reach = math.tan(0.9 * math.radians(scene.beta_deg))
+        tripods: list[tuple[int, Triplet]] = []
+        desired, source = [], []
+        for obj_id in sorted({p.object for _, p, _ in cand}):
+            mine = [(i, p, th) for i, p, th in cand if p.object == obj_id]
+            face = np.array([row_of[p.regions[1 - th]] for _, p, th in mine], dtype=np.intp)
+            thumb = np.array([row_of[p.regions[th]] for _, p, th in mine], dtype=np.intp)
+            idx = np.stack([face, face, thumb], axis=1)
+            lf, lt = g.length[face], g.length[thumb]
+            m = np.minimum(cfg.refine_margin_mm, lt / 2)
+            # The thumb's foot on the face line and its distance from it, linear in u_t.
+            rel = g.start[thumb] - g.start[face]
+            foot0, foot1 = np.einsum("bk,bk->b", rel, g.direction[face]), np.einsum(
+                "bk,bk->b", g.direction[thumb], g.direction[face])
+            p0, p1 = np.einsum("bk,bk->b", rel, g.normal[face]), np.einsum(
+                "bk,bk->b", g.direction[thumb], g.normal[face])
+            p_max = np.maximum(p0 + p1 * m, p0 + p1 * (lt - m))
+            s_hi = np.minimum(w + 2 * p_max * reach, lf - 2 * r)
+            lo = np.stack([m, np.full(len(mine), w + _FACE_MIN_SPREAD_MM)], axis=1)
+            hi = np.stack([lt - m, s_hi], axis=1)
+            ok = np.nonzero(hi[:, 1] > lo[:, 1])[0]
+            rejected[Reason.FACE] += len(mine) - ok.size
+
+            def to_u(rows: IntArray, x: Array, ok: IntArray = ok, foot0: Array = foot0,
+                     foot1: Array = foot1, lf: Array = lf, p0: Array = p0, p1: Array = p1
+                     ) -> Array:
+                q = ok[rows]
+                ut, sep = x[:, 0], x[:, 1]
+                f = foot0[q] + foot1[q] * ut
+                u = np.stack([f - sep / 2, f + sep / 2, ut], axis=1)
+                fits = ((u[:, 0] >= r) & (u[:, 1] <= lf[q] - r)
+                        & (sep <= w + 2 * (p0[q] + p1[q] * ut) * reach))
+                return np.where(fits[:, None], u, np.nan)
+
+            obj = scene.objects[obj_id]
+            x, e = search_contacts(idx[ok], lo[ok], hi[ok], g, obj, cfg, to_u=to_u)
+            found = np.nonzero(e > 0)[0]
+            u = to_u(found, x[found])
+            contacts, eps = scored(idx[ok[found]], u, g, obj, cfg)
+            rejected[Reason.FACE] += ok.size - found.size + int(np.sum(eps <= MIN_EPSILON))
+            for k, c, ep in zip(ok[found].tolist(), contacts, eps.tolist(), strict=True):
+                if ep <= MIN_EPSILON:
+                    continue
+                i, p, th = mine[k]
+                toward = unit(np.asarray(p.contacts_mm[th] - p.contacts_mm[1 - th], dtype=float))
+                o, t = p.regions[1 - th], p.regions[th]
+                tripods.append((len(tripods), Triplet(p.object, (o, o, t), c, c[2], ep)))
+                desired.append(np.stack([toward, toward, -toward]))  # the pair's pushes
+                source.append((i, th))
+        if not tripods:
+            return GraspSet.empty(3), rejected
+        rows = tripod_rows(tripods, scene, self.cfg.eta_mm, thumbs=np.full(len(tripods), 2),
+                           desired=np.array(desired))
+        gs, rej = self._tripods(tripods, rows, infeasible)
+        rejected.update(rej)
+        pair_index = np.array([i for i, _ in source], dtype=np.intp)[gs.source_index]
+        thumb_of = np.array([th for _, th in source], dtype=np.intp)[gs.source_index]
+        # Finger sources: the face contacts (0, 1) realise the pair's other contact, 2 its thumb.
+        finger_source = np.where(gs.finger_source == 2, thumb_of[:, None], 1 - thumb_of[:, None])
+        return dataclasses.replace(gs, pair=np.ones(len(gs), dtype=bool),
+                                   source_index=pair_index, thumb=thumb_of,
+                                   finger_source=finger_source), rejected
+
     # -- triplets: thumb choice and 1-D wrist search ---------------------------------------
 
     def _score(self, rows: TripodRows, ids: IntArray, tp: Tripod) -> Array:
@@ -329,7 +435,12 @@ class BarrettHand(HandModel):
 
     def from_triplets(self, triplets: Sequence[tuple[int, Triplet]], scene: Scene,
                       infeasible: bool = True) -> tuple[GraspSet, Counter[str]]:
-        rows = tripod_rows(triplets, scene, self.cfg.eta_mm)
+        return self._tripods(triplets, tripod_rows(triplets, scene, self.cfg.eta_mm),
+                             infeasible)
+
+    def _tripods(self, triplets: Sequence[tuple[int, Triplet]], rows: TripodRows,
+                 infeasible: bool) -> tuple[GraspSet, Counter[str]]:
+        """The wrist search and the solutions of ``rows`` (of ``triplets``)."""
         P = rows.size
         w = self.w
         step = math.radians(self.cfg.theta_step_deg)

@@ -24,6 +24,7 @@ from typing import Any, Literal, overload
 import numpy as np
 from numpy.typing import NDArray
 
+from graspd.config import PlannerConfig
 from graspd.plan import Pair, Region, SceneObject, Triplet
 from graspd.planner.quality import Array, Norms, angles_between
 
@@ -49,6 +50,7 @@ class Reason:
     PRESHAPE = "unreachable: preshape on material"
     CLOSING = "unreachable: closing path crosses material"
     TIPS = "unreachable: fingertips collide"
+    FACE = "two fingers on one face: no robust force closure a wrist width apart"
 
 
 def cross2(a: Array, b: Array) -> Array:
@@ -288,6 +290,9 @@ class Scene:
     objects: Mapping[int, SceneObject]
     beta_deg: float
     forces_in_cones: bool = True  # feasibility includes each push inside its friction cone
+    # With contacts = "refined": the planner settings a hand model searches its own contacts
+    # with (two fingers on one face); None keeps the paper's contacts.
+    refine: PlannerConfig | None = None
 
     def norms(self, object_id: int, eta_mm: float) -> Norms:
         return Norms.of(self.beta_deg, eta_mm, self.objects[object_id])

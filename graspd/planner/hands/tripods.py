@@ -81,13 +81,16 @@ class TripodRows:
         return int(self.thumb.size)
 
 
-def tripod_rows(triplets: Sequence[tuple[int, Triplet]], scene: Scene, eta_mm: float
-                ) -> TripodRows:
-    """The rows of ``triplets`` (each with its three thumb choices)."""
+def tripod_rows(triplets: Sequence[tuple[int, Triplet]], scene: Scene, eta_mm: float,
+                thumbs: IntArray | None = None, desired: Array | None = None) -> TripodRows:
+    """The rows of ``triplets``: each with its three thumb choices, or with the one thumb
+    contact ``thumbs`` (K,) gives; ``desired`` (K, 3, 2) overrides the desired pushes (by
+    default toward each triplet's focus)."""
     K = len(triplets)
     contacts = np.array([t.contacts_mm for _, t in triplets], dtype=float).reshape(K, 3, 2)
-    focus = np.array([t.focus_mm for _, t in triplets], dtype=float).reshape(K, 2)
-    desired = unit(focus[:, None, :] - contacts)  # a triplet's contacts push toward its focus
+    if desired is None:  # a triplet's contacts push toward its focus
+        focus = np.array([t.focus_mm for _, t in triplets], dtype=float).reshape(K, 2)
+        desired = unit(focus[:, None, :] - contacts)
     tab = scene.table
     regions = np.array([t.regions for _, t in triplets], dtype=np.intp).reshape(K, 3)
     normals = tab.normal[tab.rows(regions)]
@@ -96,9 +99,12 @@ def tripod_rows(triplets: Sequence[tuple[int, Triplet]], scene: Scene, eta_mm: f
     norms = [scene.norms(int(o), eta_mm) for o in objects]
     cent = np.array([scene.objects[int(o)].centroid_mm for o in objects],
                     dtype=float).reshape(-1, 2)[which]
-    n = np.repeat(np.arange(K), 3)
-    j = np.tile(np.arange(3), K)
-    ia, ib = np.tile([1, 0, 0], K), np.tile([2, 2, 1], K)
+    if thumbs is None:
+        n = np.repeat(np.arange(K), 3)
+        j = np.tile(np.arange(3), K)
+    else:
+        n, j = np.arange(K), np.asarray(thumbs, dtype=np.intp)
+    ia, ib = np.array([1, 0, 0])[j], np.array([2, 2, 1])[j]
     c3, ca, cb = contacts[n, j], contacts[n, ia], contacts[n, ib]
     comps = np.concatenate([ca - c3, cb - c3], axis=1).T
     nrm = np.concatenate([normals[n, ia], normals[n, ib], normals[n, j]], axis=1).T

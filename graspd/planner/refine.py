@@ -1,0 +1,204 @@
+"""Contact refinement: each grasp's contacts moved within their regions to the largest epsilon
+that stays robustly force closure (``planner.contacts = "refined"``).
+
+The paper puts the contacts at the centres of the feasible regions (pairs) or at the
+projections of the grasp focus (triplets): robust, but on long or concave shapes far from the
+best grasp the same regions allow. Here each contact slides along its region (arc length u in
+[margin, length - margin], ``refine_margin_mm`` inside the region's ends). The objective is the
+nominal Ferrari-Canny epsilon (mu = tan beta), constrained to the grasps that pass the robust
+test of ``geometry.verified_epsilon``: force closure with every friction cone narrowed by the
+bound on its region's normal error at the contact plus ``normal_tolerance_deg``, i.e. force
+closure for every true normal within those bounds. So a refined grasp is exactly as certain as
+a focus one, only of larger epsilon. Why this objective (and not the robust epsilon itself,
+or the worst epsilon under palm error): docs/contacts.md.
+
+With the normals fixed per region and the narrowing per error bin, sliding a contact by u
+changes only the torques of its two cone edges, linearly in u, so every candidate's wrenches
+are a look-up and a multiply-add away from per-grasp tables; the hull test
+(``forceclosure.hull_epsilon_columns``) takes the narrowed and the nominal cones in one call.
+The search, batched over all grasps of an object (each round is one call of the checker,
+whose fixed cost dominates small batches, so rounds are few): a coarse grid over the box of
+arc lengths, then a pattern search from its best point (neighbours u +- h along each axis, and
+the diagonals for a pair; moving to the best, halving h when none is better). Triplets cost
+~6x a pair per point, so only the ``MAX_TRIPLETS`` of largest focus epsilon per object are
+refined.
+
+The chosen contacts are then scored exactly as focus contacts are (``verified_epsilon``), and
+a grasp keeps its focus contacts unless that epsilon beats theirs: refinement never lowers it.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable
+from functools import lru_cache
+
+import numpy as np
+from numpy.typing import NDArray
+
+from graspd.config import PlannerConfig
+from graspd.plan import SceneObject
+from graspd.planner.forceclosure import MIN_EPSILON, hull_epsilon_columns
+from graspd.planner.geometry import RegionArrays, closure_scale, verified_epsilon
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+GRID = {2: 7, 3: 3}  # coarse grid points per contact, by the number of contacts
+ROUNDS = {2: 6, 3: 5}  # pattern-search rounds
+MAX_TRIPLETS = 8  # triplets refined per object, those of largest focus epsilon first
+
+
+@lru_cache(maxsize=4)
+def _grid(n: int, points: int) -> Array:
+    """The coarse grid's fractions of each contact's range, (points^n, n)."""
+    f = np.linspace(0.0, 1.0, points)
+    return np.array(list(itertools.product(f, repeat=n)))
+
+
+@lru_cache(maxsize=4)
+def _moves(n: int) -> Array:
+    """Pattern-search moves: every neighbour of {-1, 0, 1}^2 for a pair, +-1 along each axis
+    for a triplet."""
+    if n == 2:
+        return np.array([p for p in itertools.product((-1.0, 0.0, 1.0), repeat=2) if any(p)])
+    return np.vstack([np.eye(n), -np.eye(n)])
+
+
+class _Tables:
+    """Per grasp, contact, error bin and cone edge: the edge's force and its torque
+    tau0 + u * tau1 (over the closure scale) at arc length u, for the nominal cone (one bin)
+    and for the cone narrowed by that bin's normal-error bound."""
+
+    def __init__(self, idx: IntArray, g: RegionArrays, obj: SceneObject,
+                 cfg: PlannerConfig) -> None:
+        self.idx, self.g, self.n = idx, g, idx.shape[1]
+        robust = np.clip(cfg.beta_deg - g.error_near(idx) - cfg.normal_tolerance_deg,
+                         0.0, 89.0)  # (B, n, bins), as verified_epsilon narrows the cones
+        self.cone = robust > 0
+        nominal = np.full(idx.shape + (1,), cfg.beta_deg)
+        self.robust = self._edges(robust, obj)
+        self.nominal = self._edges(nominal, obj)
+
+    def _edges(self, half_angle_deg: Array, obj: SceneObject
+               ) -> list[tuple[Array, Array, Array, Array]]:
+        g, idx = self.g, self.idx
+        start, d, nrm = (x[:, :, None, :] for x in (g.start[idx], g.direction[idx],
+                                                     g.normal[idx]))  # (B, n, 1, 2)
+        mu = np.tan(np.radians(half_angle_deg))[..., None]
+        unit = 1.0 / np.sqrt(1.0 + mu * mu)
+        t = np.stack([-nrm[..., 1], nrm[..., 0]], axis=-1)
+        center, scale = closure_scale(obj)
+        rel = start - center
+        out = []
+        for sign in (1.0, -1.0):
+            f = (nrm + sign * mu * t) * unit  # (B, n, bins, 2)
+            out.append((f[..., 0], f[..., 1],
+                        (rel[..., 0] * f[..., 1] - rel[..., 1] * f[..., 0]) / scale,
+                        (d[..., 0] * f[..., 1] - d[..., 1] * f[..., 0]) / scale))
+        return out
+
+    def epsilon(self, rows: IntArray, u: Array) -> Array:
+        """Nominal epsilon of grasps ``rows`` with contacts at arc lengths u (N, n) where they
+        pass the robust test (the narrowed cones in force closure), 0 elsewhere."""
+        n, N = self.n, len(rows)
+        b = self.g.error_bin(self.idx[rows], u)  # (N, n)
+        r, c = rows[:, None], np.arange(n)[None, :]
+        w = np.empty((3, 2 * n, 2 * N))  # the narrowed cones, then the nominal ones
+        for half, edges, at in ((slice(0, N), self.robust, b), (slice(N, 2 * N), self.nominal,
+                                                                np.zeros_like(b))):
+            for e, (fx, fy, tau0, tau1) in enumerate(edges):
+                w[0, e * n:(e + 1) * n, half] = fx[r, c, at].T
+                w[1, e * n:(e + 1) * n, half] = fy[r, c, at].T
+                w[2, e * n:(e + 1) * n, half] = (tau0[r, c, at] + u * tau1[r, c, at]).T
+        eps = hull_epsilon_columns(w)
+        ok = np.all(self.cone[r, c, b], axis=1) & (eps[:N] > MIN_EPSILON)
+        return np.where(ok, eps[N:], 0.0)
+
+
+Mapping = Callable[[IntArray, Array], Array]
+
+
+def search_contacts(idx: IntArray, lo: Array, hi: Array, g: RegionArrays, obj: SceneObject,
+                    cfg: PlannerConfig, to_u: Mapping | None = None) -> tuple[Array, Array]:
+    """The point x in the boxes [lo, hi] (B, k) of largest robust epsilon for grasps on
+    regions ``idx`` (B, n), rows of ``g``, and that epsilon (B,) (0: none found).
+
+    x are the contacts' arc lengths (k = n), unless ``to_u(rows, x)`` maps them to arc
+    lengths (N, n) (a hand's own parametrisation; nan where x places no grasp, which scores
+    0).
+    """
+    B = idx.shape[0]
+    tab = _Tables(idx, g, obj, cfg)
+    every = np.arange(B)
+    span = hi - lo
+    k_dims = lo.shape[1]
+
+    def score(rows: IntArray, x: Array) -> Array:
+        if to_u is None:
+            return tab.epsilon(rows, x)
+        u = to_u(rows, x)
+        ok = np.all(np.isfinite(u), axis=1)
+        return np.where(ok, tab.epsilon(rows, np.where(ok[:, None], u, 0.0)), 0.0)
+
+    frac = _grid(k_dims, GRID[k_dims])
+    rows = np.repeat(every, len(frac))
+    x_grid = lo[rows] + np.tile(frac, (B, 1)) * span[rows]
+    e_grid = score(rows, x_grid).reshape(B, len(frac))
+    best = np.argmax(e_grid, axis=1)
+    x = x_grid.reshape(B, len(frac), k_dims)[every, best]
+    e = e_grid[every, best]
+    step = span / (2 * (GRID[k_dims] - 1))
+    moves = _moves(k_dims)
+    for _ in range(ROUNDS[k_dims]):
+        rows = np.repeat(every, len(moves))
+        cand = np.clip(x[rows] + np.tile(moves, (B, 1)) * step[rows], lo[rows], hi[rows])
+        ec = score(rows, cand).reshape(B, len(moves))
+        k = np.argmax(ec, axis=1)
+        better = ec[every, k] > e
+        x[better] = cand.reshape(B, len(moves), k_dims)[better, k[better]]
+        e = np.where(better, ec[every, k], e)
+        step = np.where(better[:, None], step, step / 2)
+    return x, e
+
+
+def refine(contacts: Array, idx: IntArray, eps: Array, g: RegionArrays, obj: SceneObject,
+           cfg: PlannerConfig, focus: Array | None = None) -> tuple[Array, Array]:
+    """Refined contacts (B, n, 2) and their nominal epsilon (B,) for grasps on regions ``idx``
+    (B, n) (rows of ``g``) whose focus contacts ``contacts`` have epsilon ``eps``.
+
+    Grasps whose refined epsilon does not beat ``eps`` keep their contacts and epsilon.
+    ``focus`` (B, 2), for triplets: lets ``verified_epsilon`` certify the result cheaply.
+    """
+    out_c, out_e = np.array(contacts, dtype=float, copy=True), np.array(eps, dtype=float)
+    if len(idx) == 0:
+        return out_c, out_e
+    length = g.length[idx]
+    lo = np.minimum(cfg.refine_margin_mm, length / 2)
+    u, e = search_contacts(idx, lo, length - lo, g, obj, cfg)
+    tried = np.nonzero(e > 0)[0]
+    c, nominal = scored(idx[tried], u[tried], g, obj, cfg,
+                        None if focus is None else focus[tried])
+    won = nominal > out_e[tried]
+    out_c[tried[won]], out_e[tried[won]] = c[won], nominal[won]
+    return out_c, out_e
+
+
+def scored(idx: IntArray, u: Array, g: RegionArrays, obj: SceneObject, cfg: PlannerConfig,
+           focus: Array | None = None) -> tuple[Array, Array]:
+    """Contacts (B, n, 2) at arc lengths u on regions idx, and their ``verified_epsilon``."""
+    c = g.start[idx] + u[..., None] * g.direction[idx]
+    return c, verified_epsilon(c, g.normal[idx], g.normal_error_at(idx, u), obj, cfg,
+                               focus=focus)
+
+
+def refine_best(contacts: Array, idx: IntArray, eps: Array, g: RegionArrays, obj: SceneObject,
+                cfg: PlannerConfig, limit: int, focus: Array | None = None
+                ) -> tuple[Array, Array]:
+    """``refine`` of the ``limit`` grasps of largest ``eps``; the others unchanged."""
+    top = np.argsort(-eps, kind="stable")[:limit]
+    out_c, out_e = np.array(contacts, dtype=float, copy=True), np.array(eps, dtype=float)
+    out_c[top], out_e[top] = refine(contacts[top], idx[top], eps[top], g, obj, cfg,
+                                    None if focus is None else focus[top])
+    return out_c, out_e
+
