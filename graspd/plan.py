@@ -65,6 +65,8 @@ class Region:
     # How far the contour's own normal strays from ``normal`` along the region: the largest
     # deviation (degrees) in each of equal bins of arc length from start to end (empty: 0).
     normal_error_deg: tuple[float, ...] = ()
+    # How far the contour strays from the segment's line (mm), bin by bin as above (empty: 0).
+    offset_mm: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True, eq=False)

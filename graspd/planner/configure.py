@@ -56,11 +56,8 @@ def configure(objects: Sequence[SceneObject], regions: Sequence[Region], pairs: 
     counts = counts if counts is not None else StageCounts()
     t0 = time.perf_counter()
     # Infeasible solutions are only built when they are returned (keep_all).
-    pair_grasps, rejected = hand.from_pairs(list(enumerate(pairs)), scene, infeasible=keep_all)
-    trip_grasps, rej_t = hand.from_triplets(list(enumerate(triplets)), scene,
-                                            infeasible=keep_all)
-    rejected.update(rej_t)
-    grasps = GraspSet.join([pair_grasps, trip_grasps])
+    grasps, rejected = hand.from_grasps(list(enumerate(pairs)), list(enumerate(triplets)),
+                                        scene, infeasible=keep_all)
     t1 = time.perf_counter()
     hm = cfg.hand_model
     feasible = np.nonzero(grasps.feasible)[0]

@@ -44,6 +44,7 @@ class RegionArrays:
     normal: Array  # (R, 2) inward unit normal
     length: Array  # (R,)
     normal_error_deg: Array  # (R, ERROR_BINS), see Region.normal_error_deg
+    offset_mm: Array | None = None  # (R, ERROR_BINS), see Region.offset_mm (None: all 0)
 
     @cached_property
     def _error_near(self) -> Array:
@@ -61,6 +62,17 @@ class RegionArrays:
             return np.zeros(np.shape(u_mm), dtype=np.intp)
         at = (u_mm / np.maximum(self.length[regions], 1e-12) * bins).astype(np.intp)
         return np.minimum(np.maximum(at, 0, out=at), bins - 1, out=at)
+
+    def offset_near(self, regions: IntArray) -> Array:
+        """Per region (...,) and bin, the largest line offset in the bin and its neighbours,
+        (..., bins) as ``error_near``; 0 where the regions have none."""
+        off = self.offset_mm
+        if off is None or off.shape[1] == 0 or off.shape[1] != self.normal_error_deg.shape[1]:
+            return np.zeros(self.error_near(regions).shape)
+        near = off.copy()
+        np.maximum(near[:, 1:], off[:, :-1], out=near[:, 1:])
+        np.maximum(near[:, :-1], off[:, 1:], out=near[:, :-1])
+        return np.asarray(near[regions])
 
     def error_near(self, regions: IntArray) -> Array:
         """Per region (...,) the bound of each bin, as ``normal_error_at`` reads it, (..., bins);
@@ -89,17 +101,21 @@ def region_arrays(regions: Sequence[Region]) -> RegionArrays:
     normal = np.array([r.normal for r in regions], dtype=float).reshape(-1, 2)
     direction = normal[:, ::-1] * _FLIP  # n = (-d_y, d_x)
     length = np.array([r.length_mm for r in regions], dtype=float)
-    sizes = {len(r.normal_error_deg) for r in regions}
+    return RegionArrays(start, end, direction, normal, length,
+                        _bins([r.normal_error_deg for r in regions]),
+                        _bins([r.offset_mm for r in regions]))
+
+
+def _bins(rows: Sequence[tuple[float, ...]]) -> Array:
+    """Per-region bins as one array (R, bins); missing bins count as 0."""
+    sizes = {len(r) for r in rows}
     bins = max(sizes, default=0)
     if len(sizes) == 1:
-        error = np.array([r.normal_error_deg for r in regions], dtype=float).reshape(
-            len(regions), bins)
-    else:
-        error = np.zeros((len(regions), bins))
-        for i, r in enumerate(regions):
-            if r.normal_error_deg:
-                error[i, :len(r.normal_error_deg)] = r.normal_error_deg
-    return RegionArrays(start, end, direction, normal, length, error)
+        return np.array(rows, dtype=float).reshape(len(rows), bins)
+    out = np.zeros((len(rows), bins))
+    for i, r in enumerate(rows):
+        out[i, :len(r)] = r
+    return out
 
 
 def closure_scale(obj: SceneObject) -> tuple[Array, float]:

@@ -4,7 +4,10 @@ that stays robustly force closure (``planner.contacts = "refined"``).
 The paper puts the contacts at the centres of the feasible regions (pairs) or at the
 projections of the grasp focus (triplets): robust, but on long or concave shapes far from the
 best grasp the same regions allow. Here each contact slides along its region (arc length u in
-[margin, length - margin], ``refine_margin_mm`` inside the region's ends). The objective is the
+[margin, length - margin], ``refine_margin_mm`` inside the region's ends, and only where the
+contour lies within ``MAX_OFFSET_MM`` of the region's line, ``Region.offset_mm``, so the point
+is on the surface: a region bent over a shallow vertex or ending in a thin spike's rounded tip
+strays from its line by a millimetre or more). The objective is the
 nominal Ferrari-Canny epsilon (mu = tan beta), constrained to the grasps that pass the robust
 test of ``geometry.verified_epsilon``: force closure with every friction cone narrowed by the
 bound on its region's normal error at the contact plus ``normal_tolerance_deg``, i.e. force
@@ -19,9 +22,9 @@ are a look-up and a multiply-add away from per-grasp tables; the hull test
 The search, batched over all grasps of an object (each round is one call of the checker,
 whose fixed cost dominates small batches, so rounds are few): a coarse grid over the box of
 arc lengths, then a pattern search from its best point (neighbours u +- h along each axis, and
-the diagonals for a pair; moving to the best, halving h when none is better). Triplets cost
-~6x a pair per point, so only the ``MAX_TRIPLETS`` of largest focus epsilon per object are
-refined.
+the diagonals for a pair; moving to the best, halving h when none is better, until h <
+``STEP_TOL_MM``). Triplets cost ~6x a pair per point, so only the ``MAX_TRIPLETS`` of largest
+focus epsilon per object are refined.
 
 The chosen contacts are then scored exactly as focus contacts are (``verified_epsilon``), and
 a grasp keeps its focus contacts unless that epsilon beats theirs: refinement never lowers it.
@@ -45,8 +48,10 @@ Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
 GRID = {2: 7, 3: 3}  # coarse grid points per contact, by the number of contacts
-ROUNDS = {2: 6, 3: 5}  # pattern-search rounds
+STEP_TOL_MM = 0.25  # the pattern search stops when its steps are this small
+MAX_ROUNDS = 12  # and after this many rounds in any case
 MAX_TRIPLETS = 8  # triplets refined per object, those of largest focus epsilon first
+MAX_OFFSET_MM = 0.5  # refined contacts only where the contour is this close to the line
 
 
 @lru_cache(maxsize=4)
@@ -75,7 +80,10 @@ class _Tables:
         self.idx, self.g, self.n = idx, g, idx.shape[1]
         robust = np.clip(cfg.beta_deg - g.error_near(idx) - cfg.normal_tolerance_deg,
                          0.0, 89.0)  # (B, n, bins), as verified_epsilon narrows the cones
-        self.cone = robust > 0
+        # Where the contour strays from the region's line, a point on the line is not on the
+        # surface (a region bent over a shallow vertex, a thin spike's rounded tip): no
+        # contact goes there.
+        self.cone = (robust > 0) & (g.offset_near(idx) <= MAX_OFFSET_MM)
         nominal = np.full(idx.shape + (1,), cfg.beta_deg)
         self.robust = self._edges(robust, obj)
         self.nominal = self._edges(nominal, obj)
@@ -150,15 +158,23 @@ def search_contacts(idx: IntArray, lo: Array, hi: Array, g: RegionArrays, obj: S
     e = e_grid[every, best]
     step = span / (2 * (GRID[k_dims] - 1))
     moves = _moves(k_dims)
-    for _ in range(ROUNDS[k_dims]):
-        rows = np.repeat(every, len(moves))
-        cand = np.clip(x[rows] + np.tile(moves, (B, 1)) * step[rows], lo[rows], hi[rows])
-        ec = score(rows, cand).reshape(B, len(moves))
+    # Grasps the grid found no robust point for keep e = 0 (their focus contacts, or none).
+    live = np.nonzero((e > 0) & (step.max(axis=1) > STEP_TOL_MM))[0]
+    for _ in range(MAX_ROUNDS):
+        if live.size == 0:
+            break
+        rows = np.repeat(live, len(moves))
+        cand = np.clip(x[rows] + np.tile(moves, (live.size, 1)) * step[rows], lo[rows],
+                       hi[rows])
+        ec = score(rows, cand).reshape(live.size, len(moves))
         k = np.argmax(ec, axis=1)
-        better = ec[every, k] > e
-        x[better] = cand.reshape(B, len(moves), k_dims)[better, k[better]]
-        e = np.where(better, ec[every, k], e)
-        step = np.where(better[:, None], step, step / 2)
+        here = np.arange(live.size)
+        better = ec[here, k] > e[live]
+        moved = live[better]
+        x[moved] = cand.reshape(live.size, len(moves), k_dims)[better, k[better]]
+        e[moved] = ec[here, k][better]
+        step[live[~better]] /= 2
+        live = live[step[live].max(axis=1) > STEP_TOL_MM]
     return x, e
 
 

@@ -55,6 +55,7 @@ class Segments:
     normal: Array  # (R, 2) inward unit normals
     length: Array  # (R,)
     normal_error_deg: Array  # (R, ERROR_BINS): see Region.normal_error_deg
+    offset_mm: Array  # (R, ERROR_BINS): see Region.offset_mm
     ring: IntArray  # (R,) index of the contour (in the list given) each segment is on
 
 
@@ -103,13 +104,14 @@ def contour_segments(contours: Sequence[Array], cfg: PlannerConfig,
     start, end, direction = _fit_segments(q, pa, pb)
     length = dot2(end - start, direction)
     normal = direction[:, ::-1] * _TO_NORMAL  # (-d_y, d_x)
-    error = _normal_error(q, idx, pa, pb, start, direction, length,
-                          rings.k.take(rings.ring.take(pa)))
+    error, offset = _normal_error(q, idx, pa, pb, start, direction, length,
+                                  rings.k.take(rings.ring.take(pa)))
     keep = length >= cfg.min_region_mm
     rej["shorter than min_region_mm"] += len(keep) - int(np.count_nonzero(keep))
     return Segments(start.compress(keep, axis=0), end.compress(keep, axis=0),
                     normal.compress(keep, axis=0), length.compress(keep),
-                    error.compress(keep, axis=0), rings.ring.take(pa).compress(keep))
+                    error.compress(keep, axis=0), offset.compress(keep, axis=0),
+                    rings.ring.take(pa).compress(keep))
 
 
 def find_regions(obj: SceneObject, cfg: PlannerConfig, first_id: int = 0,
@@ -150,20 +152,24 @@ def stacked_regions(objects: Sequence[SceneObject], cfg: PlannerConfig, first_id
         start, end = seg.start.take(mine, axis=0), seg.end.take(mine, axis=0)
         normal, length = seg.normal.take(mine, axis=0), seg.length.take(mine)
         error = seg.normal_error_deg.take(mine, axis=0)
+        offset = seg.offset_mm.take(mine, axis=0)
         found = [Region(id=rid, object=obj.id, contour=ring_contour[ring], start_mm=s, end_mm=e,
-                        normal=n, length_mm=ln, normal_error_deg=tuple(err))
-                 for rid, ring, s, e, n, ln, err in zip(
+                        normal=n, length_mm=ln, normal_error_deg=tuple(err),
+                        offset_mm=tuple(off))
+                 for rid, ring, s, e, n, ln, err, off in zip(
                      range(next_id, next_id + len(mine)), seg.ring.take(mine).tolist(),
-                     start, end, normal, length.tolist(), error.tolist(), strict=True)]
+                     start, end, normal, length.tolist(), error.tolist(), offset.tolist(),
+                     strict=True)]
         per_object[obj.id] = found, RegionArrays(start, end, normal[:, ::-1] * _TO_DIRECTION,
-                                                  normal, length, error)
+                                                  normal, length, error, offset)
         next_id += len(mine)
     return per_object
 
 
 def _empty() -> Segments:
     z2, z1 = np.zeros((0, 2)), np.zeros(0)
-    return Segments(z2, z2, z2, z1, np.zeros((0, ERROR_BINS)), np.zeros(0, dtype=np.intp))
+    return Segments(z2, z2, z2, z1, np.zeros((0, ERROR_BINS)), np.zeros((0, ERROR_BINS)),
+                    np.zeros(0, dtype=np.intp))
 
 
 def _ranges(a: IntArray, b: IntArray) -> tuple[IntArray, IntArray]:
@@ -305,9 +311,10 @@ def _fit_segments(q: Array, a: IntArray, b: IntArray) -> tuple[Array, Array, Arr
 
 
 def _normal_error(q: Array, idx: IntArray, a: IntArray, b: IntArray, start: Array, d: Array,
-                  length: Array, k: IntArray) -> Array:
+                  length: Array, k: IntArray) -> tuple[Array, Array]:
     """Per piece and bin of arc length, the largest angle (degrees) between the local contour
-    direction and the segment's, (R, ERROR_BINS); an empty bin takes the piece's maximum.
+    direction and the segment's, and the largest distance (mm) of a sample from the segment's
+    line, (R, ERROR_BINS) each; an empty bin takes the piece's maximum.
 
     ``idx``: the samples of the pieces [a, b), in order (the pieces are contiguous). The local
     direction at a sample is the chord from k samples back to k ahead, clipped to the piece,
@@ -321,16 +328,21 @@ def _normal_error(q: Array, idx: IntArray, a: IntArray, b: IntArray, start: Arra
     dp = d.take(piece, axis=0)
     dev = np.abs(np.degrees(np.arctan2(dp[:, 0] * chord[:, 1] - dp[:, 1] * chord[:, 0],
                                        dot2(dp, chord))))
-    u = dot2(q.take(idx, axis=0) - start.take(piece, axis=0), dp)
+    rel = q.take(idx, axis=0) - start.take(piece, axis=0)
+    u = dot2(rel, dp)
+    off = np.abs(dp[:, 0] * rel[:, 1] - dp[:, 1] * rel[:, 0])
     frac = u / np.maximum(length, 1e-12).take(piece)
     key = piece * ERROR_BINS + np.minimum(np.maximum((frac * ERROR_BINS).astype(np.intp), 0),
                                           ERROR_BINS - 1)
     # Samples of one bin are (nearly always) consecutive: reduce each run of equal keys,
     # then fold the few repeated keys.
     starts = np.concatenate([[True], key[1:] != key[:-1]]).nonzero()[0]
-    flat_error = np.empty(len(a) * ERROR_BINS)
-    flat_error.fill(-1.0)
-    np.maximum.at(flat_error, key.take(starts), np.maximum.reduceat(dev, starts))
-    error = flat_error.reshape(len(a), ERROR_BINS)
-    whole = error.max(axis=1, keepdims=True)
-    return np.where(error < 0, np.maximum(whole, 0.0), error)
+    out = []
+    for value in (dev, off):
+        flat = np.empty(len(a) * ERROR_BINS)
+        flat.fill(-1.0)
+        np.maximum.at(flat, key.take(starts), np.maximum.reduceat(value, starts))
+        per_bin = flat.reshape(len(a), ERROR_BINS)
+        whole = per_bin.max(axis=1, keepdims=True)
+        out.append(np.where(per_bin < 0, np.maximum(whole, 0.0), per_bin))
+    return out[0], out[1]

@@ -271,13 +271,40 @@ class BarrettHand(HandModel):
 
     def from_pairs(self, pairs: Sequence[tuple[int, Pair]], scene: Scene,
                    infeasible: bool = True) -> tuple[GraspSet, Counter[str]]:
+        return self.from_grasps(pairs, [], scene, infeasible)
+
+    def from_grasps(self, pairs: Sequence[tuple[int, Pair]],
+                    triplets: Sequence[tuple[int, Triplet]], scene: Scene,
+                    infeasible: bool = True) -> tuple[GraspSet, Counter[str]]:
+        """Pairs (the virtual finger, and with refined contacts two fingers on one face),
+        then triplets; the face tripods share the triplets' wrist search (one call)."""
         virtual, rejected = self._virtual_finger(pairs, scene, infeasible)
-        if scene.refine is None:
+        faces: list[tuple[int, Triplet]] = []
+        desired = np.zeros((0, 3, 2))
+        source = np.zeros((0, 2), dtype=np.intp)
+        if scene.refine is not None:
+            sq = [(i, p) for i, p in pairs if p.kind == "squeeze"]
+            faces, desired, source = self._face_tripods(sq, scene, scene.refine, rejected)
+        if not faces and not triplets:
             return virtual, rejected
-        sq = [(i, p) for i, p in pairs if p.kind == "squeeze"]
-        face, rej_f = self._face_tripods(sq, scene, scene.refine, infeasible)
-        rejected.update(rej_f)
-        return GraspSet.join([virtual, face]), rejected
+        # Face tripods get negative indices (-1, -2, ...) to tell them from the triplets.
+        every = [*triplets, *((-1 - k, t) for k, (_, t) in enumerate(faces))]
+        T = len(triplets)
+        rows = tripod_rows(every, scene, self.cfg.eta_mm,
+                           thumbs=np.r_[np.full(T, -1), np.full(len(faces), 2)],
+                           desired=np.concatenate([np.full((T, 3, 2), np.nan), desired]))
+        gs, rej = self._tripods(every, rows, infeasible)
+        rejected.update(rej)
+        is_face = gs.source_index < 0
+        face = gs.take(np.nonzero(is_face)[0])
+        k = -1 - face.source_index
+        pair_index, thumb = source[k, 0], source[k, 1]
+        # Finger sources: the face contacts (0, 1) realise the pair's other contact, 2 its thumb.
+        finger_source = np.where(face.finger_source == 2, thumb[:, None], 1 - thumb[:, None])
+        face = dataclasses.replace(face, pair=np.ones(len(face), dtype=bool),
+                                   source_index=pair_index, thumb=thumb,
+                                   finger_source=finger_source)
+        return GraspSet.join([virtual, face, gs.take(np.nonzero(~is_face)[0])]), rejected
 
     def _virtual_finger(self, pairs: Sequence[tuple[int, Pair]], scene: Scene,
                         infeasible: bool) -> tuple[GraspSet, Counter[str]]:
@@ -337,7 +364,8 @@ class BarrettHand(HandModel):
     # -- pairs: two fingers on one face, a wrist width apart or more ------------------------
 
     def _face_tripods(self, pairs: Sequence[tuple[int, Pair]], scene: Scene,
-                      cfg: PlannerConfig, infeasible: bool) -> tuple[GraspSet, Counter[str]]:
+                      cfg: PlannerConfig, rejected: Counter[str]
+                      ) -> tuple[list[tuple[int, Triplet]], Array, IntArray]:
         """Configurations of squeeze pairs with F1 and F2 on one face, more than a wrist width
         apart, and the thumb on the other region between them, placed for the largest robust
         epsilon.
@@ -348,17 +376,17 @@ class BarrettHand(HandModel):
         free; w < s <= w + 2 p tan(0.9 beta) (p the thumb's distance from the face line: the
         spread that reaches s with the palm no farther than the thumb contact keeps F1's and
         F2's pushes inside their cones), and a fingertip radius inside the face's ends, as
-        the virtual finger's room. The hand then solves those three contacts as a tripod
-        with the thumb fixed (the wrist search of triplets), so its contacts are exactly the
-        searched ones. Faces too short for both fingertips are no candidates; a candidate
-        without a robust force-closure placement counts as FACE.
+        the virtual finger's room. Returns them as tripods (F1's and F2's contacts, then the
+        thumb's; regions face, face, thumb), with the pair's desired pushes and (pair index,
+        thumb) of each, for the wrist search of triplets with the thumb fixed, so the hand's
+        contacts are exactly the searched ones. Faces too short for both fingertips are no
+        candidates; a candidate without a robust force-closure placement counts as FACE.
         """
         r, w = self.cfg.fingertip_radius_mm, self.w
         cand = [(i, p, th) for i, p in pairs for th in (0, 1)
                 if scene.regions[p.regions[1 - th]].length_mm >= w + 2 * r]
-        rejected: Counter[str] = Counter()
         if not cand:
-            return GraspSet.empty(3), rejected
+            return [], np.zeros((0, 3, 2)), np.zeros((0, 2), dtype=np.intp)
         ids = sorted({rid for _, p, _ in cand for rid in p.regions})
         g = region_arrays([scene.regions[i] for i in ids])
         row_of = {rid: k for k, rid in enumerate(ids)}
@@ -411,19 +439,8 @@ class BarrettHand(HandModel):
                 tripods.append((len(tripods), Triplet(p.object, (o, o, t), c, c[2], ep)))
                 desired.append(np.stack([toward, toward, -toward]))  # the pair's pushes
                 source.append((i, th))
-        if not tripods:
-            return GraspSet.empty(3), rejected
-        rows = tripod_rows(tripods, scene, self.cfg.eta_mm, thumbs=np.full(len(tripods), 2),
-                           desired=np.array(desired))
-        gs, rej = self._tripods(tripods, rows, infeasible)
-        rejected.update(rej)
-        pair_index = np.array([i for i, _ in source], dtype=np.intp)[gs.source_index]
-        thumb_of = np.array([th for _, th in source], dtype=np.intp)[gs.source_index]
-        # Finger sources: the face contacts (0, 1) realise the pair's other contact, 2 its thumb.
-        finger_source = np.where(gs.finger_source == 2, thumb_of[:, None], 1 - thumb_of[:, None])
-        return dataclasses.replace(gs, pair=np.ones(len(gs), dtype=bool),
-                                   source_index=pair_index, thumb=thumb_of,
-                                   finger_source=finger_source), rejected
+        return (tripods, np.array(desired, dtype=float).reshape(-1, 3, 2),
+                np.array(source, dtype=np.intp).reshape(-1, 2))
 
     # -- triplets: thumb choice and 1-D wrist search ---------------------------------------
 

@@ -350,6 +350,15 @@ class HandModel(ABC):
                       infeasible: bool = True) -> tuple[GraspSet, Counter[str]]:
         """Configurations for three-finger grasps; as :meth:`from_pairs`."""
 
+    def from_grasps(self, pairs: Sequence[tuple[int, Pair]],
+                    triplets: Sequence[tuple[int, Triplet]], scene: Scene,
+                    infeasible: bool = True) -> tuple[GraspSet, Counter[str]]:
+        """The configurations of pairs, then triplets (a model may share work between them)."""
+        a, rejected = self.from_pairs(pairs, scene, infeasible)
+        b, rej_t = self.from_triplets(triplets, scene, infeasible)
+        rejected.update(rej_t)
+        return GraspSet.join([a, b]), rejected
+
     @abstractmethod
     def params(self) -> dict[str, float | str]:
         """The hand's parameters, for the plan's ``params``."""

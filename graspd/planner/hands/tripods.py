@@ -84,13 +84,14 @@ class TripodRows:
 def tripod_rows(triplets: Sequence[tuple[int, Triplet]], scene: Scene, eta_mm: float,
                 thumbs: IntArray | None = None, desired: Array | None = None) -> TripodRows:
     """The rows of ``triplets``: each with its three thumb choices, or with the one thumb
-    contact ``thumbs`` (K,) gives; ``desired`` (K, 3, 2) overrides the desired pushes (by
-    default toward each triplet's focus)."""
+    contact ``thumbs`` (K,) gives where it is >= 0; ``desired`` (K, 3, 2) overrides the
+    desired pushes where it is not nan (by default toward each triplet's focus)."""
     K = len(triplets)
     contacts = np.array([t.contacts_mm for _, t in triplets], dtype=float).reshape(K, 3, 2)
-    if desired is None:  # a triplet's contacts push toward its focus
-        focus = np.array([t.focus_mm for _, t in triplets], dtype=float).reshape(K, 2)
-        desired = unit(focus[:, None, :] - contacts)
+    focus = np.array([t.focus_mm for _, t in triplets], dtype=float).reshape(K, 2)
+    desired_focus = unit(focus[:, None, :] - contacts)  # a triplet's contacts push to its focus
+    desired = desired_focus if desired is None else np.where(np.isnan(desired), desired_focus,
+                                                             desired)
     tab = scene.table
     regions = np.array([t.regions for _, t in triplets], dtype=np.intp).reshape(K, 3)
     normals = tab.normal[tab.rows(regions)]
@@ -102,8 +103,11 @@ def tripod_rows(triplets: Sequence[tuple[int, Triplet]], scene: Scene, eta_mm: f
     if thumbs is None:
         n = np.repeat(np.arange(K), 3)
         j = np.tile(np.arange(3), K)
-    else:
-        n, j = np.arange(K), np.asarray(thumbs, dtype=np.intp)
+    else:  # three rows where thumbs < 0, else the one
+        count = np.where(thumbs < 0, 3, 1)
+        n = np.repeat(np.arange(K), count)
+        j = np.where(thumbs[n] < 0, np.arange(n.size) - np.repeat(np.cumsum(count) - count,
+                                                                  count), thumbs[n])
     ia, ib = np.array([1, 0, 0])[j], np.array([2, 2, 1])[j]
     c3, ca, cb = contacts[n, j], contacts[n, ia], contacts[n, ib]
     comps = np.concatenate([ca - c3, cb - c3], axis=1).T
