@@ -49,6 +49,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from graspd.config import BarrettConfig, PlannerConfig
 from graspd.plan import Pair, Triplet
@@ -83,6 +84,7 @@ from graspd.planner.refine import scored, search_contacts
 _DIAGNOSE_STEPS = 3  # rejection reasons are looked for on a grid this many steps coarser
 _ISOSCELES_REL = 1e-9  # |c3c1| and |c3c2| equal to this relative precision: the isosceles case
 _FACE_MIN_SPREAD_MM = 1.0  # two fingers on one face: at least w + this apart (w: phi = 0)
+_FACE_ZOOM = 9  # spreads per finer grid of the face tripods' spread search
 
 
 def axes(theta_rad: Array) -> tuple[Array, Array]:
@@ -277,7 +279,7 @@ class BarrettHand(HandModel):
                     triplets: Sequence[tuple[int, Triplet]], scene: Scene,
                     infeasible: bool = True) -> tuple[GraspSet, Counter[str]]:
         """Pairs (the virtual finger, and with refined contacts two fingers on one face),
-        then triplets; the face tripods share the triplets' wrist search (one call)."""
+        then triplets."""
         virtual, rejected = self._virtual_finger(pairs, scene, infeasible)
         faces: list[tuple[int, Triplet]] = []
         desired = np.zeros((0, 3, 2))
@@ -285,26 +287,26 @@ class BarrettHand(HandModel):
         if scene.refine is not None:
             sq = [(i, p) for i, p in pairs if p.kind == "squeeze"]
             faces, desired, source = self._face_tripods(sq, scene, scene.refine, rejected)
-        if not faces and not triplets:
-            return virtual, rejected
-        # Face tripods get negative indices (-1, -2, ...) to tell them from the triplets.
-        every = [*triplets, *((-1 - k, t) for k, (_, t) in enumerate(faces))]
-        T = len(triplets)
-        rows = tripod_rows(every, scene, self.cfg.eta_mm,
-                           thumbs=np.r_[np.full(T, -1), np.full(len(faces), 2)],
-                           desired=np.concatenate([np.full((T, 3, 2), np.nan), desired]))
-        gs, rej = self._tripods(every, rows, infeasible)
-        rejected.update(rej)
-        is_face = gs.source_index < 0
-        face = gs.take(np.nonzero(is_face)[0])
-        k = -1 - face.source_index
-        pair_index, thumb = source[k, 0], source[k, 1]
-        # Finger sources: the face contacts (0, 1) realise the pair's other contact, 2 its thumb.
-        finger_source = np.where(face.finger_source == 2, thumb[:, None], 1 - thumb[:, None])
-        face = dataclasses.replace(face, pair=np.ones(len(face), dtype=bool),
-                                   source_index=pair_index, thumb=thumb,
-                                   finger_source=finger_source)
-        return GraspSet.join([virtual, face, gs.take(np.nonzero(~is_face)[0])]), rejected
+        parts = [virtual]
+        if faces:
+            rows = tripod_rows(faces, scene, self.cfg.eta_mm,
+                               thumbs=np.full(len(faces), 2), desired=desired)
+            face, rej_f = self._faces(faces, rows, infeasible)
+            rejected.update(rej_f)
+            k = face.source_index
+            pair_index, thumb = source[k, 0], source[k, 1]
+            # Finger sources: the face contacts (0, 1) realise the pair's other contact, 2 its
+            # thumb.
+            finger_source = np.where(face.finger_source == 2, thumb[:, None],
+                                     1 - thumb[:, None])
+            parts.append(dataclasses.replace(face, pair=np.ones(len(face), dtype=bool),
+                                             source_index=pair_index, thumb=thumb,
+                                             finger_source=finger_source))
+        if triplets:
+            trip, rej_t = self.from_triplets(triplets, scene, infeasible)
+            rejected.update(rej_t)
+            parts.append(trip)
+        return GraspSet.join(parts), rejected
 
     def _virtual_finger(self, pairs: Sequence[tuple[int, Pair]], scene: Scene,
                         infeasible: bool) -> tuple[GraspSet, Counter[str]]:
@@ -499,9 +501,17 @@ class BarrettHand(HandModel):
         reasons: list[str | None] = [None] * P
         for q, r in zip(failed.tolist(), why, strict=True):
             reasons[q] = r
-        rejected: Counter[str] = Counter(why)
+        return self._build(triplets, rows, theta, spread, reasons, infeasible), Counter(why)
+
+    def _build(self, triplets: Sequence[tuple[int, Triplet]], rows: TripodRows, theta: Array,
+               spread: Array, reasons: list[str | None], infeasible: bool) -> GraspSet:
+        """The solutions of ``rows`` at ``theta`` (isosceles ones at their ``spread``, the
+        others where it is nan): the feasible ones (reason None) and, with ``infeasible``,
+        the others too."""
+        P, w = rows.size, self.w
+        feasible = np.array([r is None for r in reasons], dtype=bool)
         # The chosen solution of every problem built, in two batch calls.
-        built = np.arange(P) if infeasible else np.nonzero(np.isfinite(best_q))[0]
+        built = np.arange(P) if infeasible else np.nonzero(feasible)[0]
         is_iso = np.isfinite(spread[built])
         by_theta, by_iso = built[~is_iso], built[is_iso]
         parts = [solve_tripod(rows.c3[by_theta], rows.ca[by_theta], rows.cb[by_theta],
@@ -532,6 +542,60 @@ class BarrettHand(HandModel):
             theta_deg=np.degrees(np.arctan2(u[ok, 1], u[ok, 0])), extensions_mm=d[ok],
             wrist_mm=col("wrist")[ok], contacts_mm=rows.contacts[tri[:, None], src],
             closing=closing[ok], focus_mm=focus[ok], finger_regions=t_regions[tri[:, None], src],
-            finger_source=src, feasible=np.array([reasons[p] is None for p in kept.tolist()],
-                                                 dtype=bool),
-            reason=tuple(reasons[p] for p in kept.tolist())), rejected
+            finger_source=src, feasible=feasible[kept],
+            reason=tuple(reasons[p] for p in kept.tolist()))
+
+    def _faces(self, faces: Sequence[tuple[int, Triplet]], rows: TripodRows, infeasible: bool
+               ) -> tuple[GraspSet, Counter[str]]:
+        """The face tripods (isosceles by construction, thumb fixed: ``rows`` has one row
+        each): the thumb axis through the fingers' midpoint, the spread the one free
+        parameter, searched on the wrist search's grid and then on finer grids around the
+        best feasible spread (a few batch calls; no wrist-orientation search needed). A face
+        with no feasible spread is built at its least violating one, with the reason of the
+        first bound no spread meets (the reach bounds, then the cones, as ``diagnose``)."""
+        P = rows.size
+        mid = (rows.ca + rows.cb) / 2 - rows.c3
+        theta = np.arctan2(mid[:, 1], mid[:, 0])
+        step = math.radians(self.cfg.theta_step_deg)
+        n = max(2, math.ceil((self.phi_hi - self.phi_lo) / step) + 1)
+        grid = np.broadcast_to(np.linspace(self.phi_lo, self.phi_hi, n), (P, n))
+        best_phi, best_q, lack, worst = self._face_grid(rows, theta, grid)
+        for h in (step, step / 4):  # finer grids around the best feasible spread
+            fine = np.clip(best_phi[:, None] + np.linspace(-h, h, _FACE_ZOOM)[None, :],
+                           self.phi_lo, self.phi_hi)
+            fphi, fq, _, _ = self._face_grid(rows, theta, fine)
+            better = fq < best_q
+            best_phi, best_q = np.where(better, fphi, best_phi), np.where(better, fq, best_q)
+        names = (Reason.SPREAD, Reason.EXTENSION_LOW, Reason.EXTENSION_HIGH)
+        reasons: list[str | None] = [
+            None if np.isfinite(q) else names[k] if no_reach else Reason.CONE
+            for q, no_reach, k in zip(best_q.tolist(), lack.tolist(), worst.tolist(),
+                                      strict=True)]
+        return (self._build(faces, rows, theta, best_phi, reasons, infeasible),
+                Counter(r for r in reasons if r))
+
+    def _face_grid(self, rows: TripodRows, theta: Array, phi: Array
+                   ) -> tuple[Array, Array, NDArray[np.bool_], IntArray]:
+        """Per row, over its spreads ``phi`` (P, m) at ``theta``: the best feasible spread
+        and its Q (inf when none; then the least violating spread), whether no spread meets
+        the reach bounds (spread, extensions) and the worst of them where they came closest."""
+        P, m = phi.shape
+        ids = np.repeat(np.arange(P), m)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            tp = solve_isosceles(rows.c3[ids], rows.ca[ids], rows.cb[ids], theta[ids],
+                                 phi.ravel(), self.w)
+            S = self._slack_matrix(tp, rows, ids)
+            S = np.where(np.isfinite(S), S, -np.inf)
+            q = np.where(np.all(S > 0, axis=1), self._score(rows, ids, tp), np.inf)
+        q = np.where(np.isfinite(q), q, np.inf).reshape(P, m)
+        every = np.arange(P)
+        k = np.argmin(q, axis=1)
+        reach = S[:, 1:4].reshape(P, m, 3)
+        closest = reach.min(axis=2)
+        j = np.argmax(closest, axis=1)
+        lack = closest[every, j] < 0
+        cone = np.where(closest >= 0, S[:, 4].reshape(P, m), -np.inf)
+        fallback = np.where(lack, j, np.argmax(cone, axis=1))
+        best_q = q[every, k]
+        best_phi = phi[every, np.where(np.isfinite(best_q), k, fallback)]
+        return best_phi, best_q, lack, np.argmin(reach[every, j], axis=1)
