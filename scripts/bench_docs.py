@@ -1,7 +1,9 @@
-"""Run the full ``graspd bench`` and put its tables into docs/bench.md (and its JSON and plot).
+"""Run the full ``graspd bench`` and put its tables into docs/bench.md (and its JSON and plot),
+and its summary into the README.
 
-Only the part between the ``<!-- bench:begin -->`` and ``<!-- bench:end -->`` markers is
-replaced, so the hand-written analysis around it stays. Usage:
+Only the parts between the ``<!-- bench:begin -->`` and ``<!-- bench:end -->`` markers (the
+README's ``readme-bench`` ones) are replaced, so the hand-written text around them stays.
+Usage:
 
     python scripts/bench_docs.py [--runs N] [--warmup N]
 """
@@ -18,8 +20,10 @@ from graspd.bench import report as output
 from graspd.bench import run as bench
 from graspd.config import load_config
 
-DOCS = Path(__file__).resolve().parent.parent / "docs"
+ROOT = Path(__file__).resolve().parent.parent
+DOCS = ROOT / "docs"
 BEGIN, END = "<!-- bench:begin -->", "<!-- bench:end -->"
+README_BEGIN, README_END = "<!-- readme-bench:begin -->", "<!-- readme-bench:end -->"
 
 
 def main() -> int:
@@ -34,16 +38,23 @@ def main() -> int:
         plot.plot_scaling(report, DOCS / "bench-scaling.png")
         report.notes.append("scaling plot: docs/bench-scaling.png")
     (DOCS / "bench.json").write_text(json.dumps(output.report_json(report), indent=2) + "\n")
-    block = f"{BEGIN}\n{output.format_report(report)}{END}"
     md = DOCS / "bench.md"
-    old = md.read_text() if md.exists() else f"# Benchmark\n\n{BEGIN}\n{END}\n"
-    if BEGIN in old and END in old:
-        new = old[:old.index(BEGIN)] + block + old[old.index(END) + len(END):]
+    _replace(md, BEGIN, END, output.format_report(report), "# Benchmark\n")
+    _replace(ROOT / "README.md", README_BEGIN, README_END, output.format_summary(report),
+             "# graspd\n")
+    print(f"wrote {md}, {DOCS / 'bench.json'}, README.md", file=sys.stderr)
+    return 0
+
+
+def _replace(path: Path, begin: str, end: str, text: str, title: str) -> None:
+    """Put ``text`` between the markers of ``path`` (appended with them when missing)."""
+    block = f"{begin}\n{text}{end}"
+    old = path.read_text() if path.exists() else f"{title}\n{begin}\n{end}\n"
+    if begin in old and end in old:
+        new = old[:old.index(begin)] + block + old[old.index(end) + len(end):]
     else:
         new = old.rstrip("\n") + "\n\n" + block + "\n"
-    md.write_text(new)
-    print(f"wrote {md}, {DOCS / 'bench.json'}", file=sys.stderr)
-    return 0
+    path.write_text(new)
 
 
 if __name__ == "__main__":

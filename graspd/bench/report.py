@@ -131,26 +131,53 @@ def machine_line(m: dict[str, Any]) -> str:
             f"({m['opencv_threads']} threads); {env}")
 
 
+def _header(report: BenchReport) -> list[str]:
+    return [f"### graspd bench — {report.date}", "",
+            f"Machine: {machine_line(report.machine)}", "",
+            f"Times in ms, median (p90) of {report.runs} runs after {report.warmup} warm-up; "
+            "image processing = segmentation + contours."]
+
+
+def _table2(report: BenchReport) -> list[str]:
+    return ["", "Table 2 — triplets (as the paper's Table 2), and the hand step", "",
+            *_table(["object", "image processing", "regions", "time", "triplets", "time",
+                     "hand", "configurations", "synthesis", "total"],
+                    [[f.name, _ms(f.timings, "vision"), str(f.regions),
+                      _ms(f.timings, "regions"), f"{f.triplets} out of {f.possible_triplets}",
+                      _ms(f.timings, "triplets"), _ms(f.timings, "hand"), str(f.configurations),
+                      _ms(f.timings, *SYNTHESIS_STAGES), _ms(f.timings, "total")]
+                     for f in report.samples])]
+
+
+def format_summary(report: BenchReport) -> str:
+    """The short form (for the README): Table 2, the hand's epsilon ratios, the targets."""
+    L = _header(report)
+    if report.samples:
+        L += _table2(report)
+    based = [f for f in report.samples if f.baseline]
+    if based:
+        L += ["", "Best ε at the hand's own contacts / the baseline's best, and the time "
+              "ratio baseline / synthesis incl. hand", ""]
+        L += _table(["object", "s mm", "ε hand", "ε baseline", "ε ratio", "time ratio"],
+                    [[f.name, f"{f.baseline.spacing_mm:g}",
+                      _num(f.baseline.region_best_configuration, ".4f"),
+                      f"{max(f.baseline.best_pair, f.baseline.best_triplet):.4f}",
+                      _num(f.baseline.ratios()["epsilon_ratio_configurations"], ".3f"),
+                      _num(f.baseline.ratios()["baseline_ratio_with_hand"], ".0f")]
+                     for f in based if f.baseline is not None])
+    return "\n".join(L + _targets(report)) + "\n"
+
+
 def format_report(report: BenchReport) -> str:
     """The report as markdown: the paper's two tables, the baseline, the sweeps, the targets."""
-    L = [f"### graspd bench — {report.date}", "",
-         f"Machine: {machine_line(report.machine)}", "",
-         f"Times in ms, median (p90) of {report.runs} runs after {report.warmup} warm-up; "
-         "image processing = segmentation + contours."]
+    L = _header(report)
     if report.samples:
         L += ["", "Table 1 — pairs (as the paper's Table 1)", ""]
         L += _table(["object", "image", "image processing", "regions", "time", "pairs", "time"],
                     [[f.name, f"{f.width}x{f.height}", _ms(f.timings, "vision"), str(f.regions),
                       _ms(f.timings, "regions"), f"{f.pairs} out of {f.possible_pairs}",
                       _ms(f.timings, "pairs")] for f in report.samples])
-        L += ["", "Table 2 — triplets (as the paper's Table 2), and the hand step", ""]
-        L += _table(["object", "image processing", "regions", "time", "triplets", "time",
-                     "hand", "configurations", "synthesis", "total"],
-                    [[f.name, _ms(f.timings, "vision"), str(f.regions), _ms(f.timings, "regions"),
-                      f"{f.triplets} out of {f.possible_triplets}", _ms(f.timings, "triplets"),
-                      _ms(f.timings, "hand"), str(f.configurations),
-                      _ms(f.timings, *SYNTHESIS_STAGES), _ms(f.timings, "total")]
-                     for f in report.samples])
+        L += _table2(report)
     if report.samples:
         L += ["", "The paper's figures for the same kinds of object (C++ on a Celeron 800 MHz; "
               "its triplet counts are out of its own candidate count, not C(n, 3))", ""]
@@ -169,8 +196,9 @@ def format_report(report: BenchReport) -> str:
               "then pairs / pairs, triplets / triplets, and triplets / the baseline's "
               "triplets whose normals positively span the plane (the class the paper's "
               "three-finger algorithm searches; the other triplets press two fingers on one "
-              "face, which the hand step gets from pairs via the virtual finger); hand = the "
-              "best configuration's own three finger contacts / the baseline's best."]
+              "face, which the hand step gets from pairs: the virtual finger and, with refined "
+              "contacts, face tripods); hand = the best usable configuration's own three "
+              "finger contacts / the baseline's best."]
     if report.baseline_spacing:
         L += ["", "The baseline at finer sample spacings (same frame)", ""]
         L += _table(BASELINE_HEAD, [_baseline_row(f) for f in report.baseline_spacing])
@@ -187,21 +215,25 @@ def format_report(report: BenchReport) -> str:
                       str(f.triplets)] + [f"{f.timings.median(s):.2f}" for s in STAGES[:5]]
                      + [f"{f.timings.median(*SYNTHESIS_STAGES):.2f}",
                         f"{f.timings.median('total'):.2f}"] for f in sweep])
+    return "\n".join(L + _targets(report)) + "\n"
+
+
+def _targets(report: BenchReport) -> list[str]:
     t = targets(report)
-    L += ["", "Targets", "",
-          f"- synthesis <= image processing up to {TARGET_SYNTHESIS_MAX_REGIONS} regions: "
-          f"{_verdict(t['synthesis_le_vision_up_to_26_regions'], t['synthesis_misses'])}",
-          f"- whole pipeline at 640x480 <= {TARGET_TOTAL_MS:g} ms: "
-          f"{_verdict(t['total_640x480_within_5ms'], t['total_misses'])} (worst "
-          f"{_num(t['total_640x480_ms_max'], '.2f')} ms)",
-          f"- baseline >= {TARGET_BASELINE_RATIO:g}x slower than the synthesis incl. hand: "
-          f"{_verdict(t['baseline_ratio_ge_100'], t['baseline_ratio_misses'])}"
-          f" (least {_num(t['baseline_ratio_min'], '.0f')}x)",
-          f"- best ε at the hand's own contacts >= {TARGET_EPSILON_RATIO:g} of the baseline's: "
-          f"{_verdict(t['epsilon_ratio_ge_0_9'], t['epsilon_ratio_misses'])}"
-          f" (least {_num(t['epsilon_ratio_min'], '.3f')})"]
+    L = ["", "Targets", "",
+         f"- synthesis <= image processing up to {TARGET_SYNTHESIS_MAX_REGIONS} regions: "
+         f"{_verdict(t['synthesis_le_vision_up_to_26_regions'], t['synthesis_misses'])}",
+         f"- whole pipeline at 640x480 <= {TARGET_TOTAL_MS:g} ms: "
+         f"{_verdict(t['total_640x480_within_5ms'], t['total_misses'])} (worst "
+         f"{_num(t['total_640x480_ms_max'], '.2f')} ms)",
+         f"- baseline >= {TARGET_BASELINE_RATIO:g}x slower than the synthesis incl. hand: "
+         f"{_verdict(t['baseline_ratio_ge_100'], t['baseline_ratio_misses'])}"
+         f" (least {_num(t['baseline_ratio_min'], '.0f')}x)",
+         f"- best ε at the hand's own contacts >= {TARGET_EPSILON_RATIO:g} of the baseline's: "
+         f"{_verdict(t['epsilon_ratio_ge_0_9'], t['epsilon_ratio_misses'])}"
+         f" (least {_num(t['epsilon_ratio_min'], '.3f')})"]
     L += [f"- note: {n}" for n in report.notes]
-    return "\n".join(L) + "\n"
+    return L
 
 
 def _verdict(ok: bool | None, misses: Sequence[str]) -> str:

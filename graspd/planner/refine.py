@@ -129,8 +129,8 @@ Mapping = Callable[[IntArray, Array], Array]
 
 def search_contacts(idx: IntArray, lo: Array, hi: Array, g: RegionArrays, obj: SceneObject,
                     cfg: PlannerConfig, to_u: Mapping | None = None) -> tuple[Array, Array]:
-    """The point x in the boxes [lo, hi] (B, k) of largest robust epsilon for grasps on
-    regions ``idx`` (B, n), rows of ``g``, and that epsilon (B,) (0: none found).
+    """The point x in the boxes [lo, hi] (B, k) of largest epsilon that passes the robust test,
+    for grasps on regions ``idx`` (B, n), rows of ``g``, and that epsilon (B,) (0: none).
 
     x are the contacts' arc lengths (k = n), unless ``to_u(rows, x)`` maps them to arc
     lengths (N, n) (a hand's own parametrisation; nan where x places no grasp, which scores

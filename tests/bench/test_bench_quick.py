@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from graspd.bench import metrics, plot
+from graspd.bench import report as output
 from graspd.bench import run as bench
 from graspd.calibration import Calibration
 from graspd.cli.main import main
@@ -82,6 +83,18 @@ def test_quick_markdown_has_the_papers_tables(quick_json: dict) -> None:
     assert f"{s['pairs']} out of {s['possible_pairs']}" in md
     assert f"{s['triplets']} out of {s['possible_triplets']}" in md
     assert quick_json["machine"]["cpu"] in md
+
+
+def test_summary_has_table_2_the_hand_ratios_and_the_targets() -> None:
+    report = bench.run_bench(Config(), quick=True, scaling=False)
+    text = output.format_summary(report)
+    f = report.samples[0]
+    assert f.baseline is not None
+    ratio = f.baseline.ratios()["epsilon_ratio_configurations"]
+    assert "Table 2 — triplets" in text and "Table 1" not in text
+    assert f"{f.triplets} out of {f.possible_triplets}" in text
+    assert (f"{ratio:.3f}" if ratio is not None else "–") in text
+    assert "Targets" in text and "planner.contacts = refined" in text
 
 
 def test_timings_median_and_p90_of_stage_sums() -> None:
