@@ -21,10 +21,11 @@ are a look-up and a multiply-add away from per-grasp tables; the hull test
 (``forceclosure.hull_epsilon_columns``) takes the narrowed and the nominal cones in one call.
 The search, batched over all grasps of an object (each round is one call of the checker,
 whose fixed cost dominates small batches, so rounds are few): a coarse grid over the box of
-arc lengths, then a pattern search from its best point (neighbours u +- h along each axis, and
-the diagonals for a pair; moving to the best, halving h when none is better, until h <
-``STEP_TOL_MM``). Triplets cost ~6x a pair per point, so only the ``MAX_TRIPLETS`` of largest
-focus epsilon per object are refined.
+arc lengths, then for two parameters zooms (a 5 x 5 grid over the best point's half-cells,
+a quarter of the spacing each time) and for three a pattern search (u +- h along each axis,
+moving to the best, halving h when none is better), down to ``STEP_TOL_MM``. Triplets cost
+~6x a pair per point, so only the ``MAX_TRIPLETS`` of largest focus epsilon per object are
+refined.
 
 The chosen contacts are then scored exactly as focus contacts are (``verified_epsilon``), and
 a grasp keeps its focus contacts unless that epsilon beats theirs: refinement never lowers it.
@@ -48,7 +49,8 @@ Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
 GRID = {2: 7, 3: 3}  # coarse grid points per contact, by the number of contacts
-STEP_TOL_MM = 0.25  # the pattern search stops when its steps are this small
+ZOOM = 5  # two parameters (pairs, face tripods): zoom grid points per axis
+STEP_TOL_MM = 0.25  # the searches stop when their steps are this small
 MAX_ROUNDS = 12  # and after this many rounds in any case
 MAX_TRIPLETS = 8  # triplets refined per object, those of largest focus epsilon first
 MAX_OFFSET_MM = 0.5  # refined contacts only where the contour is this close to the line
@@ -84,12 +86,14 @@ class _Tables:
         # surface (a region bent over a shallow vertex, a thin spike's rounded tip): no
         # contact goes there.
         self.cone = (robust > 0) & (g.offset_near(idx) <= MAX_OFFSET_MM)
-        nominal = np.full(idx.shape + (1,), cfg.beta_deg)
-        self.robust = self._edges(robust, obj)
-        self.nominal = self._edges(nominal, obj)
+        self.cone_flat = self.cone.reshape(-1)
+        self.bins = robust.shape[2]
+        self.robust = self._edges(robust, obj).reshape(-1, 4, 2)  # (B n bins, 4, 2)
+        self.nominal = self._edges(np.full(idx.shape + (1,), cfg.beta_deg),
+                                   obj).reshape(-1, 4, 2)  # (B n, 4, 2)
 
-    def _edges(self, half_angle_deg: Array, obj: SceneObject
-               ) -> list[tuple[Array, Array, Array, Array]]:
+    def _edges(self, half_angle_deg: Array, obj: SceneObject) -> Array:
+        """(B, n, bins, 4, 2): fx, fy, tau0, tau1 of each cone edge (+, -) per bin."""
         g, idx = self.g, self.idx
         start, d, nrm = (x[:, :, None, :] for x in (g.start[idx], g.direction[idx],
                                                      g.normal[idx]))  # (B, n, 1, 2)
@@ -101,26 +105,28 @@ class _Tables:
         out = []
         for sign in (1.0, -1.0):
             f = (nrm + sign * mu * t) * unit  # (B, n, bins, 2)
-            out.append((f[..., 0], f[..., 1],
-                        (rel[..., 0] * f[..., 1] - rel[..., 1] * f[..., 0]) / scale,
-                        (d[..., 0] * f[..., 1] - d[..., 1] * f[..., 0]) / scale))
-        return out
+            out.append(np.stack([f[..., 0], f[..., 1],
+                                 (rel[..., 0] * f[..., 1] - rel[..., 1] * f[..., 0]) / scale,
+                                 (d[..., 0] * f[..., 1] - d[..., 1] * f[..., 0]) / scale],
+                                axis=-1))
+        return np.stack(out, axis=-1)
 
     def epsilon(self, rows: IntArray, u: Array) -> Array:
         """Nominal epsilon of grasps ``rows`` with contacts at arc lengths u (N, n) where they
         pass the robust test (the narrowed cones in force closure), 0 elsewhere."""
         n, N = self.n, len(rows)
-        b = self.g.error_bin(self.idx[rows], u)  # (N, n)
-        r, c = rows[:, None], np.arange(n)[None, :]
+        at = rows[:, None] * n + np.arange(n)[None, :]  # (N, n) grasp-contact rows
+        b = self.g.error_bin(self.idx[rows], u)
+        flat = at * self.bins + b
         w = np.empty((3, 2 * n, 2 * N))  # the narrowed cones, then the nominal ones
-        for half, edges, at in ((slice(0, N), self.robust, b), (slice(N, 2 * N), self.nominal,
-                                                                np.zeros_like(b))):
-            for e, (fx, fy, tau0, tau1) in enumerate(edges):
-                w[0, e * n:(e + 1) * n, half] = fx[r, c, at].T
-                w[1, e * n:(e + 1) * n, half] = fy[r, c, at].T
-                w[2, e * n:(e + 1) * n, half] = (tau0[r, c, at] + u * tau1[r, c, at]).T
+        for part, table in ((slice(0, N), self.robust[flat]), (slice(N, 2 * N),
+                                                                self.nominal[at])):
+            # table (N, n, 4, 2) -> points (edge, contact) in the hull test's layout
+            w[0:2, :, part] = table[:, :, 0:2, :].transpose(2, 3, 1, 0).reshape(2, 2 * n, N)
+            tau = table[:, :, 2, :] + u[..., None] * table[:, :, 3, :]  # (N, n, 2)
+            w[2, :, part] = tau.transpose(2, 1, 0).reshape(2 * n, N)
         eps = hull_epsilon_columns(w)
-        ok = np.all(self.cone[r, c, b], axis=1) & (eps[:N] > MIN_EPSILON)
+        ok = np.all(self.cone_flat[flat], axis=1) & (eps[:N] > MIN_EPSILON)
         return np.where(ok, eps[N:], 0.0)
 
 
@@ -156,9 +162,11 @@ def search_contacts(idx: IntArray, lo: Array, hi: Array, g: RegionArrays, obj: S
     best = np.argmax(e_grid, axis=1)
     x = x_grid.reshape(B, len(frac), k_dims)[every, best]
     e = e_grid[every, best]
+    # Grasps the grid found no robust point for keep e = 0 (their focus contacts, or none).
+    if k_dims == 2:
+        return _zoom(score, x, e, lo, hi, span / (GRID[k_dims] - 1))
     step = span / (2 * (GRID[k_dims] - 1))
     moves = _moves(k_dims)
-    # Grasps the grid found no robust point for keep e = 0 (their focus contacts, or none).
     live = np.nonzero((e > 0) & (step.max(axis=1) > STEP_TOL_MM))[0]
     for _ in range(MAX_ROUNDS):
         if live.size == 0:
@@ -175,6 +183,30 @@ def search_contacts(idx: IntArray, lo: Array, hi: Array, g: RegionArrays, obj: S
         e[moved] = ec[here, k][better]
         step[live[~better]] /= 2
         live = live[step[live].max(axis=1) > STEP_TOL_MM]
+    return x, e
+
+
+def _zoom(score: Callable[[IntArray, Array], Array], x: Array, e: Array, lo: Array, hi: Array,
+          spacing: Array) -> tuple[Array, Array]:
+    """Two parameters: grids of ZOOM x ZOOM points over the cells around the best point so
+    far, each a quarter of the last one's spacing (so it spans the best point's half-cells),
+    down to STEP_TOL_MM: few rounds, each one checker call."""
+    offsets = (_grid(2, ZOOM) - 0.5) * 2.0  # (-1 .. 1)^2, ZOOM per axis
+    half = spacing / 2  # the best point's half-cell on each side
+    live = np.nonzero((e > 0) & (half.max(axis=1) > STEP_TOL_MM))[0]
+    while live.size:
+        rows = np.repeat(live, len(offsets))
+        cand = np.clip(x[rows] + np.tile(offsets, (live.size, 1)) * half[rows], lo[rows],
+                       hi[rows])
+        ec = score(rows, cand).reshape(live.size, len(offsets))
+        k = np.argmax(ec, axis=1)
+        here = np.arange(live.size)
+        better = ec[here, k] > e[live]
+        moved = live[better]
+        x[moved] = cand.reshape(live.size, len(offsets), 2)[better, k[better]]
+        e[moved] = ec[here, k][better]
+        half[live] /= (ZOOM - 1)  # the new grid's spacing is 2 half / (ZOOM - 1); its half
+        live = live[half[live].max(axis=1) > STEP_TOL_MM]
     return x, e
 
 
