@@ -163,50 +163,37 @@ def search_contacts(idx: IntArray, lo: Array, hi: Array, g: RegionArrays, obj: S
     x = x_grid.reshape(B, len(frac), k_dims)[every, best]
     e = e_grid[every, best]
     # Grasps the grid found no robust point for keep e = 0 (their focus contacts, or none).
-    if k_dims == 2:
-        return _zoom(score, x, e, lo, hi, span / (GRID[k_dims] - 1))
-    step = span / (2 * (GRID[k_dims] - 1))
-    moves = _moves(k_dims)
+    spacing = span / (GRID[k_dims] - 1)
+    if k_dims == 2:  # zooms: a ZOOM x ZOOM grid over the best point's half-cells, each time
+        return _descend(score, x, e, lo, hi, spacing / 2, (_grid(2, ZOOM) - 0.5) * 2.0,
+                        ZOOM - 1, always=True)
+    # a pattern search: a step along one axis, the step halved when no move is better
+    return _descend(score, x, e, lo, hi, spacing / 2, _moves(k_dims), 2, always=False)
+
+
+def _descend(score: Callable[[IntArray, Array], Array], x: Array, e: Array, lo: Array,
+             hi: Array, step: Array, offsets: Array, shrink: float, always: bool
+             ) -> tuple[Array, Array]:
+    """Rounds of candidates x + offsets * step around each grasp's best point (x, e updated
+    in place), the step divided by ``shrink`` every round (``always``) or where no candidate
+    was better, until it is below STEP_TOL_MM (at most MAX_ROUNDS rounds); grasps with no
+    robust point yet (e = 0) are not searched."""
     live = np.nonzero((e > 0) & (step.max(axis=1) > STEP_TOL_MM))[0]
     for _ in range(MAX_ROUNDS):
         if live.size == 0:
             break
-        rows = np.repeat(live, len(moves))
-        cand = np.clip(x[rows] + np.tile(moves, (live.size, 1)) * step[rows], lo[rows],
-                       hi[rows])
-        ec = score(rows, cand).reshape(live.size, len(moves))
-        k = np.argmax(ec, axis=1)
-        here = np.arange(live.size)
-        better = ec[here, k] > e[live]
-        moved = live[better]
-        x[moved] = cand.reshape(live.size, len(moves), k_dims)[better, k[better]]
-        e[moved] = ec[here, k][better]
-        step[live[~better]] /= 2
-        live = live[step[live].max(axis=1) > STEP_TOL_MM]
-    return x, e
-
-
-def _zoom(score: Callable[[IntArray, Array], Array], x: Array, e: Array, lo: Array, hi: Array,
-          spacing: Array) -> tuple[Array, Array]:
-    """Two parameters: grids of ZOOM x ZOOM points over the cells around the best point so
-    far, each a quarter of the last one's spacing (so it spans the best point's half-cells),
-    down to STEP_TOL_MM: few rounds, each one checker call."""
-    offsets = (_grid(2, ZOOM) - 0.5) * 2.0  # (-1 .. 1)^2, ZOOM per axis
-    half = spacing / 2  # the best point's half-cell on each side
-    live = np.nonzero((e > 0) & (half.max(axis=1) > STEP_TOL_MM))[0]
-    while live.size:
         rows = np.repeat(live, len(offsets))
-        cand = np.clip(x[rows] + np.tile(offsets, (live.size, 1)) * half[rows], lo[rows],
+        cand = np.clip(x[rows] + np.tile(offsets, (live.size, 1)) * step[rows], lo[rows],
                        hi[rows])
         ec = score(rows, cand).reshape(live.size, len(offsets))
         k = np.argmax(ec, axis=1)
         here = np.arange(live.size)
         better = ec[here, k] > e[live]
         moved = live[better]
-        x[moved] = cand.reshape(live.size, len(offsets), 2)[better, k[better]]
+        x[moved] = cand.reshape(live.size, len(offsets), x.shape[1])[better, k[better]]
         e[moved] = ec[here, k][better]
-        half[live] /= (ZOOM - 1)  # the new grid's spacing is 2 half / (ZOOM - 1); its half
-        live = live[half[live].max(axis=1) > STEP_TOL_MM]
+        step[live if always else live[~better]] /= shrink
+        live = live[step[live].max(axis=1) > STEP_TOL_MM]
     return x, e
 
 
