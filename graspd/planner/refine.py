@@ -50,9 +50,9 @@ IntArray = NDArray[np.intp]
 
 GRID = {2: 7, 3: 3}  # coarse grid points per contact, by the number of contacts
 ZOOM = 5  # two parameters (pairs, face tripods): zoom grid points per axis
-STEP_TOL_MM = 0.25  # the searches stop when their steps are this small
+STEP_TOL_MM = 0.5  # the searches stop when their steps are this small
 MAX_ROUNDS = 12  # and after this many rounds in any case
-MAX_TRIPLETS = 8  # triplets refined per object, those of largest focus epsilon first
+MAX_TRIPLETS = 4  # triplets refined per object, those of largest focus epsilon first
 MAX_OFFSET_MM = 0.5  # refined contacts only where the contour is this close to the line
 
 
