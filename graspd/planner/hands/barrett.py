@@ -36,7 +36,10 @@ both fingertips whole; phi = 0, C halfway between the two contacts, so d3 = |c1 
 d1 = d2 = d3 when the region is square to the grasp line (a tilted region changes d1, d2 by
 +-(w/2) tan of the tilt: the fingers really stop where they meet it, and FE reports it). With
 phi = 0 the finger lines never meet the thumb axis; the configuration focus is taken as C,
-the centre of the grip.
+the centre of the grip. With refined contacts (``planner.contacts``) each squeeze pair also
+gives face tripods: F1 and F2 on one region more than a wrist width apart, the thumb between
+them on the other, all three placed for the largest robustly certain epsilon and solved as an
+isosceles tripod (``_face_tripods``, ``_faces``; docs/contacts.md).
 """
 
 
