@@ -106,6 +106,7 @@ def edge_samples(poly: np.ndarray) -> ContactSamples:
     return ContactSamples(p, np.concatenate(nrm), np.zeros(len(p), dtype=np.intp), 0)
 
 
+@pytest.mark.slow  # registered on main (pyproject markers); ~1-2 s a shape, the exhaustive part
 @pytest.mark.parametrize("name", list(SHAPES))
 def test_refined_grasps_reach_the_exhaustive_best_on_exact_polygons(name: str) -> None:
     poly = SHAPES[name]
