@@ -48,7 +48,7 @@ from graspd.planner.geometry import RegionArrays, closure_scale, verified_epsilo
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
-GRID = {2: 7, 3: 3}  # coarse grid points per contact, by the number of contacts
+GRID = {2: 7, 3: 3}  # coarse grid points per axis, by the number of parameters searched
 ZOOM = 5  # two parameters (pairs, face tripods): zoom grid points per axis
 STEP_TOL_MM = 0.5  # the searches stop when their steps are this small
 MAX_ROUNDS = 12  # and after this many rounds in any case
@@ -65,10 +65,7 @@ def _grid(n: int, points: int) -> Array:
 
 @lru_cache(maxsize=4)
 def _moves(n: int) -> Array:
-    """Pattern-search moves: every neighbour of {-1, 0, 1}^2 for a pair, +-1 along each axis
-    for a triplet."""
-    if n == 2:
-        return np.array([p for p in itertools.product((-1.0, 0.0, 1.0), repeat=2) if any(p)])
+    """Pattern-search moves: +-1 along each of n axes, (2n, n)."""
     return np.vstack([np.eye(n), -np.eye(n)])
 
 

@@ -371,9 +371,9 @@ class BarrettHand(HandModel):
     def _face_tripods(self, pairs: Sequence[tuple[int, Pair]], scene: Scene,
                       cfg: PlannerConfig, rejected: Counter[str]
                       ) -> tuple[list[tuple[int, Triplet]], Array, IntArray]:
-        """Configurations of squeeze pairs with F1 and F2 on one face, more than a wrist width
-        apart, and the thumb on the other region between them, placed for the largest robust
-        epsilon.
+        """The face tripods of squeeze pairs: F1 and F2 on one face, more than a wrist width
+        apart, and the thumb on the other region between them, placed for the largest epsilon
+        that passes the robust test.
 
         The placement (``refine.search_contacts`` over the thumb's arc length u_t and the
         fingers' separation s): F1 and F2 symmetric about the thumb's foot on the face line,
@@ -382,10 +382,11 @@ class BarrettHand(HandModel):
         spread that reaches s with the palm no farther than the thumb contact keeps F1's and
         F2's pushes inside their cones), and a fingertip radius inside the face's ends, as
         the virtual finger's room. Returns them as tripods (F1's and F2's contacts, then the
-        thumb's; regions face, face, thumb), with the pair's desired pushes and (pair index,
-        thumb) of each, for the wrist search of triplets with the thumb fixed, so the hand's
-        contacts are exactly the searched ones. Faces too short for both fingertips are no
-        candidates; a candidate without a robust force-closure placement counts as FACE.
+        thumb's; regions face, face, thumb; the focus unused), with the pair's desired pushes
+        and (pair index, thumb) of each, for ``_faces``, which solves them with the thumb
+        fixed, so the hand's contacts are exactly the searched ones. Faces too short for both
+        fingertips are no candidates; a candidate without a robust force-closure placement
+        counts in ``rejected`` as FACE.
         """
         r, w = self.cfg.fingertip_radius_mm, self.w
         cand = [(i, p, th) for i, p in pairs for th in (0, 1)
