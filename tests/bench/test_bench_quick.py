@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from graspd.bench import metrics, plot
+from graspd.bench import report as output
 from graspd.bench import run as bench
 from graspd.calibration import Calibration
 from graspd.cli.main import main
@@ -18,7 +20,7 @@ from graspd.planner.baseline import baseline_objects
 from graspd.planner.pipeline import plan_image
 from graspd.vision.render import render_polygons, signed_area
 
-STAGE_KEYS = [f"{s}_ms" for s in bench.STAGES]
+STAGE_KEYS = [f"{s}_ms" for s in metrics.STAGES]
 COUNT_KEYS = ["regions", "pairs", "possible_pairs", "triplets", "possible_triplets",
               "configurations"]
 
@@ -52,7 +54,7 @@ def test_quick_json_has_every_figure_with_sane_types(quick_json: dict) -> None:
     b = s["baseline"]
     assert b["points"] > 0 and b["triplets_possible"] == math.comb(b["points"], 3)
     assert 0 <= b["triplets_pruned"] <= b["triplets_possible"] - b["triplets_fc"]
-    assert b["spacing_mm"] == Config().planner.min_region_mm
+    assert b["spacing_mm"] == Config().planner.min_region_mm * bench.BASELINE_SPACING
     assert s["width"] == 640 and s["height"] == 480 and s["runs"] == 1
 
 
@@ -71,8 +73,8 @@ def test_quick_json_has_machine_scaling_and_targets(quick_json: dict) -> None:
         assert all(isinstance(row[k], float) for k in STAGE_KEYS)
     # the same object at two sizes: the same regions, found on either frame
     assert len({row["regions"] for row in sweep["image_size"]}) == 1
-    assert set(quick_json["targets"]) >= {"total_640x480_within_10ms", "baseline_ratio_ge_100",
-                                          "epsilon_ratio_ge_0_8"}
+    assert set(quick_json["targets"]) >= {"total_640x480_within_5ms", "baseline_ratio_ge_100",
+                                          "epsilon_ratio_ge_0_9"}
 
 
 def test_quick_markdown_has_the_papers_tables(quick_json: dict) -> None:
@@ -84,8 +86,20 @@ def test_quick_markdown_has_the_papers_tables(quick_json: dict) -> None:
     assert quick_json["machine"]["cpu"] in md
 
 
+def test_summary_has_table_2_the_hand_ratios_and_the_targets() -> None:
+    report = bench.run_bench(Config(), quick=True, scaling=False)
+    text = output.format_summary(report)
+    f = report.samples[0]
+    assert f.baseline is not None
+    ratio = f.baseline.ratios()["epsilon_ratio_configurations"]
+    assert "Table 2 — triplets" in text and "Table 1" not in text
+    assert f"{f.triplets} out of {f.possible_triplets}" in text
+    assert (f"{ratio:.3f}" if ratio is not None else "–") in text
+    assert "Targets" in text and "planner.contacts = refined" in text
+
+
 def test_timings_median_and_p90_of_stage_sums() -> None:
-    t = bench.Timings([{"vision": v, "regions": 1.0} for v in (1.0, 2.0, 3.0, 4.0, 10.0)])
+    t = metrics.Timings([{"vision": v, "regions": 1.0} for v in (1.0, 2.0, 3.0, 4.0, 10.0)])
     assert t.median("vision") == 3.0
     assert t.median("vision", "regions") == 4.0
     assert t.p90("vision") == pytest.approx(4.0 + 0.6 * 6.0)  # linear between 4 and 10
@@ -142,7 +156,7 @@ def test_plot_writes_a_png_or_says_matplotlib_is_missing(tmp_path: Path,
                                                         ) -> None:
     png = tmp_path / "scaling.png"
     code = main(["bench", "--quick", "--no-baseline", "--plot", str(png)])
-    if bench.plot_available():
+    if plot.plot_available():
         assert code == 0 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     else:
         assert code == 1 and "matplotlib" in capsys.readouterr().err and not png.exists()
@@ -167,6 +181,6 @@ def test_configuration_epsilon_uses_each_fingers_region_normal() -> None:
                 theta_deg=0.0, contacts_mm=t.contacts_mm[[2, 0, 1]], focus_mm=t.focus_mm,
                 FL=0.0, FE=0.0, CD=0.0, Q=0.0, feasible=feasible))
     plan.configurations = confs
-    got = bench.configuration_epsilons(plan, cfg)
+    got = metrics.configuration_epsilons(plan, cfg)
     # the same contacts in another finger order: each triplet's own epsilon, infeasible skipped
     assert got == pytest.approx([t.epsilon for t in plan.triplets], rel=1e-9)

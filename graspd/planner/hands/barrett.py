@@ -36,21 +36,28 @@ both fingertips whole; phi = 0, C halfway between the two contacts, so d3 = |c1 
 d1 = d2 = d3 when the region is square to the grasp line (a tilted region changes d1, d2 by
 +-(w/2) tan of the tilt: the fingers really stop where they meet it, and FE reports it). With
 phi = 0 the finger lines never meet the thumb axis; the configuration focus is taken as C,
-the centre of the grip.
+the centre of the grip. With refined contacts (``planner.contacts``) each squeeze pair also
+gives face tripods: F1 and F2 on one region more than a wrist width apart, the thumb between
+them on the other, all three placed for the largest robustly certain epsilon and solved as an
+isosceles tripod (``_face_tripods``, ``_faces``; docs/contacts.md).
 """
 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
-from graspd.config import BarrettConfig
+from graspd.config import BarrettConfig, PlannerConfig
 from graspd.plan import Pair, PairKind, Triplet
+from graspd.planner.forceclosure import MIN_EPSILON
+from graspd.planner.geometry import region_arrays
 from graspd.planner.hands.base import (
     GraspSet,
     HandModel,
@@ -75,9 +82,12 @@ from graspd.planner.optimize import (
     search,
 )
 from graspd.planner.quality import Array, criteria, normalised_sum, unit
+from graspd.planner.refine import scored, search_contacts
 
 _DIAGNOSE_STEPS = 3  # rejection reasons are looked for on a grid this many steps coarser
 _ISOSCELES_REL = 1e-9  # |c3c1| and |c3c2| equal to this relative precision: the isosceles case
+_FACE_MIN_SPREAD_MM = 1.0  # two fingers on one face: at least w + this apart (w: phi = 0)
+_FACE_ZOOM = 9  # spreads per finer grid of the face tripods' spread search
 
 
 def axes(theta_rad: Array) -> tuple[Array, Array]:
@@ -266,6 +276,43 @@ class BarrettHand(HandModel):
 
     def from_pairs(self, pairs: Sequence[tuple[int, Pair]], scene: Scene,
                    infeasible: bool = True) -> tuple[GraspSet, Counter[str]]:
+        return self.from_grasps(pairs, [], scene, infeasible)
+
+    def from_grasps(self, pairs: Sequence[tuple[int, Pair]],
+                    triplets: Sequence[tuple[int, Triplet]], scene: Scene,
+                    infeasible: bool = True) -> tuple[GraspSet, Counter[str]]:
+        """Pairs (the virtual finger, and with refined contacts two fingers on one face),
+        then triplets."""
+        virtual, rejected = self._virtual_finger(pairs, scene, infeasible)
+        faces: list[tuple[int, Triplet]] = []
+        desired = np.zeros((0, 3, 2))
+        source = np.zeros((0, 2), dtype=np.intp)
+        if scene.refine is not None:
+            sq = [(i, p) for i, p in pairs if p.kind == "squeeze"]
+            faces, desired, source = self._face_tripods(sq, scene, scene.refine, rejected)
+        parts = [virtual]
+        if faces:
+            rows = tripod_rows(faces, scene, self.cfg.eta_mm,
+                               thumbs=np.full(len(faces), 2), desired=desired)
+            face, rej_f = self._faces(faces, rows, infeasible)
+            rejected.update(rej_f)
+            k = face.source_index
+            pair_index, thumb = source[k, 0], source[k, 1]
+            # Finger sources: the face contacts (0, 1) realise the pair's other contact, 2 its
+            # thumb.
+            finger_source = np.where(face.finger_source == 2, thumb[:, None],
+                                     1 - thumb[:, None])
+            parts.append(dataclasses.replace(face, pair=np.ones(len(face), dtype=bool),
+                                             source_index=pair_index, thumb=thumb,
+                                             finger_source=finger_source))
+        if triplets:
+            trip, rej_t = self.from_triplets(triplets, scene, infeasible)
+            rejected.update(rej_t)
+            parts.append(trip)
+        return GraspSet.join(parts), rejected
+
+    def _virtual_finger(self, pairs: Sequence[tuple[int, Pair]], scene: Scene,
+                        infeasible: bool) -> tuple[GraspSet, Counter[str]]:
         rejected: Counter[str] = Counter()
         sq = [(i, p) for i, p in pairs if p.kind == PairKind.SQUEEZE]
         if len(sq) < len(pairs):
@@ -319,6 +366,88 @@ class BarrettHand(HandModel):
             finger_source=np.stack([other, other, thumb], axis=1)[keep],
             feasible=feasible[keep], reason=tuple(reasons[k] for k in keep.tolist())), rejected
 
+    # -- pairs: two fingers on one face, a wrist width apart or more ------------------------
+
+    def _face_tripods(self, pairs: Sequence[tuple[int, Pair]], scene: Scene,
+                      cfg: PlannerConfig, rejected: Counter[str]
+                      ) -> tuple[list[tuple[int, Triplet]], Array, IntArray]:
+        """The face tripods of squeeze pairs: F1 and F2 on one face, more than a wrist width
+        apart, and the thumb on the other region between them, placed for the largest epsilon
+        that passes the robust test.
+
+        The placement (``refine.search_contacts`` over the thumb's arc length u_t and the
+        fingers' separation s): F1 and F2 symmetric about the thumb's foot on the face line,
+        so the tripod is the isosceles one, its thumb axis square to the face and its spread
+        free; w < s <= w + 2 p tan(0.9 beta) (p the thumb's distance from the face line: the
+        spread that reaches s with the palm no farther than the thumb contact keeps F1's and
+        F2's pushes inside their cones), and a fingertip radius inside the face's ends, as
+        the virtual finger's room. Returns them as tripods (F1's and F2's contacts, then the
+        thumb's; regions face, face, thumb; the focus unused), with the pair's desired pushes
+        and (pair index, thumb) of each, for ``_faces``, which solves them with the thumb
+        fixed, so the hand's contacts are exactly the searched ones. Faces too short for both
+        fingertips are no candidates; a candidate without a robust force-closure placement
+        counts in ``rejected`` as FACE.
+        """
+        r, w = self.cfg.fingertip_radius_mm, self.w
+        cand = [(i, p, th) for i, p in pairs for th in (0, 1)
+                if scene.regions[p.regions[1 - th]].length_mm >= w + 2 * r]
+        if not cand:
+            return [], np.zeros((0, 3, 2)), np.zeros((0, 2), dtype=np.intp)
+        ids = sorted({rid for _, p, _ in cand for rid in p.regions})
+        g = region_arrays([scene.regions[i] for i in ids])
+        row_of = {rid: k for k, rid in enumerate(ids)}
+        reach = math.tan(0.9 * math.radians(scene.beta_deg))
+        tripods: list[tuple[int, Triplet]] = []
+        desired, source = [], []
+        for obj_id in sorted({p.object for _, p, _ in cand}):
+            mine = [(i, p, th) for i, p, th in cand if p.object == obj_id]
+            face = np.array([row_of[p.regions[1 - th]] for _, p, th in mine], dtype=np.intp)
+            thumb = np.array([row_of[p.regions[th]] for _, p, th in mine], dtype=np.intp)
+            idx = np.stack([face, face, thumb], axis=1)
+            lf, lt = g.length[face], g.length[thumb]
+            m = np.minimum(cfg.refine_margin_mm, lt / 2)
+            # The thumb's foot on the face line and its distance from it, linear in u_t.
+            rel = g.start[thumb] - g.start[face]
+            foot0, foot1 = np.einsum("bk,bk->b", rel, g.direction[face]), np.einsum(
+                "bk,bk->b", g.direction[thumb], g.direction[face])
+            p0, p1 = np.einsum("bk,bk->b", rel, g.normal[face]), np.einsum(
+                "bk,bk->b", g.direction[thumb], g.normal[face])
+            p_max = np.maximum(p0 + p1 * m, p0 + p1 * (lt - m))
+            s_hi = np.minimum(w + 2 * p_max * reach, lf - 2 * r)
+            lo = np.stack([m, np.full(len(mine), w + _FACE_MIN_SPREAD_MM)], axis=1)
+            hi = np.stack([lt - m, s_hi], axis=1)
+            ok = np.nonzero(hi[:, 1] > lo[:, 1])[0]
+            rejected[Reason.FACE] += len(mine) - ok.size
+
+            def to_u(rows: IntArray, x: Array, ok: IntArray = ok, foot0: Array = foot0,
+                     foot1: Array = foot1, lf: Array = lf, p0: Array = p0, p1: Array = p1
+                     ) -> Array:
+                q = ok[rows]
+                ut, sep = x[:, 0], x[:, 1]
+                f = foot0[q] + foot1[q] * ut
+                u = np.stack([f - sep / 2, f + sep / 2, ut], axis=1)
+                fits = ((u[:, 0] >= r) & (u[:, 1] <= lf[q] - r)
+                        & (sep <= w + 2 * (p0[q] + p1[q] * ut) * reach))
+                return np.where(fits[:, None], u, np.nan)
+
+            obj = scene.objects[obj_id]
+            x, e = search_contacts(idx[ok], lo[ok], hi[ok], g, obj, cfg, to_u=to_u)
+            found = np.nonzero(e > 0)[0]
+            u = to_u(found, x[found])
+            contacts, eps = scored(idx[ok[found]], u, g, obj, cfg)
+            rejected[Reason.FACE] += ok.size - found.size + int(np.sum(eps <= MIN_EPSILON))
+            for k, c, ep in zip(ok[found].tolist(), contacts, eps.tolist(), strict=True):
+                if ep <= MIN_EPSILON:
+                    continue
+                i, p, th = mine[k]
+                toward = unit(np.asarray(p.contacts_mm[th] - p.contacts_mm[1 - th], dtype=float))
+                o, t = p.regions[1 - th], p.regions[th]
+                tripods.append((len(tripods), Triplet(p.object, (o, o, t), c, c[2], ep)))
+                desired.append(np.stack([toward, toward, -toward]))  # the pair's pushes
+                source.append((i, th))
+        return (tripods, np.array(desired, dtype=float).reshape(-1, 3, 2),
+                np.array(source, dtype=np.intp).reshape(-1, 2))
+
     # -- triplets: thumb choice and 1-D wrist search ---------------------------------------
 
     def _score(self, rows: TripodRows, ids: IntArray, tp: Tripod) -> Array:
@@ -329,7 +458,12 @@ class BarrettHand(HandModel):
 
     def from_triplets(self, triplets: Sequence[tuple[int, Triplet]], scene: Scene,
                       infeasible: bool = True) -> tuple[GraspSet, Counter[str]]:
-        rows = tripod_rows(triplets, scene, self.cfg.eta_mm)
+        return self._tripods(triplets, tripod_rows(triplets, scene, self.cfg.eta_mm),
+                             infeasible)
+
+    def _tripods(self, triplets: Sequence[tuple[int, Triplet]], rows: TripodRows,
+                 infeasible: bool) -> tuple[GraspSet, Counter[str]]:
+        """The wrist search and the solutions of ``rows`` (of ``triplets``)."""
         P = rows.size
         w = self.w
         step = math.radians(self.cfg.theta_step_deg)
@@ -371,9 +505,17 @@ class BarrettHand(HandModel):
         reasons: list[str | None] = [None] * P
         for q, r in zip(failed.tolist(), why, strict=True):
             reasons[q] = r
-        rejected: Counter[str] = Counter(why)
+        return self._build(triplets, rows, theta, spread, reasons, infeasible), Counter(why)
+
+    def _build(self, triplets: Sequence[tuple[int, Triplet]], rows: TripodRows, theta: Array,
+               spread: Array, reasons: list[str | None], infeasible: bool) -> GraspSet:
+        """The solutions of ``rows`` at ``theta`` (isosceles ones at their ``spread``, the
+        others where it is nan): the feasible ones (reason None) and, with ``infeasible``,
+        the others too."""
+        P, w = rows.size, self.w
+        feasible = np.array([r is None for r in reasons], dtype=bool)
         # The chosen solution of every problem built, in two batch calls.
-        built = np.arange(P) if infeasible else np.nonzero(np.isfinite(best_q))[0]
+        built = np.arange(P) if infeasible else np.nonzero(feasible)[0]
         is_iso = np.isfinite(spread[built])
         by_theta, by_iso = built[~is_iso], built[is_iso]
         parts = [solve_tripod(rows.c3[by_theta], rows.ca[by_theta], rows.cb[by_theta],
@@ -404,6 +546,60 @@ class BarrettHand(HandModel):
             theta_deg=np.degrees(np.arctan2(u[ok, 1], u[ok, 0])), extensions_mm=d[ok],
             wrist_mm=col("wrist")[ok], contacts_mm=rows.contacts[tri[:, None], src],
             closing=closing[ok], focus_mm=focus[ok], finger_regions=t_regions[tri[:, None], src],
-            finger_source=src, feasible=np.array([reasons[p] is None for p in kept.tolist()],
-                                                 dtype=bool),
-            reason=tuple(reasons[p] for p in kept.tolist())), rejected
+            finger_source=src, feasible=feasible[kept],
+            reason=tuple(reasons[p] for p in kept.tolist()))
+
+    def _faces(self, faces: Sequence[tuple[int, Triplet]], rows: TripodRows, infeasible: bool
+               ) -> tuple[GraspSet, Counter[str]]:
+        """The face tripods (isosceles by construction, thumb fixed: ``rows`` has one row
+        each): the thumb axis through the fingers' midpoint, the spread the one free
+        parameter, searched on the wrist search's grid and then on finer grids around the
+        best feasible spread (a few batch calls; no wrist-orientation search needed). A face
+        with no feasible spread is built at its least violating one, with the reason of the
+        first bound no spread meets (the reach bounds, then the cones, as ``diagnose``)."""
+        P = rows.size
+        mid = (rows.ca + rows.cb) / 2 - rows.c3
+        theta = np.arctan2(mid[:, 1], mid[:, 0])
+        step = math.radians(self.cfg.theta_step_deg)
+        n = max(2, math.ceil((self.phi_hi - self.phi_lo) / step) + 1)
+        grid = np.broadcast_to(np.linspace(self.phi_lo, self.phi_hi, n), (P, n))
+        best_phi, best_q, lack, worst = self._face_grid(rows, theta, grid)
+        for h in (step, step / 4):  # finer grids around the best feasible spread
+            fine = np.clip(best_phi[:, None] + np.linspace(-h, h, _FACE_ZOOM)[None, :],
+                           self.phi_lo, self.phi_hi)
+            fphi, fq, _, _ = self._face_grid(rows, theta, fine)
+            better = fq < best_q
+            best_phi, best_q = np.where(better, fphi, best_phi), np.where(better, fq, best_q)
+        names = (Reason.SPREAD, Reason.EXTENSION_LOW, Reason.EXTENSION_HIGH)
+        reasons: list[str | None] = [
+            None if np.isfinite(q) else names[k] if no_reach else Reason.CONE
+            for q, no_reach, k in zip(best_q.tolist(), lack.tolist(), worst.tolist(),
+                                      strict=True)]
+        return (self._build(faces, rows, theta, best_phi, reasons, infeasible),
+                Counter(r for r in reasons if r))
+
+    def _face_grid(self, rows: TripodRows, theta: Array, phi: Array
+                   ) -> tuple[Array, Array, NDArray[np.bool_], IntArray]:
+        """Per row, over its spreads ``phi`` (P, m) at ``theta``: the best feasible spread
+        and its Q (inf when none; then the least violating spread), whether no spread meets
+        the reach bounds (spread, extensions) and the worst of them where they came closest."""
+        P, m = phi.shape
+        ids = np.repeat(np.arange(P), m)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            tp = solve_isosceles(rows.c3[ids], rows.ca[ids], rows.cb[ids], theta[ids],
+                                 phi.ravel(), self.w)
+            S = self._slack_matrix(tp, rows, ids)
+            S = np.where(np.isfinite(S), S, -np.inf)
+            q = np.where(np.all(S > 0, axis=1), self._score(rows, ids, tp), np.inf)
+        q = np.where(np.isfinite(q), q, np.inf).reshape(P, m)
+        every = np.arange(P)
+        k = np.argmin(q, axis=1)
+        reach = S[:, 1:4].reshape(P, m, 3)
+        closest = reach.min(axis=2)
+        j = np.argmax(closest, axis=1)
+        lack = closest[every, j] < 0
+        cone = np.where(closest >= 0, S[:, 4].reshape(P, m), -np.inf)
+        fallback = np.where(lack, j, np.argmax(cone, axis=1))
+        best_q = q[every, k]
+        best_phi = phi[every, np.where(np.isfinite(best_q), k, fallback)]
+        return best_phi, best_q, lack, np.argmin(reach[every, j], axis=1)

@@ -24,6 +24,7 @@ from typing import Any, overload
 import numpy as np
 from numpy.typing import NDArray
 
+from graspd.config import PlannerConfig
 from graspd.plan import Pair, Region, SceneObject, Source, Triplet
 from graspd.planner.geometry import cross2
 from graspd.planner.quality import Array, Norms, angles_between
@@ -50,6 +51,7 @@ class Reason:
     PRESHAPE = "unreachable: preshape on material"
     CLOSING = "unreachable: closing path crosses material"
     TIPS = "unreachable: fingertips collide"
+    FACE = "two fingers on one face: no robust force closure a wrist width apart"
 
 
 def line_meets_region(points: Array, dirs: Array, starts: Array, ends: Array
@@ -284,6 +286,9 @@ class Scene:
     objects: Mapping[int, SceneObject]
     beta_deg: float
     forces_in_cones: bool = True  # feasibility includes each push inside its friction cone
+    # With contacts = "refined": the planner settings a hand model searches its own contacts
+    # with (two fingers on one face); None keeps the paper's contacts.
+    refine: PlannerConfig | None = None
 
     def norms(self, object_id: int, eta_mm: float) -> Norms:
         return Norms.of(self.beta_deg, eta_mm, self.objects[object_id])
@@ -340,6 +345,15 @@ class HandModel(ABC):
     def from_triplets(self, triplets: Sequence[tuple[int, Triplet]], scene: Scene,
                       infeasible: bool = True) -> tuple[GraspSet, Counter[str]]:
         """Configurations for three-finger grasps; as :meth:`from_pairs`."""
+
+    def from_grasps(self, pairs: Sequence[tuple[int, Pair]],
+                    triplets: Sequence[tuple[int, Triplet]], scene: Scene,
+                    infeasible: bool = True) -> tuple[GraspSet, Counter[str]]:
+        """The configurations of pairs, then triplets (a model may share work between them)."""
+        a, rejected = self.from_pairs(pairs, scene, infeasible)
+        b, rej_t = self.from_triplets(triplets, scene, infeasible)
+        rejected.update(rej_t)
+        return GraspSet.join([a, b]), rejected
 
     @abstractmethod
     def params(self) -> dict[str, float | str]:
