@@ -151,22 +151,34 @@ def test_cli_errors_are_one_line_and_change_nothing(tmp_path: Path, board: np.nd
 
 
 def test_section_rewrite_adds_what_is_missing(tmp_path: Path) -> None:
-    identity = "[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]"
-    values = {"mm_per_px": "0.25", "homography": identity}
+    identity = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    values = {"mm_per_px": 0.25, "homography": identity}
     added = set_section_values("[vision]\nblur_px = 2.0\n", "calibration", values)
     assert tomllib.loads(added) == {"vision": {"blur_px": 2.0}, "calibration": {
-        "mm_per_px": 0.25, "homography": [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]}}
+        "mm_per_px": 0.25, "homography": identity}}
+    assert "\n    [1.0, 0.0, 0.0],\n" in added  # a matrix is written one row a line
     text = '[calibration]\norigin_px = [1.0, 2.0]\n\n[calibration_notes]\nmm_per_px = "x"\n'
-    out = tomllib.loads(set_section_values(text, "calibration", {"mm_per_px": "0.25"}))
+    out = tomllib.loads(set_section_values(text, "calibration", {"mm_per_px": 0.25}))
     assert out == {"calibration": {"origin_px": [1.0, 2.0], "mm_per_px": 0.25},
                    "calibration_notes": {"mm_per_px": "x"}}
     tricky = 'note = """\n[calibration]\n"""\n[calibration]\nmm_per_px = 0.5\n'
-    out = tomllib.loads(set_section_values(tricky, "calibration", {"mm_per_px": "0.125"}))
+    out = tomllib.loads(set_section_values(tricky, "calibration", {"mm_per_px": 0.125}))
     assert out == {"note": "[calibration]\n", "calibration": {"mm_per_px": 0.125}}
+    # An inline table is a table too: the values go into it.
+    inline = tomllib.loads(set_section_values("calibration = {origin_px = [1.0, 2.0]}\n",
+                                              "calibration", {"mm_per_px": 0.25}))
+    assert inline == {"calibration": {"origin_px": [1.0, 2.0], "mm_per_px": 0.25}}
     with pytest.raises(InputError, match="defines it otherwise"):
-        set_section_values("calibration = {mm_per_px = 0.5}\n", "calibration", values)
-    with pytest.raises(InputError, match="dotted key"):
-        set_section_values("[calibration]\nmm_per_px.x = 1\n", "calibration", values)
+        set_section_values("calibration = 3\n", "calibration", values)
+    with pytest.raises(InputError, match="not valid TOML"):
+        set_section_values("[calibration\n", "calibration", values)
+
+
+def test_rewrite_keeps_comments_order_and_untouched_lines_byte_for_byte() -> None:
+    out = set_section_values(CONFIG, "calibration", {"mm_per_px": 0.3, "views": 4})
+    expected = CONFIG.replace("mm_per_px = 0.4", "mm_per_px = 0.3").replace(
+        "origin_px = [0.0, 0.0]\n", "origin_px = [0.0, 0.0]\nviews = 4\n")
+    assert out == expected
 
 
 def test_write_creates_a_missing_file(tmp_path: Path) -> None:

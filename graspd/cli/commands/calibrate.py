@@ -2,23 +2,25 @@
 
 Fits the image-to-table homography from a chessboard (graspd.vision.calibrate), prints it with
 mm_per_px and the fit residual, and with ``--write`` stores ``homography`` and ``mm_per_px`` in
-the config file's ``[calibration]`` section. The rewrite touches only those two assignments
-(or adds them, or the section): every other line, comment and value of the file stays as it
-was, and the new text must load as a valid configuration before it atomically replaces the
-old file, so a failed write changes nothing.
+the config file's ``[calibration]`` section. The rewrite (tomlkit, style-preserving) touches
+only those assignments (or adds them, or the section): every other line, comment and value of
+the file stays as it was, and the new text must load as a valid configuration before it
+atomically replaces the old file, so a failed write changes nothing.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import re
 import tempfile
 import tomllib
-from dataclasses import dataclass
+from collections.abc import Mapping, MutableMapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import tomlkit
+from tomlkit.exceptions import TOMLKitError
 
 from graspd.config import config_from_mapping, load_config
 from graspd.errors import ConfigError, InputError
@@ -84,11 +86,7 @@ def write_calibration(path: Path, H: np.ndarray, mm_per_px: float) -> None:
         except (OSError, UnicodeDecodeError) as err:
             raise InputError(f"calibrate: cannot read {path}: {err}") from None
     rows = [[float(v) for v in row] for row in H]
-    new = set_section_values(text, SECTION, {
-        "homography": "[\n" + "".join(
-            "    [" + ", ".join(repr(v) for v in row) + "],\n" for row in rows) + "]",
-        "mm_per_px": repr(float(mm_per_px)),
-    })
+    new = set_section_values(text, SECTION, {"homography": rows, "mm_per_px": float(mm_per_px)})
     try:
         cfg = config_from_mapping(tomllib.loads(new))
     except (tomllib.TOMLDecodeError, ConfigError) as err:
@@ -116,133 +114,33 @@ def _replace_file(path: Path, text: str) -> None:
         raise InputError(f"calibrate: cannot write {path}: {err.strerror or err}") from None
 
 
-# -- a careful rewrite of one TOML table's plain assignments ----------------------------------
+def set_section_values(text: str, section: str, values: Mapping[str, Any]) -> str:
+    """``text`` with ``key = value`` set in ``[section]`` for each of ``values``.
 
-@dataclass(frozen=True)
-class _Statement:
-    kind: str  # "table", "array-table" or "key"
-    name: str  # the table name, or the (first, undotted) key
-    first: int  # line span, inclusive
-    last: int
-
-
-_HEADER = re.compile(r"^\s*(\[\[?)\s*([^\]]+?)\s*(\]\]?)\s*(#.*)?$")
-_PART = r"""(?:"(?:[^"\\]|\\.)*"|'[^']*'|[A-Za-z0-9_-]+)"""
-_KEY = re.compile(rf"^\s*({_PART})((?:\s*\.\s*{_PART})*)\s*=")
-
-
-def _statements(lines: list[str]) -> list[_Statement]:
-    """Top-level statements of a TOML document with their line spans.
-
-    Multi-line values (arrays, inline tables, triple-quoted strings) are followed by tracking
-    strings, comments and bracket depth character by character, so a line inside a value is
-    never taken for a table header.
+    tomlkit keeps every comment, blank line and the order of keys; an existing assignment is
+    replaced where it stands, a missing one is added at the end of its table, and a missing
+    table is appended. Lists of lists (matrices) are written one row a line.
     """
-    out: list[_Statement] = []
-    i = 0
-    while i < len(lines):
-        stripped = lines[i].strip()
-        if not stripped or stripped.startswith("#"):
-            i += 1
-            continue
-        if stripped.startswith("["):
-            m = _HEADER.match(lines[i])
-            if not m:
-                raise InputError(f"calibrate: cannot parse line {i + 1}: {stripped}")
-            name = re.sub(r"\s*\.\s*", ".", m.group(2)).replace('"', "").replace("'", "")
-            out.append(_Statement("array-table" if m.group(1) == "[[" else "table", name, i, i))
-            i += 1
-            continue
-        m = _KEY.match(lines[i])
-        if not m:
-            raise InputError(f"calibrate: cannot parse line {i + 1}: {stripped}")
-        key = m.group(1).strip("\"'") + ("." if m.group(2) else "")  # "a." for a dotted a.b
-        last = _value_end(lines, i, m.end())
-        out.append(_Statement("key", key, i, last))
-        i = last + 1
-    return out
-
-
-def _value_end(lines: list[str], line: int, col: int) -> int:
-    """The last line of the value that starts at (line, col)."""
-    depth = 0
-    quote = ""  # the open string's delimiter: ", ', \"\"\" or '''
-    while line < len(lines):
-        s = lines[line]
-        j = col
-        while j < len(s):
-            ch = s[j]
-            if quote:
-                if quote in ('"', '"""') and ch == "\\":
-                    j += 2
-                    continue
-                if s.startswith(quote, j):
-                    j += len(quote)
-                    quote = ""
-                    continue
-                j += 1
-                continue
-            if ch == "#":
-                break
-            if s.startswith('"""', j) or s.startswith("'''", j):
-                quote = s[j:j + 3]
-                j += 3
-                continue
-            if ch in "\"'":
-                quote = ch
-            elif ch in "[{":
-                depth += 1
-            elif ch in "]}":
-                depth -= 1
-            j += 1
-        if quote in ('"', "'"):
-            raise InputError(f"calibrate: unterminated string on line {line + 1}")
-        if depth <= 0 and not quote:
-            return line
-        line += 1
-        col = 0
-    raise InputError("calibrate: the config file ends inside a value")
-
-
-def set_section_values(text: str, section: str, values: dict[str, str]) -> str:
-    """``text`` with ``key = value`` set in ``[section]`` for each of ``values`` (TOML literals).
-
-    Existing assignments are replaced in place (with all the lines a multi-line value spans);
-    missing ones are added after the section's last statement; a missing section is appended.
-    """
-    lines = text.splitlines()
-    statements = _statements(lines)
-    start = next((k for k, s in enumerate(statements)
-                  if s.kind == "table" and s.name == section), None)
-    if start is None:
-        try:
-            defined = section in tomllib.loads(text)
-        except tomllib.TOMLDecodeError as err:
-            raise InputError(f"calibrate: the config file is not valid TOML: {err}") from None
-        if defined:
-            raise InputError(f"calibrate: cannot add [{section}]: the file defines it otherwise")
-        block = [f"[{section}]", *(f"{k} = {v}" for k, v in values.items())]
-        joined = "\n".join(lines).rstrip("\n")
-        return (joined + "\n\n" if joined else "") + "\n".join(block) + "\n"
-    end = next((k for k in range(start + 1, len(statements))
-                if statements[k].kind != "key"), len(statements))
-    body = statements[start + 1:end]
-    for s in body:
-        if s.name.endswith(".") and s.name.rstrip(".") in values:
-            raise InputError(f"calibrate: cannot rewrite {section}.{s.name.rstrip('.')}: "
-                             "it is written as a dotted key")
-    edits: list[tuple[int, int, list[str]]] = []
-    missing = []
+    try:
+        doc = tomlkit.parse(text)
+    except TOMLKitError as err:
+        raise InputError(f"calibrate: the config file is not valid TOML: {err}") from None
+    if section not in doc:
+        if len(doc):
+            doc.add(tomlkit.nl())
+        doc[section] = tomlkit.table()
+    table = doc[section]
+    if not isinstance(table, MutableMapping):
+        raise InputError(f"calibrate: cannot set [{section}]: the file defines it otherwise")
     for key, value in values.items():
-        found = [s for s in body if s.name == key]
-        if found:
-            edits.append((found[0].first, found[0].last, f"{key} = {value}".split("\n")))
-        else:
-            missing.append(f"{key} = {value}")
-    if missing:
-        after = body[-1].last if body else statements[start].last
-        edits.append((after + 1, after, "\n".join(missing).split("\n")))
-    for first, last, new_lines in sorted(edits, key=lambda e: e[0], reverse=True):
-        lines[first:last + 1] = new_lines
-    return "\n".join(lines) + "\n"
+        table[key] = _item(value)
+    return tomlkit.dumps(doc)
 
+
+def _item(value: Any) -> Any:
+    """A TOML value; a list of lists becomes a multi-line array, one row a line."""
+    if isinstance(value, list) and value and all(isinstance(v, list) for v in value):
+        arr = tomlkit.array()
+        arr.extend(value)
+        return arr.multiline(True)
+    return value
