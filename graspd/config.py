@@ -58,16 +58,69 @@ class VisionConfig:
     min_hole_area_mm2: float = opt(10.0, "holes smaller than this are filled", 0, 1e7)
     subpixel: bool = opt(True, "refine contour points to the grey-level edge")
     max_image_px: int = opt(4096, "larger images are downscaled to this longest side", 64, 20000)
+    segmentation: str = opt(
+        "background", "background (CIELAB distance from a model of the table: lighter, darker "
+        "and coloured objects at once) or grey (one grey threshold, polarity from the border)",
+        choices=("background", "grey"))
+    background_model: str = opt(
+        "", "empty-table model file (graspd calibrate --background); empty = estimate the "
+        "table from each frame")
+    background_degree: int = opt(
+        2, "frame estimate: polynomial degree of the table's illumination gradient", 0, 4)
+    min_delta_e: float = opt(
+        6.0, "least CIELAB distance (delta E 1976) from the table that can be an object", 0.5, 100)
+    noise_factor: float = opt(
+        6.0, "an object differs from the table by this many times the frame's median delta E "
+        "(or the empty-table model's per-pixel spread)", 1, 100)
+    workspace: str = opt(
+        "auto", "auto (the largest table-coloured region that objects lie on; a configured "
+        "polygon overrides) or off (the whole frame)", choices=("auto", "off"))
+    workspace_px: list[list[float]] = opt(
+        [], "workspace polygon [[x, y], ...] in image pixels (graspd calibrate --workspace)")
+    workspace_mm: list[list[float]] = opt(
+        [], "workspace polygon [[x, y], ...] in table millimetres (used when workspace_px is "
+        "empty)")
+    shadow_min_ratio: float = opt(
+        0.35, "a region as dark as this fraction of the table's light (or darker) is never a "
+        "shadow", 0, 1)
+    shadow_chroma_tol: float = opt(
+        0.04, "shadow: chromaticity (a*, b* over L* + 16) within this of the table's", 0, 1)
+    shadow_sharp_frac: float = opt(
+        0.5, "a darker same-chromaticity region is an object when at least this fraction of "
+        "its edge to the table is sharp (a soft shadow's is not)", 0, 1)
+    neck_ratio: float = opt(
+        0.4, "touching objects: a neck narrower than this fraction of the thinner part's "
+        "width is cut where the image shows the contact", 0, 1)
+
+    def validate(self) -> None:
+        for key in ("workspace_px", "workspace_mm"):
+            poly = getattr(self, key)
+            if poly and (len(poly) < 3 or any(len(p) != 2 for p in poly)):
+                raise ConfigError(f"config: vision.{key} must be 3 or more [x, y] points")
 
 
 @dataclass(frozen=True)
 class CalibrationConfig:
-    """Pixels to table millimetres."""
+    """Pixels to table millimetres, and the lens."""
 
     mm_per_px: float = opt(0.5, "uniform scale, millimetres per pixel", 1e-4, 1e3)
     origin_px: list[float] = opt([0.0, 0.0], "pixel that is the table origin")
     homography: list[list[float]] = opt(
         [], "3x3 image-to-table homography (mm); empty = use mm_per_px and origin_px")
+    camera_matrix: list[list[float]] = opt(
+        [], "lens: 3x3 intrinsics [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] (graspd calibrate with "
+        "several views); empty = no undistortion, the homography is for raw frames")
+    dist_coeffs: list[float] = opt([], "lens: OpenCV distortion coefficients k1 k2 p1 p2 [k3]")
+    lens_size_px: list[int] = opt(
+        [], "lens: [width, height] of the frames the lens model was fitted on")
+
+    def validate(self) -> None:
+        if self.camera_matrix:
+            if len(self.camera_matrix) != 3 or any(len(r) != 3 for r in self.camera_matrix):
+                raise ConfigError("config: calibration.camera_matrix must be 3x3")
+            if len(self.dist_coeffs) not in (4, 5, 8, 12, 14) or len(self.lens_size_px) != 2:
+                raise ConfigError("config: calibration.camera_matrix needs dist_coeffs (4, 5, 8, "
+                                  "12 or 14 values) and lens_size_px [width, height]")
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,7 @@ from graspd.config import VisionConfig
 from graspd.plan import Contour, SceneObject
 from graspd.vision.io import Grey, to_grey
 from graspd.vision.moments import cyclic, ring_sums
-from graspd.vision.segment import binarise
+from graspd.vision.segment import Binarisation, Segmentation, binarise, segment_background
 
 Array = NDArray[np.float64]
 Index = NDArray[np.intp]
@@ -66,12 +66,17 @@ class _Ring:
 
 def find_objects(image: NDArray[np.generic], vcfg: VisionConfig, cal: Calibration) -> VisionResult:
     """Segment ``image`` and return its objects, each with its outer contour and its holes."""
-    grey = to_grey(image)
-    seg = binarise(grey, vcfg)
+    seg: Binarisation | Segmentation
+    if vcfg.segmentation == "grey":
+        seg = binarise(to_grey(image), vcfg)
+    else:
+        seg = segment_background(image, vcfg, cal)
     result = VisionResult([], list(seg.notes), Counter(), seg.mask, seg.polarity, seg.level)
+    if isinstance(seg, Segmentation) and seg.small_blobs:
+        result.rejections["small blob"] += seg.small_blobs
     if seg.blank:
         return result
-    h, w = grey.shape
+    h, w = seg.mask.shape
     traced, hierarchy = cv2.findContours(seg.mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
     if hierarchy is None:
         return result
@@ -94,7 +99,19 @@ def find_objects(image: NDArray[np.generic], vcfg: VisionConfig, cal: Calibratio
                 rings.append(_Ring(n_obj, True, traced[child].reshape(-1, 2)))
             child = links[child, 0]
         n_obj += 1
-    if rings:
+    if not rings:
+        return result
+    if isinstance(seg, Segmentation):
+        # Each object's edge is half-way between it and the table: its region's level, read
+        # at its outer ring, for all its rings.
+        region = {r.obj: int(np.bincount(seg.region_at(r.chain)).argmax())
+                  for r in rings if not r.hole}
+        parts = [seg.refinement(r.chain, region[r.obj]) for r in rings]
+        level: float | Array = np.concatenate([p[0] for p in parts])
+        inverted: bool | NDArray[np.bool_] = np.concatenate([p[1] for p in parts])
+        result.objects = _build_objects(rings, seg.signal, inverted, level, vcfg, cal, w, h,
+                                        result.rejections, seg.edge)
+    else:
         result.objects = _build_objects(rings, seg.frame, seg.inverted, seg.level, vcfg, cal,
                                         w, h, result.rejections)
     return result
@@ -118,15 +135,19 @@ def _max_scale(cal: Calibration, w: int, h: int) -> float:
 _OFFSETS = np.arange(-SEARCH_PX, SEARCH_PX + STEP_PX / 2, STEP_PX)[:, None]
 
 
-def _sample(flat: NDArray[Any], at: Index, inverted: bool) -> NDArray[np.float32]:
+def _sample(flat: NDArray[Any], at: Index, inverted: bool | NDArray[np.bool_]
+            ) -> NDArray[np.float32]:
     """Values of the raveled frame at flat indices, as float32 (the signal's grey levels);
-    ``inverted``: of the inverted frame (255 - v for uint8)."""
+    ``inverted``: of the inverted frame (255 - v for uint8), for all points or per point
+    (the last axis of ``at``)."""
     v = flat.take(at)
+    if isinstance(inverted, np.ndarray):
+        return np.asarray(np.where(inverted, np.float32(255.0) - v, v), dtype=np.float32)
     return np.asarray(np.bitwise_not(v) if inverted else v, dtype=np.float32)
 
 
 def _bilinear(flat: NDArray[Any], w: int, h: int, qx: Array, qy: Array,
-              inverted: bool = False) -> Array:
+              inverted: bool | NDArray[np.bool_] = False) -> Array:
     """Bilinear samples of a raveled (h, w) image at array coordinates (centres at integers)."""
     qx = np.clip(qx, 0.0, w - 1.0)
     qy = np.clip(qy, 0.0, h - 1.0)
@@ -139,11 +160,13 @@ def _bilinear(flat: NDArray[Any], w: int, h: int, qx: Array, qy: Array,
     return np.asarray((v00 + (v01 - v00) * fx) * (1.0 - fy) + (v10 + (v11 - v10) * fx) * fy)
 
 
-def refine_edges(signal: NDArray[np.generic], level: float, chain: Index, nxt: Index,
-                 prv: Index, inward: Array, inverted: bool = False) -> Array:
+def refine_edges(signal: NDArray[np.generic], level: float | Array, chain: Index, nxt: Index,
+                 prv: Index, inward: Array, inverted: bool | NDArray[np.bool_] = False
+                 ) -> Array:
     """Move traced boundary pixels onto the ``level`` crossing of ``signal`` (material high).
 
-    ``chain`` holds (column, row) pixel indices, ``inward`` a per-point sign (+1 when the
+    ``level`` is one value or one per point. ``chain`` holds (column, row) pixel indices,
+    ``inward`` a per-point sign (+1 when the
     material is left of the traced direction) used where the grey gradient is unusable.
     ``inverted``: the signal is ``signal`` inverted (dark objects on a uint8 frame), which is
     sampled where needed instead of inverting the whole frame. Returns points in the image
@@ -183,9 +206,11 @@ def refine_edges(signal: NDArray[np.generic], level: float, chain: Index, nxt: I
     return np.asarray(chain + t[:, None] * n + 0.5)
 
 
-def _build_objects(rings: list[_Ring], frame: NDArray[np.generic], inverted: bool,
-                   level: float, vcfg: VisionConfig, cal: Calibration, w: int, h: int,
-                   rejections: Counter[str]) -> list[SceneObject]:
+def _build_objects(rings: list[_Ring], frame: NDArray[np.generic],
+                   inverted: bool | NDArray[np.bool_],
+                   level: float | Array, vcfg: VisionConfig, cal: Calibration, w: int, h: int,
+                   rejections: Counter[str], edge: NDArray[np.uint8] | None = None
+                   ) -> list[SceneObject]:
     """Refine every ring at once, measure in millimetres, and assemble the objects."""
     chain = np.concatenate([r.chain for r in rings]).astype(np.intp)
     lengths = np.array([len(r.chain) for r in rings], dtype=np.intp)
@@ -231,8 +256,11 @@ def _build_objects(rings: list[_Ring], frame: NDArray[np.generic], inverted: boo
             if flip[k]:
                 p, q = p[::-1].copy(), q[::-1].copy()
             rings_out.append(Contour(cid, bool(rings[k].hole), p, q))
-        bx, by, bw, bh = cv2.boundingRect(rings[ks[0]].chain)
+        chain0 = rings[ks[0]].chain
+        bx, by, bw, bh = cv2.boundingRect(chain0)
         border = bx <= 0 or by <= 0 or bx + bw >= w or by + bh >= h
+        if edge is not None and not border:  # cut by the workspace's edge
+            border = bool(edge[chain0[:, 1], chain0[:, 0]].any())
         found.append((total, tuple(rings_out), border))
     found.sort(key=lambda f: -f[0][0])
     objects = []

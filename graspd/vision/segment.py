@@ -24,16 +24,38 @@ material, and a note says why.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 from typing import Any
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from graspd.calibration import Calibration
 from graspd.config import VisionConfig
-from graspd.vision.io import Grey, border_pixels
+from graspd.vision.background import (
+    Background,
+    estimate,
+    exposure_gain,
+    from_frame,
+    load_reference,
+    surface,
+    with_gain,
+)
+from graspd.vision.colour import (
+    GREY_L8,
+    L8_PER_L,
+    as_uint8,
+    delta_e,
+    is_grey,
+    lab,
+)
+from graspd.vision.io import Grey, border_pixels, to_grey
+from graspd.vision.shadows import shadow_mask
+from graspd.vision.workspace import Workspace, find_workspace, small_copy
+from graspd.vision.workspace import configured as configured_workspace
 
 
 @dataclass(frozen=True)
@@ -198,3 +220,345 @@ def _flatten(grey: Grey, degree: int) -> Grey:
 def _lstsq(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
     """Least squares through the (tiny, well-conditioned on [-1, 1]) normal equations."""
     return np.asarray(np.linalg.lstsq(a.T @ a, a.T @ b, rcond=None)[0])
+
+
+# -- segmentation against a model of the table (vision.segmentation = "background") ----------
+
+SPECK_PX = 9  # regions smaller than this are noise, not counted as rejected blobs
+
+@dataclass(frozen=True)
+class Segmentation:
+    """Material mask, and what contour refinement interpolates: a signal and, per object, the
+    level half-way between the object and the table in it.
+
+    Grey frames are refined on the frame itself (as the grey method does), each point's level
+    being its table value plus or minus half its object's contrast (``table_at``), inverted for
+    dark objects; colour frames on their per-pixel distance from the table (``signal``
+    float32), which is linear in the edge's coverage."""
+
+    mask: Grey  # 255 = material, after the opening
+    signal: NDArray[Any]  # grey: the frame (uint8); colour: |frame - table| (float32)
+    labels: NDArray[np.int32]  # detection region of every pixel (0 = table), at label_px
+    levels: NDArray[np.float64]  # per detection region: half its contrast
+    dark: NDArray[np.bool_]  # per detection region: darker than the table
+    table_at: Callable[[NDArray[Any]], NDArray[np.float64]]  # grey table at (col, row) pixels
+    edge: Grey | None  # 255 on the workspace's inner boundary (None: the whole frame)
+    polarity: str  # "dark", "light" or "mixed": the objects' shade against the table
+    notes: tuple[str, ...] = ()
+    small_blobs: int = 0  # regions too small to be objects, dropped before tracing
+    label_px: int = 1  # frame pixels per pixel of ``labels``
+
+    @property
+    def blank(self) -> bool:
+        return not bool(self.mask.any())
+
+    @property
+    def level(self) -> float:
+        """The median object level (for reports)."""
+        used = self.levels[1:][np.isfinite(self.levels[1:])]
+        return float(np.median(used)) if used.size else 0.0
+
+    def region_at(self, chain: NDArray[Any]) -> NDArray[np.intp]:
+        """The detection region of each (column, row) pixel; a full-size edge pixel may lie
+        just outside its half-size region, so a miss takes its largest neighbouring label."""
+        c = chain // self.label_px
+        h, w = self.labels.shape
+        found = np.asarray(self.labels[c[:, 1], c[:, 0]], np.intp)
+        miss = found == 0
+        if miss.any():
+            x, y = c[miss, 0], c[miss, 1]
+            best = np.zeros(len(x), np.intp)
+            for dy in (-1, 0, 1):
+                for dx in (-1, 0, 1):
+                    yy, xx = np.clip(y + dy, 0, h - 1), np.clip(x + dx, 0, w - 1)
+                    best = np.maximum(best, self.labels[yy, xx])
+            found[miss] = best
+        return found
+
+    def refinement(self, chain: NDArray[Any], region: int
+                   ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """Per point of ``chain`` (one object's rings): the level in the signal and whether the
+        signal is read inverted (255 - v)."""
+        lvl = float(self.levels[region])
+        if self.signal.dtype != np.uint8:
+            return np.full(len(chain), lvl), np.zeros(len(chain), bool)
+        table = self.table_at(chain)
+        if self.dark[region]:
+            return 255.0 - table + lvl, np.ones(len(chain), bool)
+        return table + lvl, np.zeros(len(chain), bool)
+
+
+def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
+                       ) -> Segmentation:
+    """Material = pixels of the workspace far from the table model in CIELAB (see
+    graspd.vision.background, .workspace and .shadows); each detected region is then cut at
+    half its own contrast, so light, dark and coloured objects all get their true edge.
+
+    Detection runs on the frame area-averaged to half size (which is also its blur); only the
+    cut of each region, inside its bounding box, and the signal edges are refined on are at
+    full size.
+    """
+    frame = frame_of(image)
+    h, w = frame.shape[:2]
+    notes: list[str] = []
+    small, factor = small_copy(frame)
+    poly = configured_workspace(vcfg, cal)
+    if poly is not None:
+        ws = Workspace(poly, None, "configured")
+    elif vcfg.workspace == "off":
+        ws = Workspace(None, None, "frame")
+    else:
+        ws = find_workspace(small, factor)
+    ws_mask = ws.mask(w, h)
+    table_small = ws.table_small
+    if table_small is None and ws_mask is not None:
+        table_small = np.asarray(cv2.resize(ws_mask, small.shape[1::-1],
+                                            interpolation=cv2.INTER_NEAREST), np.uint8)
+    half_px = 2 if min(w, h) >= 64 else 1
+    w2, h2 = -(-w // half_px), -(-h // half_px)
+    half = (frame if half_px == 1 else
+            np.asarray(cv2.resize(frame, (w2, h2), interpolation=cv2.INTER_AREA), np.uint8))
+    ws_half = (None if ws_mask is None else np.asarray(
+        cv2.resize(ws_mask, (w2, h2), interpolation=cv2.INTER_NEAREST), np.uint8))
+    ref = _reference(vcfg, frame, notes)
+    if ref is not None:
+        model = ref.reduced(w2, h2)
+        gain = exposure_gain(half, model, ws_half)
+        model = with_gain(model, gain)
+
+        def full_mean(win: tuple[slice, slice]) -> NDArray[np.float32]:
+            assert ref is not None
+            return np.asarray(ref.mean[win] * np.float32(gain), np.float32)
+    else:
+        grid = estimate(small, table_small, vcfg.background_degree)
+        model = from_frame(surface(grid, w2, h2))
+        mean_full = surface(grid, w, h)
+
+        def full_mean(win: tuple[slice, slice]) -> NDArray[np.float32]:
+            return np.asarray(mean_full[win])
+    if half_px == 1 and vcfg.blur_px > 0:
+        half = np.asarray(cv2.GaussianBlur(half, (0, 0), vcfg.blur_px), np.uint8)
+    if half.ndim == 2:  # grey: 8-bit L* (L* x 2.55) by table look-up, delta E = |dL*|
+        de: NDArray[Any] = cv2.absdiff(cv2.LUT(half, GREY_L8),
+                                       cv2.LUT(as_uint8(model.mean), GREY_L8))
+        unit = L8_PER_L
+    else:
+        de = delta_e(lab(half), model.lab)
+        unit = 1.0
+    if model.spread_de is not None:
+        limit = np.maximum(np.float32(vcfg.min_delta_e),
+                           np.float32(vcfg.noise_factor * 0.6745) * model.spread_de)
+        material = np.asarray(de > limit * np.float32(unit), np.uint8) * np.uint8(255)
+        least = float(limit.min())
+    else:
+        least = max(vcfg.min_delta_e,
+                    vcfg.noise_factor * _median_table_de(de, table_small) / unit)
+        material = np.asarray(cv2.threshold(de, least * unit, 255, cv2.THRESH_BINARY)[1],
+                              np.uint8)
+    if ws_half is not None:
+        material = np.asarray(cv2.bitwise_and(material, ws_half), np.uint8)
+    shadows = (_shadows(half, model, material, vcfg, half_px) if material.any() else None)
+    if shadows is not None:
+        material = np.asarray(cv2.bitwise_and(material, cv2.bitwise_not(shadows)), np.uint8)
+        shaded = _shaded(model.mean, half, shadows, material)
+        changed: NDArray[Any] = np.asarray(shaded != model.mean)
+        if changed.ndim == 3:
+            changed = np.asarray(changed.any(axis=2))
+        model = Background(shaded, model.spread_de, model.source)
+        shaded_full = surface(shaded, w, h)
+        near_full = cv2.resize(changed.astype(np.uint8), (w, h),
+                               interpolation=cv2.INTER_NEAREST) > 0
+        unshaded = full_mean
+
+        def full_mean(win: tuple[slice, slice]) -> NDArray[np.float32]:
+            m = np.array(unshaded(win))
+            sel = near_full[win]
+            m[sel] = shaded_full[win][sel]
+            return m
+    edge = None
+    if ws_mask is not None:
+        edge = np.asarray(cv2.bitwise_and(ws_mask, cv2.bitwise_not(
+            cv2.erode(ws_mask, np.ones((3, 3), np.uint8)))), np.uint8)
+    n, labels_cv = cv2.connectedComponents(material, connectivity=8)
+    labels_half = np.asarray(labels_cv, np.int32)
+    outlines, links = cv2.findContours(material, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
+    interior = cv2.erode(material, np.ones((3, 3), np.uint8))
+    levels = np.full(n, np.inf)
+    dark_region = np.zeros(n, bool)
+    mask = np.zeros((h, w), np.uint8)
+    colour = frame.ndim == 3
+    signal = np.zeros((h, w), np.float32) if colour else frame
+    min_px = 0.25 * vcfg.min_object_area_mm2 / max(cal.mm_per_px * half_px, 1e-9) ** 2
+    small_blobs = 0
+    darker = total = 0.0
+    pad = int(np.ceil(3 * vcfg.blur_px)) + 2
+    for i in np.flatnonzero(links[0][:, 3] < 0) if links is not None else ():
+        outline = outlines[int(i)]
+        x, y, bw, bh = cv2.boundingRect(outline)
+        if bw * bh < min_px:
+            small_blobs += bw * bh * half_px**2 >= SPECK_PX
+            continue
+        px, py = outline[0, 0]
+        k = int(labels_half[py, px])
+        # Its contrast: the mean signal of its interior on the half-size frame.
+        win2 = (slice(y, y + bh), slice(x, x + bw))
+        mine2 = labels_half[win2] == k
+        s2 = _distance(half[win2], model.mean[win2])
+        inner = s2[mine2 & (interior[win2] > 0)]
+        levels[k] = 0.5 * float(inner.mean() if inner.size else s2[mine2].mean())
+        dark = _grey(half[win2])[mine2] < _grey(model.mean[win2])[mine2]
+        darker += float(dark.sum())
+        total += float(dark.size)
+        dark_region[k] = 2 * int(dark.sum()) >= dark.size
+        # The cut at full size, on the blurred frame, within one half-size pixel of the region.
+        y0, x0 = y * half_px, x * half_px
+        y1, x1 = min(h, (y + bh) * half_px), min(w, (x + bw) * half_px)
+        win = (slice(y0, y1), slice(x0, x1))
+        near2 = cv2.dilate(mine2.astype(np.uint8), np.ones((3, 3), np.uint8))
+        near = cv2.resize(near2, (bw * half_px, bh * half_px),
+                          interpolation=cv2.INTER_NEAREST)[:y1 - y0, :x1 - x0]
+        py0, px0 = max(0, y0 - pad), max(0, x0 - pad)
+        crop = frame[py0:min(h, y1 + pad), px0:min(w, x1 + pad)]
+        blurred = (cv2.GaussianBlur(crop, (0, 0), vcfg.blur_px) if vcfg.blur_px > 0 else crop)
+        blurred = blurred[y0 - py0:y1 - py0, x0 - px0:x1 - px0]
+        mean_win = full_mean(win)
+        above = _distance(np.asarray(blurred, np.uint8), mean_win) > np.float32(levels[k])
+        mask[win] |= (above & (near > 0)).view(np.uint8) * np.uint8(255)
+        if colour:
+            signal[win] = cv2.max(signal[win], _distance(frame[win], mean_win))
+    if vcfg.open_px > 0:
+        r = vcfg.open_px
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+        mask = np.asarray(cv2.morphologyEx(mask, cv2.MORPH_OPEN, kernel), np.uint8)
+    if not mask.any():
+        notes.append(f"vision: blank frame (nothing differs from the table by more than "
+                     f"{least:.1f} delta E)")
+    share = darker / total if total else 1.0
+    polarity = "dark" if share >= 0.9 else "light" if share <= 0.1 else "mixed"
+
+    def table_at(chain: NDArray[Any]) -> NDArray[np.float64]:
+        x, y = chain[:, 0], chain[:, 1]
+        win = (slice(int(y.min()), int(y.max()) + 1), slice(int(x.min()), int(x.max()) + 1))
+        m = full_mean(win)
+        if m.ndim == 3:
+            m = _grey(m)
+        return np.asarray(m[y - win[0].start, x - win[1].start], np.float64)
+
+    return Segmentation(np.asarray(mask, np.uint8), signal, labels_half, levels,
+                        dark_region, table_at, edge, polarity, tuple(notes), small_blobs,
+                        half_px)
+
+
+def _grey(a: NDArray[Any]) -> NDArray[Any]:
+    """The grey of a grey or BGR frame or model (luma weights, as OpenCV converts)."""
+    if a.ndim == 2:
+        return a
+    return np.asarray(cv2.cvtColor(np.ascontiguousarray(a), cv2.COLOR_BGR2GRAY))
+
+
+def _shadows(frame: NDArray[np.uint8], model: Background, material: Grey,
+             vcfg: VisionConfig, px_size: int) -> Grey | None:
+    """Shadow pixels of ``material`` (graspd.vision.shadows), looked for only where a
+    candidate body thicker than an edge rim shows (light ratio bounds by 8-bit L* look-up
+    tables); ``px_size``: full-frame pixels per pixel of ``frame``."""
+    b8 = as_uint8(model.mean)
+    if frame.ndim == 2:  # 8-bit L* by look-up
+        l8f, l8b = cv2.LUT(frame, GREY_L8), cv2.LUT(b8, GREY_L8)
+    else:  # chromaticity is tested by shadow_mask
+        l8f = np.ascontiguousarray(cv2.cvtColor(frame, cv2.COLOR_BGR2LAB)[:, :, 0])
+        l8b = np.ascontiguousarray(cv2.cvtColor(b8, cv2.COLOR_BGR2LAB)[:, :, 0])
+    lo, hi = _ratio_tables(vcfg.shadow_min_ratio)
+    cand = cv2.bitwise_and(cv2.compare(l8f, cv2.LUT(l8b, lo), cv2.CMP_GE),
+                           cv2.compare(l8f, cv2.LUT(l8b, hi), cv2.CMP_LE))
+    # Thick bodies only (5 px here, 10 at full size): thin features of sharp objects (rims,
+    # spikes) blend to shadow-like greys at half size.
+    core = cv2.erode(cv2.bitwise_and(cand, material), np.ones((5, 5), np.uint8))
+    ys, xs = np.nonzero(core)
+    if ys.size == 0:
+        return None
+    h, w = material.shape
+    pad = 8
+    win = (slice(max(0, int(ys.min()) - pad), min(h, int(ys.max()) + pad)),
+           slice(max(0, int(xs.min()) - pad), min(w, int(xs.max()) + pad)))
+    found = shadow_mask(lab(frame[win]), model.lab[win], material[win], vcfg, px_size)
+    if found is None:
+        return None
+    out = np.zeros_like(material)
+    out[win] = found
+    return out
+
+
+@lru_cache(maxsize=8)
+def _ratio_tables(min_ratio: float) -> tuple[Grey, Grey]:
+    """Per 8-bit table L*, the least and most 8-bit L* of a shadow (or light patch) on it:
+    (L* + 16) scales by the cube root of the light ratio (graspd.vision.colour)."""
+    k = max(min_ratio, 1e-6) ** (1.0 / 3.0)
+    lb = np.arange(256) / L8_PER_L
+    lo = np.clip(np.floor(((lb + 16.0) * k - 16.0) * L8_PER_L), 0, 255)
+    hi = np.clip(np.ceil(((lb + 16.0) / k - 16.0) * L8_PER_L), 0, 255)
+    return lo.astype(np.uint8), hi.astype(np.uint8)
+
+
+def frame_of(image: NDArray[Any]) -> NDArray[np.uint8]:
+    """The frame to segment: grey uint8 (H, W), or BGR uint8 (H, W, 3) when it has colour."""
+    a = np.asarray(image)
+    if a.ndim == 3 and a.shape[2] == 3 and a.dtype == np.uint8 and not is_grey(a):
+        return a
+    if a.ndim == 3 and a.shape[2] == 1:
+        a = a[:, :, 0]
+    return to_grey(a)
+
+
+def _reference(vcfg: VisionConfig, frame: NDArray[np.uint8],
+               notes: list[str]) -> Background | None:
+    """The empty-table model, or None (with a note) when there is none or it does not fit
+    the frame."""
+    if not vcfg.background_model:
+        return None
+    model = load_reference(vcfg.background_model)
+    m = model.mean
+    if frame.ndim == 3 and m.ndim == 2:
+        frame = to_grey(frame)
+    if m.shape[:2] != frame.shape[:2] or (m.ndim == 3) != (frame.ndim == 3):
+        notes.append(f"vision: background model {vcfg.background_model} is "
+                     f"{m.shape[1]}x{m.shape[0]}{' colour' if m.ndim == 3 else ''}, the frame "
+                     f"{frame.shape[1]}x{frame.shape[0]}; estimated the table from the frame")
+        return None
+    return model
+
+
+def _median_table_de(de: NDArray[np.float32], table_small: Grey | None) -> float:
+    """Median delta E of the table pixels (every few pixels): the frame's noise and texture."""
+    sub = de[::4, ::4]
+    if table_small is not None:
+        t = cv2.resize(table_small, sub.shape[::-1], interpolation=cv2.INTER_NEAREST) > 0
+        if t.sum() >= 16:
+            return float(np.median(sub[t]))
+    return float(np.median(sub))
+
+
+def _distance(frame: NDArray[np.uint8], mean: NDArray[np.float32]) -> NDArray[np.float32]:
+    """|frame - mean| per pixel, the norm over colour channels (linear in edge coverage)."""
+    d = cv2.absdiff(frame.astype(np.float32), mean)
+    if d.ndim == 2:
+        return np.asarray(d)
+    return np.asarray(cv2.sqrt(cv2.transform(d * d, np.ones((1, 3), np.float32))), np.float32)
+
+
+def _shaded(mean: NDArray[np.float32], blurred: NDArray[np.uint8], shadows: Grey,
+            material: Grey) -> NDArray[np.float32]:
+    """The table model with the shadows' own (blurred) values in them, carried a few pixels
+    into neighbouring objects by normalised convolution, so an object's edge against its
+    shadow is measured against the shadow."""
+    eff = mean.copy()
+    sh = shadows > 0
+    eff[sh] = blurred[sh]
+    weight = (material == 0).astype(np.float32)
+    wgt = weight if eff.ndim == 2 else weight[:, :, None]
+    num = cv2.GaussianBlur(eff * wgt, (0, 0), 4.0)
+    den = cv2.GaussianBlur(weight, (0, 0), 4.0)
+    near = (material > 0) & (cv2.dilate(shadows, np.ones((15, 15), np.uint8)) > 0) & (den > 0.05)
+    d = den if eff.ndim == 2 else den[:, :, None]
+    filled = num / np.maximum(d, np.float32(1e-6))
+    eff[near] = filled[near]
+    return np.asarray(eff, np.float32)

@@ -71,20 +71,22 @@ def test_adaptive_threshold_handles_uneven_light() -> None:
     objs = [[disk(30.0) + np.array([60.0, 60.0])],
             [rectangle(60.0, 40.0) + np.array([250.0, 170.0])]]
     img, cal = scene(objs, object_grey=70, background_grey=170, light_gradient=0.9)
-    # Global Otsu mistakes the dim half of the background for material ...
-    otsu = find_objects(img, VisionConfig(), cal)
+    # Global Otsu on grey mistakes the dim half of the background for material ...
+    otsu = find_objects(img, VisionConfig(segmentation="grey"), cal)
     assert [o.touches_border for o in otsu.objects] != [False, False]
-    # ... flattening the illumination first finds exactly the two objects.
-    ada = find_objects(img, VisionConfig(threshold="adaptive"), cal)
-    assert [o.touches_border for o in ada.objects] == [False, False]
-    areas = sorted(o.area_mm2 for o in ada.objects)
-    assert areas == pytest.approx(sorted([np.pi * 30.0**2, 60.0 * 40.0]), rel=2e-3)
+    # ... flattening the illumination first finds exactly the two objects, and so does the
+    # background model (its polynomial table surface is the same idea, in CIELAB).
+    for vcfg in (VisionConfig(segmentation="grey", threshold="adaptive"), VisionConfig()):
+        ada = find_objects(img, vcfg, cal)
+        assert [o.touches_border for o in ada.objects] == [False, False]
+        areas = sorted(o.area_mm2 for o in ada.objects)
+        assert areas == pytest.approx(sorted([np.pi * 30.0**2, 60.0 * 40.0]), rel=2e-3)
 
 
 def test_adaptive_on_even_light_agrees_with_otsu() -> None:
     img, cal = scene(DISC, object_grey=60, background_grey=180, noise_sigma=2.0)
-    a = find_objects(img, VisionConfig(), cal).objects
-    b = find_objects(img, VisionConfig(threshold="adaptive"), cal).objects
+    a = find_objects(img, VisionConfig(segmentation="grey"), cal).objects
+    b = find_objects(img, VisionConfig(segmentation="grey", threshold="adaptive"), cal).objects
     assert len(a) == len(b) == 1
     assert a[0].area_mm2 == pytest.approx(TRUE_AREA, rel=3e-3)
     assert b[0].area_mm2 == pytest.approx(TRUE_AREA, rel=3e-3)
