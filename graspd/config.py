@@ -81,7 +81,7 @@ class VisionConfig:
         [], "workspace polygon [[x, y], ...] in table millimetres (used when workspace_px is "
         "empty)")
     shadow_min_ratio: float = opt(
-        0.35, "a region as dark as this fraction of the table's light (or darker) is never a "
+        0.2, "a region as dark as this fraction of the table's light (or darker) is never a "
         "shadow", 0, 1)
     shadow_chroma_tol: float = opt(
         0.04, "shadow: chromaticity (a*, b* over L* + 16) within this of the table's", 0, 1)

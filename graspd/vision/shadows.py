@@ -9,7 +9,8 @@ a thin candidate ring), grouped into connected regions, and a region is a shadow
 ``vision.shadow_sharp_frac`` of its boundary with the table is a sharp edge: the steepest
 lightness gradient nearby at least ``SHARP_PER_PX`` of the region's depth per pixel (a Gaussian
 edge of sigma s peaks at 0.4 / s of its step, so edges softer than about 2.7 px count as soft).
-A grey object of the table's own chromaticity keeps its sharp edge and stays an object.
+A grey object of the table's own chromaticity keeps its sharp edge and stays an object. A
+shadow takes with it every candidate pixel connected to it (its penumbra).
 """
 
 from __future__ import annotations
@@ -40,6 +41,19 @@ def shadow_mask(frame_lab: F32, bg_lab: F32, material: U8, vcfg: VisionConfig,
         cand &= (dc[:, :, 0] ** 2 + dc[:, :, 1] ** 2) <= np.float32(vcfg.shadow_chroma_tol**2)
     if not cand.any():
         return None
+    found = None
+    for side in (lf < lb, lf >= lb):  # shadows, then light patches: never joined together
+        part = _regions(cand & side, material, lf, lb, vcfg, px_size)
+        if part is not None:
+            found = part if found is None else np.asarray(cv2.bitwise_or(found, part), np.uint8)
+    return found
+
+
+def _regions(cand: NDArray[np.bool_], material: U8, lf: F32, lb: F32, vcfg: VisionConfig,
+             px_size: float) -> U8 | None:
+    """The candidate regions (all darker, or all lighter) whose edge to the table is soft."""
+    if not cand.any():
+        return None
     cand_u8 = cand.astype(np.uint8) * np.uint8(255)
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * OPEN_PX + 1, 2 * OPEN_PX + 1))
     core = cv2.erode(cand_u8, kernel)
@@ -65,7 +79,9 @@ def shadow_mask(frame_lab: F32, bg_lab: F32, material: U8, vcfg: VisionConfig,
     is_shadow[0] = False
     if not is_shadow.any():
         return None
-    shadow = is_shadow[labels].astype(np.uint8) * np.uint8(255)
-    # Give back the rim the opening took: candidates within OPEN_PX of a shadow region.
-    near = cv2.dilate(shadow, kernel)
-    return np.asarray(cv2.bitwise_and(near, cand_u8), np.uint8)
+    # The whole connected candidate region of a shadow body (its penumbra included).
+    n_all, whole = cv2.connectedComponents(cand_u8, connectivity=8)
+    hit = np.zeros(n_all, bool)
+    hit[whole[is_shadow[labels]]] = True
+    hit[0] = False
+    return np.asarray(hit[whole].astype(np.uint8) * np.uint8(255), np.uint8)
