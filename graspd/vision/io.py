@@ -16,6 +16,7 @@ Segmentation works on a single grey channel, so the conversion happens here, onc
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -39,6 +40,12 @@ class LoadedImage:
     original_size: tuple[int, int]  # (width, height) before any downscaling
     scale: tuple[float, float] = (1.0, 1.0)  # (sx, sy): new pixels per original pixel
     notes: tuple[str, ...] = ()
+    colour: NDArray[np.uint8] | None = None  # (H, W, 3) BGR when asked for and not grey
+
+    @property
+    def pixels(self) -> NDArray[np.uint8]:
+        """What segmentation takes: the colour frame when there is one, else the grey."""
+        return self.colour if self.colour is not None else self.grey
 
     @property
     def width(self) -> int:
@@ -57,8 +64,10 @@ class LoadedImage:
         return Calibration(H, cal.mm_per_px / float(np.sqrt(sx * sy)))
 
 
-def read_image(path: str | Path, max_image_px: int = 4096) -> LoadedImage:
-    """Read an image file as a grey frame; every failure is a one-line :class:`InputError`."""
+def read_image(path: str | Path, max_image_px: int = 4096, colour: bool = False
+               ) -> LoadedImage:
+    """Read an image file as a grey frame (and, with ``colour``, its BGR colour frame when it
+    has colour); every failure is a one-line :class:`InputError`."""
     p = Path(path)
     try:
         data = np.fromfile(p, dtype=np.uint8)
@@ -74,7 +83,29 @@ def read_image(path: str | Path, max_image_px: int = 4096) -> LoadedImage:
     if decoded is None:
         raise InputError(f"image: {p} is not a readable image (PNG, JPEG, BMP or TIFF)")
     grey = to_grey(decoded, what=f"image: {p}")
-    return limit_size(grey, max_image_px, path=str(p))
+    loaded = limit_size(grey, max_image_px, path=str(p))
+    if colour and decoded.ndim == 3 and decoded.shape[2] >= 3:
+        bgr = to_bgr(decoded, what=f"image: {p}")
+        if not (np.array_equal(bgr[:, :, 0], bgr[:, :, 1])
+                and np.array_equal(bgr[:, :, 1], bgr[:, :, 2])):
+            if loaded.scale != (1.0, 1.0):
+                bgr = np.asarray(cv2.resize(bgr, (loaded.width, loaded.height),
+                                            interpolation=cv2.INTER_AREA), np.uint8)
+            loaded = dataclasses.replace(loaded, colour=np.asarray(bgr, np.uint8))
+    return loaded
+
+
+def to_bgr(image: NDArray[np.generic], what: str = "image") -> NDArray[np.uint8]:
+    """A decoded BGR or BGRA image (uint8/uint16/float) as BGR uint8; alpha is composited
+    over the grey background :func:`to_grey` uses, in every channel."""
+    unit = _to_unit(np.asarray(image), what)
+    bgr = unit[:, :, :3]
+    if unit.shape[2] == 4:
+        alpha = unit[:, :, 3]
+        g = np.asarray(cv2.cvtColor(np.ascontiguousarray(bgr), cv2.COLOR_BGR2GRAY), np.float32)
+        bg = (_composite(g, alpha) - alpha * g) / np.maximum(1.0 - alpha, 1e-6)
+        bgr = alpha[:, :, None] * bgr + (1.0 - alpha[:, :, None]) * bg[:, :, None]
+    return np.asarray(np.clip(np.rint(bgr * 255.0), 0, 255).astype(np.uint8))
 
 
 def to_grey(image: NDArray[np.generic], what: str = "image") -> Grey:

@@ -223,3 +223,29 @@ def test_bad_workspace_polygon_is_a_config_error(bad: list[list[float]]) -> None
 
     with pytest.raises(ConfigError, match="workspace_px"):
         load_config(None, {"vision.workspace_px": bad})
+
+
+def test_plan_cli_says_once_what_scale_it_assumed_and_sees_colour(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from graspd.cli.main import main
+
+    base, light = _surface(128.0, texture=2.0, gradient=0.0)
+    # Red of the table's own luminance: invisible in grey, plain in colour.
+    green = (128.0 - 0.299 * 230.0 - 0.114 * 40.0) / 0.587  # BGR (40, g, 230): luma 128
+    box = _at(rectangle(50.0, 40.0), 160.0, 120.0)
+    img = _compose(base, light, [(box, (40.0, green, 230.0))])
+    grey = find_objects(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY), VisionConfig(), CAL)
+    assert grey.objects == []
+    path = tmp_path / "red.png"
+    cv2.imwrite(str(path), img)
+    assert main(["plan", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert out.count("note: calibration: none configured; assumed the default 0.5 mm") == 1
+    assert "object 0: area 1999 mm2" in out or "object 0: area 2000 mm2" in out
+    assert "object 1:" not in out
+    assert main(["plan", str(path), "--mm-per-px", "0.5"]) == 0
+    assert "calibration: none" not in capsys.readouterr().out
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[calibration]\nmm_per_px = 0.5\norigin_px = [1.0, 0.0]\n")
+    assert main(["plan", str(path), "--config", str(cfg)]) == 0
+    assert "calibration: none" not in capsys.readouterr().out

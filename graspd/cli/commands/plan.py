@@ -9,7 +9,7 @@ from collections import Counter
 from typing import Any
 
 from graspd.calibration import Calibration
-from graspd.config import load_config
+from graspd.config import CalibrationConfig, load_config
 from graspd.draw.plan import write_annotated
 from graspd.errors import InputError
 from graspd.plan import Plan
@@ -63,10 +63,14 @@ def run(args: argparse.Namespace) -> int:
     if args.top is not None and args.top < 0:
         raise InputError(f"plan: --top must be 0 or more, not {args.top}")
     cfg = load_config(args.config, overrides)
-    loaded = read_image(path, cfg.vision.max_image_px)
+    loaded = read_image(path, cfg.vision.max_image_px, colour=True)
     cal = loaded.calibration_for(Calibration.from_config(cfg.calibration))
-    plan = plan_image(loaded.grey, cfg, path=str(path), calibration=cal, keep_all=args.all)
+    plan = plan_image(loaded.pixels, cfg, path=str(path), calibration=cal, keep_all=args.all)
     plan.notes[:0] = loaded.notes
+    if args.sample is None and mm_per_px is None and cfg.calibration == CalibrationConfig():
+        plan.notes.insert(0, f"calibration: none configured; assumed the default "
+                             f"{cfg.calibration.mm_per_px:g} mm per pixel (fit one with "
+                             f"graspd calibrate, or give --mm-per-px)")
     if args.top is not None:
         plan.configurations = plan.configurations[:args.top]
     if args.out:
