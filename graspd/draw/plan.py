@@ -60,19 +60,24 @@ def draw_plan(image: NDArray[np.generic], plan: Plan, *, max_pairs: int = 80,
 
 def write_annotated(path: str | Path, image: NDArray[np.generic], plan: Plan, **kw: int) -> None:
     """Draw the plan and write it to ``path`` (format from the extension)."""
+    write_image(path, draw_plan(image, plan, **kw), "annotate")
+
+
+def write_image(path: str | Path, canvas: NDArray[np.uint8], who: str) -> None:
+    """Encode ``canvas`` by the extension of ``path`` and write it; a failure is a one-line
+    :class:`InputError` starting with ``who``."""
     p = Path(path)
-    canvas = draw_plan(image, plan, **kw)
     try:
         ok, data = cv2.imencode(p.suffix or ".png", canvas)
     except cv2.error:
         ok = False
     if not ok:
-        raise InputError(f"annotate: cannot encode an image as {p.suffix or '(no extension)'}"
+        raise InputError(f"{who}: cannot encode an image as {p.suffix or '(no extension)'}"
                          f" for {p}; use .png or .jpg")
     try:
         p.write_bytes(data.tobytes())
     except OSError as err:
-        raise InputError(f"annotate: cannot write {p}: {err.strerror or err}") from None
+        raise InputError(f"{who}: cannot write {p}: {err.strerror or err}") from None
 
 
 def to_bgr(image: NDArray[np.generic]) -> Image:

@@ -7,7 +7,9 @@ and a slow consumer never builds a backlog. A source that delivers nothing for
 raised) is reported through :attr:`FrameSource.fault` and :meth:`FrameSource.wait_frame`
 raises :class:`CameraError` after at most that long: a fault, never a hang.
 
-Frames are grey uint8 (``graspd.vision.io.to_grey``), which is what planning takes.
+Frames are grey uint8 (``graspd.vision.io.to_grey``), which is what planning takes. With a
+lens model (``calibration.camera_matrix``) every frame is undistorted before it is published,
+through one remap table per frame size computed on the first frame (graspd.vision.lens).
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from graspd.calibration import Calibration
 from graspd.config import CameraConfig
 from graspd.errors import GraspdError, InputError
 from graspd.vision.io import read_image, to_grey
+from graspd.vision.lens import Lens, Undistorter
 from graspd.vision.render import render_polygons
 
 log = logs.get("frames")
@@ -88,8 +91,9 @@ class FrameSource:
     """A grabber in a thread, its latest frame, and its fault state."""
 
     def __init__(self, grabber: Grabber, *, rate_hz: float, frame_timeout_s: float,
-                 retry_s: float = 0.05) -> None:
+                 retry_s: float = 0.05, undistort: Undistorter | None = None) -> None:
         self.grabber = grabber
+        self.undistort = undistort
         self.rate_hz = rate_hz
         self.frame_timeout_s = frame_timeout_s
         self.retry_s = retry_s
@@ -206,6 +210,8 @@ class FrameSource:
                 log.warning("close_failed", source=self.name, error=str(err))
 
     def _publish(self, image: Grey, origin: str) -> None:
+        if self.undistort is not None:
+            image = self.undistort(image)
         frame = Frame(next(self._ids), image, time.monotonic(), time.time(), origin)
         with self._lock:
             self._latest = frame
@@ -354,8 +360,10 @@ class SceneGrabber(Grabber):
         return img, self.name
 
 
-def make_source(cam: CameraConfig, max_image_px: int = 4096) -> FrameSource:
-    """The camera or replay source the config names (``graspd.fake.scene`` makes the scene one)."""
+def make_source(cam: CameraConfig, max_image_px: int = 4096,
+                lens: Lens | None = None) -> FrameSource:
+    """The camera or replay source the config names (``graspd.fake.scene`` makes the scene one);
+    with ``lens`` (``Lens.from_config(cfg.calibration)``) its frames are undistorted."""
     grabber: Grabber
     if cam.source == "camera":
         grabber = CameraGrabber(cam.device, cam.width_px, cam.height_px, cam.auto_exposure,
@@ -364,4 +372,5 @@ def make_source(cam: CameraConfig, max_image_px: int = 4096) -> FrameSource:
         grabber = ReplayGrabber.from_spec(cam.replay, cam.replay_loop, max_image_px)
     else:
         raise CameraError("scene: the synthetic scene is made by graspd.fake.scene.scene_source")
-    return FrameSource(grabber, rate_hz=cam.rate_hz, frame_timeout_s=cam.frame_timeout_s)
+    return FrameSource(grabber, rate_hz=cam.rate_hz, frame_timeout_s=cam.frame_timeout_s,
+                       undistort=Undistorter(lens) if lens is not None else None)

@@ -1,4 +1,8 @@
-"""Camera-to-table calibration from one top view of a chessboard lying on the table.
+"""Camera-to-table calibration from top views of a chessboard: the homography, and the lens.
+
+With one view, the homography alone (below). With several (``calibrate_lens``), OpenCV's
+``calibrateCamera`` fits the intrinsics and distortion on all of them, and the homography is
+fitted on the undistorted corners of the view lying on the table (the first, unless told).
 
 OpenCV finds the board's inner corners (``findChessboardCorners``, refined by
 ``cornerSubPix``); a least-squares homography (``findHomography``) maps them to their
@@ -26,6 +30,7 @@ from numpy.typing import NDArray
 from graspd.calibration import Calibration
 from graspd.errors import InputError
 from graspd.vision.io import Grey
+from graspd.vision.lens import Lens
 
 Array = NDArray[np.float64]
 
@@ -85,10 +90,8 @@ def _oriented_grid(grid: Array) -> Array:
     return np.ascontiguousarray(candidates[0][2])
 
 
-def calibrate_board(grey: Grey, cols: int, rows: int, square_mm: float) -> BoardCalibration:
-    """Find a ``cols`` x ``rows`` (inner corners) chessboard and fit the homography."""
-    if not (square_mm > 0 and math.isfinite(square_mm)):
-        raise InputError(f"calibrate: --square-mm must be positive, not {square_mm:g}")
+def find_corners(grey: Grey, cols: int, rows: int) -> Array:
+    """The board's inner corners, sub-pixel, in OpenCV's order and centre-based pixels."""
     flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
     found, corners = cv2.findChessboardCorners(grey, (cols, rows), flags=flags)
     if not found:
@@ -96,7 +99,13 @@ def calibrate_board(grey: Grey, cols: int, rows: int, square_mm: float) -> Board
                          f"(check --board counts inner corners and the whole board is visible)")
     criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)
     corners = cv2.cornerSubPix(grey, corners.astype(np.float32), (5, 5), (-1, -1), criteria)
-    grid = _oriented_grid(corners.reshape(rows, cols, 2).astype(float) + 0.5)
+    return np.asarray(corners.reshape(-1, 2), float)
+
+
+def fit_homography(corners_px: Array, cols: int, rows: int, square_mm: float,
+                   size: tuple[int, int]) -> BoardCalibration:
+    """The homography from corners (graspd pixels, OpenCV's order) to the board's mm."""
+    grid = _oriented_grid(corners_px.reshape(rows, cols, 2))
     px = grid.reshape(-1, 2)
     r, c = np.mgrid[0:rows, 0:cols]
     mm = np.stack([c.ravel(), r.ravel()], axis=1).astype(float) * square_mm
@@ -105,6 +114,73 @@ def calibrate_board(grey: Grey, cols: int, rows: int, square_mm: float) -> Board
         raise InputError("calibrate: the board corners do not determine a homography")
     H = H / H[2, 2]
     residual = np.hypot(*(Calibration(H, 1.0).px_to_mm(px) - mm).T)
-    h, w = grey.shape
+    w, h = size
     return BoardCalibration(H, local_scale(H, (w / 2, h / 2)), px, mm,
                             float(np.sqrt(np.mean(residual**2))), float(residual.max()))
+
+
+def _check_square(square_mm: float) -> None:
+    if not (square_mm > 0 and math.isfinite(square_mm)):
+        raise InputError(f"calibrate: --square-mm must be positive, not {square_mm:g}")
+
+
+def calibrate_board(grey: Grey, cols: int, rows: int, square_mm: float) -> BoardCalibration:
+    """Find a ``cols`` x ``rows`` (inner corners) chessboard and fit the homography."""
+    _check_square(square_mm)
+    corners = find_corners(grey, cols, rows) + 0.5
+    h, w = grey.shape
+    return fit_homography(corners, cols, rows, square_mm, (w, h))
+
+
+@dataclass(frozen=True)
+class LensCalibration:
+    """The lens fitted on several views, and the table homography of the view on the table."""
+
+    lens: Lens
+    rms_px: float  # calibrateCamera's reprojection rms over all views
+    view_rms_px: tuple[float, ...]  # per view
+    table_view: int  # index of the view lying on the table
+    board: BoardCalibration  # homography fitted on that view's undistorted corners
+    raw_corners_px: Array  # that view's detected corners (raw frame), in board.corners order
+
+    @property
+    def views(self) -> int:
+        return len(self.view_rms_px)
+
+
+def calibrate_lens(greys: list[Grey], cols: int, rows: int, square_mm: float,
+                   table_view: int = 0) -> LensCalibration:
+    """Fit intrinsics and distortion on every view (``cv2.calibrateCamera``), then the
+    homography on the undistorted corners of ``greys[table_view]``."""
+    _check_square(square_mm)
+    if len(greys) < 2:
+        raise InputError("calibrate: a lens fit needs 2 or more views of the board")
+    if not 0 <= table_view < len(greys):
+        raise InputError(f"calibrate: --table-view {table_view + 1} is not one of the "
+                         f"{len(greys)} images")
+    h, w = greys[0].shape
+    for g in greys:
+        if g.shape != (h, w):
+            raise InputError("calibrate: all views must have the same size")
+    corners = [find_corners(g, cols, rows) for g in greys]
+    r, c = np.mgrid[0:rows, 0:cols]
+    obj = np.stack([c.ravel(), r.ravel(), np.zeros(rows * cols)], axis=1) * square_mm
+    objs = [obj.astype(np.float32)] * len(greys)
+    imgs = [p.astype(np.float32).reshape(-1, 1, 2) for p in corners]
+    rms, K, dist, rvecs, tvecs = cv2.calibrateCamera(objs, imgs, (w, h), None, None)
+    view_rms = []
+    for o, im, rv, tv in zip(objs, imgs, rvecs, tvecs, strict=True):
+        proj, _ = cv2.projectPoints(o, rv, tv, K, dist)
+        view_rms.append(float(np.sqrt(np.mean(np.sum((proj - im) ** 2, axis=2)))))
+    lens = Lens(np.asarray(K, float), np.asarray(dist, float).ravel(), (w, h))
+    raw = corners[table_view] + 0.5
+    board = fit_homography(lens.undistort_points(raw), cols, rows, square_mm, (w, h))
+    # The raw corners in the order the homography listed them (its oriented grid).
+    order = _grid_order(lens.undistort_points(raw), board.corners_px)
+    return LensCalibration(lens, float(rms), tuple(view_rms), table_view, board, raw[order])
+
+
+def _grid_order(points: Array, listed: Array) -> NDArray[np.intp]:
+    """Index into ``points`` of each of ``listed`` (the same points, re-ordered)."""
+    d = np.hypot(*(listed[:, None, :] - points[None, :, :]).transpose(2, 0, 1))
+    return np.asarray(np.argmin(d, axis=1), np.intp)

@@ -31,3 +31,17 @@ def scene(objects_mm: list[list[Array]], mm_per_px: float = 0.5, width: int = 64
 
 def shifted(ring: Array, dx: float, dy: float) -> Array:
     return np.asarray(ring, dtype=float) + np.array([dx, dy])
+
+
+def chessboard(cols: int, rows: int, square_mm: float) -> list[list[Array]]:
+    """The dark squares (one polygon each, table mm) of a board with ``cols`` x ``rows`` inner
+    corners, the first inner corner at the origin."""
+    squares = []
+    for r in range(rows + 1):
+        for c in range(cols + 1):
+            if (r + c) % 2 == 0:
+                x0, y0 = (c - 1) * square_mm, (r - 1) * square_mm
+                squares.append([np.array([[x0, y0], [x0 + square_mm, y0],
+                                          [x0 + square_mm, y0 + square_mm],
+                                          [x0, y0 + square_mm]])])
+    return squares

@@ -8,6 +8,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from helpers.vision_helpers import chessboard
 
 from graspd.calibration import Calibration
 from graspd.cli.commands.calibrate import set_section_values, write_calibration
@@ -23,15 +24,9 @@ M_TRUE = np.array([[2.6, 0.35, 150.0], [-0.25, 2.5, 90.0], [2e-4, -1.5e-4, 1.0]]
 
 
 def _board_image(M: np.ndarray) -> np.ndarray:
-    squares = []
-    for r in range(ROWS + 1):
-        for c in range(COLS + 1):
-            if (r + c) % 2 == 0:
-                x0, y0 = (c - 1) * SQUARE_MM, (r - 1) * SQUARE_MM
-                squares.append([np.array([[x0, y0], [x0 + SQUARE_MM, y0],
-                                          [x0 + SQUARE_MM, y0 + SQUARE_MM], [x0, y0 + SQUARE_MM]])])
     H = np.linalg.inv(M)
-    return render_polygons(squares, Calibration(H / H[2, 2], 1.0), 640, 480,
+    return render_polygons(chessboard(COLS, ROWS, SQUARE_MM), Calibration(H / H[2, 2], 1.0),
+                           640, 480,
                            object_grey=25, background_grey=225)
 
 

@@ -249,3 +249,40 @@ def test_plan_cli_says_once_what_scale_it_assumed_and_sees_colour(
     cfg.write_text("[calibration]\nmm_per_px = 0.5\norigin_px = [1.0, 0.0]\n")
     assert main(["plan", str(path), "--config", str(cfg)]) == 0
     assert "calibration: none" not in capsys.readouterr().out
+
+
+def test_calibrate_records_the_background_model_and_the_workspace(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from graspd.cli.main import main
+    from graspd.config import load_config
+
+    base, light = _surface(95.0, texture=6.0, gradient=0.1)
+    panel = _at(rectangle(220.0, 160.0), 160.0, 120.0)
+    frame = _at(rectangle(250.0, 190.0), 160.0, 120.0)
+    layers = [(frame, (28.0, 28.0, 28.0)), (panel, (238.0, 238.0, 238.0))]
+    empties = []
+    for k in range(3):
+        empties.append(str(tmp_path / f"empty{k}.png"))
+        cv2.imwrite(empties[-1], _compose(base, light, layers, seed=20 + k))
+    cfg = tmp_path / "graspd.toml"
+    cfg.write_text("[vision]\n# tuned\nblur_px = 1.0\n")
+    model = tmp_path / "table.npz"
+    assert main(["calibrate", "--background", *empties, "--model", str(model),
+                 "--config", str(cfg), "--write"]) == 0
+    assert "background: 3 frame(s) 640x480" in capsys.readouterr().out
+    assert load_config(cfg).vision.background_model == str(model)
+    assert main(["calibrate", "--workspace", empties[0], "--config", str(cfg), "--write"]) == 0
+    assert "workspace: " in capsys.readouterr().out
+    vcfg = load_config(cfg).vision
+    poly = np.asarray(vcfg.workspace_px)
+    panel_px = CAL.mm_to_px(panel)
+    # The recorded polygon is the panel, to about one small-copy pixel (4 px).
+    assert poly.min(axis=0) == pytest.approx(panel_px.min(axis=0), abs=5.0)
+    assert poly.max(axis=0) == pytest.approx(panel_px.max(axis=0), abs=5.0)
+    assert "# tuned" in cfg.read_text()
+    # With both recorded, the objects on the panel are found by change detection.
+    parts = [_at(disk(15.0), 100.0, 90.0), _at(rectangle(40.0, 20.0), 200.0, 150.0)]
+    img = _compose(base, light, [*layers, *[(p, (50.0, 50.0, 50.0)) for p in parts]], seed=5)
+    _score(find_objects(img, vcfg, CAL), parts)
+    assert main(["calibrate", "--background", empties[0]]) == 1
+    assert "--model" in capsys.readouterr().err
