@@ -53,6 +53,7 @@ from graspd.vision.colour import (
     lab,
 )
 from graspd.vision.io import Grey, border_pixels, to_grey
+from graspd.vision.necks import has_neck, split
 from graspd.vision.shadows import shadow_mask
 from graspd.vision.workspace import Workspace, find_workspace, small_copy
 from graspd.vision.workspace import configured as configured_workspace
@@ -423,7 +424,17 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
         blurred = blurred[y0 - py0:y1 - py0, x0 - px0:x1 - px0]
         mean_win = full_mean(win)
         above = _distance(np.asarray(blurred, np.uint8), mean_win) > np.float32(levels[k])
-        mask[win] |= (above & (near > 0)).view(np.uint8) * np.uint8(255)
+        cut = (above & (near > 0)).view(np.uint8) * np.uint8(255)
+        if vcfg.neck_ratio > 0 and has_neck(np.ascontiguousarray(mine2).view(np.uint8) * 255,
+                                            vcfg.neck_ratio):
+            cut, joined = split(cut, np.asarray(blurred, np.uint8), 2.0 * levels[k],
+                                vcfg.neck_ratio)
+            for radius in joined:
+                notes.append(f"vision: the object around ({x0 + (x1 - x0) / 2:.0f}, "
+                             f"{y0 + (y1 - y0) / 2:.0f}) px may be two touching objects (a "
+                             f"neck {2 * radius * cal.mm_per_px:.1f} mm wide without a seam); "
+                             "not split")
+        mask[win] |= cut
         if colour:
             signal[win] = cv2.max(signal[win], _distance(frame[win], mean_win))
     if vcfg.open_px > 0:

@@ -286,3 +286,26 @@ def test_calibrate_records_the_background_model_and_the_workspace(
     _score(find_objects(img, vcfg, CAL), parts)
     assert main(["calibrate", "--background", empties[0]]) == 1
     assert "--model" in capsys.readouterr().err
+
+
+def test_touching_objects_are_cut_at_their_seam_and_a_waist_is_only_noted() -> None:
+    base, light = _surface(225.0, texture=1.5, gradient=0.05)
+    # Two discs of different colours touching at one point, and two same-colour boxes
+    # touching corner to corner with a one-pixel overlap: joined in the mask by a neck.
+    a, b = _at(disk(20.0), 90.0, 100.0), _at(disk(14.0), 90.0 + 34.0, 100.0)
+    c = _at(rectangle(36.0, 30.0), 220.0, 90.0)
+    d = _at(rectangle(36.0, 30.0), 220.0 + 36.0 - MM_PER_PX, 90.0 + 30.0 - MM_PER_PX)
+    img = _compose(base, light, [(a, (40.0, 40.0, 200.0)), (b, (190.0, 90.0, 30.0)),
+                                 (c, (60.0, 60.0, 60.0)), (d, (150.0, 40.0, 150.0))])
+    res = find_objects(img, VisionConfig(), CAL)
+    _score(res, [a, b, c, d])
+    # Without neck splitting the pairs come out as one object each.
+    assert len(find_objects(img, VisionConfig(neck_ratio=0.0), CAL).objects) == 2
+    # One object of one colour with a thin waist (a dumbbell): not cut, but said.
+    bar = _at(rectangle(40.0, 5.0), 125.0, 200.0)
+    img = _compose(base, light, [(_at(disk(18.0), 100.0, 200.0), (50.0, 50.0, 50.0)),
+                                 (_at(disk(18.0), 150.0, 200.0), (50.0, 50.0, 50.0)),
+                                 (bar, (50.0, 50.0, 50.0))])
+    res = find_objects(img, VisionConfig(), CAL)
+    assert len(res.objects) == 1
+    assert any("may be two touching objects" in n for n in res.notes)
