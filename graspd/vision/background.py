@@ -31,7 +31,7 @@ F32 = NDArray[np.float32]
 MODEL_VERSION = 1
 MIN_SPREAD_DE = 0.5  # per-pixel spread floor of a reference model, delta E
 SPREAD_BLUR_PX = 2.0
-MAX_SAMPLES = 2000  # table samples the frame estimate is fitted to
+MAX_SAMPLES = 800  # table samples the frame estimate is fitted to
 
 
 @dataclass(frozen=True)

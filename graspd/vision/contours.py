@@ -108,7 +108,10 @@ def find_objects(image: NDArray[np.generic], vcfg: VisionConfig, cal: Calibratio
                   for r in rings if not r.hole}
         parts = [seg.refinement(r.chain, region[r.obj]) for r in rings]
         level: float | Array = np.concatenate([p[0] for p in parts])
-        inverted: bool | NDArray[np.bool_] = np.concatenate([p[1] for p in parts])
+        per_point = np.concatenate([p[1] for p in parts])
+        # One polarity (the usual case) takes the cheaper scalar path.
+        inverted: bool | NDArray[np.bool_] = (bool(per_point[0]) if per_point.all()
+                                              or not per_point.any() else per_point)
         result.objects = _build_objects(rings, seg.signal, inverted, level, vcfg, cal, w, h,
                                         result.rejections, seg.edge)
     else:

@@ -31,14 +31,30 @@ U8 = NDArray[np.uint8]
 
 
 def has_neck(region: U8, neck_ratio: float) -> bool:
-    """Whether a region (255 inside) has two or more parts joined by a neck (a cheap test)."""
+    """Whether a region (255 inside) has two parts joined by a neck thinner than
+    ``neck_ratio`` of the smaller part's inscribed radius (a cheap test, run on every region):
+    the two deepest cores at ``neck_ratio`` of the largest radius must stay apart at
+    ``neck_ratio`` of the second's."""
     dist = cv2.distanceTransform(region, cv2.DIST_L2, 3)
     top = float(dist.max())
     if top < MIN_MARKER_PX:
         return False
-    core = np.asarray(dist > neck_ratio * top, np.uint8)
-    _, _, stats, _ = cv2.connectedComponentsWithStats(core, connectivity=8)
-    return int((stats[1:, cv2.CC_STAT_AREA] >= 4).sum()) >= 2
+    n, cores, stats, _ = cv2.connectedComponentsWithStats(
+        (dist > neck_ratio * top).view(np.uint8), connectivity=8)
+    if n <= 2:
+        return False
+    peaks = []
+    for k in range(1, n):  # each core's deepest point, inside its own box
+        x, y, w, h = (int(v) for v in stats[k, :4])
+        d = np.where(cores[y:y + h, x:x + w] == k, dist[y:y + h, x:x + w], -1.0)
+        i = int(np.argmax(d))
+        peaks.append((float(d.flat[i]), (y + i // w, x + i % w)))
+    peaks.sort(reverse=True)
+    (_, at1), (p2, at2) = peaks[0], peaks[1]
+    if p2 < MIN_MARKER_PX:
+        return False
+    _, apart = cv2.connectedComponents((dist > neck_ratio * p2).view(np.uint8), connectivity=8)
+    return bool(apart[at1] != apart[at2])
 
 
 def split(region: U8, frame: NDArray[Any], contrast: float, neck_ratio: float

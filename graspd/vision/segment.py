@@ -226,6 +226,7 @@ def _lstsq(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64
 # -- segmentation against a model of the table (vision.segmentation = "background") ----------
 
 SPECK_PX = 9  # regions smaller than this are noise, not counted as rejected blobs
+CONVEX_SOLIDITY = 0.95  # a region filling this much of its convex hull has no neck to cut
 
 @dataclass(frozen=True)
 class Segmentation:
@@ -407,10 +408,11 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
         s2 = _distance(half[win2], model.mean[win2])
         inner = s2[mine2 & (interior[win2] > 0)]
         levels[k] = 0.5 * float(inner.mean() if inner.size else s2[mine2].mean())
-        dark = _grey(half[win2])[mine2] < _grey(model.mean[win2])[mine2]
-        darker += float(dark.sum())
-        total += float(dark.size)
-        dark_region[k] = 2 * int(dark.sum()) >= dark.size
+        shade = _grey(half[win2]).astype(np.float32) - _grey(model.mean[win2])
+        n_dark, n_all = int(np.count_nonzero((shade < 0) & mine2)), int(np.count_nonzero(mine2))
+        darker += n_dark
+        total += n_all
+        dark_region[k] = 2 * n_dark >= n_all
         # The cut at full size, on the blurred frame, within one half-size pixel of the region.
         y0, x0 = y * half_px, x * half_px
         y1, x1 = min(h, (y + bh) * half_px), min(w, (x + bw) * half_px)
@@ -423,10 +425,15 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
         blurred = (cv2.GaussianBlur(crop, (0, 0), vcfg.blur_px) if vcfg.blur_px > 0 else crop)
         blurred = blurred[y0 - py0:y1 - py0, x0 - px0:x1 - px0]
         mean_win = full_mean(win)
-        above = _distance(np.asarray(blurred, np.uint8), mean_win) > np.float32(levels[k])
+        if colour:
+            above = _distance(np.asarray(blurred, np.uint8), mean_win) > np.float32(levels[k])
+        else:  # whole grey levels are enough for the pixel mask (edges are refined later)
+            above = cv2.absdiff(blurred, as_uint8(mean_win)) > np.uint8(min(255, levels[k]))
         cut = (above & (near > 0)).view(np.uint8) * np.uint8(255)
-        if vcfg.neck_ratio > 0 and has_neck(np.ascontiguousarray(mine2).view(np.uint8) * 255,
-                                            vcfg.neck_ratio):
+        hull = cv2.contourArea(cv2.convexHull(outline))
+        if (vcfg.neck_ratio > 0 and cv2.contourArea(outline) < CONVEX_SOLIDITY * hull
+                and has_neck(np.ascontiguousarray(mine2).view(np.uint8) * 255,
+                             vcfg.neck_ratio)):
             cut, joined = split(cut, np.asarray(blurred, np.uint8), 2.0 * levels[k],
                                 vcfg.neck_ratio)
             for radius in joined:
@@ -471,19 +478,16 @@ def _shadows(frame: NDArray[np.uint8], model: Background, material: Grey,
              vcfg: VisionConfig, px_size: int) -> Grey | None:
     """Shadow pixels of ``material`` (graspd.vision.shadows), looked for only where a
     candidate body thicker than an edge rim shows (light ratio bounds by 8-bit L* look-up
-    tables); ``px_size``: full-frame pixels per pixel of ``frame``."""
-    b8 = as_uint8(model.mean)
-    if frame.ndim == 2:  # 8-bit L* by look-up
-        l8f, l8b = cv2.LUT(frame, GREY_L8), cv2.LUT(b8, GREY_L8)
-    else:  # chromaticity is tested by shadow_mask
-        l8f = np.ascontiguousarray(cv2.cvtColor(frame, cv2.COLOR_BGR2LAB)[:, :, 0])
-        l8b = np.ascontiguousarray(cv2.cvtColor(b8, cv2.COLOR_BGR2LAB)[:, :, 0])
-    lo, hi = _ratio_tables(vcfg.shadow_min_ratio)
-    cand = cv2.bitwise_and(cv2.compare(l8f, cv2.LUT(l8b, lo), cv2.CMP_GE),
-                           cv2.compare(l8f, cv2.LUT(l8b, hi), cv2.CMP_LE))
+    tables); ``px_size``: full-frame pixels per pixel of ``frame``. The bodies are looked for
+    on every other pixel first: most frames have none, and then that is all it costs."""
+    sub = (slice(None, None, 2), slice(None, None, 2))
+    if _candidate_core(frame[sub], model.mean[sub], material[sub], vcfg, 3) is None:
+        return None
     # Thick bodies only (5 px here, 10 at full size): thin features of sharp objects (rims,
     # spikes) blend to shadow-like greys at half size.
-    core = cv2.erode(cv2.bitwise_and(cand, material), np.ones((5, 5), np.uint8))
+    core = _candidate_core(frame, model.mean, material, vcfg, 5)
+    if core is None:
+        return None
     ys, xs = np.nonzero(core)
     if ys.size == 0:
         return None
@@ -497,6 +501,23 @@ def _shadows(frame: NDArray[np.uint8], model: Background, material: Grey,
     out = np.zeros_like(material)
     out[win] = found
     return out
+
+
+def _candidate_core(frame: NDArray[Any], mean: NDArray[Any], material: NDArray[Any],
+                    vcfg: VisionConfig, size_px: int) -> Grey | None:
+    """Material whose light ratio to the table could be a shadow's, eroded by ``size_px``."""
+    frame, b8 = np.ascontiguousarray(frame), as_uint8(np.ascontiguousarray(mean))
+    if frame.ndim == 2:  # 8-bit L* by look-up
+        l8f, l8b = cv2.LUT(frame, GREY_L8), cv2.LUT(b8, GREY_L8)
+    else:  # chromaticity is tested by shadow_mask
+        l8f = np.ascontiguousarray(cv2.cvtColor(frame, cv2.COLOR_BGR2LAB)[:, :, 0])
+        l8b = np.ascontiguousarray(cv2.cvtColor(b8, cv2.COLOR_BGR2LAB)[:, :, 0])
+    lo, hi = _ratio_tables(vcfg.shadow_min_ratio)
+    cand = cv2.bitwise_and(cv2.compare(l8f, cv2.LUT(l8b, lo), cv2.CMP_GE),
+                           cv2.compare(l8f, cv2.LUT(l8b, hi), cv2.CMP_LE))
+    core = cv2.erode(cv2.bitwise_and(cand, np.ascontiguousarray(material)),
+                     np.ones((size_px, size_px), np.uint8))
+    return np.asarray(core, np.uint8) if core.any() else None
 
 
 @lru_cache(maxsize=8)

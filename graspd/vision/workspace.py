@@ -117,8 +117,8 @@ def find_workspace(small: NDArray[Any], factor: float) -> Workspace:
     if best is None:
         return Workspace(None, None, "frame")
     _, hull, region = best
-    ys, xs = np.nonzero(region)
-    if xs.min() <= 1 and ys.min() <= 1 and xs.max() >= w - 2 and ys.max() >= h - 2:
+    bx, by, bw, bh = cv2.boundingRect(region)
+    if bx <= 1 and by <= 1 and bx + bw >= w - 1 and by + bh >= h - 1:
         return Workspace(None, region, "frame")  # the table fills the view
     # Hull of small-pixel centres, grown by half a small pixel, in full-frame pixels.
     centre = hull.mean(axis=0)
@@ -129,7 +129,9 @@ def find_workspace(small: NDArray[Any], factor: float) -> Workspace:
 
 def _flood_tolerance(small: NDArray[Any]) -> int:
     """Largest neighbour step a flood takes: above the copy's own texture, below an edge."""
-    a = small.astype(np.int16)
-    step = np.abs(np.diff(a, axis=1))
-    med = float(np.median(step if step.ndim == 2 else step.max(axis=2)))
+    step = cv2.absdiff(small[:, 1:], small[:, :-1])
+    if step.ndim == 3:
+        step = step.max(axis=2)
+    counts = np.cumsum(np.bincount(step.ravel(), minlength=256))
+    med = float(np.searchsorted(counts, counts[-1] / 2.0))
     return int(min(12, max(3, round(3.0 * med + 1.0))))
