@@ -17,6 +17,7 @@ Segmentation works on a single grey channel, so the conversion happens here, onc
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -41,6 +42,13 @@ class LoadedImage:
     scale: tuple[float, float] = (1.0, 1.0)  # (sx, sy): new pixels per original pixel
     notes: tuple[str, ...] = ()
     colour: NDArray[np.uint8] | None = None  # (H, W, 3) BGR when asked for and not grey
+
+    def mapped(self, fn: Callable[[NDArray[np.uint8]], NDArray[np.uint8]], note: str
+               ) -> LoadedImage:
+        """The same image with ``fn`` applied to its frames (e.g. undistortion), noted."""
+        colour = None if self.colour is None else fn(self.colour)
+        return dataclasses.replace(self, grey=fn(self.grey), colour=colour,
+                                   notes=(*self.notes, note))
 
     @property
     def pixels(self) -> NDArray[np.uint8]:

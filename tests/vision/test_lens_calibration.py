@@ -30,6 +30,7 @@ COLS, ROWS, SQUARE_MM = 9, 6, 25.0
 W, H = 640, 480
 K_TRUE = np.array([[620.0, 0.0, 322.0], [0.0, 618.0, 236.0], [0.0, 0.0, 1.0]])
 D_TRUE = np.array([-0.30, 0.11, 0.0006, -0.0004, 0.0])
+CENTRE_MM = np.array([175.0, 110.0])  # where the plate of the plan test lies on the table
 PAD = 200  # the ideal image reaches this far beyond the raw frame (barrel: it reaches out)
 CENTRE = np.array([COLS - 1, ROWS - 1]) * SQUARE_MM / 2
 POSES = [  # (rotation vector, board-centre distance mm, centre offset mm); first: on the table
@@ -66,14 +67,16 @@ def distort_map() -> tuple[NDArray[np.float32], NDArray[np.float32]]:
     return (und[:, :, 0] + PAD).astype(np.float32), (und[:, :, 1] + PAD).astype(np.float32)
 
 
-def _view(pose: tuple[Array, Array], maps: tuple[NDArray[np.float32], NDArray[np.float32]]
-          ) -> NDArray[np.uint8]:
+def _view(pose: tuple[Array, Array], maps: tuple[NDArray[np.float32], NDArray[np.float32]],
+          polygons: list[list[Array]] | None = None) -> NDArray[np.uint8]:
+    """The raw frame of ``polygons`` (board mm; default: the board) seen in ``pose``."""
     rvec, t = pose
     R, _ = cv2.Rodrigues(rvec)
     M = K_TRUE @ np.column_stack([R[:, 0], R[:, 1], t])  # board mm -> ideal px (centres)
     M = np.array([[1.0, 0.0, PAD + 0.5], [0.0, 1.0, PAD + 0.5], [0.0, 0.0, 1.0]]) @ M
     Hm = np.linalg.inv(M)
-    ideal = render_polygons(chessboard(COLS, ROWS, SQUARE_MM), Calibration(Hm / Hm[2, 2], 1.0),
+    shapes = chessboard(COLS, ROWS, SQUARE_MM) if polygons is None else polygons
+    ideal = render_polygons(shapes, Calibration(Hm / Hm[2, 2], 1.0),
                             W + 2 * PAD, H + 2 * PAD, object_grey=25, background_grey=225)
     raw = cv2.remap(ideal, maps[0], maps[1], cv2.INTER_LINEAR, borderValue=225)
     noise = np.random.default_rng(int(1000 * abs(rvec).sum())).normal(0, 1.0, raw.shape)
@@ -214,3 +217,40 @@ async def test_daemon_frame_sources_undistort_with_one_table(
     first = next(f for f in seen if f.origin.endswith("a.png"))
     assert np.array_equal(first.image, expected)
     assert not np.array_equal(first.image, views[0])
+
+
+def test_plan_undistorts_with_the_lens_and_measures_true_millimetres(
+        tmp_path: Path, views: list[NDArray[np.uint8]],
+        distort_map: tuple[NDArray[np.float32], NDArray[np.float32]],
+        capsys: pytest.CaptureFixture[str]) -> None:
+    from graspd.samples.shapes import rectangle
+
+    fit = calibrate_lens(views, COLS, ROWS, SQUARE_MM)
+    # A 60 x 40 mm plate near a corner of the view on the table (where distortion is largest).
+    plate = rectangle(60.0, 40.0) + CENTRE_MM
+    img = _view(_pose(*POSES[0]), distort_map, [[plate]])
+    path = tmp_path / "plate.png"
+    cv2.imwrite(str(path), img)
+    cfg = tmp_path / "lens.toml"
+    K = fit.lens.K.tolist()
+    H_ = fit.board.H.tolist()
+    cfg.write_text(f"[calibration]\nhomography = {H_}\ncamera_matrix = {K}\n"
+                   f"dist_coeffs = {fit.lens.dist.tolist()}\nlens_size_px = [{W}, {H}]\n")
+    assert main(["plan", str(path), "--config", str(cfg), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert any(n.startswith("lens: undistorted") for n in out["notes"])
+    (obj,) = out["objects"]
+    assert obj["area_mm2"] == pytest.approx(2400.0, rel=0.01)
+    centre = Calibration(fit.board.H, 1.0).px_to_mm(np.array([obj["centroid_px"]]))[0]
+    assert np.hypot(*(centre - CENTRE_MM)) < 0.3
+    # The homography alone, on the raw frame, is off by more.
+    H_raw = calibrate_board(views[0], COLS, ROWS, 25.0).H
+    raw = tmp_path / "raw.toml"
+    raw.write_text(f"[calibration]\nhomography = {H_raw.tolist()}\n")
+    assert main(["plan", str(path), "--config", str(raw), "--json"]) == 0
+    (bad,) = json.loads(capsys.readouterr().out)["objects"]
+    off = Calibration(H_raw, 1.0).px_to_mm(np.array([bad["centroid_px"]]))[0]
+    print(f"plate centre: lens {np.hypot(*(centre - CENTRE_MM)):.3f} mm, homography "
+          f"alone {np.hypot(*(off - CENTRE_MM)):.3f} mm; area {obj['area_mm2']:.1f} vs "
+          f"{bad['area_mm2']:.1f} mm2 (true 2400)")
+    assert abs(bad["area_mm2"] - 2400.0) > 2 * abs(obj["area_mm2"] - 2400.0) + 10.0

@@ -16,6 +16,7 @@ from graspd.plan import Plan
 from graspd.planner.pipeline import STAGES, plan_image
 from graspd.samples import SAMPLES, get_sample, sample_image_path
 from graspd.vision.io import read_image
+from graspd.vision.lens import Lens, Undistorter
 
 
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -64,6 +65,10 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"plan: --top must be 0 or more, not {args.top}")
     cfg = load_config(args.config, overrides)
     loaded = read_image(path, cfg.vision.max_image_px, colour=True)
+    lens = Lens.from_config(cfg.calibration) if args.sample is None else None
+    if lens is not None:  # the homography of a lens fit is for undistorted frames
+        loaded = loaded.mapped(Undistorter(lens), "lens: undistorted with "
+                               "calibration.camera_matrix and dist_coeffs")
     cal = loaded.calibration_for(Calibration.from_config(cfg.calibration))
     plan = plan_image(loaded.pixels, cfg, path=str(path), calibration=cal, keep_all=args.all)
     plan.notes[:0] = loaded.notes
