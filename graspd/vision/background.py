@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspd.errors import InputError
-from graspd.vision.colour import delta_e, lab
+from graspd.vision.colour import delta_e, lab, lab8
 
 F32 = NDArray[np.float32]
 MODEL_VERSION = 1
@@ -46,6 +46,11 @@ class Background:
     def lab(self) -> F32:
         """colour.lab of the mean, computed once per model (and only when asked)."""
         return lab(self.mean)
+
+    @cached_property
+    def lab8(self) -> NDArray[np.uint8]:
+        """colour.lab8 of the mean, computed once per model (and only when asked)."""
+        return lab8(self.mean)
 
     def reduced(self, width: int, height: int) -> Background:
         """The model at a smaller size (detection runs at half size), made once per size."""
@@ -114,8 +119,14 @@ def surface(grid: F32, width: int, height: int) -> F32:
                       np.float32)
 
 
-def from_frame(mean: F32) -> Background:
-    return Background(mean, None, "frame")
+def from_frame(grid: F32, width: int, height: int) -> Background:
+    """The frame estimate at ``width`` x ``height`` from its small grid; its 8-bit Lab is
+    converted on the grid and interpolated (the surface is smooth), which is far cheaper."""
+    model = Background(surface(grid, width, height), None, "frame")
+    small = lab8(grid)
+    model.__dict__["lab8"] = (small if small.shape[1::-1] == (width, height) else np.asarray(
+        cv2.resize(small, (width, height), interpolation=cv2.INTER_LINEAR), np.uint8))
+    return model
 
 
 def build_reference(frames: Sequence[NDArray[Any]]) -> Background:

@@ -74,3 +74,31 @@ def is_grey(image: NDArray[Any]) -> bool:
         return True
     return bool(np.array_equal(image[:, :, 0], image[:, :, 1])
                 and np.array_equal(image[:, :, 1], image[:, :, 2]))
+
+
+def lab8(image: NDArray[Any]) -> NDArray[np.uint8]:
+    """OpenCV's 8-bit CIELAB (L* x 2.55, a* + 128, b* + 128) of a BGR frame (floats rounded),
+    or the 8-bit L* of a grey one: the cheap form segmentation compares."""
+    u8 = as_uint8(image)
+    if u8.ndim == 2:
+        return np.asarray(cv2.LUT(u8, GREY_L8), np.uint8)
+    return np.asarray(cv2.cvtColor(u8, cv2.COLOR_BGR2LAB), np.uint8)
+
+
+_DE8_WEIGHTS = np.array([[1.0 / L8_PER_L**2, 1.0, 1.0]], np.float32)
+
+
+def delta_e8(a: NDArray[np.uint8], b: NDArray[np.uint8]) -> F32:
+    """Delta E 1976 (L* units) of two :func:`lab8` images; for grey ones |dL*| x 2.55."""
+    d = cv2.absdiff(a, b)
+    if d.ndim == 2:
+        return np.asarray(d, np.float32)
+    f = d.astype(np.float32)
+    return np.asarray(cv2.sqrt(cv2.transform(f * f, _DE8_WEIGHTS)), np.float32)
+
+
+def chroma8(lab8_image: NDArray[np.uint8]) -> F32:
+    """:func:`chroma` of an 8-bit Lab image."""
+    f = lab8_image.astype(np.float32)
+    denom = f[:, :, :1] / np.float32(L8_PER_L) + np.float32(16.0)
+    return np.asarray((f[:, :, 1:] - np.float32(128.0)) / denom, np.float32)

@@ -44,14 +44,7 @@ from graspd.vision.background import (
     surface,
     with_gain,
 )
-from graspd.vision.colour import (
-    GREY_L8,
-    L8_PER_L,
-    as_uint8,
-    delta_e,
-    is_grey,
-    lab,
-)
+from graspd.vision.colour import L8_PER_L, as_uint8, chroma8, delta_e8, is_grey, lab, lab8
 from graspd.vision.io import Grey, border_pixels, to_grey
 from graspd.vision.necks import has_neck, split
 from graspd.vision.shadows import shadow_mask
@@ -333,20 +326,16 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
             return np.asarray(ref.mean[win] * np.float32(gain), np.float32)
     else:
         grid = estimate(small, table_small, vcfg.background_degree)
-        model = from_frame(surface(grid, w2, h2))
+        model = from_frame(grid, w2, h2)
         mean_full = surface(grid, w, h)
 
         def full_mean(win: tuple[slice, slice]) -> NDArray[np.float32]:
             return np.asarray(mean_full[win])
     if half_px == 1 and vcfg.blur_px > 0:
         half = np.asarray(cv2.GaussianBlur(half, (0, 0), vcfg.blur_px), np.uint8)
-    if half.ndim == 2:  # grey: 8-bit L* (L* x 2.55) by table look-up, delta E = |dL*|
-        de: NDArray[Any] = cv2.absdiff(cv2.LUT(half, GREY_L8),
-                                       cv2.LUT(as_uint8(model.mean), GREY_L8))
-        unit = L8_PER_L
-    else:
-        de = delta_e(lab(half), model.lab)
-        unit = 1.0
+    # Delta E on 8-bit Lab (grey: 8-bit L* by table look-up, in units of L* / 2.55).
+    de: NDArray[Any] = delta_e8(lab8(half), model.lab8)
+    unit = L8_PER_L if half.ndim == 2 else 1.0
     if model.spread_de is not None:
         limit = np.maximum(np.float32(vcfg.min_delta_e),
                            np.float32(vcfg.noise_factor * 0.6745) * model.spread_de)
@@ -506,17 +495,18 @@ def _shadows(frame: NDArray[np.uint8], model: Background, material: Grey,
 def _candidate_core(frame: NDArray[Any], mean: NDArray[Any], material: NDArray[Any],
                     vcfg: VisionConfig, size_px: int) -> Grey | None:
     """Material whose light ratio to the table could be a shadow's, eroded by ``size_px``."""
-    frame, b8 = np.ascontiguousarray(frame), as_uint8(np.ascontiguousarray(mean))
-    if frame.ndim == 2:  # 8-bit L* by look-up
-        l8f, l8b = cv2.LUT(frame, GREY_L8), cv2.LUT(b8, GREY_L8)
-    else:  # chromaticity is tested by shadow_mask
-        l8f = np.ascontiguousarray(cv2.cvtColor(frame, cv2.COLOR_BGR2LAB)[:, :, 0])
-        l8b = np.ascontiguousarray(cv2.cvtColor(b8, cv2.COLOR_BGR2LAB)[:, :, 0])
+    f8, b8 = lab8(np.ascontiguousarray(frame)), lab8(np.ascontiguousarray(mean))
+    l8f = f8 if f8.ndim == 2 else np.ascontiguousarray(f8[:, :, 0])
+    l8b = b8 if b8.ndim == 2 else np.ascontiguousarray(b8[:, :, 0])
     lo, hi = _ratio_tables(vcfg.shadow_min_ratio)
     cand = cv2.bitwise_and(cv2.compare(l8f, cv2.LUT(l8b, lo), cv2.CMP_GE),
                            cv2.compare(l8f, cv2.LUT(l8b, hi), cv2.CMP_LE))
-    core = cv2.erode(cv2.bitwise_and(cand, np.ascontiguousarray(material)),
-                     np.ones((size_px, size_px), np.uint8))
+    cand = cv2.bitwise_and(cand, np.ascontiguousarray(material))
+    if f8.ndim == 3 and cand.any():  # and the table's chromaticity
+        dc = chroma8(f8) - chroma8(b8)
+        same = (dc[:, :, 0] ** 2 + dc[:, :, 1] ** 2) <= np.float32(vcfg.shadow_chroma_tol**2)
+        cand = np.where(same, cand, np.uint8(0)).astype(np.uint8)
+    core = cv2.erode(cand, np.ones((size_px, size_px), np.uint8))
     return np.asarray(core, np.uint8) if core.any() else None
 
 
