@@ -28,6 +28,7 @@ from graspd.errors import InputError
 from graspd.vision.colour import delta_e, lab, lab8
 
 F32 = NDArray[np.float32]
+F64 = NDArray[np.float64]
 MODEL_VERSION = 1
 MIN_SPREAD_DE = 0.5  # per-pixel spread floor of a reference model, delta E
 SPREAD_BLUR_PX = 2.0
@@ -71,43 +72,46 @@ def _powers(degree: int) -> list[tuple[int, int]]:
     return [(a, b) for b in range(degree + 1) for a in range(degree + 1 - b)]
 
 
+@lru_cache(maxsize=8)
+def _bases(sh: int, sw: int, degree: int) -> tuple[int, F64, F64]:
+    """For a small copy's size: the sample step, the design matrix of the thinned grid
+    (samples, terms) and the full grid's (pixels, terms); made once per size."""
+    step = max(1, int(np.ceil(np.sqrt(sh * sw / MAX_SAMPLES))))  # evenly thinned: it is smooth
+    powers = _powers(degree)
+
+    def design(rows: NDArray[Any], cols: NDArray[Any]) -> F64:
+        u = 2.0 * (cols.ravel() + 0.5) / sw - 1.0
+        v = 2.0 * (rows.ravel() + 0.5) / sh - 1.0
+        return np.stack([u**a * v**b for a, b in powers], axis=1)
+
+    ys, xs = np.mgrid[0:sh:step, 0:sw:step]
+    fy, fx = np.mgrid[0:sh, 0:sw]
+    return step, design(ys, xs), design(fy, fx)
+
+
 def estimate(small: NDArray[Any], table_small: NDArray[np.uint8] | None, degree: int) -> F32:
     """The table surface on the small copy's grid from its table pixels (module docstring);
     :func:`surface` brings it to any size."""
     sh, sw = small.shape[:2]
-    step = max(1, int(np.ceil(np.sqrt(sh * sw / MAX_SAMPLES))))  # evenly thinned: it is smooth
-    ys, xs = np.mgrid[0:sh:step, 0:sw:step]
-    values = small[::step, ::step].reshape(ys.size, -1).astype(np.float64)
-    ys, xs = ys.ravel(), xs.ravel()
+    step, design, full = _bases(sh, sw, degree)
+    values = small[::step, ::step].reshape(len(design), -1).astype(np.float64)
     if table_small is not None:
         keep = table_small[::step, ::step].ravel() > 0
         if keep.sum() >= 16:
-            values, xs, ys = values[keep], xs[keep], ys[keep]
-    powers = _powers(degree)
-    u = 2.0 * (xs + 0.5) / sw - 1.0
-    v = 2.0 * (ys + 0.5) / sh - 1.0
-    design = np.stack([u**a * v**b for a, b in powers], axis=1)
+            values, design = values[keep], design[keep]
     inliers = np.ones(len(values), bool)
-    coef = np.zeros((len(powers), values.shape[1]))
+    coef = np.zeros((design.shape[1], values.shape[1]))
     for _ in range(3):
-        if inliers.sum() < 2 * len(powers):
+        if inliers.sum() < 2 * design.shape[1]:
             break
         d_in = design[inliers]
-        coef = np.linalg.lstsq(d_in.T @ d_in, d_in.T @ values[inliers], rcond=None)[0]
+        coef = np.asarray(np.linalg.lstsq(d_in.T @ d_in, d_in.T @ values[inliers],
+                                          rcond=None)[0], np.float64)
         res = np.sqrt(((values - design @ coef) ** 2).sum(axis=1))
         med = float(np.median(res[inliers]))
         inliers = res < max(3.0 * 1.4826 * med, 1.5)
-    uf = 2.0 * (np.arange(sw) + 0.5) / sw - 1.0
-    vf = 2.0 * (np.arange(sh) + 0.5) / sh - 1.0
-    vpow = np.stack([vf**b for b in range(degree + 1)], axis=1)
-    planes = []
-    for c in range(values.shape[1]):
-        rows = np.zeros((degree + 1, sw))
-        for k, (a, b) in enumerate(powers):
-            rows[b] += coef[k, c] * uf**a
-        planes.append(vpow @ rows)
-    grid = np.clip(planes[0] if len(planes) == 1 else np.dstack(planes), 0.0, 255.0)
-    return np.asarray(grid, np.float32)
+    grid = np.clip(full @ coef, 0.0, 255.0).reshape(sh, sw, -1)
+    return np.asarray(grid[:, :, 0] if grid.shape[2] == 1 else grid, np.float32)
 
 
 def surface(grid: F32, width: int, height: int) -> F32:
