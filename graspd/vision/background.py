@@ -53,6 +53,16 @@ class Background:
         """colour.lab8 of the mean, computed once per model (and only when asked)."""
         return lab8(self.mean)
 
+    def grey(self) -> Background:
+        """The model of a colour table seen in grey (OpenCV's luma), made once."""
+        if self.mean.ndim == 2:
+            return self
+        if "_grey" not in self.__dict__:
+            mean = np.asarray(cv2.cvtColor(self.mean, cv2.COLOR_BGR2GRAY), np.float32)
+            self.__dict__["_grey"] = Background(mean, self.spread_de, self.source)
+        grey: Background = self.__dict__["_grey"]
+        return grey
+
     def reduced(self, width: int, height: int) -> Background:
         """The model at a smaller size (detection runs at half size), made once per size."""
         if self.mean.shape[1::-1] == (width, height):

@@ -44,7 +44,7 @@ from graspd.vision.background import (
     surface,
     with_gain,
 )
-from graspd.vision.colour import L8_PER_L, as_uint8, chroma8, delta_e8, is_grey, lab, lab8
+from graspd.vision.colour import L8_PER_L, chroma8, delta_e8, is_grey, lab, lab8
 from graspd.vision.io import Grey, border_pixels, to_grey
 from graspd.vision.necks import has_neck, split
 from graspd.vision.shadows import shadow_mask
@@ -236,6 +236,7 @@ class Segmentation:
     labels: NDArray[np.int32]  # detection region of every pixel (0 = table), at label_px
     levels: NDArray[np.float64]  # per detection region: half its contrast
     dark: NDArray[np.bool_]  # per detection region: darker than the table
+    object_grey: NDArray[np.float64]  # per detection region: its mean grey
     table_at: Callable[[NDArray[Any]], NDArray[np.float64]]  # grey table at (col, row) pixels
     edge: Grey | None  # 255 on the workspace's inner boundary (None: the whole frame)
     polarity: str  # "dark", "light" or "mixed": the objects' shade against the table
@@ -277,10 +278,10 @@ class Segmentation:
         lvl = float(self.levels[region])
         if self.signal.dtype != np.uint8:
             return np.full(len(chain), lvl), np.zeros(len(chain), bool)
-        table = self.table_at(chain)
+        mid = 0.5 * (self.table_at(chain) + self.object_grey[region])
         if self.dark[region]:
-            return 255.0 - table + lvl, np.ones(len(chain), bool)
-        return table + lvl, np.zeros(len(chain), bool)
+            return 255.0 - mid, np.ones(len(chain), bool)
+        return mid, np.zeros(len(chain), bool)
 
 
 def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
@@ -293,9 +294,9 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
     cut of each region, inside its bounding box, and the signal edges are refined on are at
     full size.
     """
-    frame = frame_of(image)
-    h, w = frame.shape[:2]
     notes: list[str] = []
+    ref, frame = _reference(vcfg, frame_of(image), notes)
+    h, w = frame.shape[:2]
     small, factor = small_copy(frame)
     poly = configured_workspace(vcfg, cal)
     if poly is not None:
@@ -315,7 +316,6 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
             np.asarray(cv2.resize(frame, (w2, h2), interpolation=cv2.INTER_AREA), np.uint8))
     ws_half = (None if ws_mask is None else np.asarray(
         cv2.resize(ws_mask, (w2, h2), interpolation=cv2.INTER_NEAREST), np.uint8))
-    ref = _reference(vcfg, frame, notes)
     if ref is not None:
         model = ref.reduced(w2, h2)
         gain = exposure_gain(half, model, ws_half)
@@ -376,6 +376,7 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
     interior = cv2.erode(material, np.ones((3, 3), np.uint8))
     levels = np.full(n, np.inf)
     dark_region = np.zeros(n, bool)
+    object_grey = np.zeros(n)
     mask = np.zeros((h, w), np.uint8)
     colour = frame.ndim == 3
     signal = np.zeros((h, w), np.float32) if colour else frame
@@ -395,8 +396,13 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
         win2 = (slice(y, y + bh), slice(x, x + bw))
         mine2 = labels_half[win2] == k
         s2 = _distance(half[win2], model.mean[win2])
-        inner = s2[mine2 & (interior[win2] > 0)]
-        levels[k] = 0.5 * float(inner.mean() if inner.size else s2[mine2].mean())
+        inside = mine2 & (interior[win2] > 0)
+        if not inside.any():
+            inside = mine2
+        levels[k] = 0.5 * float(s2[inside].mean())
+        colour_k = half[win2][inside].reshape(-1, 3 if colour else 1).mean(axis=0)
+        object_grey[k] = float(_grey(colour_k.reshape(1, 1, -1).astype(np.float32)).ravel()[0]
+                               if colour else colour_k[0])
         shade = _grey(half[win2]).astype(np.float32) - _grey(model.mean[win2])
         n_dark, n_all = int(np.count_nonzero((shade < 0) & mine2)), int(np.count_nonzero(mine2))
         darker += n_dark
@@ -414,10 +420,15 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
         blurred = (cv2.GaussianBlur(crop, (0, 0), vcfg.blur_px) if vcfg.blur_px > 0 else crop)
         blurred = blurred[y0 - py0:y1 - py0, x0 - px0:x1 - px0]
         mean_win = full_mean(win)
+        # Material: nearer the object's own colour than the table's at that pixel (for a
+        # uniform table, beyond half the object's contrast; on a patterned one, per pixel).
         if colour:
-            above = _distance(np.asarray(blurred, np.uint8), mean_win) > np.float32(levels[k])
-        else:  # whole grey levels are enough for the pixel mask (edges are refined later)
-            above = cv2.absdiff(blurred, as_uint8(mean_win)) > np.uint8(min(255, levels[k]))
+            b = np.asarray(blurred, np.uint8)
+            obj = np.broadcast_to(colour_k.astype(np.float32), b.shape)
+            above = _distance(b, mean_win) > _distance(b, obj)
+        else:
+            mid = (mean_win + np.float32(object_grey[k])) * np.float32(0.5)
+            above = (blurred < mid) if dark_region[k] else (blurred > mid)
         cut = (above & (near > 0)).view(np.uint8) * np.uint8(255)
         hull = cv2.contourArea(cv2.convexHull(outline))
         if (vcfg.neck_ratio > 0 and cv2.contourArea(outline) < CONVEX_SOLIDITY * hull
@@ -452,8 +463,8 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
         return np.asarray(m[y - win[0].start, x - win[1].start], np.float64)
 
     return Segmentation(np.asarray(mask, np.uint8), signal, labels_half, levels,
-                        dark_region, table_at, edge, polarity, tuple(notes), small_blobs,
-                        half_px)
+                        dark_region, object_grey, table_at, edge, polarity, tuple(notes),
+                        small_blobs, half_px)
 
 
 def _grey(a: NDArray[Any]) -> NDArray[Any]:
@@ -531,22 +542,25 @@ def frame_of(image: NDArray[Any]) -> NDArray[np.uint8]:
     return to_grey(a)
 
 
-def _reference(vcfg: VisionConfig, frame: NDArray[np.uint8],
-               notes: list[str]) -> Background | None:
-    """The empty-table model, or None (with a note) when there is none or it does not fit
-    the frame."""
+def _reference(vcfg: VisionConfig, frame: NDArray[np.uint8], notes: list[str]
+               ) -> tuple[Background | None, NDArray[np.uint8]]:
+    """The empty-table model and the frame to compare with it (a colour frame is compared in
+    grey with a grey model, a grey frame with the grey of a colour model), or None (with a
+    note) when there is no model or it does not fit the frame's size."""
     if not vcfg.background_model:
-        return None
+        return None, frame
     model = load_reference(vcfg.background_model)
     m = model.mean
-    if frame.ndim == 3 and m.ndim == 2:
-        frame = to_grey(frame)
-    if m.shape[:2] != frame.shape[:2] or (m.ndim == 3) != (frame.ndim == 3):
+    if m.shape[:2] != frame.shape[:2]:
         notes.append(f"vision: background model {vcfg.background_model} is "
-                     f"{m.shape[1]}x{m.shape[0]}{' colour' if m.ndim == 3 else ''}, the frame "
-                     f"{frame.shape[1]}x{frame.shape[0]}; estimated the table from the frame")
-        return None
-    return model
+                     f"{m.shape[1]}x{m.shape[0]}, the frame {frame.shape[1]}x{frame.shape[0]}; "
+                     "estimated the table from the frame")
+        return None, frame
+    if frame.ndim == 3 and m.ndim == 2:
+        return model, to_grey(frame)
+    if frame.ndim == 2 and m.ndim == 3:
+        return model.grey(), frame
+    return model, frame
 
 
 def _median_table_de(de: NDArray[np.float32], table_small: Grey | None) -> float:
