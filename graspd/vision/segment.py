@@ -24,6 +24,7 @@ material, and a note says why.
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
@@ -299,17 +300,26 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
     h, w = frame.shape[:2]
     small, factor = small_copy(frame)
     poly = configured_workspace(vcfg, cal)
-    if poly is not None:
-        ws = Workspace(poly, None, "configured")
-    elif vcfg.workspace == "off":
-        ws = Workspace(None, None, "frame")
+    key = (frame.shape, vcfg.workspace, vcfg.background_degree,
+           None if poly is None else poly.tobytes())
+    table = None if ref is not None else _TABLES.get(key, small)
+    if table is None:
+        if poly is not None:
+            ws = Workspace(poly, None, "configured")
+        elif vcfg.workspace == "off":
+            ws = Workspace(None, None, "frame")
+        else:
+            ws = find_workspace(small, factor)
+        ws_mask = ws.mask(w, h)
+        table_small = ws.table_small
+        if table_small is None and ws_mask is not None:
+            table_small = np.asarray(cv2.resize(ws_mask, small.shape[1::-1],
+                                                interpolation=cv2.INTER_NEAREST), np.uint8)
+        grid = None if ref is not None else estimate(small, table_small, vcfg.background_degree)
+        if grid is not None:
+            table = _TABLES.put(key, small, ws_mask, table_small, grid)
     else:
-        ws = find_workspace(small, factor)
-    ws_mask = ws.mask(w, h)
-    table_small = ws.table_small
-    if table_small is None and ws_mask is not None:
-        table_small = np.asarray(cv2.resize(ws_mask, small.shape[1::-1],
-                                            interpolation=cv2.INTER_NEAREST), np.uint8)
+        ws_mask, table_small, grid = table.ws_mask, table.table_small, table.grid
     half_px = 2 if min(w, h) >= 64 else 1
     w2, h2 = -(-w // half_px), -(-h // half_px)
     half = (frame if half_px == 1 else
@@ -325,9 +335,8 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
             assert ref is not None
             return np.asarray(ref.mean[win] * np.float32(gain), np.float32)
     else:
-        grid = estimate(small, table_small, vcfg.background_degree)
-        model = from_frame(grid, w2, h2)
-        mean_full = surface(grid, w, h)
+        assert table is not None and grid is not None
+        model, mean_full = table.model(w2, h2, w, h)
 
         def full_mean(win: tuple[slice, slice]) -> NDArray[np.float32]:
             return np.asarray(mean_full[win])
@@ -467,6 +476,80 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
     return Segmentation(np.asarray(mask, np.uint8), signal, labels_half, levels,
                         dark_region, object_grey, table_at, edge, polarity, tuple(notes),
                         small_blobs, half_px)
+
+
+@dataclass
+class _Table:
+    """A frame estimate of the table, kept for the next frames of the same camera."""
+
+    ws_mask: Grey | None
+    table_small: Grey | None
+    grid: NDArray[np.float32]  # the surface on the small copy's grid
+    check: tuple[NDArray[np.intp], NDArray[np.float32], float]  # samples, values, median
+    rest: tuple[NDArray[np.intp], NDArray[np.float32]]  # the other pixels and their values
+    sized: dict[tuple[int, int, int, int], tuple[Background, NDArray[np.float32]]]
+
+    def model(self, w2: int, h2: int, w: int, h: int) -> tuple[Background, NDArray[np.float32]]:
+        """The half-size model and the full-size surface, made once."""
+        if (w2, h2, w, h) not in self.sized:
+            self.sized[(w2, h2, w, h)] = (from_frame(self.grid, w2, h2), surface(self.grid, w, h))
+        return self.sized[(w2, h2, w, h)]
+
+
+class _TableCache:
+    """The last frame estimate of the table (workspace, table pixels, surface): a fixed camera
+    sees the same table frame after frame, so they are refitted only when a new frame differs:
+    when its table pixels no longer agree with the surface (their median difference grows by
+    more than ``TABLE_DRIFT_GREY``; objects, a minority of them, do not move a median) or the
+    rest of the small copy (objects, surroundings) changed (median beyond the same)."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._entry: tuple[Any, _Table] | None = None
+        self.hits = 0  # frames that reused the kept estimate
+
+    @staticmethod
+    def _samples(small: NDArray[Any], idx: NDArray[np.intp]) -> NDArray[np.float32]:
+        return np.asarray(small.reshape(small.shape[0] * small.shape[1], -1)[idx], np.float32)
+
+    def get(self, key: Any, small: NDArray[Any]) -> _Table | None:
+        with self._lock:
+            entry = self._entry
+        if entry is None or entry[0] != key:
+            return None
+        table = entry[1]
+        idx, values, base = table.check
+        diff = np.abs(self._samples(small, idx) - values).max(axis=1)
+        if float(np.median(diff)) > base + TABLE_DRIFT_GREY:
+            return None
+        ridx, rvalues = table.rest
+        if len(ridx):
+            moved = np.abs(self._samples(small, ridx) - rvalues).max(axis=1)
+            if float(np.median(moved)) > TABLE_DRIFT_GREY:
+                return None
+        self.hits += 1
+        return table
+
+    def put(self, key: Any, small: NDArray[Any], ws_mask: Grey | None,
+            table_small: Grey | None, grid: NDArray[np.float32]) -> _Table:
+        flat = (np.flatnonzero(table_small.ravel()) if table_small is not None
+                else np.arange(small.shape[0] * small.shape[1]))
+        idx = flat[::max(1, len(flat) // TABLE_CHECK_SAMPLES)]
+        values = self._samples(grid, idx)
+        base = float(np.median(np.abs(self._samples(small, idx) - values).max(axis=1)))
+        other = (np.flatnonzero(table_small.ravel() == 0) if table_small is not None
+                 else np.zeros(0, np.intp))
+        ridx = other[::max(1, len(other) // TABLE_CHECK_SAMPLES)]
+        table = _Table(ws_mask, table_small, grid, (idx, values, base),
+                       (ridx, self._samples(small, ridx)), {})
+        with self._lock:
+            self._entry = (key, table)
+        return table
+
+
+TABLE_DRIFT_GREY = 2.0  # the table estimate is refitted when its fit worsens by this much
+TABLE_CHECK_SAMPLES = 600  # table pixels of the small copy compared with the kept estimate
+_TABLES = _TableCache()
 
 
 def _grey(a: NDArray[Any]) -> NDArray[Any]:

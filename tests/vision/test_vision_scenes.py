@@ -312,3 +312,28 @@ def test_touching_objects_are_cut_at_their_seam_and_a_waist_is_only_noted() -> N
     res = find_objects(img, VisionConfig(), CAL)
     assert len(res.objects) == 1
     assert any("may be two touching objects" in n for n in res.notes)
+
+
+def test_the_table_estimate_is_kept_for_a_fixed_camera_and_refitted_when_the_scene_changes(
+        ) -> None:
+    from graspd.vision.segment import _TABLES
+
+    base, light = _surface(95.0, texture=6.0, gradient=0.1)
+    panel = _at(rectangle(220.0, 160.0), 160.0, 120.0)
+    frame = _at(rectangle(250.0, 190.0), 160.0, 120.0)
+    parts = [_at(disk(15.0), 100.0, 90.0), _at(rectangle(40.0, 20.0), 200.0, 150.0)]
+    box = [(frame, (28.0, 28.0, 28.0)), (panel, (238.0, 238.0, 238.0))]
+    lightbox = _compose(base, light, [*box, *[(p, (50.0, 50.0, 50.0)) for p in parts]])
+    _score(find_objects(lightbox, VisionConfig(), CAL), parts)
+    hits = _TABLES.hits
+    moved = [_at(disk(15.0), 120.0, 100.0), parts[1]]  # an object moved on the panel
+    again = _compose(base, light, [*box, *[(p, (50.0, 50.0, 50.0)) for p in moved]], seed=3)
+    _score(find_objects(again, VisionConfig(), CAL), moved)
+    assert _TABLES.hits == hits + 1  # same table and surroundings: the estimate was kept
+    # The same camera now sees a table filling the view, with an object where the lightbox's
+    # frame was: the estimate is refitted, not reused.
+    table, tlight = _surface(238.0, texture=2.0, gradient=0.1)
+    outside = [_at(disk(12.0), 25.0, 25.0), _at(disk(15.0), 100.0, 90.0)]
+    plain = _compose(table, tlight, [(p, (50.0, 50.0, 50.0)) for p in outside])
+    _score(find_objects(plain, VisionConfig(), CAL), outside)
+    assert _TABLES.hits == hits + 1
