@@ -2,13 +2,20 @@
 
 Modules, in pipeline order:
 
-* ``io``         read any image file as one grey uint8 frame (alpha, 16-bit, downscaling)
-* ``segment``    binarise: polarity from the border, Otsu / adaptive / fixed, speckle removal
+* ``io``         read any image file as one grey uint8 frame (alpha, 16-bit, downscaling),
+                 and its colour frame when asked
+* ``workspace``  the table in the frame (or a configured polygon): where objects are looked for
+* ``background`` the empty table per pixel: estimated from the frame, or a stored model
+* ``colour``     CIELAB, delta E and the shadow-invariant chromaticity
+* ``shadows``    soft shadows (the table's chromaticity, soft edges) are not objects
+* ``segment``    material vs table: against the table model (default), or one grey threshold
+* ``necks``      touching objects cut at their seam (distance transform + watershed)
 * ``contours``   outer contours and holes per object, refined to the edge; area, centroid,
                  equivalent ellipse (``find_objects`` is the stage's entry point)
 * ``moments``    polygon area and moments (Green's theorem), vectorised over rings
 * ``render``     exact anti-aliased rendering of polygons: the synthetic camera
-* ``calibrate``  chessboard -> image-to-table homography
+* ``calibrate``  chessboard views -> image-to-table homography, and the lens
+* ``lens``       camera matrix and distortion; undistortion with one remap table per size
 """
 
 from __future__ import annotations

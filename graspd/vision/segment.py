@@ -1,4 +1,8 @@
-"""Binarisation: which pixels are material, decided without being told the polarity.
+"""Segmentation: which pixels are material.
+
+``segment_background`` (``vision.segmentation = "background"``, the default, at the end of this
+module) compares the frame with a model of the table; ``binarise`` (``"grey"``) is the single
+grey threshold described here, which decides without being told the polarity.
 
 The frame is blurred (``vision.blur_px``) and thresholded; the class that dominates the image
 border is the background, so dark-on-light and light-on-dark scenes both work
