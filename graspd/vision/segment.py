@@ -49,7 +49,7 @@ from graspd.vision.background import (
     surface,
     with_gain,
 )
-from graspd.vision.colour import L8_PER_L, as_uint8, chroma8, delta_e8, is_grey, lab, lab8
+from graspd.vision.colour import L8_PER_L, chroma8, delta_e8, is_grey, lab, lab8
 from graspd.vision.io import Grey, border_pixels, to_grey
 from graspd.vision.necks import has_neck, split
 from graspd.vision.shadows import shadow_mask
@@ -440,10 +440,10 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
             obj = np.broadcast_to(colour_k.astype(np.float32), b.shape)
             above: NDArray[Any] = ((_distance(b, mean_win) > _distance(b, obj)).view(np.uint8)
                                    * np.uint8(255))
-        else:  # whole grey levels are enough for the pixel mask (edges are refined later)
-            mid = as_uint8(cv2.addWeighted(mean_win, 0.5, mean_win, 0.0, 0.5 * object_grey[k]))
-            above = np.asarray(cv2.compare(blurred, mid, cv2.CMP_LT if dark_region[k]
-                                           else cv2.CMP_GT), np.uint8)
+        else:
+            mid = (mean_win + np.float32(object_grey[k])) * np.float32(0.5)
+            side = (blurred < mid) if dark_region[k] else (blurred > mid)
+            above = side.view(np.uint8) * np.uint8(255)
         cut = np.asarray(cv2.bitwise_and(above, near * np.uint8(255)), np.uint8)
         hull = cv2.contourArea(cv2.convexHull(outline))
         if (vcfg.neck_ratio > 0 and cv2.contourArea(outline) < CONVEX_SOLIDITY * hull
