@@ -7,10 +7,11 @@ is the dark or light seam between them. A line is kept when both holds:
 
 * the neck is thin: along the line the inscribed radius stays below ``vision.neck_ratio`` of the
   smaller part's own largest radius;
-* the image shows the contact: along the line the frame has an edge, its gradient (steepest
-  channel, per pixel) on average at least ``SEAM_FRACTION`` of the region's contrast (a seam of
-  table between them, or a change of colour). One object of one colour with a narrow waist is
-  uniform there and is never cut.
+* the image shows the contact: the two parts differ in mean colour by ``SEAM_FRACTION`` of the
+  region's contrast, or the line's inner pixels (``EDGE_PX`` in from the region's edge) lie on
+  an edge of the frame, its gradient (steepest channel, per pixel) on average at least that
+  share of the contrast (a seam of table between them). One object of one colour with a
+  narrow waist is uniform there and is never cut.
 
 A thin neck without a seam is left joined and said in a note (two objects that touch flush are
 indistinguishable from one object of that shape).
@@ -26,6 +27,7 @@ from numpy.typing import NDArray
 
 SEAM_FRACTION = 0.15  # a contact: the frame's gradient along the cut, per px, vs the contrast
 MIN_MARKER_PX = 2.0  # inscribed radius of the smallest part that can be an object of its own
+EDGE_PX = 2.0  # pixels this close to the region's edge carry its edge's gradient, not a seam
 
 U8 = NDArray[np.uint8]
 
@@ -89,15 +91,13 @@ def split(region: U8, frame: NDArray[Any], contrast: float, neck_ratio: float
         labels = sorted({int(v) for v in around.ravel() if 0 < v < n})
         if len(labels) == 2 and region[y, x]:
             pairs.setdefault((labels[0], labels[1]), []).append(i)
-    grad: NDArray[np.float32] | None = None
+    deep = dist >= EDGE_PX
     for (a, b), idx in pairs.items():
         py, px = ys[idx], xs[idx]
         neck = float(dist[py, px].max())
         if neck >= neck_ratio * min(peak[a], peak[b]):
             continue  # a broad join: one object
-        if grad is None:
-            grad = _gradient(frame)
-        if float(np.mean(grad[py, px])) >= SEAM_FRACTION * contrast:
+        if _seam(frame, markers, deep, (a, b), (py, px), contrast):
             out[py, px] = 0
         else:
             joined.append(neck)
@@ -112,6 +112,27 @@ def split(region: U8, frame: NDArray[Any], contrast: float, neck_ratio: float
     out = region.copy()
     out[wide] = 0
     return out, joined
+
+
+def _seam(frame: NDArray[Any], markers: NDArray[Any], deep: NDArray[np.bool_],
+          parts: tuple[int, int], line: tuple[NDArray[np.intp], NDArray[np.intp]],
+          contrast: float) -> bool:
+    """Whether the image shows a contact between parts ``a`` and ``b`` along the line at
+    (``py``, ``px``): the parts differ in colour, or the line's inner pixels (away from the
+    region's own edge, whose gradient says nothing) lie on an edge of the frame."""
+    a, b = parts
+    py, px = line
+    f = frame.reshape(frame.shape[0], frame.shape[1], -1).astype(np.float32)
+    ia, ib = (markers == a) & deep, (markers == b) & deep
+    if ia.any() and ib.any():
+        step = float(np.linalg.norm(f[ia].mean(axis=0) - f[ib].mean(axis=0)))
+        if step >= SEAM_FRACTION * contrast:
+            return True
+    inner = deep[py, px]
+    if not inner.any():
+        return False
+    g = _gradient(frame)
+    return float(np.mean(g[py[inner], px[inner]])) >= SEAM_FRACTION * contrast
 
 
 def _gradient(frame: NDArray[Any]) -> NDArray[np.float32]:

@@ -312,6 +312,14 @@ def test_touching_objects_are_cut_at_their_seam_and_a_waist_is_only_noted() -> N
     res = find_objects(img, VisionConfig(), CAL)
     assert len(res.objects) == 1
     assert any("may be two touching objects" in n for n in res.notes)
+    # A waist only a few pixels wide: every pixel of a cut there is on the object's own edge,
+    # whose gradient is no seam.
+    for width_mm in (1.5, 2.5):
+        bar = _at(rectangle(40.0, width_mm), 125.0, 200.0)
+        img = _compose(base, light, [(_at(disk(18.0), 100.0, 200.0), (50.0, 50.0, 50.0)),
+                                     (_at(disk(18.0), 150.0, 200.0), (50.0, 50.0, 50.0)),
+                                     (bar, (50.0, 50.0, 50.0))])
+        assert len(find_objects(img, VisionConfig(), CAL).objects) == 1, width_mm
 
 
 def test_the_table_estimate_is_kept_for_a_fixed_camera_and_refitted_when_the_scene_changes(
