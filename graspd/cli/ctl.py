@@ -10,6 +10,8 @@
       open                       release: put the object down, open, retract
       stop | estop | reset
       get NAME [--motor M]       read a hand property;  set NAME VALUE [--motor M]
+      hand [--json]              one reading: joint angles, strain, temperature
+      frame OUT [--annotate]     save the latest frame (.jpg or .png), the plan drawn on it
       raw JSON                   send one request object, print the reply
 
 Exit status: 0 done (for ``execute``: the object is held), 1 refused or failed (one line on
@@ -20,17 +22,22 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import base64
 import json
 import os
 import sys
 import time
 from collections.abc import Sequence
-from typing import Any
+from pathlib import Path
+from typing import Any, cast
 
+from graspd import __version__
+from graspd.cli import helptext, pipes
 from graspd.config import Config, load_config
+from graspd.daemon.wire import ActionDone, PlanResult, Status
 from graspd.errors import GraspdError
 from graspd.rpc.client import DaemonUnavailable, RemoteError, RpcClient
-from graspd.rpc.jsonrpc import Code
+from graspd.rpc.jsonrpc import Code, Notification
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_UNAVAILABLE = 0, 1, 2, 3
 
@@ -55,7 +62,7 @@ def default_socket(config: str | None) -> str:
 
 # -- formatting -------------------------------------------------------------------------------
 
-def format_status(s: dict[str, Any]) -> str:
+def format_status(s: Status) -> str:
     lines = [f"state:   {s['state']}" + (f" ({s['reason']})" if s.get("reason") else "")]
     lines.append(f"hand:    {s.get('hand')}{' (fake)' if s.get('fake') else ''}")
     cam = s.get("camera") or {}
@@ -84,7 +91,7 @@ def format_status(s: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def format_plan(result: dict[str, Any], limit: int = 10) -> str:
+def format_plan(result: PlanResult, limit: int = 10) -> str:
     plan = result["plan"]
     configs = plan.get("configurations", [])
     head = (f"frame {result['frame_id']} ({result['age_s']:.1f} s old, planned in "
@@ -108,7 +115,7 @@ def format_plan(result: dict[str, Any], limit: int = 10) -> str:
     return "\n".join(lines)
 
 
-def format_event(n: dict[str, Any]) -> str:
+def format_event(n: Notification) -> str:
     method, p = n.get("method"), n.get("params", {})
     stamp = time.strftime("%H:%M:%S")
     if method == "state":
@@ -129,7 +136,20 @@ def format_event(n: dict[str, Any]) -> str:
     return f"{stamp} {method} {json.dumps(p)}"
 
 
-def format_steps(done: dict[str, Any]) -> str:
+def format_hand(h: dict[str, Any]) -> str:
+    pos, strain = h.get("positions_deg") or {}, h.get("strain") or {}
+    lines = [f"{'(stale: ' + str(h.get('why')) + ') ' if h.get('stale') else ''}"
+             f"state {h.get('state')}, temperature "
+             + ", ".join(f"{k} {v:.1f} C" for k, v in (h.get("temperature_c") or {}).items())]
+    for m in ("F1", "F2", "F3", "SPREAD"):
+        if m in pos:
+            lines.append(f"  {m:<6} {pos[m]:7.2f} deg" + (f"  strain {strain[m]:5d} of "
+                                                         f"{h.get('strain_full_scale')}"
+                                                         if m in strain else ""))
+    return "\n".join(lines)
+
+
+def format_steps(done: ActionDone) -> str:
     lines = []
     for s in done.get("steps", []):
         dur = s.get("duration_ms")
@@ -140,7 +160,7 @@ def format_steps(done: dict[str, Any]) -> str:
 # -- commands ---------------------------------------------------------------------------------
 
 async def follow_action(client: RpcClient, action: int, timeout_s: float,
-                        quiet: bool = False) -> dict[str, Any]:
+                        quiet: bool = False) -> ActionDone:
     """Print an action's progress until it is done; its final notification."""
     end = time.monotonic() + timeout_s
     while True:
@@ -151,7 +171,7 @@ async def follow_action(client: RpcClient, action: int, timeout_s: float,
         if not quiet:
             print(format_event(n), flush=True)
         if p.get("event") == "done":
-            return dict(p)
+            return cast(ActionDone, p)
 
 
 async def run_command(args: argparse.Namespace) -> int:
@@ -201,6 +221,9 @@ async def _dispatch(client: RpcClient, args: argparse.Namespace) -> int:
                                                    else ""))
         return EXIT_OK if ok else EXIT_FAILED
     if cmd in ("stop", "estop", "reset"):
+        if cmd == "reset":
+            print("reset: re-initialising the hand (about 20 s on a real BH8-262) ...",
+                  flush=True)
         r = await client.call(cmd, timeout_s=t)
         print(f"{cmd}: state {r['state']}" + (f" ({r['reason']})" if r.get("reason") else ""))
         return EXIT_OK if cmd != "reset" or r["state"] == "IDLE" else EXIT_FAILED
@@ -211,6 +234,21 @@ async def _dispatch(client: RpcClient, args: argparse.Namespace) -> int:
     if cmd == "set":
         await client.call("hand.set", {"name": args.name, "motor": args.motor,
                                        "value": args.value}, timeout_s=t)
+        return EXIT_OK
+    if cmd == "hand":
+        h = await client.call("hand.state", timeout_s=t)
+        print(json.dumps(h, indent=2) if args.json else format_hand(h))
+        return EXIT_OK
+    if cmd == "frame":
+        fmt = "png" if args.out.lower().endswith(".png") else "jpeg"
+        r = await client.call("frame", {"annotate": args.annotate, "format": fmt}, timeout_s=t)
+        try:
+            Path(args.out).write_bytes(base64.b64decode(r["data"]))
+        except OSError as err:
+            raise GraspdError(f"frame: cannot write {args.out}: {err.strerror or err}") \
+                from None
+        print(f"wrote {args.out}: frame {r['frame_id']}, {r['width']}x{r['height']}"
+              + (f", plan of frame {r['plan_frame_id']}" if r["annotated"] else ""))
         return EXIT_OK
     if cmd == "raw":
         try:
@@ -226,7 +264,11 @@ async def _dispatch(client: RpcClient, args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="graspctl", description="Control a running graspd.")
+    p = argparse.ArgumentParser(
+        prog="graspctl", description="Control a running graspd over its control socket "
+                                     "(docs/socket-protocol.md).",
+        epilog=helptext.CTL, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--version", action="version", version=f"graspctl {__version__}")
     p.add_argument("--socket", help="control socket (default: $GRASPD_SOCKET, or --config's, "
                                     "or /run/graspd/graspd.sock)")
     p.add_argument("--config", help="read the socket path from this graspd config")
@@ -258,6 +300,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("name")
     s.add_argument("value", type=int)
     s.add_argument("--motor", type=int, choices=(1, 2, 3, 4))
+    s = sub.add_parser("hand", help="one hand reading: joint angles, strain, temperature")
+    s.add_argument("--json", action="store_true")
+    s = sub.add_parser("frame", help="save the latest camera frame")
+    s.add_argument("out", metavar="OUT", help="file to write (.png lossless, else JPEG)")
+    s.add_argument("--annotate", action="store_true", help="draw the latest plan on it")
     s = sub.add_parser("raw", help="send one request object")
     s.add_argument("json_request", metavar="JSON")
     return p
@@ -281,6 +328,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_FAILED
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:
+        return pipes.stdout_closed()
 
 
 if __name__ == "__main__":

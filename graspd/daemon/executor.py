@@ -1,4 +1,6 @@
-"""Grasp execution: the state machine of DESIGN section 6 over a Hand and an Arm.
+"""Grasp execution: the executor's state machine over a Hand and an Arm.
+
+The socket's view of it (states, verdicts, refusals) is ``docs/socket-protocol.md``.
 
 ::
 
@@ -46,9 +48,37 @@ from typing import Any, TypeVar
 
 from graspd import logs
 from graspd.config import ArmConfig, ExecutorConfig, HandConfig
-from graspd.drivers.api import FINGERS, CloseParams, FingerResult, Hand, Motor, StopReason
-from graspd.drivers.arm import Arm, ArmError, Pose
-from graspd.errors import CommunicationError, GraspdError, HandError, InputError
+from graspd.daemon.wire import (
+    ActionDone,
+    ActionEvent,
+    ActionJson,
+    Counters,
+    ExecutorStatus,
+    StateChange,
+    StepJson,
+)
+from graspd.drivers.api import (
+    FINGERS,
+    CloseParams,
+    FingerResult,
+    Hand,
+    Motor,
+    Reading,
+    StopReason,
+)
+from graspd.drivers.arm import Arm, Pose
+from graspd.errors import (
+    ArmError,
+    CommunicationError,
+    GraspdError,
+    HandError,
+    HandFaultError,
+    HandTimeoutError,
+    InputError,
+    ProtocolError,
+    Refusal,
+    Refused,
+)
 from graspd.plan import Configuration
 
 log = logs.get("executor")
@@ -57,6 +87,8 @@ T = TypeVar("T")
 
 
 class State(enum.StrEnum):
+    """The executor's states (the module doc); the values are the socket's state names."""
+
     DISCONNECTED = "DISCONNECTED"
     INITIALIZING = "INITIALIZING"
     IDLE = "IDLE"
@@ -71,29 +103,48 @@ class State(enum.StrEnum):
     ESTOP = "ESTOP"
 
 
+class Kind(enum.StrEnum):
+    """What an action does."""
+
+    GRASP = "grasp"
+    RELEASE = "release"
+
+
+class Verdict(enum.StrEnum):
+    """How an action ended (``docs/socket-protocol.md``, ``execute`` and ``open``)."""
+
+    HELD = "held"  # the object is held up
+    DROPPED = "dropped"  # the grip was lost while lifting
+    FAILED = "failed"  # contacts or grip did not match the plan, or a fault
+    ABORTED = "aborted"  # stopped or E-stopped while running
+    RELEASED = "released"  # put down and opened
+
+
+# A pose read back at the approach height may differ from it by float noise (an external
+# controller's JSON); below by more than this, the arm rises first.
+RISE_TOLERANCE_MM = 1e-6
+
 MOVING = frozenset({State.INITIALIZING, State.PRESHAPING, State.APPROACHING, State.CLOSING,
                     State.HOLDING, State.LIFTING, State.RELEASING})
 
 
-class Refusal(enum.StrEnum):
-    """Why a request was refused without anything moving."""
-
-    ESTOP = "estop"  # E-stop latched
-    BUSY = "busy"  # something is moving
-    STATE = "state"  # not in a state where this applies
-    TARGET = "target"  # the configuration cannot be executed
-
-
-class Refused(GraspdError):
-    """A request the executor will not carry out; nothing was changed."""
-
-    def __init__(self, why: Refusal, message: str) -> None:
-        super().__init__(message)
-        self.why = why
-
-
 class StepFailed(GraspdError):
     """A step could not be completed (deadline, unexpected hand answer)."""
+
+
+# A fault's kind, from what raised it (first match wins): the counters of ``status``.
+FAULT_KINDS: tuple[tuple[type[BaseException], str], ...] = (
+    (HandTimeoutError, "hand_timeout"), (CommunicationError, "hand_link"),
+    (ProtocolError, "hand_protocol"), (HandFaultError, "hand_fault"), (HandError, "hand"),
+    (ArmError, "arm"), (StepFailed, "deadline"), (TimeoutError, "deadline"),
+    (InputError, "input"))
+
+
+def fault_kind(err: BaseException) -> str:
+    """The kind of a fault; a step deadline hit while the hand did not answer is the hand's."""
+    if isinstance(err, StepFailed) and isinstance(err.__context__, HandTimeoutError):
+        return "hand_timeout"
+    return next((kind for cls, kind in FAULT_KINDS if isinstance(err, cls)), "internal")
 
 
 @dataclass(frozen=True)
@@ -112,7 +163,7 @@ class Step:
     duration_ms: float | None = None
     detail: dict[str, Any] = field(default_factory=dict)
 
-    def to_json(self) -> dict[str, Any]:
+    def to_json(self) -> StepJson:
         return {"state": self.state.value, "started_ms": round(self.started_ms, 2),
                 "duration_ms": None if self.duration_ms is None else round(self.duration_ms, 2),
                 "detail": self.detail}
@@ -120,14 +171,14 @@ class Step:
 
 @dataclass
 class Action:
-    """One grasp (``kind`` "grasp") or release (``kind`` "release") and how it went."""
+    """One grasp or release and how it went."""
 
     id: int
-    kind: str
+    kind: Kind
     target: Target | None
     started: float  # time.monotonic()
     steps: list[Step] = field(default_factory=list)
-    verdict: str | None = None  # held | dropped | failed | aborted | released
+    verdict: Verdict | None = None
     reason: str | None = None
 
     @property
@@ -137,10 +188,10 @@ class Action:
     def elapsed_ms(self) -> float:
         return (time.monotonic() - self.started) * 1000.0
 
-    def to_json(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"action": self.id, "kind": self.kind, "done": self.done,
-                               "verdict": self.verdict, "reason": self.reason,
-                               "steps": [s.to_json() for s in self.steps]}
+    def to_json(self) -> ActionJson:
+        out: ActionJson = {"action": self.id, "kind": self.kind.value, "done": self.done,
+                           "verdict": None if self.verdict is None else self.verdict.value,
+                           "reason": self.reason, "steps": [s.to_json() for s in self.steps]}
         if self.target is not None:
             out["rank"] = self.target.rank
             out["frame_id"] = self.target.frame_id
@@ -148,7 +199,8 @@ class Action:
         return out
 
 
-Listener = Callable[[str, dict[str, Any]], None]
+Listener = Callable[[str, StateChange | ActionEvent], None]
+"""``(topic, params)``: topic "state" with a StateChange, "action" with an ActionEvent."""
 
 
 class Executor:
@@ -174,6 +226,10 @@ class Executor:
         self._task: asyncio.Task[None] | None = None
         self._hand_lock = asyncio.Lock()  # actions, property access, health checks
         self._connected_once = False
+        self.counters: Counters = {"faults": {}, "hand_timeouts": 0, "estops": 0,
+                                   "actions": {}}
+        self._fault_kind: str | None = None  # what the next entry into FAULT is counted as
+        self._last_health = time.monotonic()  # the last temperature read (health or step)
 
     # -- status -----------------------------------------------------------------------------
 
@@ -181,10 +237,12 @@ class Executor:
     def busy(self) -> bool:
         return self.state in MOVING or (self._task is not None and not self._task.done())
 
-    def status(self) -> dict[str, Any]:
+    def status(self) -> ExecutorStatus:
         return {"state": self.state.value, "reason": self.reason,
                 "estop": self.state is State.ESTOP, "hand": self.hand.model,
-                "action": self.action.to_json() if self.action else None}
+                "action": self.action.to_json() if self.action else None,
+                "counters": {**self.counters, "faults": dict(self.counters["faults"]),
+                             "actions": dict(self.counters["actions"])}}
 
     def home(self) -> Pose:
         h = [*self.arm_cfg.home_mm, 0.0, 0.0, 0.0][:3]
@@ -197,8 +255,7 @@ class Executor:
 
         Runs as the executor's task, so an E-stop during initialisation cancels it.
         """
-        if self.busy:
-            raise Refused(Refusal.BUSY, f"busy: {self.state.value}")
+        self._refuse(estop=False)
         self._set(State.INITIALIZING)
         task = asyncio.create_task(self._run(self._initialize()), name="executor-init")
         self._task = task
@@ -216,10 +273,7 @@ class Executor:
             async with asyncio.timeout(self.cfg.stop_timeout_s):
                 await self.arm.close()
         await self.arm.connect()
-        pose = await self.arm.pose()
-        if pose.z_mm < self.arm_cfg.approach_height_mm:
-            await self.arm.move_to(pose.with_(z_mm=self.arm_cfg.approach_height_mm),
-                                   self.cfg.step_deadline_s)
+        await self._rise_to_approach()
         await self.arm.move_to(self.home(), self.cfg.step_deadline_s)
         if self.state is State.INITIALIZING:
             self._set(State.IDLE)
@@ -228,10 +282,10 @@ class Executor:
         """Open the link afresh (a reset after a fault may follow an unplug)."""
         await self.hand.reconnect()  # every exchange in it has the driver's own deadline
 
-    async def shutdown(self) -> None:
-        """Stop everything and close the links (service exit)."""
+    async def shutdown(self) -> list[str]:
+        """Stop everything and close the links (service exit); what failed to stop, if any."""
         await self._cancel_task()
-        await self._stop_all()
+        failed = await self._stop_all()
         with contextlib.suppress(HandError, ArmError, TimeoutError):
             async with asyncio.timeout(self.cfg.stop_timeout_s):
                 await self.hand.disconnect()
@@ -239,6 +293,7 @@ class Executor:
             async with asyncio.timeout(self.cfg.stop_timeout_s):
                 await self.arm.close()
         self._set(State.DISCONNECTED, "shut down")
+        return failed
 
     # -- requests ---------------------------------------------------------------------------
 
@@ -266,21 +321,19 @@ class Executor:
         """Start a grasp; returns at once with the action (progress goes to the listener)."""
         self._require_idle("execute")
         self.check_target(target)
-        action = Action(next(self._ids), "grasp", target, time.monotonic())
+        action = Action(next(self._ids), Kind.GRASP, target, time.monotonic())
         self.action = action
         self._start(self._grasp(action), State.PRESHAPING)
         return action
 
     def release(self) -> Action:
         """Open the hand: from HELD put the object down first; from IDLE just open."""
-        if self.state is State.ESTOP:
-            raise Refused(Refusal.ESTOP, f"E-stop latched ({self.reason}); reset first")
+        self._refuse(busy=False)
         if self.state not in (State.HELD, State.IDLE):
-            if self.busy:
-                raise Refused(Refusal.BUSY, f"busy: {self.state.value}; stop first")
+            self._refuse(estop=False, then="; stop first")
             raise Refused(Refusal.STATE, f"cannot open in {self.state.value}; reset first")
         held = self.state is State.HELD
-        action = Action(next(self._ids), "release", None, time.monotonic())
+        action = Action(next(self._ids), Kind.RELEASE, None, time.monotonic())
         self.action = action
         self._start(self._release(action, put_down=held), State.RELEASING)
         return action
@@ -294,7 +347,7 @@ class Executor:
         await asyncio.sleep(0)  # let the cancelled task unwind out of the driver
         await self._stop_all()
         await self._cancel_task()
-        self._finish_running("aborted", f"E-stop in {previous.value}")
+        self._finish_running(Verdict.ABORTED, f"E-stop in {previous.value}")
 
     async def stop(self, source: str = "request") -> None:
         """Stop at once; a running action is aborted and the executor enters FAULT."""
@@ -307,45 +360,58 @@ class Executor:
         if self.state is State.ESTOP:
             return
         if running or previous is State.HELD:
+            self._fault_kind = "stop"
             self._set(State.FAULT, f"stopped by {source} in {previous.value}")
-            self._finish_running("aborted", f"stopped in {previous.value}")
+            self._finish_running(Verdict.ABORTED, f"stopped in {previous.value}")
 
     async def reset(self) -> bool:
         """Leave FAULT / ESTOP (or re-initialise from IDLE): INITIALIZING, then IDLE or FAULT."""
-        if self.busy:
-            raise Refused(Refusal.BUSY, f"busy: {self.state.value}; stop first")
+        self._refuse(estop=False, then="; stop first")
         if self.state is State.HELD:
             raise Refused(Refusal.STATE, "holding an object: open first")
         self.reason = None
         return await self.start()
 
     async def check_health(self) -> None:
-        """Between actions, ask the hand and the arm something; a lost link enters FAULT."""
+        """Between actions, ask the hand (its temperature) and the arm; a failure enters FAULT.
+
+        Skipped while the hand lock is taken; property reads run it themselves when it is
+        overdue (``_between_actions``), so a flood of ``hand.get`` cannot starve it.
+        """
         if self.state not in (State.IDLE, State.HELD) or self._hand_lock.locked():
             return
+        async with self._hand_lock:
+            await self._health_locked()
+
+    async def _health_locked(self) -> None:
         what = "hand"
         try:
-            async with self._hand_lock:
-                async with asyncio.timeout(self.cfg.stop_timeout_s):
-                    await self.hand.read_temperature()
-                    what = "arm"
-                    await self.arm.pose()
+            await self._check_temperature()
+            what = "arm"
+            async with asyncio.timeout(self.cfg.stop_timeout_s):
+                await self.arm.pose()
+        except HandFaultError as err:
+            await self._stop_all()
+            self._set(State.FAULT, f"hand fault while {self.state.value}: {_why(err)}")
         except (HandError, ArmError, TimeoutError) as err:
             if self.state in (State.IDLE, State.HELD):
+                self._fault_kind = fault_kind(err)
                 await self._stop_all()
                 self._set(State.FAULT, f"{what} lost while {self.state.value}: {_why(err)}")
 
+    def _health_due(self) -> bool:
+        interval = self.cfg.health_interval_s  # 0: never
+        return bool(interval) and time.monotonic() - self._last_health >= interval
+
     async def get_property(self, motor: Motor | None, name: str) -> int:
         """Read a property between actions (waits for a health check, not for an action)."""
-        if self.busy:
-            raise Refused(Refusal.BUSY, f"busy: {self.state.value}")
+        self._refuse(estop=False)
         async with self._between_actions():
             return await self._guard_link(self.hand.get_property(motor, name))
 
     async def set_property(self, motor: Motor | None, name: str, value: int) -> None:
         """Write a property, only in IDLE."""
-        if self.state is State.ESTOP:
-            raise Refused(Refusal.ESTOP, f"E-stop latched ({self.reason}); reset first")
+        self._refuse(busy=False)
         if self.state is not State.IDLE:
             raise Refused(Refusal.BUSY if self.busy else Refusal.STATE,
                           f"properties are written only in IDLE, not {self.state.value}")
@@ -356,16 +422,32 @@ class Executor:
             await self._guard_link(self.hand.set_property(motor, name, value))
 
     @contextlib.asynccontextmanager
+    async def hand_reading(self) -> AsyncIterator[None]:
+        """The hand for a telemetry read between actions (IDLE or HELD; after a health check
+        or property access that holds it); Refused(BUSY) while an action runs. Bounded by the
+        stop deadline (TimeoutError)."""
+        if self.busy or self.state not in (State.IDLE, State.HELD):
+            raise Refused(Refusal.BUSY, f"the hand is busy ({self.state.value})")
+        async with self._between_actions():
+            if self.state not in (State.IDLE, State.HELD):
+                raise Refused(Refusal.BUSY, f"the hand is busy ({self.state.value})")
+            async with asyncio.timeout(self.cfg.stop_timeout_s):
+                yield
+
+    @contextlib.asynccontextmanager
     async def _between_actions(self) -> AsyncIterator[None]:
         """The hand lock, once a health check holding it is done; BUSY if an action got it."""
         try:
             async with asyncio.timeout(self.cfg.stop_timeout_s + 1.0):
                 await self._hand_lock.acquire()
         except TimeoutError:
-            raise Refused(Refusal.BUSY, f"busy: {self.state.value}") from None
+            raise self._busy() from None
         try:
-            if self.busy:
-                raise Refused(Refusal.BUSY, f"busy: {self.state.value}")
+            self._refuse(estop=False)
+            if self._health_due() and self.state in (State.IDLE, State.HELD):
+                await self._health_locked()
+                if self.state not in (State.IDLE, State.HELD):
+                    raise Refused(Refusal.STATE, f"{self.state.value}: {self.reason}")
             yield
         finally:
             self._hand_lock.release()
@@ -393,41 +475,42 @@ class Executor:
         action.steps[-1].detail["fingers"] = contacts
         self.last_contacts = contacts
         if problems:
-            await self._give_up(action, "failed", "contacts do not match the plan: "
+            await self._give_up(action, Verdict.FAILED, "contacts do not match the plan: "
                                 + "; ".join(problems))
             return
 
         held_at = await self._step(action, State.HOLDING, self._do_hold(), {})
         action.steps[-1].detail.update(_readings(held_at))
-        weak = [f"{m.name} strain {held_at[1][m]} < {self.hold_strain_min}"
-                for m in FINGERS if held_at[1][m] < self.hold_strain_min]
+        weak = [f"{m.name} strain {held_at.strains[m]} < {self.hold_strain_min}"
+                for m in FINGERS if held_at.strains[m] < self.hold_strain_min]
         if weak:
-            await self._give_up(action, "failed", "no grip after closing: " + "; ".join(weak))
+            await self._give_up(action, Verdict.FAILED, "no grip after closing: " + "; ".join(weak))
             return
 
         lifted = await self._step(action, State.LIFTING, self._do_lift(down), {})
         action.steps[-1].detail.update(_readings(lifted))
         slips = self._check_grip(held_at, lifted)
         if slips:
-            await self._give_up(action, "dropped", "grip lost while lifting: " + "; ".join(slips))
+            await self._give_up(action, Verdict.DROPPED,
+                                "grip lost while lifting: " + "; ".join(slips))
             return
         self._set(State.HELD, action=action)
-        self._finish(action, "held", None)
+        self._finish(action, Verdict.HELD, None)
 
     async def _release(self, action: Action, put_down: bool) -> None:
         pose = await self.arm.pose()
         await self._step(action, State.RELEASING, self._do_release(pose, put_down),
                          {"put_down": put_down})
         self._set(State.IDLE, action=action)
-        self._finish(action, "released", None)
+        self._finish(action, Verdict.RELEASED, None)
 
-    async def _give_up(self, action: Action, verdict: str, reason: str) -> None:
+    async def _give_up(self, action: Action, verdict: Verdict, reason: str) -> None:
         """A grasp that did not work: open, retract, IDLE, and say why."""
-        log.warning("grasp_" + verdict, action=action.id, reason=reason)
+        log.warning("grasp_" + verdict.value, action=action.id, reason=reason)
         action.reason = reason
         pose = await self.arm.pose()
         await self._step(action, State.RELEASING, self._do_release(pose, put_down=False),
-                         {"after": verdict})
+                         {"after": verdict.value})
         self._set(State.IDLE, action=action)
         self._finish(action, verdict, reason)
 
@@ -437,10 +520,7 @@ class Executor:
         await self.hand.preshape(spread_deg, finger_deg, self.hand_cfg.preshape_deadline_s)
 
     async def _do_approach(self, above: Pose, down: Pose) -> None:
-        now = await self.arm.pose()
-        if now.z_mm < self.arm_cfg.approach_height_mm - 1e-6:
-            await self.arm.move_to(now.with_(z_mm=self.arm_cfg.approach_height_mm),
-                                   self.cfg.step_deadline_s)
+        await self._rise_to_approach()
         await self.arm.move_to(above, self.cfg.step_deadline_s)
         await self.arm.move_to(down, self.cfg.step_deadline_s)
 
@@ -451,26 +531,23 @@ class Executor:
                              deadline_s=h.close_deadline_s)
         return await self.hand.close_until_contact(params)
 
-    async def _do_hold(self) -> tuple[dict[Motor, float], dict[Motor, int]]:
+    async def _do_hold(self) -> Reading:
         await self.hand.hold(True)
-        return await self.hand.read_positions(), await self.hand.read_strain()
+        return await self.hand.read()
 
-    async def _do_lift(self, down: Pose) -> tuple[dict[Motor, float], dict[Motor, int]]:
+    async def _do_lift(self, down: Pose) -> Reading:
         await self.arm.move_to(down.with_(z_mm=down.z_mm + self.arm_cfg.lift_mm),
                                self.cfg.step_deadline_s)
         if self.cfg.settle_s:
             await asyncio.sleep(self.cfg.settle_s)
-        return await self.hand.read_positions(), await self.hand.read_strain()
+        return await self.hand.read()
 
     async def _do_release(self, pose: Pose, put_down: bool) -> None:
         if put_down and pose.z_mm > self.arm_cfg.grasp_height_mm:
             await self.arm.move_to(pose.with_(z_mm=self.arm_cfg.grasp_height_mm),
                                    self.cfg.step_deadline_s)
         await self.hand.open(self.hand_cfg.open_deadline_s)
-        now = await self.arm.pose()
-        if now.z_mm < self.arm_cfg.approach_height_mm:
-            await self.arm.move_to(now.with_(z_mm=self.arm_cfg.approach_height_mm),
-                                   self.cfg.step_deadline_s)
+        await self._rise_to_approach()
         await self.arm.move_to(self.home(), self.cfg.step_deadline_s)
 
     # -- checks -----------------------------------------------------------------------------
@@ -499,17 +576,24 @@ class Executor:
                                 f"(tolerance {tol:.1f} mm)")
         return fingers, problems
 
-    def _check_grip(self, before: tuple[dict[Motor, float], dict[Motor, int]],
-                    after: tuple[dict[Motor, float], dict[Motor, int]]) -> list[str]:
+    def _check_grip(self, before: Reading, after: Reading) -> list[str]:
         slips = []
         for m in FINGERS:
-            moved = abs(after[0][m] - before[0][m])
-            if after[1][m] < self.hold_strain_min:
-                slips.append(f"{m.name} strain fell to {after[1][m]} "
+            moved = abs(after.positions_deg[m] - before.positions_deg[m])
+            if after.strains[m] < self.hold_strain_min:
+                slips.append(f"{m.name} strain fell to {after.strains[m]} "
                              f"(< {self.hold_strain_min})")
             elif moved > self.cfg.slip_tolerance_deg:
                 slips.append(f"{m.name} slipped {moved:.1f} deg")
         return slips
+
+    async def _rise_to_approach(self) -> None:
+        """Straight up to the approach height when below it: the arm never moves sideways
+        near the table."""
+        now = await self.arm.pose()
+        if now.z_mm < self.arm_cfg.approach_height_mm - RISE_TOLERANCE_MM:
+            await self.arm.move_to(now.with_(z_mm=self.arm_cfg.approach_height_mm),
+                                   self.cfg.step_deadline_s)
 
     def _inner_deg(self, extension_mm: float) -> float:
         lo, hi = self.link.min_extension_mm, self.link.max_extension_mm
@@ -517,11 +601,19 @@ class Executor:
 
     # -- machinery --------------------------------------------------------------------------
 
-    def _require_idle(self, what: str) -> None:
-        if self.state is State.ESTOP:
+    def _refuse(self, *, estop: bool = True, busy: bool = True, then: str = "") -> None:
+        """The one guard before a request: refuse while the E-stop is latched (``estop``) or
+        while something moves (``busy``; ``then`` ends the message). Nothing has moved."""
+        if estop and self.state is State.ESTOP:
             raise Refused(Refusal.ESTOP, f"E-stop latched ({self.reason}); reset first")
-        if self.busy:
-            raise Refused(Refusal.BUSY, f"busy: {self.state.value}")
+        if busy and self.busy:
+            raise self._busy(then)
+
+    def _busy(self, then: str = "") -> Refused:
+        return Refused(Refusal.BUSY, f"busy: {self.state.value}{then}")
+
+    def _require_idle(self, what: str) -> None:
+        self._refuse()
         if self.state is not State.IDLE:
             extra = f" ({self.reason})" if self.reason else ""
             raise Refused(Refusal.STATE, f"cannot {what} in {self.state.value}{extra}")
@@ -537,9 +629,11 @@ class Executor:
         except asyncio.CancelledError:
             raise  # estop / stop / shutdown: they report
         except (HandError, InputError, ArmError, StepFailed, TimeoutError) as err:
+            self._fault_kind = fault_kind(err)
             await self._fault(_why(err))
         except Exception as err:  # a bug must still leave the hand stopped
             log.exception("executor_bug")
+            self._fault_kind = "internal"
             await self._fault(f"internal error: {err}")
 
     async def _step(self, action: Action, state: State, coro: Awaitable[T],
@@ -552,13 +646,26 @@ class Executor:
                               "t_ms": round(step.started_ms, 2), "detail": detail})
         t0 = time.monotonic()
         try:
-            async with asyncio.timeout(self.cfg.step_deadline_s):
+            async with asyncio.timeout(self.cfg.step_deadline_s) as deadline:
                 value = await coro
         except TimeoutError:
+            if not deadline.expired():
+                raise  # the driver's own (HandTimeoutError): it says which command failed
             raise StepFailed(f"{state.value} did not finish within "
                              f"{self.cfg.step_deadline_s:g} s") from None
         step.duration_ms = (time.monotonic() - t0) * 1000.0
+        await self._check_temperature()
         return value
+
+    async def _check_temperature(self) -> None:
+        """A hand at or above ``hand.max_temp_c`` is a fault (its motors stop on their own)."""
+        self._last_health = time.monotonic()
+        async with asyncio.timeout(self.cfg.stop_timeout_s):
+            temp_c = await self.hand.read_temperature()
+        limit_c = self.hand_cfg.max_temp_c
+        if temp_c >= limit_c:
+            raise HandFaultError(f"{self.hand.model}: over temperature, {temp_c:.1f} C "
+                                 f"(hand.max_temp_c = {limit_c:g} C)")
 
     async def _fault(self, reason: str) -> None:
         failed_in = self.state
@@ -571,18 +678,24 @@ class Executor:
             self._set(State.FAULT, f"initialisation failed: {reason}")
             return
         self._set(State.FAULT, f"{failed_in.value}: {reason}", action=self.action)
-        self._finish_running("failed", f"fault in {failed_in.value}: {reason}")
+        self._finish_running(Verdict.FAILED, f"fault in {failed_in.value}: {reason}")
 
-    async def _stop_all(self) -> None:
-        """Stop hand and arm concurrently, each under the stop deadline; never raises."""
-        async def one(what: str, call: Callable[[], Awaitable[None]]) -> None:
+    async def _stop_all(self) -> list[str]:
+        """Stop hand and arm concurrently, each under the stop deadline; never raises.
+
+        Returns what failed ("hand: why", "arm: why"), empty when both stopped.
+        """
+        async def one(what: str, call: Callable[[], Awaitable[None]]) -> str | None:
             try:
                 async with asyncio.timeout(self.cfg.stop_timeout_s):
                     await call()
             except (GraspdError, TimeoutError, OSError) as err:
                 log.error("stop_failed", what=what, error=_why(err))
+                return f"{what}: {_why(err) if str(err) else 'no answer in time'}"
+            return None
 
-        await asyncio.gather(one("hand", self.hand.stop), one("arm", self.arm.stop))
+        results = await asyncio.gather(one("hand", self.hand.stop), one("arm", self.arm.stop))
+        return [r for r in results if r is not None]
 
     def _cancel_nowait(self) -> None:
         if self._task is not None and not self._task.done():
@@ -602,28 +715,33 @@ class Executor:
             async with asyncio.timeout(self.cfg.stop_timeout_s + 1.0):
                 return await coro
         except CommunicationError as err:
+            self._fault_kind = fault_kind(err)
             await self._stop_all()
             self._set(State.FAULT, f"hand lost: {_why(err)}")
             raise
 
-    def _finish_running(self, verdict: str, reason: str) -> None:
+    def _finish_running(self, verdict: Verdict, reason: str) -> None:
         if self.action is not None and not self.action.done:
             self._finish(self.action, verdict, reason)
 
-    def _finish(self, action: Action, verdict: str, reason: str | None) -> None:
+    def _finish(self, action: Action, verdict: Verdict, reason: str | None) -> None:
         action.verdict = verdict
         action.reason = reason
         step = action.steps[-1] if action.steps else None
         if step is not None and step.duration_ms is None:
             step.duration_ms = action.elapsed_ms() - step.started_ms
-        log.info("action_done", action=action.id, kind=action.kind, verdict=verdict,
+        log.info("action_done", action=action.id, kind=action.kind.value, verdict=verdict.value,
                  reason=reason, elapsed_ms=round(action.elapsed_ms(), 1))
-        self._emit("action", {"action": action.id, "state": self.state.value, "event": "done",
-                              "t_ms": round(action.elapsed_ms(), 2), **action.to_json()})
+        key = f"{action.kind.value}:{verdict.value}"
+        self.counters["actions"][key] = self.counters["actions"].get(key, 0) + 1
+        done: ActionDone = {"action": action.id, "state": self.state.value, "event": "done",
+                            "t_ms": round(action.elapsed_ms(), 2), **action.to_json()}
+        self._emit("action", done)
 
     def _set(self, state: State, reason: str | None = None, action: Action | None = None) -> None:
         previous = self.state
         self.state = state
+        self._count(previous, state)
         if state in (State.FAULT, State.ESTOP, State.DISCONNECTED):
             self.reason = reason
         elif state in (State.IDLE, State.INITIALIZING):
@@ -634,7 +752,20 @@ class Executor:
                              "reason": reason if reason is not None else self.reason,
                              "action": action.id if action else None})
 
-    def _emit(self, topic: str, params: dict[str, Any]) -> None:
+    def _count(self, previous: State, state: State) -> None:
+        """Entries into FAULT (by kind) and ESTOP, for ``status.counters``."""
+        c = self.counters
+        if state is State.FAULT and previous is not State.FAULT:
+            kind = self._fault_kind or "other"
+            c["faults"][kind] = c["faults"].get(kind, 0) + 1
+            if kind == "hand_timeout":
+                c["hand_timeouts"] += 1
+        if state is not State.FAULT:
+            self._fault_kind = None
+        if state is State.ESTOP and previous is not State.ESTOP:
+            c["estops"] += 1
+
+    def _emit(self, topic: str, params: StateChange | ActionEvent) -> None:
         if self.listener is not None:
             try:
                 self.listener(topic, params)
@@ -642,9 +773,9 @@ class Executor:
                 log.exception("listener_failed", topic=topic)
 
 
-def _readings(r: tuple[dict[Motor, float], dict[Motor, int]]) -> dict[str, Any]:
-    return {"position_deg": {m.name: round(r[0][m], 2) for m in FINGERS},
-            "strain": {m.name: int(r[1][m]) for m in FINGERS}}
+def _readings(r: Reading) -> dict[str, Any]:
+    return {"position_deg": {m.name: round(r.positions_deg[m], 2) for m in FINGERS},
+            "strain": {m.name: int(r.strains[m]) for m in FINGERS}}
 
 
 def _why(err: BaseException) -> str:

@@ -1,54 +1,83 @@
-"""``graspd calibrate --out PIC.png``: the board view with what the fit found and how well.
+"""The picture of a chessboard calibration (``graspd calibrate --out``): what was found.
 
-On the view lying on the table (raw pixels, as the camera saw it): every detected inner corner
-(green circle), the table frame's axes from its origin (x red, y blue, three squares long, drawn
-through the lens when there is one), and each corner's residual, from its true board position to
-where the fit puts it, magnified by a power of ten (yellow); the legend says by how much.
+Drawn on the view lying on the table, in its raw pixels as the camera saw it: each detected
+inner corner as a ring, its fit residual as a line magnified ``RESIDUAL_GAIN`` times (from
+where the fit puts the board's corner to where it was seen), the table axes from the origin (x
+red, y green, ``AXIS_MM`` long each), and a legend with the fit's rms and maximum residual.
+With a lens model the fitted positions and the axes go through the lens (the homography is
+for undistorted frames), so straight table lines may be drawn curved, as the camera sees them.
+Everything comes from the fit itself, so the picture shows exactly what ``--write`` would store.
 """
 
 from __future__ import annotations
-
-from collections.abc import Callable
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from graspd.calibration import Calibration
+from graspd.draw.legend import Image, Mark, draw_legend
+from graspd.draw.plan import to_bgr
+from graspd.vision.calibrate import BoardCalibration
+from graspd.vision.lens import Lens
+
 Array = NDArray[np.float64]
-SHIFT = 4  # fractional bits of the drawn coordinates
+CORNER = (0, 215, 255)
+RESIDUAL = (255, 60, 220)
+X_AXIS = (0, 0, 255)
+Y_AXIS = (0, 200, 0)
+TEXT = (255, 255, 255)
+RESIDUAL_GAIN = 20.0
+AXIS_MM = 50.0
+AXIS_STEPS = 16  # segments of a drawn axis (curved through a lens); a multiple of 4
 
 
-def _pt(p: Array) -> tuple[int, int]:
-    return round(float(p[0] - 0.5) * (1 << SHIFT)), round(float(p[1] - 0.5) * (1 << SHIFT))
+def draw_calibration(image: NDArray[np.generic], fit: BoardCalibration, lens: Lens | None = None,
+                     seen_px: Array | None = None) -> Image:
+    """The frame the board was found in, with corners, residuals, axes and a legend.
+
+    ``fit`` is the table view's homography; with ``lens`` (a multi-view fit) it maps
+    undistorted pixels and ``seen_px`` are that view's raw corners in ``fit.corners_mm``
+    order (default: ``fit.corners_px``, the corners the homography was fitted on)."""
+    canvas = to_bgr(image)
+    base = canvas.copy()
+    scale = max(1, round(max(canvas.shape[:2]) / 640))
+    cal = Calibration(fit.H, fit.mm_per_px)
+
+    def to_raw(mm: Array) -> Array:
+        px = cal.mm_to_px(mm)
+        return lens.distort_points(px) if lens is not None else px
+
+    seen = np.asarray(fit.corners_px if seen_px is None else seen_px, dtype=float)
+    fitted = to_raw(np.asarray(fit.corners_mm, dtype=float))
+    for p, q in zip(seen, fitted, strict=True):
+        tip = q + RESIDUAL_GAIN * (p - q)
+        cv2.line(canvas, _pt(q), _pt(tip), RESIDUAL, scale, cv2.LINE_AA)
+        cv2.circle(canvas, _pt(p), 4 * scale, CORNER, scale, cv2.LINE_AA)
+    t = np.linspace(0.0, AXIS_MM, AXIS_STEPS + 1)[:, None]
+    for direction, colour, name in ((np.array([1.0, 0.0]), X_AXIS, "x"),
+                                    (np.array([0.0, 1.0]), Y_AXIS, "y")):
+        path = to_raw(t * direction)
+        pts = [_pt(p) for p in path]
+        cv2.polylines(canvas, [np.array(pts, np.int32)], False, colour, 2 * scale, cv2.LINE_AA)
+        # The head: 0.15 of the axis long, on its last quarter.
+        cv2.arrowedLine(canvas, pts[-1 - AXIS_STEPS // 4], pts[-1], colour, 2 * scale,
+                        cv2.LINE_AA, 0, 0.6)
+        end, before = path[-1], path[0]
+        away = (end - before) / max(1e-9, float(np.hypot(*(end - before))))
+        cv2.putText(canvas, name, _pt(end + 6 * scale * away), cv2.FONT_HERSHEY_SIMPLEX,
+                    0.6 * scale, colour, 2 * scale, cv2.LINE_AA)
+    lens_note = ", through the lens" if lens is not None else ""
+    marks = [Mark("ring", CORNER, f"inner corner found ({len(seen)})"),
+             Mark("line", RESIDUAL, f"fit residual x{RESIDUAL_GAIN:g} (rms {fit.rms_mm:.3f} mm,"
+                                    f" max {fit.max_mm:.3f} mm)"),
+             Mark("arrow", X_AXIS, f"table x, {AXIS_MM:g} mm from the origin{lens_note}"),
+             Mark("arrow", Y_AXIS, f"table y, {AXIS_MM:g} mm"),
+             Mark("text", TEXT, f"{fit.mm_per_px:.4g} mm/px at the image centre")]
+    occupied = np.any(canvas != base, axis=2)
+    canvas, *_ = draw_legend(canvas, marks, scale, occupied)
+    return canvas
 
 
-def draw_calibration(grey: NDArray[np.uint8], corners_px: Array, fitted_mm: Array,
-                     true_mm: Array, mm_to_raw_px: Callable[[Array], Array],
-                     square_mm: float) -> NDArray[np.uint8]:
-    """The annotated view (BGR). ``corners_px``: detected corners (raw pixels); ``fitted_mm``:
-    where the fit puts them on the table; ``true_mm``: where they are on the board;
-    ``mm_to_raw_px``: the fitted table-to-image map (through the lens, if any)."""
-    canvas = cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR)
-    h, w = grey.shape
-    r = max(2, round(min(w, h) / 160))
-    for p in corners_px:
-        cv2.circle(canvas, _pt(p), r << SHIFT, (0, 200, 0), 1, cv2.LINE_AA, SHIFT)
-    axes = mm_to_raw_px(np.array([[0.0, 0.0], [3 * square_mm, 0.0], [0.0, 3 * square_mm]]))
-    for end, colour, name in ((axes[1], (0, 0, 230), "x"), (axes[2], (230, 80, 0), "y")):
-        cv2.arrowedLine(canvas, _pt(axes[0]), _pt(end), colour, 2, cv2.LINE_AA, SHIFT, 0.08)
-        cv2.putText(canvas, name, (int(end[0]) + 4, int(end[1]) + 4),
-                    cv2.FONT_HERSHEY_SIMPLEX, 0.5, colour, 1, cv2.LINE_AA)
-    residual = fitted_mm - true_mm
-    dist = np.hypot(residual[:, 0], residual[:, 1])
-    rms = float(np.sqrt(np.mean(dist**2))) if dist.size else 0.0
-    # Magnified so the largest residual is drawn about half a square long (a power of 10).
-    gain = float(10 ** np.floor(np.log10(max(0.5 * square_mm / max(dist.max(), 1e-6), 1.0))))
-    tips = mm_to_raw_px(true_mm + gain * residual)
-    for p, q in zip(mm_to_raw_px(true_mm), tips, strict=True):
-        cv2.line(canvas, _pt(p), _pt(q), (0, 220, 255), 1, cv2.LINE_AA, SHIFT)
-    legend = (f"{len(corners_px)} corners, residual rms {rms:.3f} mm, max {dist.max():.3f} mm,"
-              f" drawn x{gain:g}")
-    for thick, colour in ((3, (0, 0, 0)), (1, (0, 220, 255))):
-        cv2.putText(canvas, legend, (8, h - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, thick,
-                    cv2.LINE_AA)
-    return np.asarray(canvas, np.uint8)
+def _pt(p: NDArray[np.float64]) -> tuple[int, int]:
+    return round(float(p[0])), round(float(p[1]))

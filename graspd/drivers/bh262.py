@@ -21,7 +21,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 from collections.abc import Mapping
-from typing import TYPE_CHECKING
 
 from graspd.drivers.api import (
     FINGERS,
@@ -40,11 +39,8 @@ from graspd.errors import (
     InputError,
     ProtocolError,
 )
-from graspd.kinematics import CountScale, LinkModel
+from graspd.kinematics import CountScale, HandModel, LinkModel
 from graspd.protocol import bh262 as codec
-
-if TYPE_CHECKING:
-    from graspd.config import HandConfig
 
 VEL_COUNTS_S_PER_UNIT = 100.0  # MCV/MOV: counts per 10 ms (the fake's reading, see sim.py)
 MCV_RANGE = (16, 4080)
@@ -60,7 +56,7 @@ def _describe(err: int) -> str:
 class SerialHand(Hand):
     """A BarrettHand BH8-262 on a serial port (any pyserial URL)."""
 
-    model = "bh8-262"
+    model = HandModel.BH8_262
 
     def __init__(self, url: str, *, baud: int = 9600, exchange_timeout_s: float = 0.5,
                  resync_quiet_s: float = 0.05, baud_switch_wait_s: float = 1.0,
@@ -72,20 +68,13 @@ class SerialHand(Hand):
         self.baud_switch_wait_s = baud_switch_wait_s
         self.stop_timeout_s = stop_timeout_s
         self.links = links or LinkModel()
-        self.scale = CountScale.bh262()
+        self.scale = CountScale.for_model(self.model)
         self._transport: SerialTransport | None = None
         self._parser = codec.ReplyParser()
         self._lock = asyncio.Lock()
         self._needs_resync = True
         self._ct: dict[Motor, int] = {}
         self._mpe: dict[Motor, int] = {}
-
-    @classmethod
-    def from_config(cls, cfg: HandConfig) -> SerialHand:
-        """A driver for ``cfg.serial_port`` at ``cfg.baud`` with the configured deadlines."""
-        return cls(cfg.serial_port, baud=cfg.baud, exchange_timeout_s=cfg.exchange_timeout_s,
-                   resync_quiet_s=cfg.resync_quiet_s, baud_switch_wait_s=cfg.baud_switch_wait_s,
-                   stop_timeout_s=cfg.stop_timeout_s, links=cfg.link_model())
 
     # ---- connection ------------------------------------------------------------------------
 
@@ -111,11 +100,13 @@ class SerialHand(Hand):
 
     async def disconnect(self) -> None:
         """Stop the motors if the hand still answers, then close the port."""
-        if self._transport is None:
-            return
-        with contextlib.suppress(HandError):
-            await self.stop()
-        self._close_transport()
+        try:
+            if self._transport is not None:
+                with contextlib.suppress(HandError):
+                    await self.stop()
+                self._close_transport()
+        finally:
+            self._run_exit_hooks()
 
     def _close_transport(self) -> None:
         if self._transport is not None:
@@ -187,12 +178,12 @@ class SerialHand(Hand):
             except TimeoutError as err:
                 await self._stop_after_failure(link)
                 raise HandTimeoutError(
-                    f"BH8-262: no reply to {what or line.decode().strip()!r} within "
+                    f"BH8-262 on {self.url}: no reply to {_named(line, what)} within "
                     f"{timeout_s:.2f} s") from err
             except ProtocolError as err:
                 await self._stop_after_failure(link)
                 raise ProtocolError(
-                    f"BH8-262: bad reply to {what or line.decode().strip()!r}: {err}") from err
+                    f"BH8-262 on {self.url}: bad reply to {_named(line, what)}: {err}") from err
             except CommunicationError:
                 self._needs_resync = True
                 raise
@@ -222,7 +213,7 @@ class SerialHand(Hand):
             return
         with contextlib.suppress(HandError, TimeoutError, OSError):
             link.reset_input()
-            link.write(b"T\r")
+            link.write(codec.STOP)
             async with asyncio.timeout(self.stop_timeout_s):
                 await self._read_to_prompt_and_quiet(link)
             self._needs_resync = False
@@ -332,10 +323,10 @@ class SerialHand(Hand):
         move), ``T`` is written straight away and the line is left to resync."""
         link = self._link()
         if self._lock.locked():
-            link.write(b"T\r")
+            link.write(codec.STOP)
             self._needs_resync = True
             return
-        await self._command(b"T\r", self.stop_timeout_s, what="stop")
+        await self._command(codec.STOP, self.stop_timeout_s, what="stop")
 
     async def hold(self, enable: bool) -> None:
         """HOLD = 1 and a zero step (servo here), or HOLD = 0 and T (motors off)."""
@@ -399,3 +390,9 @@ class SerialHand(Hand):
         await asyncio.sleep(self.baud_switch_wait_s)
         async with self._lock:
             await self._resync(self.exchange_timeout_s)
+
+
+def _named(line: bytes, what: str) -> str:
+    """The command as sent, and what it is for when that is not obvious: ``'123C' (close)``."""
+    sent = repr(line.decode("ascii", "replace").strip())
+    return f"{sent} ({what})" if what else sent

@@ -1,4 +1,4 @@
-"""Frame sources: an OpenCV camera, a replay of image files, or the synthetic scene.
+"""Frame sources: an OpenCV camera or a replay of image files (the scene: graspd.fake.scene).
 
 Each source runs its blocking work (``VideoCapture.read``, file decoding, rendering) in a
 thread of its own and keeps only the latest frame, so the event loop never waits on a camera
@@ -7,56 +7,50 @@ and a slow consumer never builds a backlog. A source that delivers nothing for
 raised) is reported through :attr:`FrameSource.fault` and :meth:`FrameSource.wait_frame`
 raises :class:`CameraError` after at most that long: a fault, never a hang.
 
-Frames are grey uint8 (``graspd.vision.io.to_grey``), which is what planning takes. With a
-lens model (``calibration.camera_matrix``) every frame is undistorted before it is published,
-through one remap table per frame size computed on the first frame (graspd.vision.lens).
+Frames are grey uint8 (``graspd.vision.io.to_grey``) or, for a source built with ``colour``
+(the background segmentation, which separates a coloured object from a table of its own grey),
+BGR uint8 when the camera or file has colour; either is what planning takes. Only the latest
+frame is kept, so memory stays bounded either way. A source built with an ``undistort``
+(graspd.drivers.factory, from ``calibration.camera_matrix``) undistorts every frame before it
+is published, through one remap table per frame size computed on the first frame
+(graspd.vision.lens).
 """
 
 from __future__ import annotations
 
-import abc
 import asyncio
 import contextlib
 import glob
 import itertools
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from graspd import logs
-from graspd.calibration import Calibration
-from graspd.config import CameraConfig
-from graspd.errors import GraspdError, InputError
-from graspd.vision.io import read_image, to_grey
-from graspd.vision.lens import Lens, Undistorter
-from graspd.vision.render import render_polygons
+from graspd.errors import CameraError, GraspdError, InputError, SourceEnded
+from graspd.vision.header import MAX_INPUT_MPX
+from graspd.vision.io import colour_of, limit_size, read_image, to_grey
+from graspd.vision.lens import Undistorter
 
 log = logs.get("frames")
 
 Grey = NDArray[np.uint8]
+Pixels = NDArray[np.uint8]  # (H, W) grey or (H, W, 3) BGR
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm")
-
-
-class CameraError(GraspdError):
-    """The frame source cannot be opened or stopped delivering frames."""
-
-
-class SourceEnded(CameraError):
-    """A finite source (replay without looping) has no more frames."""
 
 
 @dataclass(frozen=True)
 class Frame:
-    """One grey frame with its sequence number and capture times."""
+    """One frame (grey, or BGR) with its sequence number and capture times."""
 
     id: int
-    image: Grey
+    image: Pixels
     time: float  # time.monotonic() at capture
     wall_time: float  # time.time() at capture
     origin: str  # what produced it: camera device, replay file, scene sample
@@ -70,20 +64,24 @@ class Frame:
         return int(self.image.shape[0])
 
 
-class Grabber(abc.ABC):
-    """The blocking part of a source; every method runs in the source's thread."""
+class Grabber(Protocol):
+    """The blocking part of a source; every method runs in the source's thread.
+
+    A protocol, so that the fake scene (:mod:`graspd.fake.scene`) is a grabber without
+    importing the drivers; the defaults below serve the grabbers that subclass it.
+    """
 
     name: str = "source"
-    paced = True  # sleep between frames to hold the rate (a camera paces itself)
+    paced: bool = True  # sleep between frames to hold the rate (a camera paces itself)
 
-    def open(self) -> None:  # noqa: B027 - most grabbers need no opening
+    def open(self) -> None:
         """Acquire the device (may block)."""
 
-    @abc.abstractmethod
-    def grab(self) -> tuple[Grey, str] | None:
+    def grab(self) -> tuple[Pixels, str] | None:
         """One frame and its origin, None for "nothing this time", SourceEnded when finished."""
+        ...
 
-    def close(self) -> None:  # noqa: B027
+    def close(self) -> None:
         """Release the device."""
 
 
@@ -137,7 +135,11 @@ class FrameSource:
 
     @property
     def fault(self) -> str | None:
-        """Why the source is not delivering, or None while frames keep coming."""
+        """Why the source is not delivering, or None while frames keep coming.
+
+        The text changes only when the kind of fault does (not with the time since the last
+        frame: ``status`` has that as ``camera.age_s``), so it is reported once per kind.
+        """
         with self._lock:
             latest, error = self._latest, self._error
         if error:
@@ -148,7 +150,7 @@ class FrameSource:
         since = latest.time if latest is not None else self._started
         if now - since > self.frame_timeout_s:
             what = "no frame yet" if latest is None else "no new frame"
-            return f"{self.name}: {what} for {now - since:.1f} s"
+            return f"{self.name}: {what} for more than {self.frame_timeout_s:g} s"
         return None
 
     async def wait_frame(self, newer_than: int = 0, timeout_s: float | None = None) -> Frame:
@@ -197,6 +199,10 @@ class FrameSource:
                 except (GraspdError, OSError) as err:
                     log.warning("grab_failed", source=self.name, error=str(err))
                     got = None
+                except Exception as err:  # a decoder's own error (cv2.error, ...): skip it
+                    log.error("grab_failed", source=self.name, error=f"{type(err).__name__}: "
+                              f"{' '.join(str(err).split())}")
+                    got = None
                 if got is None:
                     self._stop.wait(self.retry_s)
                     continue
@@ -209,7 +215,7 @@ class FrameSource:
             except (GraspdError, OSError) as err:
                 log.warning("close_failed", source=self.name, error=str(err))
 
-    def _publish(self, image: Grey, origin: str) -> None:
+    def _publish(self, image: Pixels, origin: str) -> None:
         if self.undistort is not None:
             image = self.undistort(image)
         frame = Frame(next(self._ids), image, time.monotonic(), time.time(), origin)
@@ -245,8 +251,9 @@ class CameraGrabber(Grabber):
 
     def __init__(self, device: str, width_px: int = 0, height_px: int = 0,
                  auto_exposure: bool = True, exposure: float = 0.0,
-                 max_image_px: int = 4096) -> None:
+                 max_image_px: int = 4096, colour: bool = False) -> None:
         self.device = device
+        self.colour = colour
         self.width_px, self.height_px = width_px, height_px
         self.auto_exposure, self.exposure = auto_exposure, exposure
         self.max_image_px = max_image_px
@@ -271,14 +278,18 @@ class CameraGrabber(Grabber):
             cap.set(cv2.CAP_PROP_EXPOSURE, self.exposure)
         self._cap = cap
 
-    def grab(self) -> tuple[Grey, str] | None:
+    def grab(self) -> tuple[Pixels, str] | None:
         ok, image = self._cap.read()
         if not ok or image is None:
             return None
-        grey = to_grey(image, what=f"camera {self.device}")
+        what = f"camera {self.device}"
+        grey = to_grey(image, what=what)
         if max(grey.shape) > self.max_image_px:
-            from graspd.vision.io import limit_size
             grey = limit_size(grey, self.max_image_px).grey
+        if self.colour:
+            bgr = colour_of(image, grey.shape[1], grey.shape[0], what=what)
+            if bgr is not None:
+                return bgr, self.name
         return grey, self.name
 
     def close(self) -> None:
@@ -301,25 +312,30 @@ class ReplayGrabber(Grabber):
     """Image files in name order, looping (or ending) after the last."""
 
     def __init__(self, files: Sequence[Path], loop: bool = True, max_image_px: int = 4096,
-                 name: str = "replay") -> None:
+                 name: str = "replay", max_input_mpx: float = MAX_INPUT_MPX,
+                 colour: bool = False) -> None:
+        self.colour = colour
         if not files:
             raise CameraError(f"{name}: no image files to replay")
         self.files = list(files)
         self.loop = loop
         self.max_image_px = max_image_px
+        self.max_input_mpx = max_input_mpx
         self.name = name
         self._next = 0
 
     @classmethod
-    def from_spec(cls, spec: str, loop: bool = True, max_image_px: int = 4096) -> ReplayGrabber:
+    def from_spec(cls, spec: str, loop: bool = True, max_image_px: int = 4096,
+                  max_input_mpx: float = MAX_INPUT_MPX, colour: bool = False) -> ReplayGrabber:
         if not spec:
             raise CameraError("replay: camera.replay is empty (a directory or a glob of images)")
         files = replay_files(spec)
         if not files:
             raise CameraError(f"replay: no image files match {spec!r}")
-        return cls(files, loop, max_image_px, name=f"replay {spec}")
+        return cls(files, loop, max_image_px, name=f"replay {spec}", max_input_mpx=max_input_mpx,
+                   colour=colour)
 
-    def grab(self) -> tuple[Grey, str] | None:
+    def grab(self) -> tuple[Pixels, str] | None:
         if self._next >= len(self.files):
             if not self.loop:
                 raise SourceEnded(f"{self.name}: ended after {len(self.files)} images")
@@ -327,50 +343,7 @@ class ReplayGrabber(Grabber):
         path = self.files[self._next]
         self._next += 1
         try:
-            img = read_image(path, self.max_image_px)
+            img = read_image(path, self.max_image_px, self.max_input_mpx, colour=self.colour)
         except InputError as err:
             raise CameraError(str(err)) from err
-        return img.grey, str(path)
-
-
-PolygonSet = Sequence[Sequence[ArrayLike]]  # per object: outer ring, then holes (table mm)
-
-
-class SceneGrabber(Grabber):
-    """Renders the objects ``snapshot`` returns (the fake world's) as the camera would see them."""
-
-    def __init__(self, snapshot: Callable[[], PolygonSet], cal: Calibration, width_px: int,
-                 height_px: int, noise_grey: float = 0.0, seed: int = 0, name: str = "scene",
-                 object_grey: float = 40.0, background_grey: float = 200.0) -> None:
-        self.snapshot = snapshot
-        self.cal = cal
-        self.width_px, self.height_px = width_px, height_px
-        self.noise_grey = noise_grey
-        self.seed = seed
-        self.name = name
-        self.object_grey, self.background_grey = object_grey, background_grey
-        self._n = 0
-
-    def grab(self) -> tuple[Grey, str] | None:
-        self._n += 1
-        img = render_polygons(self.snapshot(), self.cal, self.width_px, self.height_px,
-                              object_grey=self.object_grey,
-                              background_grey=self.background_grey,
-                              noise_sigma=self.noise_grey, seed=self.seed + self._n)
-        return img, self.name
-
-
-def make_source(cam: CameraConfig, max_image_px: int = 4096,
-                lens: Lens | None = None) -> FrameSource:
-    """The camera or replay source the config names (``graspd.fake.scene`` makes the scene one);
-    with ``lens`` (``Lens.from_config(cfg.calibration)``) its frames are undistorted."""
-    grabber: Grabber
-    if cam.source == "camera":
-        grabber = CameraGrabber(cam.device, cam.width_px, cam.height_px, cam.auto_exposure,
-                                cam.exposure, max_image_px)
-    elif cam.source == "replay":
-        grabber = ReplayGrabber.from_spec(cam.replay, cam.replay_loop, max_image_px)
-    else:
-        raise CameraError("scene: the synthetic scene is made by graspd.fake.scene.scene_source")
-    return FrameSource(grabber, rate_hz=cam.rate_hz, frame_timeout_s=cam.frame_timeout_s,
-                       undistort=Undistorter(lens) if lens is not None else None)
+        return img.pixels, str(path)

@@ -40,12 +40,13 @@ import select
 import termios
 import threading
 import time
-import tty
 from collections import deque
 from dataclasses import dataclass, field
 
 from graspd.fake.faults import ExchangeFaults, FaultPlan
 from graspd.fake.hand_sim import HandSim, SimFault
+from graspd.fake.pty import open_raw_pty
+from graspd.kinematics import HandModel
 from graspd.protocol import bh262 as codec
 
 ERR_UNKNOWN = 1
@@ -141,12 +142,14 @@ class Fake262:
 
     def __init__(self, sim: HandSim, faults: FaultPlan | None = None,
                  options: Fake262Options | None = None) -> None:
-        if sim.model != "bh8-262":
+        if sim.model is not HandModel.BH8_262:
             raise ValueError("Fake262 needs a bh8-262 HandSim")
         self.sim = sim
         self.faults = faults or FaultPlan()
         self.options = options or Fake262Options()
         self.exchanges = 0
+        self._t0_s = sim.now()  # fault plans' @Ts count from here
+        self._last_t_s = float("-inf")
         self.path = ""
         self.unplugged = False
         self._master = -1
@@ -168,15 +171,13 @@ class Fake262:
         """Create the pty, print the banner, start serving; returns the slave device path."""
         if self._thread is not None:
             return self.path
-        master, slave = os.openpty()
-        tty.setraw(slave)
+        master, slave, self.path = open_raw_pty()
         attrs = termios.tcgetattr(slave)
         speed = _BAUD_CONST.get(self.options.baud, termios.B9600)
         attrs[4] = attrs[5] = speed
         termios.tcsetattr(slave, termios.TCSANOW, attrs)
         os.set_blocking(master, False)
         self._master, self._slave = master, slave
-        self.path = os.ttyname(slave)
         self._line = _Line(master, self.options.baud, self.options.pace)
         self._thread = threading.Thread(target=self._run, name="fake262", daemon=True)
         self._thread.start()
@@ -291,13 +292,20 @@ class Fake262:
         line = bytes(buf)
         buf.clear()
         self.exchanges += 1
-        faults = self.faults.at(self.exchanges)
+        faults = self._exchange_faults()
         if faults.overtemp:
             self.sim.force_overtemp()
         reply = self._execute(line, faults)
         self._deliver(reply, faults)
         if self._new_baud is not None and self._line is not None:
             self._line.baud, self._new_baud = self._new_baud, None
+
+    def _exchange_faults(self) -> ExchangeFaults:
+        """This exchange's faults: by its number, and by simulated time since creation."""
+        t_s = self.sim.now() - self._t0_s
+        faults = self.faults.at(self.exchanges, t_s, self._last_t_s)
+        self._last_t_s = t_s
+        return faults
 
     def _deliver(self, reply: bytes, faults: ExchangeFaults) -> None:
         if faults.unplug:
@@ -497,7 +505,7 @@ class Fake262:
             return
         self._loop_buf = bytearray()
         self.exchanges += 1
-        faults = self.faults.at(self.exchanges)
+        faults = self._exchange_faults()
         if faults.overtemp:
             self.sim.force_overtemp()
         reply = self._loop_block(cfg, header, bytes(buf[1:]))

@@ -46,10 +46,11 @@ from dataclasses import dataclass, field
 
 import can
 
-from graspd.drivers.bh280_link import ERR_BUSERROR, ERR_BUSOFF, ERR_PROT
-from graspd.fake.faults import FaultPlan
-from graspd.fake.hand_sim import MOTORS, HandSim, SimFault
+from graspd.fake.faults import ExchangeFaults, FaultPlan
+from graspd.fake.hand_sim import HandSim, SimFault
+from graspd.fake.hand_spec import MOTORS
 from graspd.protocol import bh280 as codec
+from graspd.protocol.bh280 import ERR_BUSERROR, ERR_BUSOFF, ERR_PROT
 
 VERS = 175
 CMD_NAMES = {codec.Cmd.HI: "HI", codec.Cmd.C: "C", codec.Cmd.O: "O", codec.Cmd.M: "M",
@@ -96,6 +97,8 @@ class FakePucks:
         self.wake_time_s = wake_time_s
         self.pucks = {p: _Puck(p, never_wakes=p in self.faults.nowake) for p in pucks}
         self.exchanges = 0
+        self._t0_s = sim.now()  # fault plans' @Ts count from here
+        self._last_t_s = float("-inf")
         self.replies_sent = 0
         self.dead = False  # unplugged or bus-off: deaf and mute for good
         self._pending: list[_Pending] = []
@@ -158,6 +161,13 @@ class FakePucks:
                     and not msg.is_remote_frame:
                 self.handle(msg.arbitration_id, bytes(msg.data))
 
+    def _exchange_faults(self) -> ExchangeFaults:
+        """This exchange's faults: by its number, and by simulated time since creation."""
+        t_s = self.sim.now() - self._t0_s
+        faults = self.faults.at(self.exchanges, t_s, self._last_t_s)
+        self._last_t_s = t_s
+        return faults
+
     def _finish_wake(self, p: _Puck, now: float) -> None:
         if p.wake_at is not None and now >= p.wake_at:
             p.wake_at = None
@@ -187,7 +197,7 @@ class FakePucks:
         if not targets:
             return
         self.exchanges += 1
-        fault = self.faults.at(self.exchanges)
+        fault = self._exchange_faults()
         now = time.monotonic()
         if fault.overtemp:
             self.sim.force_overtemp()
@@ -320,7 +330,7 @@ def _clip22(value: int) -> int:
 class VirtualFake:
     """FakePucks on a private python-can ``virtual`` channel; ``open_bus()`` gives host buses.
 
-    This is the in-process fake 280 (e.g. ``CanHand(fake.open_bus, cfg)``); ``close()`` stops the
+    This is the in-process fake 280 (e.g. ``CanHand(fake.open_bus)``); ``close()`` stops the
     pucks and frees the channel.
     """
 

@@ -9,13 +9,21 @@ What it guarantees, whatever a client does (``docs/socket-protocol.md``):
 * each client has a bounded outgoing queue and a writer task of its own; a client that stops
   reading (queue full, or a write blocked past ``client_write_timeout_s``) is disconnected, so
   no client can stall the daemon or the others;
+* a connection that sends no request within ``first_request_timeout_s`` is closed, so idle
+  connections cannot hold the slots; beyond ``max_clients``, ``estop_reserve`` more connections
+  are admitted to send one ``estop`` or ``stop`` (anything else: -32002, then closed); a new
+  connection evicts the reserve's oldest one that has sent nothing, so a stop always gets
+  through;
+* whatever a line holds, the connection gets a reply or is closed, and its descriptor is
+  released: nothing a client sends escapes the connection handler;
 * each request runs as its own task, so an ``estop`` is served while a ``plan`` of the same
   client is still computing; at most ``max_inflight`` requests per client at once (-32002);
 * the socket is created mode 0660 (umask around the bind); the peer's pid/uid/gid
   (SO_PEERCRED) are logged with every state-changing request; methods marked ``operator`` are
   refused (-32003) to peers ``authorize`` rejects.
 
-The server knows nothing about hands: the service passes it a table of :class:`Method`.
+The server knows nothing about hands: the service passes it a table of :class:`Method` and
+one ``errors`` function that turns a handler's exception into the reply's code and message.
 """
 
 from __future__ import annotations
@@ -30,16 +38,25 @@ import struct
 from collections.abc import Awaitable, Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
 from graspd import logs
-from graspd.errors import GraspdError, HandError, HandTimeoutError, InputError
 from graspd.rpc import jsonrpc
 from graspd.rpc.jsonrpc import Code, Param, RpcError
 
 log = logs.get("server")
 
-TOPICS = ("state", "plan", "action")
+TOPICS = ("state", "plan", "action", "hand", "frame")
+
+
+class Topics(TypedDict):
+    """The result of ``subscribe`` and ``unsubscribe``."""
+
+    topics: list[str]
+
+
+class BindError(Exception):
+    """The control socket cannot be bound; the message is one line naming the path."""
 
 
 @dataclass(frozen=True)
@@ -65,6 +82,12 @@ class Call:
 
 
 Handler = Callable[[Call, dict[str, Any]], Awaitable[Any]]
+ErrorMapper = Callable[[Exception], RpcError | None]
+"""A handler's exception -> its error reply; None leaves it to the server (timeout or bug)."""
+
+
+def _no_mapping(err: Exception) -> RpcError | None:
+    return None
 
 
 @dataclass(frozen=True)
@@ -89,6 +112,12 @@ class Limits:
     max_inflight: int = 8
     max_errors_per_client: int = 10
     request_timeout_s: float = 60.0
+    first_request_timeout_s: float = 10.0
+    estop_reserve: int = 8
+
+
+RESERVED_METHODS = frozenset({"estop", "stop"})
+"""What a connection beyond ``max_clients`` (in the reserve) may ask, once."""
 
 
 class Client:
@@ -99,6 +128,9 @@ class Client:
         self.peer = peer
         self.topics: set[str] = set()
         self.errors = 0
+        self.requests = 0  # valid requests seen (the first-request timeout stops at one)
+        self.reserve = False  # admitted beyond max_clients: one estop / stop only
+        self.connected_at = asyncio.get_running_loop().time()
         self.closed = False
         self.close_reason = ""
         self._writer = writer
@@ -112,7 +144,15 @@ class Client:
         """Queue one message without waiting; a full queue drops this client. True if queued."""
         if self.closed:
             return False
-        data = message if isinstance(message, bytes) else jsonrpc.encode(message)
+        if isinstance(message, bytes):
+            data = message
+        else:
+            try:
+                data = jsonrpc.encode(message)
+            except ValueError as err:  # NaN or an infinity in a reply: a server bug, said so
+                log.error("unencodable_reply", error=str(err), **self.peer.fields())
+                data = jsonrpc.encode(jsonrpc.error(message.get("id"), Code.INTERNAL_ERROR,
+                                                    "internal error: reply is not JSON"))
         try:
             self._queue.put_nowait(data)
         except asyncio.QueueFull:
@@ -185,6 +225,7 @@ class ControlServer:
     def __init__(self, path: str | Path, methods: Mapping[str, Method], *,
                  hello: Callable[[], Mapping[str, Any]],
                  authorize: Callable[[Peer], bool],
+                 errors: ErrorMapper = _no_mapping,
                  limits: Limits | None = None) -> None:
         self.path = Path(path)
         self.limits = limits or Limits()
@@ -195,6 +236,7 @@ class ControlServer:
                                                        doc="stop notifications of topics"))
         self._hello = hello
         self._authorize = authorize
+        self._errors = errors
         self._clients: dict[int, Client] = {}
         self._ids = itertools.count(1)
         self._server: asyncio.Server | None = None
@@ -205,7 +247,8 @@ class ControlServer:
         return list(self._clients.values())
 
     async def start(self) -> None:
-        """Bind the socket (mode 0660) and accept; a live socket already at the path is an error."""
+        """Bind the socket (mode 0660) and accept; BindError beside a live socket, or when the
+        path cannot be bound."""
         _remove_stale_socket(self.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         old = os.umask(0o117)
@@ -213,7 +256,7 @@ class ControlServer:
             self._server = await asyncio.start_unix_server(
                 self._serve, path=str(self.path), limit=self.limits.max_line_bytes)
         except OSError as err:
-            raise GraspdError(f"cannot bind control socket {self.path}: {err.strerror}") from err
+            raise BindError(f"cannot bind control socket {self.path}: {err.strerror}") from err
         finally:
             os.umask(old)
         log.info("socket_listening", path=str(self.path))
@@ -236,6 +279,10 @@ class ControlServer:
         with contextlib.suppress(FileNotFoundError):
             self.path.unlink()
 
+    def subscribers(self, topic: str) -> int:
+        """How many clients subscribe to ``topic``."""
+        return sum(1 for c in self._clients.values() if topic in c.topics and not c.closed)
+
     def publish(self, topic: str, method: str, params: Mapping[str, Any],
                 also: Iterable[Client] = ()) -> int:
         """Send a notification to the clients subscribed to ``topic`` (and ``also``); count sent."""
@@ -254,16 +301,21 @@ class ControlServer:
         peer = _peer(cid, writer)
         client = Client(cid, writer, peer, self.limits)
         try:
-            if len(self._clients) >= self.limits.max_clients:
+            full = len(self._clients) >= self.limits.max_clients
+            if full and not self._make_reserve_room():
                 client.send(jsonrpc.error(None, Code.BUSY, "too many clients"))
                 client.close_after_flush("too many clients")
                 return
+            client.reserve = full
             self._clients[cid] = client
-            log.debug("client_connected", **peer.fields())
+            log.debug("client_connected", reserve=full, **peer.fields())
             client.send(jsonrpc.notification("hello", self._hello()))
             await self._read_loop(reader, client)
         except asyncio.CancelledError:
             client.abort("server closing")
+        except Exception:  # a server bug: say so once, and never keep the descriptor
+            log.exception("connection_failed", **peer.fields())
+            client.abort("internal error")
         finally:
             self._clients.pop(cid, None)
             await client.wait_closed()
@@ -271,13 +323,32 @@ class ControlServer:
             if task is not None:
                 self._handlers.discard(task)
 
+    def _make_reserve_room(self) -> bool:
+        """Room in the estop reserve, evicting its oldest connection that sent nothing yet.
+
+        An estop client sends at once, so idle connections cannot keep the reserve full.
+        """
+        reserve = [c for c in self._clients.values() if c.reserve]
+        if len(reserve) < self.limits.estop_reserve:
+            return True
+        idle = [c for c in reserve if c.requests == 0]
+        if not idle:
+            return False
+        oldest = min(idle, key=lambda c: c.connected_at)
+        self._clients.pop(oldest.id, None)
+        oldest.abort("reserve slot taken by a newer connection")
+        return True
+
     async def _read_loop(self, reader: asyncio.StreamReader, client: Client) -> None:
         while not client.closed:
             try:
-                line = await reader.readline()
+                line = await self._next_line(reader, client)
+            except TimeoutError:
+                client.abort("no request in time")
+                return
             except ValueError:
                 # Over the limit: the rest of the long line would come back as a line of its
-                # own, so answer once and close (daemon-conventions 6.2).
+                # own, so answer once and close (docs/socket-protocol.md, Limits).
                 client.send(jsonrpc.error(
                     None, Code.PARSE_ERROR,
                     f"parse error: line longer than {self.limits.max_line_bytes} bytes"))
@@ -294,17 +365,36 @@ class ControlServer:
                 continue
             if not line.endswith(b"\n"):
                 # EOF in the middle of a line: answer it like any other, then stop.
-                self._handle_line(client, line)
+                self._answer(client, line)
                 await client.finish_requests()
                 client.close_after_flush("eof")
                 return
+            self._answer(client, line)
+
+    def _answer(self, client: Client, line: bytes) -> None:
+        """Handle one line; a server bug is logged and answered, and the connection lives on."""
+        try:
             self._handle_line(client, line)
+        except Exception as err:
+            log.exception("line_failed", **client.peer.fields())
+            client.send(jsonrpc.error(None, Code.INTERNAL_ERROR, f"internal error: {err}"))
+
+    async def _next_line(self, reader: asyncio.StreamReader, client: Client) -> bytes:
+        """The next line; a client that has sent no request yet gets a deadline for one."""
+        if client.requests or client.closed:
+            return await reader.readline()
+        async with asyncio.timeout_at(client.connected_at + self.limits.first_request_timeout_s):
+            return await reader.readline()
 
     def _handle_line(self, client: Client, line: bytes) -> None:
         try:
             req = jsonrpc.parse_request(line)
         except jsonrpc.BadRequest as err:
             self._malformed(client, err.request_id, err.code, err.message)
+            return
+        client.requests += 1
+        if client.reserve:
+            self._handle_reserved(client, req)
             return
         method = self._methods.get(req.method)
         if method is None:
@@ -336,6 +426,20 @@ class ControlServer:
         client._inflight.add(task)
         task.add_done_callback(client._inflight.discard)
 
+    def _handle_reserved(self, client: Client, req: jsonrpc.Request) -> None:
+        """A connection beyond max_clients: run one estop / stop, refuse the rest, close."""
+        method = self._methods.get(req.method)
+        if req.method in RESERVED_METHODS and method is not None and not req.params:
+            log.info("request", method=req.method, reserve=True, **client.peer.fields())
+            task = asyncio.create_task(self._run(client, req, method), name=f"rpc-{req.method}")
+            client._inflight.add(task)
+            task.add_done_callback(client._inflight.discard)
+            task.add_done_callback(lambda _: client.close_after_flush("too many clients"))
+            return
+        client.send(jsonrpc.error(req.id, Code.BUSY,
+                                  "too many clients: only estop or stop is served"))
+        client.close_after_flush("too many clients")
+
     def _malformed(self, client: Client, rid: jsonrpc.RequestId, code: int, message: str) -> None:
         """Answer a line that is not a request; a client sending many of them is closed."""
         client.errors += 1
@@ -344,24 +448,16 @@ class ControlServer:
             client.close_after_flush("too many bad requests")
 
     async def _run(self, client: Client, req: jsonrpc.Request, method: Method) -> None:
+        reply: jsonrpc.Reply
         try:
             async with asyncio.timeout(self.limits.request_timeout_s):
                 value = await method.handler(Call(client.peer, client), req.params)
         except RpcError as err:
             reply = jsonrpc.error(req.id, err.code, err.message, err.data)
-        except TimeoutError as err:
-            reply = jsonrpc.error(req.id, Code.TIMEOUT, _timeout_message(req.method, err))
-        except HandError as err:
-            reply = jsonrpc.error(req.id, Code.HAND_FAULT, str(err))
-        except InputError as err:
-            reply = jsonrpc.error(req.id, Code.INVALID_PARAMS, str(err))
-        except GraspdError as err:
-            reply = jsonrpc.error(req.id, Code.INTERNAL_ERROR, str(err))
         except asyncio.CancelledError:
             raise
         except Exception as err:  # a handler bug must not take the daemon down
-            log.exception("handler_failed", method=req.method)
-            reply = jsonrpc.error(req.id, Code.INTERNAL_ERROR, f"internal error: {err}")
+            reply = self._error_reply(req, err)
         else:
             reply = jsonrpc.result(req.id, value)
         if not req.notification:
@@ -372,12 +468,23 @@ class ControlServer:
                 client.send(jsonrpc.error(req.id, Code.INTERNAL_ERROR,
                                           "internal error: result is not JSON"))
 
-    async def _subscribe(self, call: Call, params: dict[str, Any]) -> dict[str, Any]:
+    def _error_reply(self, req: jsonrpc.Request, err: Exception) -> jsonrpc.ErrorMessage:
+        """The reply for a handler's exception: the mapper's, else a timeout, else a bug."""
+        mapped = self._errors(err)
+        if mapped is not None:
+            return jsonrpc.error(req.id, mapped.code, mapped.message, mapped.data)
+        if isinstance(err, TimeoutError):
+            return jsonrpc.error(req.id, Code.TIMEOUT,
+                                 f"timeout: {req.method} did not finish in time")
+        log.exception("handler_failed", method=req.method)
+        return jsonrpc.error(req.id, Code.INTERNAL_ERROR, f"internal error: {err}")
+
+    async def _subscribe(self, call: Call, params: dict[str, Any]) -> Topics:
         topics = _topics(params)
         call.client.topics.update(topics)
         return {"topics": sorted(call.client.topics)}
 
-    async def _unsubscribe(self, call: Call, params: dict[str, Any]) -> dict[str, Any]:
+    async def _unsubscribe(self, call: Call, params: dict[str, Any]) -> Topics:
         call.client.topics.difference_update(_topics(params))
         return {"topics": sorted(call.client.topics)}
 
@@ -392,12 +499,6 @@ def _topics(params: Mapping[str, Any]) -> set[str]:
         raise RpcError(Code.INVALID_PARAMS,
                        f"invalid params: unknown topic {bad[0]!r} (topics: {', '.join(TOPICS)})")
     return set(topics)
-
-
-def _timeout_message(method: str, err: BaseException) -> str:
-    if isinstance(err, HandTimeoutError) and str(err):
-        return str(err)
-    return f"timeout: {method} did not finish in time"
 
 
 def _peer(cid: int, writer: asyncio.StreamWriter) -> Peer:
@@ -415,7 +516,7 @@ def _remove_stale_socket(path: Path) -> None:
     if not path.exists() and not path.is_symlink():
         return
     if not path.is_socket():
-        raise GraspdError(f"cannot bind control socket {path}: exists and is not a socket")
+        raise BindError(f"cannot bind control socket {path}: exists and is not a socket")
     probe = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     try:
         probe.settimeout(0.5)
@@ -425,7 +526,7 @@ def _remove_stale_socket(path: Path) -> None:
             with contextlib.suppress(FileNotFoundError):
                 path.unlink()
             return
-        raise GraspdError(f"cannot bind control socket {path}: {err.strerror}") from err
+        raise BindError(f"cannot bind control socket {path}: {err.strerror}") from err
     finally:
         probe.close()
-    raise GraspdError(f"cannot bind control socket {path}: another graspd is listening there")
+    raise BindError(f"cannot bind control socket {path}: another graspd is listening there")

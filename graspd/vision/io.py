@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 
 from graspd.calibration import Calibration
 from graspd.errors import InputError
+from graspd.vision import header
 
 Grey = NDArray[np.uint8]
 
@@ -72,19 +73,12 @@ class LoadedImage:
         return Calibration(H, cal.mm_per_px / float(np.sqrt(sx * sy)))
 
 
-def read_image(path: str | Path, max_image_px: int = 4096, colour: bool = False
-               ) -> LoadedImage:
+def read_image(path: str | Path, max_image_px: int = 4096,
+               max_input_mpx: float = header.MAX_INPUT_MPX, colour: bool = False) -> LoadedImage:
     """Read an image file as a grey frame (and, with ``colour``, its BGR colour frame when it
     has colour); every failure is a one-line :class:`InputError`."""
     p = Path(path)
-    try:
-        data = np.fromfile(p, dtype=np.uint8)
-    except FileNotFoundError:
-        raise InputError(f"image: no such file {p}") from None
-    except IsADirectoryError:
-        raise InputError(f"image: {p} is a directory, not an image file") from None
-    except OSError as err:
-        raise InputError(f"image: cannot read {p}: {err.strerror or err}") from None
+    data = header.read_checked_image(p, max_input_mpx)
     if data.size == 0:
         raise InputError(f"image: {p} is empty (0 bytes)")
     decoded = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
@@ -92,15 +86,27 @@ def read_image(path: str | Path, max_image_px: int = 4096, colour: bool = False
         raise InputError(f"image: {p} is not a readable image (PNG, JPEG, BMP or TIFF)")
     grey = to_grey(decoded, what=f"image: {p}")
     loaded = limit_size(grey, max_image_px, path=str(p))
-    if colour and decoded.ndim == 3 and decoded.shape[2] >= 3:
-        bgr = to_bgr(decoded, what=f"image: {p}")
-        if not (np.array_equal(bgr[:, :, 0], bgr[:, :, 1])
-                and np.array_equal(bgr[:, :, 1], bgr[:, :, 2])):
-            if loaded.scale != (1.0, 1.0):
-                bgr = np.asarray(cv2.resize(bgr, (loaded.width, loaded.height),
-                                            interpolation=cv2.INTER_AREA), np.uint8)
-            loaded = dataclasses.replace(loaded, colour=np.asarray(bgr, np.uint8))
+    if colour:
+        bgr = colour_of(decoded, loaded.width, loaded.height, what=f"image: {p}")
+        if bgr is not None:
+            loaded = dataclasses.replace(loaded, colour=bgr)
     return loaded
+
+
+def colour_of(decoded: NDArray[np.generic], width: int, height: int, what: str = "image"
+              ) -> NDArray[np.uint8] | None:
+    """The BGR uint8 frame of a decoded colour image at ``width`` x ``height`` (area-averaged
+    when smaller), or None when it has no colour (grey, or three equal channels)."""
+    if decoded.ndim != 3 or decoded.shape[2] < 3:
+        return None
+    bgr = to_bgr(decoded, what=what)
+    if (np.array_equal(bgr[:, :, 0], bgr[:, :, 1])
+            and np.array_equal(bgr[:, :, 1], bgr[:, :, 2])):
+        return None
+    if bgr.shape[:2] != (height, width):
+        bgr = np.asarray(cv2.resize(bgr, (width, height), interpolation=cv2.INTER_AREA),
+                         np.uint8)
+    return np.asarray(bgr, np.uint8)
 
 
 def to_bgr(image: NDArray[np.generic], what: str = "image") -> NDArray[np.uint8]:

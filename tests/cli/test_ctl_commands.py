@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from helpers.daemon_helpers import daemon, short_tmpdir, wait_state
+from helpers.daemon_helpers import daemon, rig_of, short_tmpdir, wait_state
 
 from graspd.cli import ctl
 
@@ -38,6 +38,8 @@ def test_socket_from_config_and_environment(tmp_path: Path,
     assert ctl.default_socket(None) == "/tmp/from-env.sock"
 
 
+@pytest.mark.pty
+@pytest.mark.slow
 async def test_status_plan_execute_open(capsys: pytest.CaptureFixture[str]) -> None:
     async with daemon("bh8-262") as (svc, _):
         sock = ["--socket", str(svc.socket)]
@@ -60,6 +62,7 @@ async def test_status_plan_execute_open(capsys: pytest.CaptureFixture[str]) -> N
         assert code == 0 and out.splitlines()[-1] == "verdict: released"
 
 
+@pytest.mark.pty
 async def test_refusals_name_the_reason(capsys: pytest.CaptureFixture[str]) -> None:
     async with daemon("bh8-262") as (svc, _):
         sock = ["--socket", str(svc.socket)]
@@ -72,13 +75,16 @@ async def test_refusals_name_the_reason(capsys: pytest.CaptureFixture[str]) -> N
         code, _, err = await graspctl(capsys, *sock, "execute")
         assert code == 1 and err.startswith("graspctl: execute refused (ESTOP_LATCHED)")
         code, out, _ = await graspctl(capsys, *sock, "reset")
-        assert code == 0 and out == "reset: state IDLE\n"
+        assert code == 0 and out == ("reset: re-initialising the hand (about 20 s on a real "
+                                     "BH8-262) ...\nreset: state IDLE\n")
         code, out, _ = await graspctl(capsys, *sock, "get", "TSTOP", "--motor", "2")
-        assert code == 0 and int(out) == svc.hand.sim.get(2, "TSTOP")  # type: ignore[attr-defined]
+        assert code == 0 and int(out) == rig_of(svc).sim.get(2, "TSTOP")
         code, _, err = await graspctl(capsys, *sock, "raw", '{"method": "fly"}')
         assert code == 1 and "(METHOD_NOT_FOUND)" in err
 
 
+@pytest.mark.pty
+@pytest.mark.subprocess
 async def test_watch_prints_live_state_changes() -> None:
     async with daemon("bh8-262") as (svc, c):
         proc = await asyncio.create_subprocess_exec(
@@ -100,3 +106,23 @@ async def test_watch_prints_live_state_changes() -> None:
             except TimeoutError:
                 proc.kill()
                 await proc.wait()
+
+
+@pytest.mark.pty
+async def test_hand_and_frame(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    import cv2
+
+    async with daemon("bh8-262") as (svc, _):
+        sock = ["--socket", str(svc.socket)]
+        code, out, _ = await graspctl(capsys, *sock, "hand")
+        lines = out.splitlines()
+        assert code == 0 and lines[0].startswith("state IDLE, temperature hand ")
+        assert [ln.split()[0] for ln in lines[1:]] == ["F1", "F2", "F3", "SPREAD"]
+        code, out, _ = await graspctl(capsys, *sock, "hand", "--json")
+        assert code == 0 and json.loads(out)["stale"] is False
+        pic = tmp_path / "now.png"
+        code, out, _ = await graspctl(capsys, *sock, "frame", str(pic))
+        assert code == 0 and out.startswith(f"wrote {pic}: frame ")
+        img = cv2.imread(str(pic), cv2.IMREAD_UNCHANGED)
+        frame = svc.frames.latest
+        assert img is not None and frame is not None and img.shape == frame.image.shape

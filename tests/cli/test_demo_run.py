@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -18,11 +19,13 @@ from graspd.config import load_config
 STEP = re.compile(r"^\[ *\d+ ms\]   (PRESHAPING|APPROACHING|CLOSING|HOLDING|LIFTING|RELEASING) ")
 
 
+@pytest.mark.pty
+@pytest.mark.slow
 @pytest.mark.parametrize("model", ["bh8-262", "bh8-280"])
 async def test_demo_holds_the_object_and_says_so(model: str, tmp_path: Path,
                                                  capsys: pytest.CaptureFixture[str]) -> None:
-    cfg = load_config(None, {**DEMO_OVERRIDES, "hand.model": model, "hand.fake_speed": 25.0,
-                             "hand.can_wake_time_s": 0.1, "hand.baud": 115200,
+    cfg = load_config(None, {**DEMO_OVERRIDES, "hand.model": model, "hand.sim.speed": 25.0,
+                             "hand.can.wake_time_s": 0.1, "hand.serial.baud": 115200,
                              "scene.sample": "rectangle", "arm.speed_mm_s": 3000.0,
                              "executor.settle_s": 0.05})
     out = tmp_path / "demo.png"
@@ -36,15 +39,17 @@ async def test_demo_holds_the_object_and_says_so(model: str, tmp_path: Path,
     assert len(fingers) == 3
     assert re.search(r"verdict: held \(rectangle lifted 60 mm off the table\)$", lines[-1])
     picture = cv2.imread(str(out))
-    assert picture is not None and picture.shape == (480, 640, 3)
+    assert picture is not None and picture.shape[0] == 480  # (+ a legend panel)
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_demo_command_exit_status_matches_its_verdict(tmp_path: Path) -> None:
     """The real command with the real planner: whatever it finds, status and verdict agree."""
     out = tmp_path / "d.png"
     fast = tmp_path / "fast.toml"  # a quick arm and line: the same job in a fifth of the time
     fast.write_text("[arm]\nspeed_mm_s = 3000.0\nturn_speed_deg_s = 3600.0\n"
-                    "[executor]\nsettle_s = 0.05\n[hand]\nbaud = 115200\n")
+                    "[executor]\nsettle_s = 0.05\n[hand.serial]\nbaud = 115200\n")
     proc = subprocess.run([sys.executable, "-m", "graspd", "demo", "--hand", "bh8-262",
                            "--speed", "20", "--out", str(out), "--config", str(fast)],
                           capture_output=True, text=True, timeout=120)
@@ -59,6 +64,22 @@ def test_demo_rejects_an_unknown_sample(capsys: pytest.CaptureFixture[str]) -> N
     from graspd.cli.main import main
 
     with pytest.raises(SystemExit) as e:
-        main(["demo", "--sample", "teapot"])
+        main(["demo", "--sample", "sciss0rs"])
     assert e.value.code == 2
-    assert "invalid choice: 'teapot'" in capsys.readouterr().err
+    assert "no sample 'sciss0rs' (did you mean 'scissors'?)" in capsys.readouterr().err
+
+
+@pytest.mark.subprocess
+@pytest.mark.slow
+def test_nothing_graspable_still_writes_the_picture_and_stops_cleanly(tmp_path: Path) -> None:
+    """scissors: no reachable configuration. The picture is written where the demo says, and
+    no stray "stop_failed ... not connected" follows (the hand was never started)."""
+    proc = subprocess.run([sys.executable, "-m", "graspd", "demo", "--sample", "scissors"],
+                          capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "TMPDIR": str(tmp_path)})
+    lines = proc.stdout.strip().splitlines()
+    assert proc.returncode == 1
+    assert "verdict: failed: no reachable configuration" in lines[-1]
+    picture = tmp_path / "graspd-demo-scissors.png"
+    assert lines[-2].endswith(f"picture: {picture}") and cv2.imread(str(picture)) is not None
+    assert "stop_failed" not in proc.stderr and "not connected" not in proc.stderr

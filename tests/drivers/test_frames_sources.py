@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from graspd.calibration import Calibration
-from graspd.config import CameraConfig, SceneConfig
+from graspd.config import CameraConfig, Config, SceneConfig
 from graspd.drivers.camera import (
     CameraError,
     CameraGrabber,
@@ -18,11 +18,10 @@ from graspd.drivers.camera import (
     Grabber,
     Grey,
     ReplayGrabber,
-    SceneGrabber,
-    make_source,
     replay_files,
 )
-from graspd.fake.scene import build_world, scene_source
+from graspd.drivers.factory import make_frames
+from graspd.fake.scene import SceneGrabber, build_world
 from graspd.fake.world import World, sample_object
 
 
@@ -158,13 +157,18 @@ async def test_a_wedged_grabber_is_a_fault_not_a_hang() -> None:
         g.release.set()
 
 
-def test_make_source_follows_the_config(tmp_path: Path) -> None:
-    with pytest.raises(CameraError, match=r"graspd\.fake\.scene"):
-        make_source(CameraConfig(source="scene"))
+def test_make_frames_follows_the_config(tmp_path: Path) -> None:
+    cal = Calibration.from_scale(0.5)
+
+    def frames(cam: CameraConfig) -> FrameSource:
+        return make_frames(Config(camera=cam), cal, None, None)
+
+    with pytest.raises(CameraError, match=r"needs the fake world"):
+        frames(CameraConfig(source="scene"))
     write_images(tmp_path, [1])
-    src = make_source(CameraConfig(source="replay", replay=str(tmp_path), rate_hz=3.0))
+    src = frames(CameraConfig(source="replay", replay=str(tmp_path), rate_hz=3.0))
     assert isinstance(src.grabber, ReplayGrabber) and src.rate_hz == 3.0
-    cam = make_source(CameraConfig(source="camera", device="2", frame_timeout_s=1.5))
+    cam = frames(CameraConfig(source="camera", device="2", frame_timeout_s=1.5))
     assert isinstance(cam.grabber, CameraGrabber) and cam.frame_timeout_s == 1.5
 
 
@@ -177,7 +181,8 @@ async def test_the_scene_source_shows_the_configured_sample() -> None:
     centre = np.array([100.0, 80.0])
     assert not nut.contains(centre)  # the hole is at the placed centroid
     assert nut.contains(centre + np.array([25.0, 0.0]))  # 70 mm across flats, 30 mm hole
-    src = scene_source(world, sample, CameraConfig(rate_hz=50.0), cfg, cal)
+    src = make_frames(Config(camera=CameraConfig(source="scene", rate_hz=50.0), scene=cfg), cal,
+                      world, sample)
     src.start()
     try:
         f = await src.wait_frame()
@@ -185,3 +190,40 @@ async def test_the_scene_source_shows_the_configured_sample() -> None:
         assert f.image[160, 250] > 150 and f.image[160, 200] < 100 and f.image[10, 10] < 100
     finally:
         src.stop()
+
+
+async def test_replay_frames_keep_colour_for_the_background_segmentation(tmp_path: Path) -> None:
+    """A box of the table's own grey (luma 128) but red: only the colour frame shows it."""
+    from graspd.config import VisionConfig
+    from graspd.daemon.telemetry import encode_frame
+    from graspd.planner.pipeline import plan_image
+
+    green = (128.0 - 0.299 * 230.0 - 0.114 * 40.0) / 0.587  # BGR (40, g, 230): luma 128
+    img = np.full((120, 160, 3), 128, np.uint8)
+    img[40:80, 50:110] = (40, round(green), 230)
+    cv2.imwrite(str(tmp_path / "red.png"), img)
+    cal = Calibration.from_scale(0.5)
+
+    async def first_frame(vision: VisionConfig) -> np.ndarray:
+        cfg = Config(camera=CameraConfig(source="replay", replay=str(tmp_path), rate_hz=50.0),
+                     vision=vision)
+        src = make_frames(cfg, cal, None, None)
+        src.start()
+        try:
+            return (await src.wait_frame()).image
+        finally:
+            src.stop()
+
+    colour = await first_frame(VisionConfig())
+    assert colour.shape == (120, 160, 3) and np.array_equal(colour, img)
+    grey = await first_frame(VisionConfig(segmentation="grey"))
+    assert grey.shape == (120, 160) and int(grey.max()) - int(grey.min()) <= 1
+    plan = plan_image(colour, Config(), calibration=cal)
+    (obj,) = plan.objects
+    assert obj.area_mm2 == pytest.approx(30.0 * 20.0, rel=0.05)
+    assert not plan_image(grey, Config(), calibration=cal).objects
+    # The frame method's picture of a colour frame, with its plan drawn on it.
+    drawn = cv2.imdecode(np.frombuffer(encode_frame(colour, "png", plan, None), np.uint8),
+                         cv2.IMREAD_UNCHANGED)
+    assert drawn.ndim == 3 and drawn.shape[0] == 120 and drawn.shape[1] >= 160
+    assert tuple(drawn[45, 55]) == tuple(img[45, 55]) or tuple(drawn[60, 80]) == tuple(img[60, 80])

@@ -13,7 +13,8 @@ import pytest
 from can.interfaces.slcan import slcanBus
 
 from graspd.errors import ProtocolError
-from graspd.fake.hand_sim import HandSim, ScaledClock
+from graspd.fake.clock import ScaledClock
+from graspd.fake.hand_sim import HandSim
 from graspd.fake.slcan_pty import SlcanState, format_frame, parse_frame, serve_slcan_pty
 
 
@@ -83,6 +84,7 @@ def recv_n(bus: can.BusABC, n: int, timeout_s: float = 1.0) -> list[can.Message]
     return out
 
 
+@pytest.mark.pty
 def test_python_can_slcan_talks_to_the_pucks(pty_fake: tuple[str, HandSim]) -> None:
     path, _ = pty_fake
     bus = open_slcan(path)
@@ -119,6 +121,7 @@ def test_python_can_slcan_talks_to_the_pucks(pty_fake: tuple[str, HandSim]) -> N
         bus.shutdown()
 
 
+@pytest.mark.pty
 def test_closed_channel_forwards_nothing(pty_fake: tuple[str, HandSim]) -> None:
     """A frame sent while the adapter is closed is refused (BEL) and never reaches a puck."""
     path, _ = pty_fake

@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 import numpy as np
-from helpers.hand_shapes import edge_regions, make_object, pair_on
+from helpers.shapes import edge_regions, make_object, pair_on
 
 from graspd.config import Config, load_config
 from graspd.planner.configure import configure
+from graspd.planner.geometry import segment_distance
 from graspd.planner.hands import Reason
 from graspd.planner.reachability import (
     Obstacles,
     inside_material,
-    segment_distance,
     sweep_clearance,
 )
 

@@ -163,7 +163,7 @@ def test_calibrate_cli_json_out_and_write(tmp_path: Path, views: list[NDArray[np
     assert out["camera_matrix"][2] == [0.0, 0.0, 1.0] and out["camera_matrix"][0][1] == 0.0
     assert np.asarray(out["homography"]).shape == (3, 3) and len(out["dist_coeffs"]) == 5
     drawn = cv2.imread(str(pic))
-    assert drawn is not None and drawn.shape == (H, W, 3)
+    assert drawn is not None and drawn.shape[0] == H and drawn.shape[1] >= W  # + legend
     assert not np.array_equal(drawn[:, :, 0], drawn[:, :, 2])  # coloured marks drawn
     text = cfg.read_text()
     assert text.startswith("# site\n[calibration]\n") and "camera_matrix" in text
@@ -196,14 +196,17 @@ def test_lens_errors_are_one_line(tmp_path: Path, views: list[NDArray[np.uint8]]
 
 async def test_daemon_frame_sources_undistort_with_one_table(
         tmp_path: Path, views: list[NDArray[np.uint8]]) -> None:
-    from graspd.config import CameraConfig
-    from graspd.drivers.camera import make_source
+    from graspd.config import config_from_mapping
+    from graspd.drivers.factory import make_frames
 
     fit = calibrate_lens(views, COLS, ROWS, SQUARE_MM)
     cv2.imwrite(str(tmp_path / "a.png"), views[0])
     cv2.imwrite(str(tmp_path / "b.png"), views[1])
-    cam = CameraConfig(source="replay", replay=str(tmp_path), rate_hz=200.0)
-    source = make_source(cam, lens=fit.lens)
+    cfg = config_from_mapping({
+        "camera": {"source": "replay", "replay": str(tmp_path), "rate_hz": 200.0},
+        "calibration": {"homography": fit.board.H.tolist(), "camera_matrix": fit.lens.K.tolist(),
+                        "dist_coeffs": fit.lens.dist.tolist(), "lens_size_px": [W, H]}})
+    source = make_frames(cfg, Calibration.from_config(cfg.calibration), None, None)
     source.start()
     try:
         seen = []
@@ -217,6 +220,11 @@ async def test_daemon_frame_sources_undistort_with_one_table(
     first = next(f for f in seen if f.origin.endswith("a.png"))
     assert np.array_equal(first.image, expected)
     assert not np.array_equal(first.image, views[0])
+    # Without a lens in the config the factory's source passes frames through.
+    plain = make_frames(config_from_mapping({"camera": {"source": "replay",
+                                                        "replay": str(tmp_path)}}),
+                        Calibration.from_config(cfg.calibration), None, None)
+    assert plain.undistort is None
 
 
 def test_plan_undistorts_with_the_lens_and_measures_true_millimetres(

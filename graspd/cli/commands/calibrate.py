@@ -21,8 +21,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import tempfile
 import tomllib
 from collections.abc import Mapping, MutableMapping
 from pathlib import Path
@@ -34,6 +32,7 @@ from tomlkit.exceptions import TOMLKitError
 
 from graspd.calibration import Calibration
 from graspd.config import Config, config_from_mapping, load_config
+from graspd.config.files import write_atomic
 from graspd.draw.calibration import draw_calibration
 from graspd.draw.plan import write_image
 from graspd.errors import ConfigError, InputError
@@ -97,7 +96,8 @@ def run(args: argparse.Namespace) -> int:
     if args.board is None or args.square_mm is None:
         raise InputError("calibrate: a board fit needs --board COLSxROWS and --square-mm S")
     cols, rows = parse_board(args.board)
-    loaded = [read_image(path, cfg.vision.max_image_px) for path in args.image]
+    loaded = [read_image(path, cfg.vision.max_image_px, max_input_mpx=cfg.vision.max_input_mpx)
+              for path in args.image]
     if not args.json:
         for im in loaded:
             for note in im.notes:
@@ -108,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         _print_fit(fit, cols, rows, args.square_mm, args.image)
     if args.out:
-        write_image(args.out, fit["_picture"], "calibrate")
+        write_image(Path(args.out), fit["_picture"], "calibrate")
         if not args.json:
             print(f"wrote {args.out}")
     if args.write:
@@ -152,11 +152,7 @@ def _fit(loaded: list[LoadedImage], cols: int, rows: int, square_mm: float,
     H = board.H @ back
     H = H / H[2, 2]
 
-    def mm_to_raw(mm: np.ndarray) -> np.ndarray:
-        px = Calibration(board.H, 1.0).mm_to_px(mm)
-        return lens.distort_points(px) if lens is not None else px
-
-    picture = draw_calibration(table, raw, fitted_mm, board.corners_mm, mm_to_raw, square_mm)
+    picture = draw_calibration(table, board, lens, raw)
     residual = np.hypot(*(fitted_mm - board.corners_mm).T)
     K = None
     if lens is not None:
@@ -200,7 +196,8 @@ def _print_fit(fit: dict[str, Any], cols: int, rows: int, square_mm: float,
 def _workspace(args: argparse.Namespace, cfg: Config, config_path: Path | None) -> int:
     if len(args.image) != 1:
         raise InputError("calibrate: --workspace takes one IMAGE")
-    loaded = read_image(args.image[0], cfg.vision.max_image_px, colour=True)
+    loaded = read_image(args.image[0], cfg.vision.max_image_px, colour=True,
+                        max_input_mpx=cfg.vision.max_input_mpx)
     small, factor = small_copy(frame_of(loaded.pixels))
     ws = find_workspace(small, factor)
     sx, sy = loaded.scale
@@ -222,7 +219,8 @@ def _background(args: argparse.Namespace, cfg: Config, config_path: Path | None)
     if not model_path:
         raise InputError("calibrate: --background needs --model F.npz (or "
                          "vision.background_model in the config)")
-    frames = [read_image(f, cfg.vision.max_image_px, colour=True) for f in args.background]
+    frames = [read_image(f, cfg.vision.max_image_px, colour=True,
+                         max_input_mpx=cfg.vision.max_input_mpx) for f in args.background]
     model = build_reference([frame_of(im.pixels) for im in frames])
     save_reference(model_path, model, len(frames))
     assert model.spread_de is not None
@@ -268,20 +266,8 @@ def write_values(path: Path, section: str, values: Mapping[str, Any]) -> None:
 
 
 def _replace_file(path: Path, text: str) -> None:
-    """Write ``text`` to a temporary file beside ``path`` and rename it over ``path``."""
-    try:
-        mode = path.stat().st_mode & 0o777 if path.exists() else 0o644
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent or Path("."))
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as f:
-                f.write(text)
-            os.chmod(tmp, mode)
-            os.replace(tmp, path)
-        except BaseException:
-            os.unlink(tmp)
-            raise
-    except OSError as err:
-        raise InputError(f"calibrate: cannot write {path}: {err.strerror or err}") from None
+    """Replace ``path`` by ``text``: fsync'd temporary file, rename, fsync'd directory."""
+    write_atomic(path, text, "calibrate")
 
 
 def set_section_values(text: str, section: str, values: Mapping[str, Any]) -> str:

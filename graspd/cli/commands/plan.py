@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from collections import Counter
 from typing import Any
 
@@ -12,7 +13,7 @@ from graspd.calibration import Calibration
 from graspd.config import CalibrationConfig, load_config
 from graspd.draw.plan import write_annotated
 from graspd.errors import InputError
-from graspd.plan import Plan
+from graspd.plan import PairKind, Plan
 from graspd.planner.pipeline import STAGES, plan_image
 from graspd.samples import SAMPLES, get_sample, sample_image_path
 from graspd.vision.io import read_image
@@ -38,7 +39,10 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     p.add_argument("--out", metavar="ANNOTATED.png",
                    help="also write the image with the plan drawn on it")
     p.add_argument("--top", type=int, metavar="N",
-                   help="keep only the N best hand configurations")
+                   help="keep only the N best hand configurations (the picture draws the "
+                        "best 1 unless this says more)")
+    p.add_argument("--draw-all", action="store_true",
+                   help="the picture draws every pair, triplet and ranked configuration")
     p.add_argument("--all", action="store_true",
                    help="keep discarded hand configurations in the JSON, with their flags")
     p.set_defaults(func=run)
@@ -64,7 +68,8 @@ def run(args: argparse.Namespace) -> int:
     if args.top is not None and args.top < 0:
         raise InputError(f"plan: --top must be 0 or more, not {args.top}")
     cfg = load_config(args.config, overrides)
-    loaded = read_image(path, cfg.vision.max_image_px, colour=True)
+    loaded = read_image(path, cfg.vision.max_image_px, colour=True,
+                        max_input_mpx=cfg.vision.max_input_mpx)
     lens = Lens.from_config(cfg.calibration) if args.sample is None else None
     if lens is not None:  # the homography of a lens fit is for undistorted frames
         loaded = loaded.mapped(Undistorter(lens), "lens: undistorted with "
@@ -79,7 +84,10 @@ def run(args: argparse.Namespace) -> int:
     if args.top is not None:
         plan.configurations = plan.configurations[:args.top]
     if args.out:
-        write_annotated(args.out, loaded.grey, plan)
+        wrote = write_annotated(args.out, loaded.grey, plan, top=args.top or 1,
+                                everything=args.draw_all)
+        # With --json the plan alone goes to stdout (it is piped into tools).
+        print(f"wrote {wrote}", file=sys.stderr if args.json else sys.stdout)
     if args.json:
         print(json.dumps(plan.to_json()))
     else:
@@ -117,7 +125,7 @@ def summary(plan: Plan) -> str:
         lines.append(head)
         lines.append(f"  regions  {n}")
         lines.append(f"  pairs    {len(pairs)} of {math.comb(n, 2)}"
-                     + (f" ({kinds['squeeze']} squeeze, {kinds['expand']} expand)"
+                     + (f" ({kinds[PairKind.SQUEEZE]} squeeze, {kinds[PairKind.EXPAND]} expand)"
                         if pairs else "") + _best(pairs))
         lines.append(f"  triplets {len(triplets)} of {math.comb(n, 3)}" + _best(triplets))
         ranked = [c for c in plan.configurations if c.object == obj.id and c.rank > 0]

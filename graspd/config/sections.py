@@ -1,52 +1,28 @@
-"""Configuration: typed sections, strict TOML loading, command-line overrides.
+"""The configuration's sections: one frozen dataclass per ``[section]`` of the TOML file.
 
-Every tunable number lives in one of the frozen dataclasses below, with its unit in its name
-and a one-line doc in the field metadata. Loading is strict: an unknown section or key, a value
-of the wrong type or out of its range is a :class:`ConfigError` that names the key, so a typo
-never silently falls back to a default. ``config/graspd.toml`` is rendered from these classes
-(``render_toml``) and a test keeps the two identical.
+Every tunable number lives here, with its unit in its name, its one-line doc and its range in
+:func:`~graspd.config.schema.opt`; a kind with a fixed set of values is a ``Literal`` (the
+loader rejects any other). ``config/graspd.toml`` is rendered from these classes.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import math
-import tomllib
-import types
-import typing
-from collections.abc import Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
+from typing import Literal
 
+from graspd.config.schema import opt
 from graspd.errors import ConfigError
-from graspd.kinematics import LinkModel
-
-
-def opt(
-    default: Any,
-    doc: str,
-    lo: float | None = None,
-    hi: float | None = None,
-    choices: tuple[str, ...] | None = None,
-) -> Any:
-    """A config field with its one-line doc and its allowed range or choices."""
-    meta = {"doc": doc, "lo": lo, "hi": hi, "choices": choices}
-    if isinstance(default, list | dict):
-        return field(default_factory=lambda: type(default)(default), metadata=meta)
-    return field(default=default, metadata=meta)
+from graspd.kinematics import HandModel, LinkModel
 
 
 @dataclass(frozen=True)
 class VisionConfig:
     """Segmentation and contour extraction."""
 
-    polarity: str = opt(
-        "auto", "object vs background: auto (border decides), dark or light objects",
-        choices=("auto", "dark", "light"))
-    threshold: str = opt(
-        "otsu", "global Otsu, adaptive (Otsu after flattening uneven light) or fixed",
-        choices=("otsu", "adaptive", "fixed"))
+    polarity: Literal["auto", "dark", "light"] = opt(
+        "auto", "object vs background: auto (border decides), dark or light objects")
+    threshold: Literal["otsu", "adaptive", "fixed"] = opt(
+        "otsu", "global Otsu, adaptive (Otsu after flattening uneven light) or fixed")
     fixed_level: int = opt(128, "grey level for threshold = fixed", 0, 255)
     adaptive_degree: int = opt(
         2, "adaptive: polynomial degree of the fitted background illumination", 1, 4)
@@ -58,10 +34,12 @@ class VisionConfig:
     min_hole_area_mm2: float = opt(10.0, "holes smaller than this are filled", 0, 1e7)
     subpixel: bool = opt(True, "refine contour points to the grey-level edge")
     max_image_px: int = opt(4096, "larger images are downscaled to this longest side", 64, 20000)
-    segmentation: str = opt(
+    max_input_mpx: float = opt(
+        25.0, "images of more megapixels are refused before decoding (decompression bombs)",
+        0.01, 1000)
+    segmentation: Literal["background", "grey"] = opt(
         "background", "background (CIELAB distance from a model of the table: lighter, darker "
-        "and coloured objects at once) or grey (one grey threshold, polarity from the border)",
-        choices=("background", "grey"))
+        "and coloured objects at once) or grey (one grey threshold, polarity from the border)")
     background_model: str = opt(
         "", "empty-table model file (graspd calibrate --background); empty = estimate the "
         "table from each frame")
@@ -72,9 +50,9 @@ class VisionConfig:
     noise_factor: float = opt(
         6.0, "an object differs from the table by this many times the frame's median delta E "
         "(or the empty-table model's per-pixel spread)", 1, 100)
-    workspace: str = opt(
+    workspace: Literal["auto", "off"] = opt(
         "auto", "auto (the largest table-coloured region that objects lie on; a configured "
-        "polygon overrides) or off (the whole frame)", choices=("auto", "off"))
+        "polygon overrides) or off (the whole frame)")
     workspace_px: list[list[float]] = opt(
         [], "workspace polygon [[x, y], ...] in image pixels (graspd calibrate --workspace)")
     workspace_mm: list[list[float]] = opt(
@@ -104,21 +82,27 @@ class CalibrationConfig:
     """Pixels to table millimetres, and the lens."""
 
     mm_per_px: float = opt(0.5, "uniform scale, millimetres per pixel", 1e-4, 1e3)
-    origin_px: list[float] = opt([0.0, 0.0], "pixel that is the table origin")
+    origin_px: list[float] = opt([0.0, 0.0], "pixel that is the table origin", lengths=(2,))
     homography: list[list[float]] = opt(
-        [], "3x3 image-to-table homography (mm); empty = use mm_per_px and origin_px")
+        [], "3x3 image-to-table homography (mm); empty = use mm_per_px and origin_px",
+        lengths=(0, 3))
     camera_matrix: list[list[float]] = opt(
         [], "lens: 3x3 intrinsics [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] (graspd calibrate with "
-        "several views); empty = no undistortion, the homography is for raw frames")
-    dist_coeffs: list[float] = opt([], "lens: OpenCV distortion coefficients k1 k2 p1 p2 [k3]")
+        "several views); empty = no undistortion, the homography is for raw frames",
+        lengths=(0, 3))
+    dist_coeffs: list[float] = opt([], "lens: OpenCV distortion coefficients k1 k2 p1 p2 [k3]",
+                                   lengths=(0, 4, 5, 8, 12, 14))
     lens_size_px: list[int] = opt(
-        [], "lens: [width, height] of the frames the lens model was fitted on")
+        [], "lens: [width, height] of the frames the lens model was fitted on", lengths=(0, 2))
 
     def validate(self) -> None:
+        if any(len(row) != 3 for row in self.homography):
+            raise ConfigError("config: calibration.homography must be 3 rows of 3 numbers, not "
+                              f"rows of {', '.join(str(len(r)) for r in self.homography)}")
         if self.camera_matrix:
-            if len(self.camera_matrix) != 3 or any(len(r) != 3 for r in self.camera_matrix):
+            if any(len(r) != 3 for r in self.camera_matrix):
                 raise ConfigError("config: calibration.camera_matrix must be 3x3")
-            if len(self.dist_coeffs) not in (4, 5, 8, 12, 14) or len(self.lens_size_px) != 2:
+            if not self.dist_coeffs or len(self.lens_size_px) != 2:
                 raise ConfigError("config: calibration.camera_matrix needs dist_coeffs (4, 5, 8, "
                                   "12 or 14 values) and lens_size_px [width, height]")
 
@@ -148,8 +132,8 @@ class PlannerConfig:
 class HandModelConfig:
     """Which gripper the planner constrains grasps to (paper section 5)."""
 
-    kind: str = opt("barrett", "hand model used to turn grasps into configurations",
-                    choices=("barrett", "parallel_jaw"))
+    kind: Literal["barrett", "parallel_jaw"] = opt(
+        "barrett", "hand model used to turn grasps into configurations")
     forces_in_cones: bool = opt(
         True, "feasible also needs every finger's push inside its contact's friction cone")
     contact_margin_mm: float = opt(
@@ -207,38 +191,79 @@ class ParallelJawConfig:
 
 
 @dataclass(frozen=True)
-class HandConfig:
-    """The hand driver: which hand, over which transport."""
+class HandSerialConfig:
+    """``[hand.serial]``: the BH8-262 on RS-232."""
 
-    model: str = opt("bh8-262", "hand protocol", choices=("bh8-262", "bh8-280"))
-    fake: bool = opt(False, "drive an in-process protocol-faithful fake instead of a device")
-    serial_port: str = opt("/dev/ttyS0", "BH8-262 serial device")
+    port: str = opt("/dev/ttyS0", "BH8-262 serial device")
     baud: int = opt(9600, "BH8-262 serial rate (the hand's saved BAUD x 100)", 600, 115200)
-    can_interface: str = opt("socketcan", "python-can interface for the BH8-280")
-    can_channel: str = opt("can0", "python-can channel for the BH8-280")
-    can_bitrate: int = opt(1000000, "CAN bit rate", 10000, 1000000)
-    host_id: int = opt(0, "CAN node id the host sends as (libbarrett 0, BHand API 6)", 0, 31)
-    exchange_timeout_s: float = opt(0.5, "deadline for one request/reply exchange", 0.001, 60)
-    init_deadline_s: float = opt(20.0, "deadline for HI (initialisation)", 0.1, 300)
-    # BH8-280 (CAN) driver
-    can_wake_time_s: float = opt(
-        1.0, "BH8-280: wait after SET STAT 2 before checking the pucks (libbarrett 1.0 s)", 0, 10)
-    can_wake_window_s: float = opt(
-        1.0, "BH8-280: after that wait, how long a puck may take to report STAT 2", 0.001, 10)
-    can_wake_spacing_s: float = opt(
-        0.01, "BH8-280: pause between SET STAT 2 to successive pucks (bus-off risk)", 0, 1)
-    can_poll_interval_s: float = opt(
-        0.025, "BH8-280: MODE polling period while waiting for a move (pyHand 25 ms)", 0.001, 1)
-    can_max_temp_c: float = opt(
-        65.0, "BH8-280: a puck hotter than this is a fault; the motors are stopped", 20, 150)
-    can_position_tolerance_deg: float = opt(
-        3.0, "BH8-280: a move ending farther than this from its target is a fault", 0.01, 45)
-    # BH8-262 (serial) driver
     resync_quiet_s: float = opt(
         0.05, "BH8-262: after a prompt, silence this long ends a resync (stray bytes)", 0.001, 5)
     baud_switch_wait_s: float = opt(
         1.0, "BH8-262: wait after PSET BAUD before the host talks at the new rate", 0, 10)
+
+
+@dataclass(frozen=True)
+class HandCanConfig:
+    """``[hand.can]``: the BH8-280 on CAN."""
+
+    interface: str = opt("socketcan", "python-can interface for the BH8-280")
+    channel: str = opt("can0", "python-can channel for the BH8-280")
+    bitrate: int = opt(1000000, "CAN bit rate", 10000, 1000000)
+    host_id: int = opt(0, "CAN node id the host sends as (libbarrett 0, BHand API 6)", 0, 31)
+    wake_time_s: float = opt(
+        1.0, "BH8-280: wait after SET STAT 2 before checking the pucks (libbarrett 1.0 s)", 0, 10)
+    wake_window_s: float = opt(
+        1.0, "BH8-280: after that wait, how long a puck may take to report STAT 2", 0.001, 10)
+    wake_spacing_s: float = opt(
+        0.01, "BH8-280: pause between SET STAT 2 to successive pucks (bus-off risk)", 0, 1)
+    poll_interval_s: float = opt(
+        0.025, "BH8-280: MODE polling period while waiting for a move (pyHand 25 ms)", 0.001, 1)
+    max_temp_c: float = opt(
+        65.0, "BH8-280: a puck hotter than this is a fault; the motors are stopped", 20, 150)
+    position_tolerance_deg: float = opt(
+        3.0, "BH8-280: a move ending farther than this from its target is a fault", 0.01, 45)
+
+
+@dataclass(frozen=True)
+class HandLinksConfig:
+    """``[hand.links]``: the finger link model (reference section 3.3; kinematics.LinkModel)."""
+
+    knuckle_mm: float = opt(50.0, "pivot to proximal joint (part of the extension)", 1, 200)
+    proximal_mm: float = opt(70.0, "proximal (inner) link length", 1, 200)
+    distal_mm: float = opt(50.0, "distal link length to the fingertip contact", 1, 200)
+    coupling: float = opt(0.3333333333, "outer angle per inner-joint angle", 0, 2)
+    offset_deg: float = opt(42.0, "outer-link angle offset (DH Phi3)", -90, 90)
+
+    def link_model(self) -> LinkModel:
+        """The finger link model these values describe."""
+        return LinkModel(self.knuckle_mm, self.proximal_mm, self.distal_mm, self.coupling,
+                         self.offset_deg)
+
+
+@dataclass(frozen=True)
+class HandSimConfig:
+    """``[hand.sim]``: the in-process fake hand (``hand.fake = true``) and its world."""
+
+    speed: float = opt(1.0, "simulated time runs this many times faster than real", 0.01, 1000)
+    object: str = opt("", "sample object under the palm (box, bar, disc, nut; empty = none)")
+    faults: str = opt("", "fault plan spec (graspd.fake.faults), empty = none")
+    echo_cr: bool = opt(True, "BH8-262 fake: echo the CR that ends a command")
+    fingertip_radius_mm: float = opt(8.0, "fake world: fingertip disc radius", 0.1, 50)
+
+
+@dataclass(frozen=True)
+class HandConfig:
+    """The hand driver: which hand, its deadlines and motion defaults; transports in tables."""
+
+    model: HandModel = opt(HandModel.BH8_262, "hand protocol")
+    fake: bool = opt(False, "drive an in-process protocol-faithful fake instead of a device")
+    exchange_timeout_s: float = opt(0.5, "deadline for one request/reply exchange", 0.001, 60)
+    init_deadline_s: float = opt(20.0, "deadline for HI (initialisation)", 0.1, 300)
     stop_timeout_s: float = opt(1.0, "deadline for the stop (T) exchange", 0.01, 30)
+    max_temp_c: float = opt(
+        65.0, "a hand at or above this (TEMP, degrees C) is a fault: checked after every step "
+        "and by the health check (both models; [hand.can] max_temp_c is the 280 driver's own)",
+        20, 150)
     # motion defaults (both models)
     preshape_deadline_s: float = opt(10.0, "deadline of a preshape move", 0.1, 300)
     close_deadline_s: float = opt(10.0, "deadline of close-until-contact", 0.1, 300)
@@ -249,40 +274,54 @@ class HandConfig:
         0.25, "contact threshold as a fraction of the gauge's full scale (262 255, 280 4095)",
         0.001, 1)
     tstop_ms: int = opt(50, "TSTOP: a stalled motor is stopped after this long", 0, 65535)
-    # finger link model (reference section 3.3; kinematics.LinkModel)
-    knuckle_mm: float = opt(50.0, "pivot to proximal joint (part of the extension)", 1, 200)
-    proximal_mm: float = opt(70.0, "proximal (inner) link length", 1, 200)
-    distal_mm: float = opt(50.0, "distal link length to the fingertip contact", 1, 200)
-    distal_coupling: float = opt(0.3333333333, "outer angle per inner-joint angle", 0, 2)
-    distal_offset_deg: float = opt(42.0, "outer-link angle offset (DH Phi3)", -90, 90)
-    # the in-process fake hand (fake = true) and `graspd fake-hand`
-    fake_speed: float = opt(1.0, "simulated time runs this many times faster than real", 0.01,
-                            1000)
-    fake_object: str = opt("", "sample object under the palm (box, bar, disc, nut; empty = none)")
-    fake_faults: str = opt("", "fault plan spec (graspd.fake.faults), empty = none")
-    fake_echo_cr: bool = opt(True, "BH8-262 fake: echo the CR that ends a command")
-    fingertip_radius_mm: float = opt(8.0, "fake world: fingertip disc radius", 0.1, 50)
+    serial: HandSerialConfig = field(default_factory=HandSerialConfig)
+    can: HandCanConfig = field(default_factory=HandCanConfig)
+    links: HandLinksConfig = field(default_factory=HandLinksConfig)
+    sim: HandSimConfig = field(default_factory=HandSimConfig)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "model", HandModel(self.model))  # TOML gives the value
 
     def link_model(self) -> LinkModel:
-        """The finger link model these values describe."""
-        return LinkModel(self.knuckle_mm, self.proximal_mm, self.distal_mm,
-                         self.distal_coupling, self.distal_offset_deg)
+        """The finger link model ``[hand.links]`` describes."""
+        return self.links.link_model()
 
     def strain_full_scale(self) -> int:
         """Full scale of the strain gauges: 8-bit on the 262, 12-bit on the 280 (ref. 1.7, 2.5)."""
-        return 255 if self.model == "bh8-262" else 4095
+        return self.model.facts.strain_full_scale
 
     def strain_threshold_counts(self) -> int:
         """``contact_strain_frac`` in raw SG counts of this hand model."""
         return max(1, round(self.contact_strain_frac * self.strain_full_scale()))
 
 
+# Keys that moved when [hand] became nested tables: a file or flag using one gets a one-line
+# error naming the new key, never a silent default.
+MOVED_KEYS = {
+    **{f"hand.{old}": f"hand.serial.{new}" for old, new in (
+        ("serial_port", "port"), ("baud", "baud"), ("resync_quiet_s", "resync_quiet_s"),
+        ("baud_switch_wait_s", "baud_switch_wait_s"))},
+    **{f"hand.{old}": f"hand.can.{new}" for old, new in (
+        ("can_interface", "interface"), ("can_channel", "channel"), ("can_bitrate", "bitrate"),
+        ("host_id", "host_id"), ("can_wake_time_s", "wake_time_s"),
+        ("can_wake_window_s", "wake_window_s"), ("can_wake_spacing_s", "wake_spacing_s"),
+        ("can_poll_interval_s", "poll_interval_s"), ("can_max_temp_c", "max_temp_c"),
+        ("can_position_tolerance_deg", "position_tolerance_deg"))},
+    **{f"hand.{old}": f"hand.links.{new}" for old, new in (
+        ("knuckle_mm", "knuckle_mm"), ("proximal_mm", "proximal_mm"), ("distal_mm", "distal_mm"),
+        ("distal_coupling", "coupling"), ("distal_offset_deg", "offset_deg"))},
+    **{f"hand.{old}": f"hand.sim.{new}" for old, new in (
+        ("fake_speed", "speed"), ("fake_object", "object"), ("fake_faults", "faults"),
+        ("fake_echo_cr", "echo_cr"), ("fingertip_radius_mm", "fingertip_radius_mm"))},
+}
+
+
 @dataclass(frozen=True)
 class CameraConfig:
     """Where frames come from."""
 
-    source: str = opt("scene", "camera (OpenCV), replay (image files) or scene (synthetic)",
-                      choices=("camera", "replay", "scene"))
+    source: Literal["camera", "replay", "scene"] = opt(
+        "scene", "camera (OpenCV), replay (image files) or scene (synthetic)")
     device: str = opt("0", "camera: an OpenCV device index, a device path or a stream URL")
     width_px: int = opt(0, "camera: requested frame width (0 = the driver's default)", 0, 16384)
     height_px: int = opt(0, "camera: requested frame height (0 = the driver's default)", 0, 16384)
@@ -304,7 +343,8 @@ class SceneConfig:
     width_px: int = opt(640, "rendered image width", 32, 8192)
     height_px: int = opt(480, "rendered image height", 32, 8192)
     place_mm: list[float] = opt(
-        [], "table point [x, y] where the sample's centroid goes; empty = the middle of the view")
+        [], "table point [x, y] where the sample's centroid goes; empty = the middle of the view",
+        lengths=(0, 2))
     rotate_deg: float = opt(0.0, "rotation of the sample about its centroid", -360, 360)
     noise_grey: float = opt(2.0, "sensor noise sigma in grey levels (0 = a clean render)", 0, 64)
     seed: int = opt(0, "noise generator seed (a given seed renders the same frames)", 0, 2**31)
@@ -314,13 +354,14 @@ class SceneConfig:
 class ArmConfig:
     """The arm that carries the hand."""
 
-    kind: str = opt("fake", "fake (moves the hand in the fake world) or external (JSON lines)",
-                    choices=("fake", "external"))
+    kind: Literal["fake", "external"] = opt(
+        "fake", "fake (moves the hand in the fake world) or external (JSON lines)")
     speed_mm_s: float = opt(250.0, "fake arm: linear palm speed", 1, 5000)
     turn_speed_deg_s: float = opt(180.0, "fake arm: wrist rotation speed", 1, 5000)
     tick_s: float = opt(0.02, "fake arm: interval between palm pose updates", 0.001, 1)
     home_mm: list[float] = opt([0.0, 0.0, 250.0],
-                               "palm pose [x, y, z] the arm starts at and retracts to")
+                               "palm pose [x, y, z] the arm starts at and retracts to",
+                               lengths=(3,))
     approach_height_mm: float = opt(
         150.0, "palm height above the table where the wrist is aligned, before descending",
         0, 2000)
@@ -359,20 +400,25 @@ class DaemonConfig:
 
     socket: str = opt("/run/graspd/graspd.sock", "control socket path (~ and $VARS expanded)")
     operator_group: str = opt(
-        "graspd", "group whose members may move the hand and write properties (uid 0 and the "
-        "daemon's own uid may too)")
-    planning: str = opt("on_demand", "plan when asked, or on every new frame while idle",
-                        choices=("on_demand", "continuous"))
-    planner_worker: str = opt(
+        "graspd-operator", "group whose members may move the hand and write properties (uid 0 "
+        "and the daemon's own uid may too); the socket's own group may only connect and read")
+    planning: Literal["on_demand", "continuous"] = opt(
+        "on_demand", "plan when asked, or on every new frame while idle")
+    planner_worker: Literal["process", "thread"] = opt(
         "process", "plan in a worker process (the event loop never waits for the GIL) or a "
-        "thread", choices=("process", "thread"))
+        "thread")
     plan_interval_s: float = opt(1.0, "continuous planning: least time between two plans",
                                  0, 3600)
     plan_max_age_s: float = opt(120.0, "execute refuses a plan older than this (0 = no limit)",
                                 0, 86400)
     require_hand_at_start: bool = opt(
         True, "exit with an error when the hand cannot be initialised at start (else FAULT)")
-    max_clients: int = opt(128, "connections beyond this are refused", 1, 10000)
+    max_clients: int = opt(128, "connections beyond this go to the estop reserve", 1, 10000)
+    estop_reserve: int = opt(
+        8, "connections beyond max_clients that may send one estop or stop", 1, 1000)
+    first_request_timeout_s: float = opt(
+        10.0, "a connection that sends no request for this long after connecting is closed",
+        0.1, 3600)
     max_line_bytes: int = opt(65536, "longest request line; longer ones close the connection",
                               256, 16777216)
     client_queue_max: int = opt(256, "outgoing messages queued per client before it is dropped",
@@ -384,8 +430,35 @@ class DaemonConfig:
                                      1, 100000)
     request_timeout_s: float = opt(60.0, "deadline of any one request (plan included)",
                                    0.1, 3600)
-    log_level: str = opt("info", "least level logged",
-                         choices=("debug", "info", "warning", "error"))
+    log_level: Literal["debug", "info", "warning", "error"] = opt("info", "least level logged")
+    hand_rate_hz: float = opt(20.0, "hand topic: readings per second while anyone subscribes "
+                                    "(fewer when the link is slower)", 0.1, 50)
+
+    def validate(self) -> None:
+        if "\0" in self.socket:
+            raise ConfigError("config: daemon.socket must not contain a NUL character")
+
+
+@dataclass(frozen=True)
+class ViewConfig:
+    """``graspd view``: the live page (a client of the control socket)."""
+
+    host: str = opt("127.0.0.1", "address the page is served on")
+    allow_remote: bool = opt(False, "allow a host other than loopback (then use a proxy with TLS)")
+    port: int = opt(8470, "TCP port of the page", 1, 65535)
+    token_file: str = opt("~/.graspd/view.token",
+                          "where the view writes the operator token for motion (mode 0640)")
+
+
+@dataclass(frozen=True)
+class MetricsConfig:
+    """``graspd metrics``: the Prometheus exporter (a client of the control socket)."""
+
+    host: str = opt("127.0.0.1", "address /metrics is served on")
+    allow_remote: bool = opt(False, "allow a host other than loopback")
+    port: int = opt(9847, "TCP port of /metrics", 1, 65535)
+    textfile: str = opt("", "also write the metrics to this .prom file (node exporter)")
+    interval_s: float = opt(15.0, "seconds between two textfile writes", 0.1, 3600)
 
 
 @dataclass(frozen=True)
@@ -404,149 +477,6 @@ class Config:
     arm: ArmConfig = field(default_factory=ArmConfig)
     executor: ExecutorConfig = field(default_factory=ExecutorConfig)
     daemon: DaemonConfig = field(default_factory=DaemonConfig)
+    view: ViewConfig = field(default_factory=ViewConfig)
+    metrics: MetricsConfig = field(default_factory=MetricsConfig)
 
-
-def _check_value(key: str, f: dataclasses.Field[Any], hint: Any, value: Any) -> Any:
-    """Type- and range-check one value; return it converted to the field's type."""
-    origin = typing.get_origin(hint)
-    if hint is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(f"config: {key} must be true or false, not {value!r}")
-    elif hint is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"config: {key} must be an integer, not {value!r}")
-    elif hint is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(f"config: {key} must be a number, not {value!r}")
-        value = float(value)
-        if not math.isfinite(value):
-            raise ConfigError(f"config: {key} must be finite, not {value!r}")
-    elif hint is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"config: {key} must be a string, not {value!r}")
-    elif origin is list:
-        if not isinstance(value, list):
-            raise ConfigError(f"config: {key} must be a list, not {value!r}")
-        (inner,) = typing.get_args(hint)
-        value = [_check_value(f"{key}[{i}]", f, inner, v) for i, v in enumerate(value)]
-    elif origin is dict:
-        if not isinstance(value, dict):
-            raise ConfigError(f"config: {key} must be a table, not {value!r}")
-    elif isinstance(hint, types.UnionType | typing._UnionGenericAlias):  # type: ignore[attr-defined]
-        # Only "X | None" is used; TOML has no null, so a present value is an X.
-        (inner,) = [a for a in typing.get_args(hint) if a is not type(None)]
-        value = _check_value(key, f, inner, value)
-    lo, hi, choices = f.metadata.get("lo"), f.metadata.get("hi"), f.metadata.get("choices")
-    if choices is not None and value not in choices:
-        raise ConfigError(f"config: {key} = {value!r} is not one of {', '.join(choices)}")
-    if isinstance(value, int | float) and not isinstance(value, bool):
-        if lo is not None and value < lo:
-            raise ConfigError(f"config: {key} = {value!r} is below its minimum {lo:g}")
-        if hi is not None and value > hi:
-            raise ConfigError(f"config: {key} = {value!r} is above its maximum {hi:g}")
-    return value
-
-
-def _build(cls: type[Any], table: Mapping[str, Any], where: str) -> Any:
-    """Build a section dataclass from a TOML table, rejecting unknown keys."""
-    hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    kwargs: dict[str, Any] = {}
-    for key, value in table.items():
-        if key not in fields:
-            raise ConfigError(f"config: unknown key {where}{key}")
-        hint = hints[key]
-        if dataclasses.is_dataclass(hint):
-            if not isinstance(value, dict):
-                raise ConfigError(f"config: [{where}{key}] must be a table")
-            kwargs[key] = _build(hint, value, f"{where}{key}.")  # type: ignore[arg-type]
-        else:
-            kwargs[key] = _check_value(f"{where}{key}", fields[key], hint, value)
-    obj = cls(**kwargs)
-    validate = getattr(obj, "validate", None)
-    if validate is not None:
-        validate()
-    return obj
-
-
-def config_from_mapping(data: Mapping[str, Any]) -> Config:
-    """Build and validate a :class:`Config` from parsed TOML."""
-    return typing.cast(Config, _build(Config, data, ""))
-
-
-def load_config(path: str | Path | None = None,
-                overrides: Mapping[str, Any] | None = None) -> Config:
-    """Load ``path`` (or the defaults when None), then apply ``{"section.key": value}`` overrides.
-
-    Overrides are what command-line flags set; they go through the same checks as the file.
-    """
-    data: dict[str, Any] = {}
-    if path is not None:
-        p = Path(path)
-        try:
-            data = tomllib.loads(p.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise ConfigError(f"config: no such file {p}") from None
-        except (OSError, UnicodeDecodeError) as err:
-            raise ConfigError(f"config: cannot read {p}: {err}") from None
-        except tomllib.TOMLDecodeError as err:
-            raise ConfigError(f"config: {p} is not valid TOML: {err}") from None
-    for dotted, value in (overrides or {}).items():
-        if value is None:
-            continue
-        *sections, key = dotted.split(".")
-        node = data
-        for s in sections:
-            node = node.setdefault(s, {})
-        node[key] = value
-    return config_from_mapping(data)
-
-
-def _toml_value(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(value, float):
-        return repr(value)
-    if isinstance(value, list):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    if isinstance(value, dict):
-        return "{" + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items()) + "}"
-    return str(value)
-
-
-def render_toml(cfg: Config | None = None) -> str:
-    """The configuration as commented TOML (what ``config/graspd.toml`` holds)."""
-    cfg = cfg or Config()
-    lines = ["# graspd configuration: every key, its default and its meaning.",
-             "# Generated by `python -m graspd.config`; loading rejects unknown keys.", ""]
-
-    def emit(obj: Any, name: str) -> None:
-        lines.append(f"[{name}]")
-        nested = []
-        for f in dataclasses.fields(obj):
-            value = getattr(obj, f.name)
-            if dataclasses.is_dataclass(value):
-                nested.append((value, f"{name}.{f.name}"))
-                continue
-            doc = f.metadata.get("doc", "")
-            rng = ""
-            if f.metadata.get("choices"):
-                rng = f" ({' | '.join(f.metadata['choices'])})"
-            elif f.metadata.get("lo") is not None or f.metadata.get("hi") is not None:
-                lo, hi = f.metadata.get("lo"), f.metadata.get("hi")
-                rng = f" [{'' if lo is None else f'{lo:g}'}..{'' if hi is None else f'{hi:g}'}]"
-            lines.append(f"# {doc}{rng}")
-            lines.append(f"{f.name} = {_toml_value(value)}")
-        lines.append("")
-        for value, sub in nested:
-            emit(value, sub)
-
-    for f in dataclasses.fields(cfg):
-        emit(getattr(cfg, f.name), f.name)
-    return "\n".join(lines)
-
-
-if __name__ == "__main__":
-    print(render_toml(), end="")
