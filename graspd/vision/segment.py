@@ -330,24 +330,25 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
             np.asarray(cv2.resize(frame, (w2, h2), interpolation=cv2.INTER_AREA), np.uint8))
     ws_half = (None if ws_mask is None else np.asarray(
         cv2.resize(ws_mask, (w2, h2), interpolation=cv2.INTER_NEAREST), np.uint8))
+    full_mean: Callable[[tuple[slice, slice]], NDArray[np.float32]]
     if ref is not None:
         model = ref.reduced(w2, h2)
         gain = exposure_gain(half, model, ws_half)
         model = with_gain(model, gain)
 
-        def full_mean(win: tuple[slice, slice]) -> NDArray[np.float32]:
+        def ref_mean(win: tuple[slice, slice]) -> NDArray[np.float32]:
             assert ref is not None
             return np.asarray(ref.mean[win] * np.float32(gain), np.float32)
+
+        full_mean = ref_mean
     else:
         assert table is not None and grid is not None
-        model, mean_full = table.model(w2, h2, w, h)
-
-        def full_mean(win: tuple[slice, slice]) -> NDArray[np.float32]:
-            return np.asarray(mean_full[win])
+        model, full_mean = table.model(w2, h2, w, h)
     if half_px == 1 and vcfg.blur_px > 0:
         half = np.asarray(cv2.GaussianBlur(half, (0, 0), vcfg.blur_px), np.uint8)
     # Delta E on 8-bit Lab (grey: 8-bit L* by table look-up, in units of L* / 2.55).
-    de: NDArray[Any] = delta_e8(lab8(half), model.lab8)
+    half8 = lab8(half)
+    de: NDArray[Any] = delta_e8(half8, model.lab8)
     unit = L8_PER_L if half.ndim == 2 else 1.0
     if model.spread_de is not None:
         limit = np.maximum(np.float32(vcfg.min_delta_e),
@@ -361,24 +362,40 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
                               np.uint8)
     if ws_half is not None:
         material = np.asarray(cv2.bitwise_and(material, ws_half), np.uint8)
-    shadows = (_shadows(half, model, material, vcfg, half_px) if material.any() else None)
+    shadows = (_shadows(half, half8, model, material, vcfg, half_px) if material.any()
+               else None)
     if shadows is not None:
         material = np.asarray(cv2.bitwise_and(material, cv2.bitwise_not(shadows)), np.uint8)
-        shaded = _shaded(model.mean, half, shadows, material)
-        changed: NDArray[Any] = np.asarray(shaded != model.mean)
+        shaded, (sy, sx) = _shaded(model.mean, half, shadows, material)
+        changed: NDArray[Any] = np.asarray(shaded[sy, sx] != model.mean[sy, sx])
         if changed.ndim == 3:
             changed = np.asarray(changed.any(axis=2))
+        # The shaded model at full size, only over the window the shadows changed (when
+        # the half size is exact; else over the whole frame).
+        if (w2 * half_px, h2 * half_px) != (w, h):
+            sy, sx = slice(0, h2), slice(0, w2)
+            changed = np.asarray(shaded != model.mean)
+            changed = np.asarray(changed.any(axis=2)) if changed.ndim == 3 else changed
+            shaded_full = surface(shaded, w, h)
+            near_full = cv2.resize(changed.astype(np.uint8), (w, h),
+                                   interpolation=cv2.INTER_NEAREST) > 0
+        else:
+            fy = slice(sy.start * half_px, sy.stop * half_px)
+            fx = slice(sx.start * half_px, sx.stop * half_px)
+            shaded_full = np.zeros((h, w, *shaded.shape[2:]), np.float32)
+            shaded_full[fy, fx] = _upsampled(shaded, sy, sx, half_px)
+            near_full = np.zeros((h, w), bool)
+            near_full[fy, fx] = np.repeat(np.repeat(changed, half_px, 0), half_px, 1)
         model = Background(shaded, model.spread_de, model.source)
-        shaded_full = surface(shaded, w, h)
-        near_full = cv2.resize(changed.astype(np.uint8), (w, h),
-                               interpolation=cv2.INTER_NEAREST) > 0
         unshaded = full_mean
 
-        def full_mean(win: tuple[slice, slice]) -> NDArray[np.float32]:
+        def shaded_mean(win: tuple[slice, slice]) -> NDArray[np.float32]:
             m = np.array(unshaded(win))
             sel = near_full[win]
             m[sel] = shaded_full[win][sel]
             return m
+
+        full_mean = shaded_mean
     edge = None
     if ws_mask is not None:
         edge = np.asarray(cv2.bitwise_and(ws_mask, cv2.bitwise_not(
@@ -408,16 +425,18 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
         # Its contrast: the mean signal of its interior on the half-size frame.
         win2 = (slice(y, y + bh), slice(x, x + bw))
         mine2 = labels_half[win2] == k
-        s2 = _distance(half[win2], model.mean[win2])
         inside = mine2 & (interior[win2] > 0)
         if not inside.any():
             inside = mine2
-        levels[k] = 0.5 * float(s2[inside].mean())
-        colour_k = half[win2][inside].reshape(-1, 3 if colour else 1).mean(axis=0)
+        # On the region's own pixels only (a thin ring has a large bounding box).
+        in_px, in_mean = half[win2][inside], model.mean[win2][inside]
+        levels[k] = 0.5 * float(_distance(in_px[None], in_mean[None]).mean())
+        colour_k = in_px.reshape(-1, 3 if colour else 1).mean(axis=0)
         object_grey[k] = float(_grey(colour_k.reshape(1, 1, -1).astype(np.float32)).ravel()[0]
                                if colour else colour_k[0])
-        shade = _grey(half[win2]).astype(np.float32) - _grey(model.mean[win2])
-        n_dark, n_all = int(np.count_nonzero((shade < 0) & mine2)), int(np.count_nonzero(mine2))
+        shade = (_grey(half[win2][mine2][None]).astype(np.float32)
+                 - _grey(model.mean[win2][mine2][None]))
+        n_dark, n_all = int(np.count_nonzero(shade < 0)), int(np.count_nonzero(mine2))
         darker += n_dark
         total += n_all
         dark_region[k] = 2 * n_dark >= n_all
@@ -435,11 +454,24 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
         mean_win = full_mean(win)
         # Material: nearer the object's own colour than the table's at that pixel (for a
         # uniform table, beyond half the object's contrast; on a patterned one, per pixel).
-        if colour:
+        # A sparse region (a thin ring along the workspace's edge has the whole workspace
+        # for its box) is cut on its nearby pixels only; the signal is then kept where the
+        # edge refinement can sample it (SIGNAL_REACH_PX of those pixels).
+        sparse = colour and 4 * int(np.count_nonzero(near)) < near.size
+        if sparse:
+            reach = cv2.dilate(near, np.ones((2 * SIGNAL_REACH_PX + 1,) * 2, np.uint8)) > 0
+            ny, nx = np.nonzero(near)
+            b_px = np.asarray(blurred, np.uint8)[ny, nx][None]
+            m_px = mean_win[ny, nx][None]
+            obj_px = np.broadcast_to(colour_k.astype(np.float32), b_px.shape)
+            above = np.zeros(near.shape, np.uint8)
+            above[ny, nx] = np.where(_distance(b_px, m_px)[0] > _distance(b_px, obj_px)[0],
+                                     np.uint8(255), np.uint8(0))
+        elif colour:
             b = np.asarray(blurred, np.uint8)
             obj = np.broadcast_to(colour_k.astype(np.float32), b.shape)
-            above: NDArray[Any] = ((_distance(b, mean_win) > _distance(b, obj)).view(np.uint8)
-                                   * np.uint8(255))
+            above = ((_distance(b, mean_win) > _distance(b, obj)).view(np.uint8)
+                     * np.uint8(255))
         else:
             mid = (mean_win + np.float32(object_grey[k])) * np.float32(0.5)
             side = (blurred < mid) if dark_region[k] else (blurred > mid)
@@ -457,7 +489,12 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
                              f"neck {2 * radius * cal.mm_per_px:.1f} mm wide without a seam); "
                              "not split")
         mask[win] |= cut
-        if colour:
+        if sparse:
+            ry, rx = np.nonzero(reach)
+            sig = signal[win]
+            sig[ry, rx] = np.maximum(sig[ry, rx], _distance(frame[win][ry, rx][None],
+                                                            mean_win[ry, rx][None])[0])
+        elif colour:
             signal[win] = cv2.max(signal[win], _distance(frame[win], mean_win))
     if vcfg.open_px > 0:
         r = vcfg.open_px
@@ -491,13 +528,35 @@ class _Table:
     grid: NDArray[np.float32]  # the surface on the small copy's grid
     check: tuple[NDArray[np.intp], NDArray[np.float32], float]  # samples, values, median
     rest: tuple[NDArray[np.intp], NDArray[np.float32]]  # the other pixels and their values
-    sized: dict[tuple[int, int, int, int], tuple[Background, NDArray[np.float32]]]
+    sized: dict[tuple[int, int, int, int], tuple[Background, NDArray[np.float32] | None]]
 
-    def model(self, w2: int, h2: int, w: int, h: int) -> tuple[Background, NDArray[np.float32]]:
-        """The half-size model and the full-size surface, made once."""
+    def model(self, w2: int, h2: int, w: int, h: int
+              ) -> tuple[Background, Callable[[tuple[slice, slice]], NDArray[np.float32]]]:
+        """The half-size model, made once, and the full-size surface in a window: made for
+        the window alone when the frame is a whole multiple of the grid (the usual case),
+        else once for the whole frame."""
         if (w2, h2, w, h) not in self.sized:
-            self.sized[(w2, h2, w, h)] = (from_frame(self.grid, w2, h2), surface(self.grid, w, h))
-        return self.sized[(w2, h2, w, h)]
+            self.sized[(w2, h2, w, h)] = (from_frame(self.grid, w2, h2), None)
+        model, full = self.sized[(w2, h2, w, h)]
+        gh, gw = self.grid.shape[:2]
+        f = w // gw
+        if f >= 1 and (gw * f, gh * f) == (w, h):
+            grid = self.grid
+
+            def window(win: tuple[slice, slice]) -> NDArray[np.float32]:
+                ys, xs = win
+                gy, gx = slice(ys.start // f, -(-ys.stop // f)), slice(xs.start // f,
+                                                                      -(-xs.stop // f))
+                up = _upsampled(grid, gy, gx, f)
+                oy, ox = ys.start - gy.start * f, xs.start - gx.start * f
+                return up[oy:oy + ys.stop - ys.start, ox:ox + xs.stop - xs.start]
+
+            return model, window
+        if full is None:
+            full = surface(self.grid, w, h)
+            self.sized[(w2, h2, w, h)] = (model, full)
+        whole = full
+        return model, lambda win: np.asarray(whole[win])
 
 
 class _TableCache:
@@ -551,6 +610,7 @@ class _TableCache:
         return table
 
 
+SIGNAL_REACH_PX = 5  # > how far edge refinement samples from a cut pixel (contours.SEARCH_PX + 1)
 TABLE_DRIFT_GREY = 2.0  # the table estimate is refitted when its fit worsens by this much
 TABLE_CHECK_SAMPLES = 600  # table pixels of the small copy compared with the kept estimate
 _TABLES = _TableCache()
@@ -563,18 +623,20 @@ def _grey(a: NDArray[Any]) -> NDArray[Any]:
     return np.asarray(cv2.cvtColor(np.ascontiguousarray(a), cv2.COLOR_BGR2GRAY))
 
 
-def _shadows(frame: NDArray[np.uint8], model: Background, material: Grey,
-             vcfg: VisionConfig, px_size: int) -> Grey | None:
+def _shadows(frame: NDArray[np.uint8], frame8: NDArray[np.uint8], model: Background,
+             material: Grey, vcfg: VisionConfig, px_size: int) -> Grey | None:
     """Shadow pixels of ``material`` (graspd.vision.shadows), looked for only where a
     candidate body thicker than an edge rim shows (light ratio bounds by 8-bit L* look-up
-    tables); ``px_size``: full-frame pixels per pixel of ``frame``. The bodies are looked for
-    on every other pixel first: most frames have none, and then that is all it costs."""
+    tables); ``frame8``: :func:`lab8` of ``frame``; ``px_size``: full-frame pixels per pixel
+    of ``frame``. The bodies are looked for on every other pixel first: most frames have
+    none, and then that is all it costs."""
     sub = (slice(None, None, 2), slice(None, None, 2))
-    if _candidate_core(frame[sub], model.mean[sub], material[sub], vcfg, 3) is None:
+    table8 = model.lab8
+    if _candidate_core(frame8[sub], table8[sub], material[sub], vcfg, 3) is None:
         return None
     # Thick bodies only (5 px here, 10 at full size): thin features of sharp objects (rims,
     # spikes) blend to shadow-like greys at half size.
-    core = _candidate_core(frame, model.mean, material, vcfg, 5)
+    core = _candidate_core(frame8, table8, material, vcfg, 5)
     if core is None:
         return None
     ys, xs = np.nonzero(core)
@@ -584,7 +646,7 @@ def _shadows(frame: NDArray[np.uint8], model: Background, material: Grey,
     pad = 8
     win = (slice(max(0, int(ys.min()) - pad), min(h, int(ys.max()) + pad)),
            slice(max(0, int(xs.min()) - pad), min(w, int(xs.max()) + pad)))
-    found = shadow_mask(lab(frame[win]), model.lab[win], material[win], vcfg, px_size)
+    found = shadow_mask(lab(frame[win]), lab(model.mean[win]), material[win], vcfg, px_size)
     if found is None:
         return None
     out = np.zeros_like(material)
@@ -592,20 +654,22 @@ def _shadows(frame: NDArray[np.uint8], model: Background, material: Grey,
     return out
 
 
-def _candidate_core(frame: NDArray[Any], mean: NDArray[Any], material: NDArray[Any],
+def _candidate_core(f8: NDArray[np.uint8], b8: NDArray[np.uint8], material: NDArray[Any],
                     vcfg: VisionConfig, size_px: int) -> Grey | None:
-    """Material whose light ratio to the table could be a shadow's, eroded by ``size_px``."""
-    f8, b8 = lab8(np.ascontiguousarray(frame)), lab8(np.ascontiguousarray(mean))
+    """Material whose light ratio to the table could be a shadow's, eroded by ``size_px``;
+    ``f8``, ``b8``: the 8-bit Lab (:func:`lab8`) of the frame and of the table."""
     l8f = f8 if f8.ndim == 2 else np.ascontiguousarray(f8[:, :, 0])
     l8b = b8 if b8.ndim == 2 else np.ascontiguousarray(b8[:, :, 0])
     lo, hi = _ratio_tables(vcfg.shadow_min_ratio)
     cand = cv2.bitwise_and(cv2.compare(l8f, cv2.LUT(l8b, lo), cv2.CMP_GE),
                            cv2.compare(l8f, cv2.LUT(l8b, hi), cv2.CMP_LE))
     cand = cv2.bitwise_and(cand, np.ascontiguousarray(material))
-    if f8.ndim == 3 and cand.any():  # and the table's chromaticity
-        dc = chroma8(f8) - chroma8(b8)
-        same = (dc[:, :, 0] ** 2 + dc[:, :, 1] ** 2) <= np.float32(vcfg.shadow_chroma_tol**2)
-        cand = np.where(same, cand, np.uint8(0)).astype(np.uint8)
+    if f8.ndim == 3:  # and the table's chromaticity, on the candidates only
+        ys, xs = np.nonzero(cand)
+        if ys.size:
+            dc = chroma8(f8[ys, xs][None]) - chroma8(b8[ys, xs][None])
+            far = (dc[0, :, 0] ** 2 + dc[0, :, 1] ** 2) > np.float32(vcfg.shadow_chroma_tol**2)
+            cand[ys[far], xs[far]] = 0
     core = cv2.erode(cand, np.ones((size_px, size_px), np.uint8))
     return np.asarray(core, np.uint8) if core.any() else None
 
@@ -664,26 +728,59 @@ def _median_table_de(de: NDArray[np.float32], table_small: Grey | None) -> float
 
 def _distance(frame: NDArray[np.uint8], mean: NDArray[np.float32]) -> NDArray[np.float32]:
     """|frame - mean| per pixel, the norm over colour channels (linear in edge coverage)."""
-    d = cv2.absdiff(frame.astype(np.float32), mean)
-    if d.ndim == 2:
-        return np.asarray(d)
-    return np.asarray(cv2.sqrt(cv2.transform(d * d, np.ones((1, 3), np.float32))), np.float32)
+    d = cv2.subtract(frame, mean, dtype=cv2.CV_32F)
+    if frame.ndim == 2:
+        return np.asarray(np.abs(d), np.float32)
+    return np.asarray(cv2.sqrt(cv2.transform(cv2.multiply(d, d), _ONES3)), np.float32)
+
+
+_ONES3 = np.ones((1, 3), np.float32)
 
 
 def _shaded(mean: NDArray[np.float32], blurred: NDArray[np.uint8], shadows: Grey,
-            material: Grey) -> NDArray[np.float32]:
+            material: Grey) -> tuple[NDArray[np.float32], tuple[slice, slice]]:
     """The table model with the shadows' own (blurred) values in them, carried a few pixels
     into neighbouring objects by normalised convolution, so an object's edge against its
-    shadow is measured against the shadow."""
-    eff = mean.copy()
-    sh = shadows > 0
-    eff[sh] = blurred[sh]
-    weight = (material == 0).astype(np.float32)
+    shadow is measured against the shadow; and the window outside which it is unchanged.
+    The work is done in the shadows' bounding box grown by the reach of the dilation and
+    the blur (``SHADE_PAD_PX``), where every changed pixel lies."""
+    ys, xs = np.nonzero(shadows)
+    h, w = shadows.shape
+    win = (slice(max(0, int(ys.min()) - SHADE_PAD_PX), min(h, int(ys.max()) + SHADE_PAD_PX + 1)),
+           slice(max(0, int(xs.min()) - SHADE_PAD_PX), min(w, int(xs.max()) + SHADE_PAD_PX + 1)))
+    out = mean.copy()
+    eff = out[win]
+    sh = shadows[win] > 0
+    eff[sh] = blurred[win][sh]
+    weight = (material[win] == 0).astype(np.float32)
     wgt = weight if eff.ndim == 2 else weight[:, :, None]
     num = cv2.GaussianBlur(eff * wgt, (0, 0), 4.0)
     den = cv2.GaussianBlur(weight, (0, 0), 4.0)
-    near = (material > 0) & (cv2.dilate(shadows, np.ones((15, 15), np.uint8)) > 0) & (den > 0.05)
+    near = ((material[win] > 0) & (cv2.dilate(shadows[win], np.ones((15, 15), np.uint8)) > 0)
+            & (den > 0.05))
     d = den if eff.ndim == 2 else den[:, :, None]
     filled = num / np.maximum(d, np.float32(1e-6))
     eff[near] = filled[near]
-    return np.asarray(eff, np.float32)
+    return np.asarray(out, np.float32), win
+
+
+SHADE_PAD_PX = 7 + 4 * 4 + 2  # the 15 px dilation's reach, the blur's 4 sigma, a margin
+
+
+def _upsampled(grid: NDArray[np.float32], sy: slice, sx: slice, factor: int
+               ) -> NDArray[np.float32]:
+    """``surface`` of ``grid`` (the whole frame's, ``factor`` times larger) cut to the window
+    ``(sy, sx)`` of the grid: the same values as cutting the full-size surface, for the work
+    of the window. An integer factor keeps the pixel grids aligned, and one grid pixel of
+    context each side keeps the bilinear weights at the window's edges."""
+    if factor == 1:
+        return np.asarray(grid[sy, sx])
+    gh, gw = grid.shape[:2]
+    cy0, cy1 = max(0, sy.start - 1), min(gh, sy.stop + 1)
+    cx0, cx1 = max(0, sx.start - 1), min(gw, sx.stop + 1)
+    crop = np.ascontiguousarray(grid[cy0:cy1, cx0:cx1])
+    big = cv2.resize(crop, ((cx1 - cx0) * factor, (cy1 - cy0) * factor),
+                     interpolation=cv2.INTER_LINEAR)
+    oy, ox = (sy.start - cy0) * factor, (sx.start - cx0) * factor
+    return np.asarray(big[oy:oy + (sy.stop - sy.start) * factor,
+                          ox:ox + (sx.stop - sx.start) * factor], np.float32)
