@@ -72,6 +72,10 @@ def is_grey(image: NDArray[Any]) -> bool:
     """Whether a frame carries no colour: one channel, or three equal ones."""
     if image.ndim == 2:
         return True
+    sparse = image[::7, ::7]  # a colour frame usually shows it here already: no full pass
+    if not (np.array_equal(sparse[:, :, 0], sparse[:, :, 1])
+            and np.array_equal(sparse[:, :, 1], sparse[:, :, 2])):
+        return False
     return bool(np.array_equal(image[:, :, 0], image[:, :, 1])
                 and np.array_equal(image[:, :, 1], image[:, :, 2]))
 

@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 from graspd.calibration import Calibration
 from graspd.errors import InputError
 from graspd.vision import header
+from graspd.vision.colour import is_grey
 
 Grey = NDArray[np.uint8]
 
@@ -100,8 +101,7 @@ def colour_of(decoded: NDArray[np.generic], width: int, height: int, what: str =
     if decoded.ndim != 3 or decoded.shape[2] < 3:
         return None
     bgr = to_bgr(decoded, what=what)
-    if (np.array_equal(bgr[:, :, 0], bgr[:, :, 1])
-            and np.array_equal(bgr[:, :, 1], bgr[:, :, 2])):
+    if is_grey(bgr):
         return None
     if bgr.shape[:2] != (height, width):
         bgr = np.asarray(cv2.resize(bgr, (width, height), interpolation=cv2.INTER_AREA),

@@ -639,13 +639,11 @@ def _shadows(frame: NDArray[np.uint8], frame8: NDArray[np.uint8], model: Backgro
     core = _candidate_core(frame8, table8, material, vcfg, 5)
     if core is None:
         return None
-    ys, xs = np.nonzero(core)
-    if ys.size == 0:
-        return None
+    x, y, bw, bh = cv2.boundingRect(core)  # core is not empty (_candidate_core)
     h, w = material.shape
     pad = 8
-    win = (slice(max(0, int(ys.min()) - pad), min(h, int(ys.max()) + pad)),
-           slice(max(0, int(xs.min()) - pad), min(w, int(xs.max()) + pad)))
+    win = (slice(max(0, y - pad), min(h, y + bh - 1 + pad)),
+           slice(max(0, x - pad), min(w, x + bw - 1 + pad)))
     found = shadow_mask(lab(frame[win]), lab(model.mean[win]), material[win], vcfg, px_size)
     if found is None:
         return None
@@ -744,10 +742,10 @@ def _shaded(mean: NDArray[np.float32], blurred: NDArray[np.uint8], shadows: Grey
     shadow is measured against the shadow; and the window outside which it is unchanged.
     The work is done in the shadows' bounding box grown by the reach of the dilation and
     the blur (``SHADE_PAD_PX``), where every changed pixel lies."""
-    ys, xs = np.nonzero(shadows)
+    x, y, bw, bh = cv2.boundingRect(shadows)
     h, w = shadows.shape
-    win = (slice(max(0, int(ys.min()) - SHADE_PAD_PX), min(h, int(ys.max()) + SHADE_PAD_PX + 1)),
-           slice(max(0, int(xs.min()) - SHADE_PAD_PX), min(w, int(xs.max()) + SHADE_PAD_PX + 1)))
+    win = (slice(max(0, y - SHADE_PAD_PX), min(h, y + bh + SHADE_PAD_PX)),
+           slice(max(0, x - SHADE_PAD_PX), min(w, x + bw + SHADE_PAD_PX)))
     out = mean.copy()
     eff = out[win]
     sh = shadows[win] > 0
