@@ -205,7 +205,8 @@ def test_change_detection_against_an_empty_table_model(tmp_path: Path) -> None:
     assert load_reference(path) is load_reference(path)  # read once
     empty = find_objects(_compose(base * 0.97, light, [], seed=7), vcfg, CAL)
     assert empty.objects == []
-    # The daemon's frames are grey: a colour model is compared in its grey.
+    # Grey frames (a grey camera, or sources for the grey method): a colour model is compared
+    # in its grey.
     _score(find_objects(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY), vcfg, CAL),
            [r for r, _ in objs])
     # A model of another size is said, not used.
