@@ -102,15 +102,17 @@ def write_annotated(path: str | Path, image: NDArray[np.generic], plan: Plan, *,
     return p
 
 
-def write_image(p: Path, canvas: Image) -> None:
+def write_image(p: Path, canvas: Image, who: str = "annotate") -> None:
+    """Encode ``canvas`` by the extension of ``p`` and write it atomically; a failure is a
+    one-line :class:`InputError` starting with ``who``."""
     try:
         ok, data = cv2.imencode(p.suffix or ".png", canvas)
     except cv2.error:
         ok = False
     if not ok:
-        raise InputError(f"annotate: cannot encode an image as {p.suffix or '(no extension)'}"
+        raise InputError(f"{who}: cannot encode an image as {p.suffix or '(no extension)'}"
                          f" for {p}; use .png or .jpg")
-    write_atomic(p, data.tobytes(), "annotate")
+    write_atomic(p, data.tobytes(), who)
 
 
 def to_bgr(image: NDArray[np.generic]) -> Image:

@@ -7,7 +7,13 @@ and a slow consumer never builds a backlog. A source that delivers nothing for
 raised) is reported through :attr:`FrameSource.fault` and :meth:`FrameSource.wait_frame`
 raises :class:`CameraError` after at most that long: a fault, never a hang.
 
-Frames are grey uint8 (``graspd.vision.io.to_grey``), which is what planning takes.
+Frames are grey uint8 (``graspd.vision.io.to_grey``) or, for a source built with ``colour``
+(the background segmentation, which separates a coloured object from a table of its own grey),
+BGR uint8 when the camera or file has colour; either is what planning takes. Only the latest
+frame is kept, so memory stays bounded either way. A source built with an ``undistort``
+(graspd.drivers.factory, from ``calibration.camera_matrix``) undistorts every frame before it
+is published, through one remap table per frame size computed on the first frame
+(graspd.vision.lens).
 """
 
 from __future__ import annotations
@@ -29,20 +35,22 @@ from numpy.typing import NDArray
 from graspd import logs
 from graspd.errors import CameraError, GraspdError, InputError, SourceEnded
 from graspd.vision.header import MAX_INPUT_MPX
-from graspd.vision.io import read_image, to_grey
+from graspd.vision.io import colour_of, limit_size, read_image, to_grey
+from graspd.vision.lens import Undistorter
 
 log = logs.get("frames")
 
 Grey = NDArray[np.uint8]
+Pixels = NDArray[np.uint8]  # (H, W) grey or (H, W, 3) BGR
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm")
 
 
 @dataclass(frozen=True)
 class Frame:
-    """One grey frame with its sequence number and capture times."""
+    """One frame (grey, or BGR) with its sequence number and capture times."""
 
     id: int
-    image: Grey
+    image: Pixels
     time: float  # time.monotonic() at capture
     wall_time: float  # time.time() at capture
     origin: str  # what produced it: camera device, replay file, scene sample
@@ -69,7 +77,7 @@ class Grabber(Protocol):
     def open(self) -> None:
         """Acquire the device (may block)."""
 
-    def grab(self) -> tuple[Grey, str] | None:
+    def grab(self) -> tuple[Pixels, str] | None:
         """One frame and its origin, None for "nothing this time", SourceEnded when finished."""
         ...
 
@@ -81,8 +89,9 @@ class FrameSource:
     """A grabber in a thread, its latest frame, and its fault state."""
 
     def __init__(self, grabber: Grabber, *, rate_hz: float, frame_timeout_s: float,
-                 retry_s: float = 0.05) -> None:
+                 retry_s: float = 0.05, undistort: Undistorter | None = None) -> None:
         self.grabber = grabber
+        self.undistort = undistort
         self.rate_hz = rate_hz
         self.frame_timeout_s = frame_timeout_s
         self.retry_s = retry_s
@@ -206,7 +215,9 @@ class FrameSource:
             except (GraspdError, OSError) as err:
                 log.warning("close_failed", source=self.name, error=str(err))
 
-    def _publish(self, image: Grey, origin: str) -> None:
+    def _publish(self, image: Pixels, origin: str) -> None:
+        if self.undistort is not None:
+            image = self.undistort(image)
         frame = Frame(next(self._ids), image, time.monotonic(), time.time(), origin)
         with self._lock:
             self._latest = frame
@@ -240,8 +251,9 @@ class CameraGrabber(Grabber):
 
     def __init__(self, device: str, width_px: int = 0, height_px: int = 0,
                  auto_exposure: bool = True, exposure: float = 0.0,
-                 max_image_px: int = 4096) -> None:
+                 max_image_px: int = 4096, colour: bool = False) -> None:
         self.device = device
+        self.colour = colour
         self.width_px, self.height_px = width_px, height_px
         self.auto_exposure, self.exposure = auto_exposure, exposure
         self.max_image_px = max_image_px
@@ -266,14 +278,18 @@ class CameraGrabber(Grabber):
             cap.set(cv2.CAP_PROP_EXPOSURE, self.exposure)
         self._cap = cap
 
-    def grab(self) -> tuple[Grey, str] | None:
+    def grab(self) -> tuple[Pixels, str] | None:
         ok, image = self._cap.read()
         if not ok or image is None:
             return None
-        grey = to_grey(image, what=f"camera {self.device}")
+        what = f"camera {self.device}"
+        grey = to_grey(image, what=what)
         if max(grey.shape) > self.max_image_px:
-            from graspd.vision.io import limit_size
             grey = limit_size(grey, self.max_image_px).grey
+        if self.colour:
+            bgr = colour_of(image, grey.shape[1], grey.shape[0], what=what)
+            if bgr is not None:
+                return bgr, self.name
         return grey, self.name
 
     def close(self) -> None:
@@ -296,7 +312,9 @@ class ReplayGrabber(Grabber):
     """Image files in name order, looping (or ending) after the last."""
 
     def __init__(self, files: Sequence[Path], loop: bool = True, max_image_px: int = 4096,
-                 name: str = "replay", max_input_mpx: float = MAX_INPUT_MPX) -> None:
+                 name: str = "replay", max_input_mpx: float = MAX_INPUT_MPX,
+                 colour: bool = False) -> None:
+        self.colour = colour
         if not files:
             raise CameraError(f"{name}: no image files to replay")
         self.files = list(files)
@@ -308,15 +326,16 @@ class ReplayGrabber(Grabber):
 
     @classmethod
     def from_spec(cls, spec: str, loop: bool = True, max_image_px: int = 4096,
-                  max_input_mpx: float = MAX_INPUT_MPX) -> ReplayGrabber:
+                  max_input_mpx: float = MAX_INPUT_MPX, colour: bool = False) -> ReplayGrabber:
         if not spec:
             raise CameraError("replay: camera.replay is empty (a directory or a glob of images)")
         files = replay_files(spec)
         if not files:
             raise CameraError(f"replay: no image files match {spec!r}")
-        return cls(files, loop, max_image_px, name=f"replay {spec}", max_input_mpx=max_input_mpx)
+        return cls(files, loop, max_image_px, name=f"replay {spec}", max_input_mpx=max_input_mpx,
+                   colour=colour)
 
-    def grab(self) -> tuple[Grey, str] | None:
+    def grab(self) -> tuple[Pixels, str] | None:
         if self._next >= len(self.files):
             if not self.loop:
                 raise SourceEnded(f"{self.name}: ended after {len(self.files)} images")
@@ -324,7 +343,7 @@ class ReplayGrabber(Grabber):
         path = self.files[self._next]
         self._next += 1
         try:
-            img = read_image(path, self.max_image_px, self.max_input_mpx)
+            img = read_image(path, self.max_image_px, self.max_input_mpx, colour=self.colour)
         except InputError as err:
             raise CameraError(str(err)) from err
-        return img.grey, str(path)
+        return img.pixels, str(path)

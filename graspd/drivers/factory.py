@@ -43,6 +43,7 @@ from graspd.fake.scene import build_world, scene_grabber
 from graspd.fake.world import HandGeometry, World, sample_object
 from graspd.kinematics import HandModel
 from graspd.samples import Sample
+from graspd.vision.lens import Lens, Undistorter
 
 
 def needs_world(cfg: Config) -> bool:
@@ -144,17 +145,26 @@ def make_arm(cfg: ArmConfig, world: World | None) -> Arm:
 
 def make_frames(cfg: Config, cal: Calibration, world: World | None,
                 sample: Sample | None) -> FrameSource:
-    """The configured frame source: a camera, a replay, or the synthetic scene over ``world``."""
+    """The configured frame source: a camera, a replay, or the synthetic scene over ``world``.
+
+    A camera's or replay's frames keep their colour (BGR) for the background segmentation
+    (``vision.segmentation = "background"``), grey for the grey method. With a lens model in
+    ``cfg.calibration`` a camera's or replay's frames are undistorted
+    (one remap table per frame size, built on the first frame); the scene is rendered through
+    the homography alone, so it has no lens to undo."""
     cam, max_px = cfg.camera, cfg.vision.max_image_px
+    colour = cfg.vision.segmentation == "background"  # the grey method takes grey frames
     grabber: Grabber
     if cam.source == "camera":
         grabber = CameraGrabber(cam.device, cam.width_px, cam.height_px, cam.auto_exposure,
-                                cam.exposure, max_px)
+                                cam.exposure, max_px, colour)
     elif cam.source == "replay":
         grabber = ReplayGrabber.from_spec(cam.replay, cam.replay_loop, max_px,
-                                          cfg.vision.max_input_mpx)
+                                          cfg.vision.max_input_mpx, colour)
     elif world is None or sample is None:
         raise CameraError("scene: the synthetic scene needs the fake world and its sample")
     else:
         grabber = scene_grabber(world, sample, cfg.scene, cal)
-    return FrameSource(grabber, rate_hz=cam.rate_hz, frame_timeout_s=cam.frame_timeout_s)
+    lens = Lens.from_config(cfg.calibration) if cam.source != "scene" else None
+    return FrameSource(grabber, rate_hz=cam.rate_hz, frame_timeout_s=cam.frame_timeout_s,
+                       undistort=Undistorter(lens) if lens is not None else None)

@@ -16,6 +16,8 @@ Segmentation works on a single grey channel, so the conversion happens here, onc
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -27,6 +29,7 @@ from numpy.typing import NDArray
 from graspd.calibration import Calibration
 from graspd.errors import InputError
 from graspd.vision import header
+from graspd.vision.colour import is_grey
 
 Grey = NDArray[np.uint8]
 
@@ -40,6 +43,19 @@ class LoadedImage:
     original_size: tuple[int, int]  # (width, height) before any downscaling
     scale: tuple[float, float] = (1.0, 1.0)  # (sx, sy): new pixels per original pixel
     notes: tuple[str, ...] = ()
+    colour: NDArray[np.uint8] | None = None  # (H, W, 3) BGR when asked for and not grey
+
+    def mapped(self, fn: Callable[[NDArray[np.uint8]], NDArray[np.uint8]], note: str
+               ) -> LoadedImage:
+        """The same image with ``fn`` applied to its frames (e.g. undistortion), noted."""
+        colour = None if self.colour is None else fn(self.colour)
+        return dataclasses.replace(self, grey=fn(self.grey), colour=colour,
+                                   notes=(*self.notes, note))
+
+    @property
+    def pixels(self) -> NDArray[np.uint8]:
+        """What segmentation takes: the colour frame when there is one, else the grey."""
+        return self.colour if self.colour is not None else self.grey
 
     @property
     def width(self) -> int:
@@ -59,8 +75,9 @@ class LoadedImage:
 
 
 def read_image(path: str | Path, max_image_px: int = 4096,
-               max_input_mpx: float = header.MAX_INPUT_MPX) -> LoadedImage:
-    """Read an image file as a grey frame; every failure is a one-line :class:`InputError`."""
+               max_input_mpx: float = header.MAX_INPUT_MPX, colour: bool = False) -> LoadedImage:
+    """Read an image file as a grey frame (and, with ``colour``, its BGR colour frame when it
+    has colour); every failure is a one-line :class:`InputError`."""
     p = Path(path)
     data = header.read_checked_image(p, max_input_mpx)
     if data.size == 0:
@@ -69,7 +86,40 @@ def read_image(path: str | Path, max_image_px: int = 4096,
     if decoded is None:
         raise InputError(f"image: {p} is not a readable image (PNG, JPEG, BMP or TIFF)")
     grey = to_grey(decoded, what=f"image: {p}")
-    return limit_size(grey, max_image_px, path=str(p))
+    loaded = limit_size(grey, max_image_px, path=str(p))
+    if colour:
+        bgr = colour_of(decoded, loaded.width, loaded.height, what=f"image: {p}")
+        if bgr is not None:
+            loaded = dataclasses.replace(loaded, colour=bgr)
+    return loaded
+
+
+def colour_of(decoded: NDArray[np.generic], width: int, height: int, what: str = "image"
+              ) -> NDArray[np.uint8] | None:
+    """The BGR uint8 frame of a decoded colour image at ``width`` x ``height`` (area-averaged
+    when smaller), or None when it has no colour (grey, or three equal channels)."""
+    if decoded.ndim != 3 or decoded.shape[2] < 3:
+        return None
+    bgr = to_bgr(decoded, what=what)
+    if is_grey(bgr):
+        return None
+    if bgr.shape[:2] != (height, width):
+        bgr = np.asarray(cv2.resize(bgr, (width, height), interpolation=cv2.INTER_AREA),
+                         np.uint8)
+    return np.asarray(bgr, np.uint8)
+
+
+def to_bgr(image: NDArray[np.generic], what: str = "image") -> NDArray[np.uint8]:
+    """A decoded BGR or BGRA image (uint8/uint16/float) as BGR uint8; alpha is composited
+    over the grey background :func:`to_grey` uses, in every channel."""
+    unit = _to_unit(np.asarray(image), what)
+    bgr = unit[:, :, :3]
+    if unit.shape[2] == 4:
+        alpha = unit[:, :, 3]
+        g = np.asarray(cv2.cvtColor(np.ascontiguousarray(bgr), cv2.COLOR_BGR2GRAY), np.float32)
+        bg = (_composite(g, alpha) - alpha * g) / np.maximum(1.0 - alpha, 1e-6)
+        bgr = alpha[:, :, None] * bgr + (1.0 - alpha[:, :, None]) * bg[:, :, None]
+    return np.asarray(np.clip(np.rint(bgr * 255.0), 0, 255).astype(np.uint8))
 
 
 def to_grey(image: NDArray[np.generic], what: str = "image") -> Grey:

@@ -1,4 +1,8 @@
-"""Binarisation: which pixels are material, decided without being told the polarity.
+"""Segmentation: which pixels are material.
+
+``segment_background`` (``vision.segmentation = "background"``, the default, at the end of this
+module) compares the frame with a model of the table; ``binarise`` (``"grey"``) is the single
+grey threshold described here, which decides without being told the polarity.
 
 The frame is blurred (``vision.blur_px``) and thresholded; the class that dominates the image
 border is the background, so dark-on-light and light-on-dark scenes both work
@@ -24,16 +28,33 @@ material, and a note says why.
 from __future__ import annotations
 
 import math
+import threading
+from collections.abc import Callable
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 from typing import Any
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from graspd.calibration import Calibration
 from graspd.config import VisionConfig
-from graspd.vision.io import Grey, border_pixels
+from graspd.vision.background import (
+    Background,
+    estimate,
+    exposure_gain,
+    from_frame,
+    load_reference,
+    surface,
+    with_gain,
+)
+from graspd.vision.colour import L8_PER_L, chroma8, delta_e8, is_grey, lab, lab8
+from graspd.vision.io import Grey, border_pixels, to_grey
+from graspd.vision.necks import has_neck, split
+from graspd.vision.shadows import shadow_mask
+from graspd.vision.workspace import Workspace, find_workspace, small_copy
+from graspd.vision.workspace import configured as configured_workspace
 
 
 @dataclass(frozen=True)
@@ -198,3 +219,566 @@ def _flatten(grey: Grey, degree: int) -> Grey:
 def _lstsq(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
     """Least squares through the (tiny, well-conditioned on [-1, 1]) normal equations."""
     return np.asarray(np.linalg.lstsq(a.T @ a, a.T @ b, rcond=None)[0])
+
+
+# -- segmentation against a model of the table (vision.segmentation = "background") ----------
+
+SPECK_PX = 9  # regions smaller than this are noise, not counted as rejected blobs
+CONVEX_SOLIDITY = 0.95  # a region filling this much of its convex hull has no neck to cut
+
+@dataclass(frozen=True)
+class Segmentation:
+    """Material mask, and what contour refinement interpolates: a signal and, per object, the
+    level half-way between the object and the table in it.
+
+    Grey frames are refined on the frame itself (as the grey method does), each point's level
+    being its table value plus or minus half its object's contrast (``table_at``), inverted for
+    dark objects; colour frames on their per-pixel distance from the table (``signal``
+    float32), which is linear in the edge's coverage."""
+
+    mask: Grey  # 255 = material, after the opening
+    signal: NDArray[Any]  # grey: the frame (uint8); colour: |frame - table| (float32)
+    labels: NDArray[np.int32]  # detection region of every pixel (0 = table), at label_px
+    levels: NDArray[np.float64]  # per detection region: half its contrast
+    dark: NDArray[np.bool_]  # per detection region: darker than the table
+    object_grey: NDArray[np.float64]  # per detection region: its mean grey
+    table_at: Callable[[NDArray[Any]], NDArray[np.float64]]  # grey table at (col, row) pixels
+    edge: Grey | None  # 255 on the workspace's inner boundary (None: the whole frame)
+    polarity: str  # "dark", "light" or "mixed": the objects' shade against the table
+    notes: tuple[str, ...] = ()
+    small_blobs: int = 0  # regions too small to be objects, dropped before tracing
+    label_px: int = 1  # frame pixels per pixel of ``labels``
+
+    @property
+    def blank(self) -> bool:
+        return not bool(self.mask.any())
+
+    @property
+    def level(self) -> float:
+        """The median object level (for reports)."""
+        used = self.levels[1:][np.isfinite(self.levels[1:])]
+        return float(np.median(used)) if used.size else 0.0
+
+    def region_at(self, chain: NDArray[Any]) -> NDArray[np.intp]:
+        """The detection region of each (column, row) pixel; a full-size edge pixel may lie
+        just outside its half-size region, so a miss takes its largest neighbouring label."""
+        c = chain // self.label_px
+        h, w = self.labels.shape
+        found = np.asarray(self.labels[c[:, 1], c[:, 0]], np.intp)
+        miss = found == 0
+        if miss.any():
+            x, y = c[miss, 0], c[miss, 1]
+            best = np.zeros(len(x), np.intp)
+            for dy in (-1, 0, 1):
+                for dx in (-1, 0, 1):
+                    yy, xx = np.clip(y + dy, 0, h - 1), np.clip(x + dx, 0, w - 1)
+                    best = np.maximum(best, self.labels[yy, xx])
+            found[miss] = best
+        return found
+
+    def refinement(self, chain: NDArray[Any], region: int
+                   ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """Per point of ``chain`` (one object's rings): the level in the signal and whether the
+        signal is read inverted (255 - v)."""
+        lvl = float(self.levels[region])
+        if self.signal.dtype != np.uint8:
+            return np.full(len(chain), lvl), np.zeros(len(chain), bool)
+        mid = 0.5 * (self.table_at(chain) + self.object_grey[region])
+        if self.dark[region]:
+            return 255.0 - mid, np.ones(len(chain), bool)
+        return mid, np.zeros(len(chain), bool)
+
+
+def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
+                       ) -> Segmentation:
+    """Material = pixels of the workspace far from the table model in CIELAB (see
+    graspd.vision.background, .workspace and .shadows); each detected region is then cut at
+    half its own contrast, so light, dark and coloured objects all get their true edge.
+
+    Detection runs on the frame area-averaged to half size (which is also its blur); only the
+    cut of each region, inside its bounding box, and the signal edges are refined on are at
+    full size.
+    """
+    notes: list[str] = []
+    ref, frame = _reference(vcfg, frame_of(image), notes)
+    h, w = frame.shape[:2]
+    small, factor = small_copy(frame)
+    poly = configured_workspace(vcfg, cal)
+    key = (frame.shape, vcfg.workspace, vcfg.background_degree,
+           None if poly is None else poly.tobytes())
+    table = None if ref is not None else _TABLES.get(key, small)
+    if table is None:
+        if poly is not None:
+            ws = Workspace(poly, None, "configured")
+        elif vcfg.workspace == "off":
+            ws = Workspace(None, None, "frame")
+        else:
+            ws = find_workspace(small, factor)
+        ws_mask = ws.mask(w, h)
+        table_small = ws.table_small
+        if table_small is None and ws_mask is not None:
+            table_small = np.asarray(cv2.resize(ws_mask, small.shape[1::-1],
+                                                interpolation=cv2.INTER_NEAREST), np.uint8)
+        grid = None if ref is not None else estimate(small, table_small, vcfg.background_degree)
+        if grid is not None:
+            table = _TABLES.put(key, small, ws_mask, table_small, grid)
+    else:
+        ws_mask, table_small, grid = table.ws_mask, table.table_small, table.grid
+    half_px = 2 if min(w, h) >= 64 else 1
+    w2, h2 = -(-w // half_px), -(-h // half_px)
+    half = (frame if half_px == 1 else
+            np.asarray(cv2.resize(frame, (w2, h2), interpolation=cv2.INTER_AREA), np.uint8))
+    ws_half = (None if ws_mask is None else np.asarray(
+        cv2.resize(ws_mask, (w2, h2), interpolation=cv2.INTER_NEAREST), np.uint8))
+    full_mean: Callable[[tuple[slice, slice]], NDArray[np.float32]]
+    if ref is not None:
+        model = ref.reduced(w2, h2)
+        gain = exposure_gain(half, model, ws_half)
+        model = with_gain(model, gain)
+
+        def ref_mean(win: tuple[slice, slice]) -> NDArray[np.float32]:
+            assert ref is not None
+            return np.asarray(ref.mean[win] * np.float32(gain), np.float32)
+
+        full_mean = ref_mean
+    else:
+        assert table is not None and grid is not None
+        model, full_mean = table.model(w2, h2, w, h)
+    if half_px == 1 and vcfg.blur_px > 0:
+        half = np.asarray(cv2.GaussianBlur(half, (0, 0), vcfg.blur_px), np.uint8)
+    # Delta E on 8-bit Lab (grey: 8-bit L* by table look-up, in units of L* / 2.55).
+    half8 = lab8(half)
+    de: NDArray[Any] = delta_e8(half8, model.lab8)
+    unit = L8_PER_L if half.ndim == 2 else 1.0
+    if model.spread_de is not None:
+        limit = np.maximum(np.float32(vcfg.min_delta_e),
+                           np.float32(vcfg.noise_factor * 0.6745) * model.spread_de)
+        material = np.asarray(de > limit * np.float32(unit), np.uint8) * np.uint8(255)
+        least = float(limit.min())
+    else:
+        least = max(vcfg.min_delta_e,
+                    vcfg.noise_factor * _median_table_de(de, table_small) / unit)
+        material = np.asarray(cv2.threshold(de, least * unit, 255, cv2.THRESH_BINARY)[1],
+                              np.uint8)
+    if ws_half is not None:
+        material = np.asarray(cv2.bitwise_and(material, ws_half), np.uint8)
+    shadows = (_shadows(half, half8, model, material, vcfg, half_px) if material.any()
+               else None)
+    if shadows is not None:
+        material = np.asarray(cv2.bitwise_and(material, cv2.bitwise_not(shadows)), np.uint8)
+        shaded, (sy, sx) = _shaded(model.mean, half, shadows, material)
+        changed: NDArray[Any] = np.asarray(shaded[sy, sx] != model.mean[sy, sx])
+        if changed.ndim == 3:
+            changed = np.asarray(changed.any(axis=2))
+        # The shaded model at full size, only over the window the shadows changed (when
+        # the half size is exact; else over the whole frame).
+        if (w2 * half_px, h2 * half_px) != (w, h):
+            sy, sx = slice(0, h2), slice(0, w2)
+            changed = np.asarray(shaded != model.mean)
+            changed = np.asarray(changed.any(axis=2)) if changed.ndim == 3 else changed
+            shaded_full = surface(shaded, w, h)
+            near_full = cv2.resize(changed.astype(np.uint8), (w, h),
+                                   interpolation=cv2.INTER_NEAREST) > 0
+        else:
+            fy = slice(sy.start * half_px, sy.stop * half_px)
+            fx = slice(sx.start * half_px, sx.stop * half_px)
+            shaded_full = np.zeros((h, w, *shaded.shape[2:]), np.float32)
+            shaded_full[fy, fx] = _upsampled(shaded, sy, sx, half_px)
+            near_full = np.zeros((h, w), bool)
+            near_full[fy, fx] = np.repeat(np.repeat(changed, half_px, 0), half_px, 1)
+        model = Background(shaded, model.spread_de, model.source)
+        unshaded = full_mean
+
+        def shaded_mean(win: tuple[slice, slice]) -> NDArray[np.float32]:
+            m = np.array(unshaded(win))
+            sel = near_full[win]
+            m[sel] = shaded_full[win][sel]
+            return m
+
+        full_mean = shaded_mean
+    edge = None
+    if ws_mask is not None:
+        edge = np.asarray(cv2.bitwise_and(ws_mask, cv2.bitwise_not(
+            cv2.erode(ws_mask, np.ones((3, 3), np.uint8)))), np.uint8)
+    n, labels_cv = cv2.connectedComponents(material, connectivity=8)
+    labels_half = np.asarray(labels_cv, np.int32)
+    outlines, links = cv2.findContours(material, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
+    interior = cv2.erode(material, np.ones((3, 3), np.uint8))
+    levels = np.full(n, np.inf)
+    dark_region = np.zeros(n, bool)
+    object_grey = np.zeros(n)
+    mask = np.zeros((h, w), np.uint8)
+    colour = frame.ndim == 3
+    signal = np.zeros((h, w), np.float32) if colour else frame
+    min_px = 0.25 * vcfg.min_object_area_mm2 / max(cal.mm_per_px * half_px, 1e-9) ** 2
+    small_blobs = 0
+    darker = total = 0.0
+    pad = int(np.ceil(3 * vcfg.blur_px)) + 2
+    for i in np.flatnonzero(links[0][:, 3] < 0) if links is not None else ():
+        outline = outlines[int(i)]
+        x, y, bw, bh = cv2.boundingRect(outline)
+        if bw * bh < min_px:
+            small_blobs += bw * bh * half_px**2 >= SPECK_PX
+            continue
+        px, py = outline[0, 0]
+        k = int(labels_half[py, px])
+        # Its contrast: the mean signal of its interior on the half-size frame.
+        win2 = (slice(y, y + bh), slice(x, x + bw))
+        mine2 = labels_half[win2] == k
+        inside = mine2 & (interior[win2] > 0)
+        if not inside.any():
+            inside = mine2
+        # On the region's own pixels only (a thin ring has a large bounding box).
+        in_px, in_mean = half[win2][inside], model.mean[win2][inside]
+        levels[k] = 0.5 * float(_distance(in_px[None], in_mean[None]).mean())
+        colour_k = in_px.reshape(-1, 3 if colour else 1).mean(axis=0)
+        object_grey[k] = float(_grey(colour_k.reshape(1, 1, -1).astype(np.float32)).ravel()[0]
+                               if colour else colour_k[0])
+        shade = (_grey(half[win2][mine2][None]).astype(np.float32)
+                 - _grey(model.mean[win2][mine2][None]))
+        n_dark, n_all = int(np.count_nonzero(shade < 0)), int(np.count_nonzero(mine2))
+        darker += n_dark
+        total += n_all
+        dark_region[k] = 2 * n_dark >= n_all
+        # The cut at full size, on the blurred frame, within one half-size pixel of the region.
+        y0, x0 = y * half_px, x * half_px
+        y1, x1 = min(h, (y + bh) * half_px), min(w, (x + bw) * half_px)
+        win = (slice(y0, y1), slice(x0, x1))
+        near2 = cv2.dilate(mine2.astype(np.uint8), np.ones((3, 3), np.uint8))
+        near = cv2.resize(near2, (bw * half_px, bh * half_px),
+                          interpolation=cv2.INTER_NEAREST)[:y1 - y0, :x1 - x0]
+        py0, px0 = max(0, y0 - pad), max(0, x0 - pad)
+        crop = frame[py0:min(h, y1 + pad), px0:min(w, x1 + pad)]
+        blurred = (cv2.GaussianBlur(crop, (0, 0), vcfg.blur_px) if vcfg.blur_px > 0 else crop)
+        blurred = blurred[y0 - py0:y1 - py0, x0 - px0:x1 - px0]
+        mean_win = full_mean(win)
+        # Material: nearer the object's own colour than the table's at that pixel (for a
+        # uniform table, beyond half the object's contrast; on a patterned one, per pixel).
+        # A sparse region (a thin ring along the workspace's edge has the whole workspace
+        # for its box) is cut on its nearby pixels only; the signal is then kept where the
+        # edge refinement can sample it (SIGNAL_REACH_PX of those pixels).
+        sparse = colour and 4 * int(np.count_nonzero(near)) < near.size
+        if sparse:
+            reach = cv2.dilate(near, np.ones((2 * SIGNAL_REACH_PX + 1,) * 2, np.uint8)) > 0
+            ny, nx = np.nonzero(near)
+            b_px = np.asarray(blurred, np.uint8)[ny, nx][None]
+            m_px = mean_win[ny, nx][None]
+            obj_px = np.broadcast_to(colour_k.astype(np.float32), b_px.shape)
+            above = np.zeros(near.shape, np.uint8)
+            above[ny, nx] = np.where(_distance(b_px, m_px)[0] > _distance(b_px, obj_px)[0],
+                                     np.uint8(255), np.uint8(0))
+        elif colour:
+            b = np.asarray(blurred, np.uint8)
+            obj = np.broadcast_to(colour_k.astype(np.float32), b.shape)
+            above = ((_distance(b, mean_win) > _distance(b, obj)).view(np.uint8)
+                     * np.uint8(255))
+        else:
+            mid = (mean_win + np.float32(object_grey[k])) * np.float32(0.5)
+            side = (blurred < mid) if dark_region[k] else (blurred > mid)
+            above = side.view(np.uint8) * np.uint8(255)
+        cut = np.asarray(cv2.bitwise_and(above, near * np.uint8(255)), np.uint8)
+        hull = cv2.contourArea(cv2.convexHull(outline))
+        if (vcfg.neck_ratio > 0 and cv2.contourArea(outline) < CONVEX_SOLIDITY * hull
+                and has_neck(np.ascontiguousarray(mine2).view(np.uint8) * 255,
+                             vcfg.neck_ratio)):
+            cut, joined = split(cut, np.asarray(blurred, np.uint8), 2.0 * levels[k],
+                                vcfg.neck_ratio)
+            for radius in joined:
+                notes.append(f"vision: the object around ({x0 + (x1 - x0) / 2:.0f}, "
+                             f"{y0 + (y1 - y0) / 2:.0f}) px may be two touching objects (a "
+                             f"neck {2 * radius * cal.mm_per_px:.1f} mm wide without a seam); "
+                             "not split")
+        mask[win] |= cut
+        if sparse:
+            ry, rx = np.nonzero(reach)
+            sig = signal[win]
+            sig[ry, rx] = np.maximum(sig[ry, rx], _distance(frame[win][ry, rx][None],
+                                                            mean_win[ry, rx][None])[0])
+        elif colour:
+            signal[win] = cv2.max(signal[win], _distance(frame[win], mean_win))
+    if vcfg.open_px > 0:
+        r = vcfg.open_px
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+        mask = np.asarray(cv2.morphologyEx(mask, cv2.MORPH_OPEN, kernel), np.uint8)
+    if not mask.any():
+        notes.append(f"vision: blank frame (nothing differs from the table by more than "
+                     f"{least:.1f} delta E)")
+    share = darker / total if total else 1.0
+    polarity = "dark" if share >= 0.9 else "light" if share <= 0.1 else "mixed"
+
+    def table_at(chain: NDArray[Any]) -> NDArray[np.float64]:
+        x, y = chain[:, 0], chain[:, 1]
+        win = (slice(int(y.min()), int(y.max()) + 1), slice(int(x.min()), int(x.max()) + 1))
+        m = full_mean(win)
+        if m.ndim == 3:
+            m = _grey(m)
+        return np.asarray(m[y - win[0].start, x - win[1].start], np.float64)
+
+    return Segmentation(np.asarray(mask, np.uint8), signal, labels_half, levels,
+                        dark_region, object_grey, table_at, edge, polarity, tuple(notes),
+                        small_blobs, half_px)
+
+
+@dataclass
+class _Table:
+    """A frame estimate of the table, kept for the next frames of the same camera."""
+
+    ws_mask: Grey | None
+    table_small: Grey | None
+    grid: NDArray[np.float32]  # the surface on the small copy's grid
+    check: tuple[NDArray[np.intp], NDArray[np.float32], float]  # samples, values, median
+    rest: tuple[NDArray[np.intp], NDArray[np.float32]]  # the other pixels and their values
+    sized: dict[tuple[int, int, int, int], tuple[Background, NDArray[np.float32] | None]]
+
+    def model(self, w2: int, h2: int, w: int, h: int
+              ) -> tuple[Background, Callable[[tuple[slice, slice]], NDArray[np.float32]]]:
+        """The half-size model, made once, and the full-size surface in a window: made for
+        the window alone when the frame is a whole multiple of the grid (the usual case),
+        else once for the whole frame."""
+        if (w2, h2, w, h) not in self.sized:
+            self.sized[(w2, h2, w, h)] = (from_frame(self.grid, w2, h2), None)
+        model, full = self.sized[(w2, h2, w, h)]
+        gh, gw = self.grid.shape[:2]
+        f = w // gw
+        if f >= 1 and (gw * f, gh * f) == (w, h):
+            grid = self.grid
+
+            def window(win: tuple[slice, slice]) -> NDArray[np.float32]:
+                ys, xs = win
+                gy, gx = slice(ys.start // f, -(-ys.stop // f)), slice(xs.start // f,
+                                                                      -(-xs.stop // f))
+                up = _upsampled(grid, gy, gx, f)
+                oy, ox = ys.start - gy.start * f, xs.start - gx.start * f
+                return up[oy:oy + ys.stop - ys.start, ox:ox + xs.stop - xs.start]
+
+            return model, window
+        if full is None:
+            full = surface(self.grid, w, h)
+            self.sized[(w2, h2, w, h)] = (model, full)
+        whole = full
+        return model, lambda win: np.asarray(whole[win])
+
+
+class _TableCache:
+    """The last frame estimate of the table (workspace, table pixels, surface): a fixed camera
+    sees the same table frame after frame, so they are refitted only when a new frame differs:
+    when its table pixels no longer agree with the surface (their median difference grows by
+    more than ``TABLE_DRIFT_GREY``; objects, a minority of them, do not move a median) or the
+    rest of the small copy (objects, surroundings) changed (median beyond the same)."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._entry: tuple[Any, _Table] | None = None
+        self.hits = 0  # frames that reused the kept estimate
+
+    @staticmethod
+    def _samples(small: NDArray[Any], idx: NDArray[np.intp]) -> NDArray[np.float32]:
+        return np.asarray(small.reshape(small.shape[0] * small.shape[1], -1)[idx], np.float32)
+
+    def get(self, key: Any, small: NDArray[Any]) -> _Table | None:
+        with self._lock:
+            entry = self._entry
+        if entry is None or entry[0] != key:
+            return None
+        table = entry[1]
+        idx, values, base = table.check
+        diff = np.abs(self._samples(small, idx) - values).max(axis=1)
+        if float(np.median(diff)) > base + TABLE_DRIFT_GREY:
+            return None
+        ridx, rvalues = table.rest
+        if len(ridx):
+            moved = np.abs(self._samples(small, ridx) - rvalues).max(axis=1)
+            if float(np.median(moved)) > TABLE_DRIFT_GREY:
+                return None
+        self.hits += 1
+        return table
+
+    def put(self, key: Any, small: NDArray[Any], ws_mask: Grey | None,
+            table_small: Grey | None, grid: NDArray[np.float32]) -> _Table:
+        flat = (np.flatnonzero(table_small.ravel()) if table_small is not None
+                else np.arange(small.shape[0] * small.shape[1]))
+        idx = flat[::max(1, len(flat) // TABLE_CHECK_SAMPLES)]
+        values = self._samples(grid, idx)
+        base = float(np.median(np.abs(self._samples(small, idx) - values).max(axis=1)))
+        other = (np.flatnonzero(table_small.ravel() == 0) if table_small is not None
+                 else np.zeros(0, np.intp))
+        ridx = other[::max(1, len(other) // TABLE_CHECK_SAMPLES)]
+        table = _Table(ws_mask, table_small, grid, (idx, values, base),
+                       (ridx, self._samples(small, ridx)), {})
+        with self._lock:
+            self._entry = (key, table)
+        return table
+
+
+SIGNAL_REACH_PX = 5  # > how far edge refinement samples from a cut pixel (contours.SEARCH_PX + 1)
+TABLE_DRIFT_GREY = 2.0  # the table estimate is refitted when its fit worsens by this much
+TABLE_CHECK_SAMPLES = 600  # table pixels of the small copy compared with the kept estimate
+_TABLES = _TableCache()
+
+
+def _grey(a: NDArray[Any]) -> NDArray[Any]:
+    """The grey of a grey or BGR frame or model (luma weights, as OpenCV converts)."""
+    if a.ndim == 2:
+        return a
+    return np.asarray(cv2.cvtColor(np.ascontiguousarray(a), cv2.COLOR_BGR2GRAY))
+
+
+def _shadows(frame: NDArray[np.uint8], frame8: NDArray[np.uint8], model: Background,
+             material: Grey, vcfg: VisionConfig, px_size: int) -> Grey | None:
+    """Shadow pixels of ``material`` (graspd.vision.shadows), looked for only where a
+    candidate body thicker than an edge rim shows (light ratio bounds by 8-bit L* look-up
+    tables); ``frame8``: :func:`lab8` of ``frame``; ``px_size``: full-frame pixels per pixel
+    of ``frame``. The bodies are looked for on every other pixel first: most frames have
+    none, and then that is all it costs."""
+    sub = (slice(None, None, 2), slice(None, None, 2))
+    table8 = model.lab8
+    if _candidate_core(frame8[sub], table8[sub], material[sub], vcfg, 3) is None:
+        return None
+    # Thick bodies only (5 px here, 10 at full size): thin features of sharp objects (rims,
+    # spikes) blend to shadow-like greys at half size.
+    core = _candidate_core(frame8, table8, material, vcfg, 5)
+    if core is None:
+        return None
+    x, y, bw, bh = cv2.boundingRect(core)  # core is not empty (_candidate_core)
+    h, w = material.shape
+    pad = 8
+    win = (slice(max(0, y - pad), min(h, y + bh - 1 + pad)),
+           slice(max(0, x - pad), min(w, x + bw - 1 + pad)))
+    found = shadow_mask(lab(frame[win]), lab(model.mean[win]), material[win], vcfg, px_size)
+    if found is None:
+        return None
+    out = np.zeros_like(material)
+    out[win] = found
+    return out
+
+
+def _candidate_core(f8: NDArray[np.uint8], b8: NDArray[np.uint8], material: NDArray[Any],
+                    vcfg: VisionConfig, size_px: int) -> Grey | None:
+    """Material whose light ratio to the table could be a shadow's, eroded by ``size_px``;
+    ``f8``, ``b8``: the 8-bit Lab (:func:`lab8`) of the frame and of the table."""
+    l8f = f8 if f8.ndim == 2 else np.ascontiguousarray(f8[:, :, 0])
+    l8b = b8 if b8.ndim == 2 else np.ascontiguousarray(b8[:, :, 0])
+    lo, hi = _ratio_tables(vcfg.shadow_min_ratio)
+    cand = cv2.bitwise_and(cv2.compare(l8f, cv2.LUT(l8b, lo), cv2.CMP_GE),
+                           cv2.compare(l8f, cv2.LUT(l8b, hi), cv2.CMP_LE))
+    cand = cv2.bitwise_and(cand, np.ascontiguousarray(material))
+    if f8.ndim == 3:  # and the table's chromaticity, on the candidates only
+        ys, xs = np.nonzero(cand)
+        if ys.size:
+            dc = chroma8(f8[ys, xs][None]) - chroma8(b8[ys, xs][None])
+            far = (dc[0, :, 0] ** 2 + dc[0, :, 1] ** 2) > np.float32(vcfg.shadow_chroma_tol**2)
+            cand[ys[far], xs[far]] = 0
+    core = cv2.erode(cand, np.ones((size_px, size_px), np.uint8))
+    return np.asarray(core, np.uint8) if core.any() else None
+
+
+@lru_cache(maxsize=8)
+def _ratio_tables(min_ratio: float) -> tuple[Grey, Grey]:
+    """Per 8-bit table L*, the least and most 8-bit L* of a shadow (or light patch) on it:
+    (L* + 16) scales by the cube root of the light ratio (graspd.vision.colour)."""
+    k = max(min_ratio, 1e-6) ** (1.0 / 3.0)
+    lb = np.arange(256) / L8_PER_L
+    lo = np.clip(np.floor(((lb + 16.0) * k - 16.0) * L8_PER_L), 0, 255)
+    hi = np.clip(np.ceil(((lb + 16.0) / k - 16.0) * L8_PER_L), 0, 255)
+    return lo.astype(np.uint8), hi.astype(np.uint8)
+
+
+def frame_of(image: NDArray[Any]) -> NDArray[np.uint8]:
+    """The frame to segment: grey uint8 (H, W), or BGR uint8 (H, W, 3) when it has colour."""
+    a = np.asarray(image)
+    if a.ndim == 3 and a.shape[2] == 3 and a.dtype == np.uint8 and not is_grey(a):
+        return a
+    if a.ndim == 3 and a.shape[2] == 1:
+        a = a[:, :, 0]
+    return to_grey(a)
+
+
+def _reference(vcfg: VisionConfig, frame: NDArray[np.uint8], notes: list[str]
+               ) -> tuple[Background | None, NDArray[np.uint8]]:
+    """The empty-table model and the frame to compare with it (a colour frame is compared in
+    grey with a grey model, a grey frame with the grey of a colour model), or None (with a
+    note) when there is no model or it does not fit the frame's size."""
+    if not vcfg.background_model:
+        return None, frame
+    model = load_reference(vcfg.background_model)
+    m = model.mean
+    if m.shape[:2] != frame.shape[:2]:
+        notes.append(f"vision: background model {vcfg.background_model} is "
+                     f"{m.shape[1]}x{m.shape[0]}, the frame {frame.shape[1]}x{frame.shape[0]}; "
+                     "estimated the table from the frame")
+        return None, frame
+    if frame.ndim == 3 and m.ndim == 2:
+        return model, to_grey(frame)
+    if frame.ndim == 2 and m.ndim == 3:
+        return model.grey(), frame
+    return model, frame
+
+
+def _median_table_de(de: NDArray[np.float32], table_small: Grey | None) -> float:
+    """Median delta E of the table pixels (every few pixels): the frame's noise and texture."""
+    sub = de[::4, ::4]
+    if table_small is not None:
+        t = cv2.resize(table_small, sub.shape[::-1], interpolation=cv2.INTER_NEAREST) > 0
+        if t.sum() >= 16:
+            return float(np.median(sub[t]))
+    return float(np.median(sub))
+
+
+def _distance(frame: NDArray[np.uint8], mean: NDArray[np.float32]) -> NDArray[np.float32]:
+    """|frame - mean| per pixel, the norm over colour channels (linear in edge coverage)."""
+    d = cv2.subtract(frame, mean, dtype=cv2.CV_32F)
+    if frame.ndim == 2:
+        return np.asarray(np.abs(d), np.float32)
+    return np.asarray(cv2.sqrt(cv2.transform(cv2.multiply(d, d), _ONES3)), np.float32)
+
+
+_ONES3 = np.ones((1, 3), np.float32)
+
+
+def _shaded(mean: NDArray[np.float32], blurred: NDArray[np.uint8], shadows: Grey,
+            material: Grey) -> tuple[NDArray[np.float32], tuple[slice, slice]]:
+    """The table model with the shadows' own (blurred) values in them, carried a few pixels
+    into neighbouring objects by normalised convolution, so an object's edge against its
+    shadow is measured against the shadow; and the window outside which it is unchanged.
+    The work is done in the shadows' bounding box grown by the reach of the dilation and
+    the blur (``SHADE_PAD_PX``), where every changed pixel lies."""
+    x, y, bw, bh = cv2.boundingRect(shadows)
+    h, w = shadows.shape
+    win = (slice(max(0, y - SHADE_PAD_PX), min(h, y + bh + SHADE_PAD_PX)),
+           slice(max(0, x - SHADE_PAD_PX), min(w, x + bw + SHADE_PAD_PX)))
+    out = mean.copy()
+    eff = out[win]
+    sh = shadows[win] > 0
+    eff[sh] = blurred[win][sh]
+    weight = (material[win] == 0).astype(np.float32)
+    wgt = weight if eff.ndim == 2 else weight[:, :, None]
+    num = cv2.GaussianBlur(eff * wgt, (0, 0), 4.0)
+    den = cv2.GaussianBlur(weight, (0, 0), 4.0)
+    near = ((material[win] > 0) & (cv2.dilate(shadows[win], np.ones((15, 15), np.uint8)) > 0)
+            & (den > 0.05))
+    d = den if eff.ndim == 2 else den[:, :, None]
+    filled = num / np.maximum(d, np.float32(1e-6))
+    eff[near] = filled[near]
+    return np.asarray(out, np.float32), win
+
+
+SHADE_PAD_PX = 7 + 4 * 4 + 2  # the 15 px dilation's reach, the blur's 4 sigma, a margin
+
+
+def _upsampled(grid: NDArray[np.float32], sy: slice, sx: slice, factor: int
+               ) -> NDArray[np.float32]:
+    """``surface`` of ``grid`` (the whole frame's, ``factor`` times larger) cut to the window
+    ``(sy, sx)`` of the grid: the same values as cutting the full-size surface, for the work
+    of the window. An integer factor keeps the pixel grids aligned, and one grid pixel of
+    context each side keeps the bilinear weights at the window's edges."""
+    if factor == 1:
+        return np.asarray(grid[sy, sx])
+    gh, gw = grid.shape[:2]
+    cy0, cy1 = max(0, sy.start - 1), min(gh, sy.stop + 1)
+    cx0, cx1 = max(0, sx.start - 1), min(gw, sx.stop + 1)
+    crop = np.ascontiguousarray(grid[cy0:cy1, cx0:cx1])
+    big = cv2.resize(crop, ((cx1 - cx0) * factor, (cy1 - cy0) * factor),
+                     interpolation=cv2.INTER_LINEAR)
+    oy, ox = (sy.start - cy0) * factor, (sx.start - cx0) * factor
+    return np.asarray(big[oy:oy + (sy.stop - sy.start) * factor,
+                          ox:ox + (sx.stop - sx.start) * factor], np.float32)

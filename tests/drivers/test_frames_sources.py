@@ -190,3 +190,40 @@ async def test_the_scene_source_shows_the_configured_sample() -> None:
         assert f.image[160, 250] > 150 and f.image[160, 200] < 100 and f.image[10, 10] < 100
     finally:
         src.stop()
+
+
+async def test_replay_frames_keep_colour_for_the_background_segmentation(tmp_path: Path) -> None:
+    """A box of the table's own grey (luma 128) but red: only the colour frame shows it."""
+    from graspd.config import VisionConfig
+    from graspd.daemon.telemetry import encode_frame
+    from graspd.planner.pipeline import plan_image
+
+    green = (128.0 - 0.299 * 230.0 - 0.114 * 40.0) / 0.587  # BGR (40, g, 230): luma 128
+    img = np.full((120, 160, 3), 128, np.uint8)
+    img[40:80, 50:110] = (40, round(green), 230)
+    cv2.imwrite(str(tmp_path / "red.png"), img)
+    cal = Calibration.from_scale(0.5)
+
+    async def first_frame(vision: VisionConfig) -> np.ndarray:
+        cfg = Config(camera=CameraConfig(source="replay", replay=str(tmp_path), rate_hz=50.0),
+                     vision=vision)
+        src = make_frames(cfg, cal, None, None)
+        src.start()
+        try:
+            return (await src.wait_frame()).image
+        finally:
+            src.stop()
+
+    colour = await first_frame(VisionConfig())
+    assert colour.shape == (120, 160, 3) and np.array_equal(colour, img)
+    grey = await first_frame(VisionConfig(segmentation="grey"))
+    assert grey.shape == (120, 160) and int(grey.max()) - int(grey.min()) <= 1
+    plan = plan_image(colour, Config(), calibration=cal)
+    (obj,) = plan.objects
+    assert obj.area_mm2 == pytest.approx(30.0 * 20.0, rel=0.05)
+    assert not plan_image(grey, Config(), calibration=cal).objects
+    # The frame method's picture of a colour frame, with its plan drawn on it.
+    drawn = cv2.imdecode(np.frombuffer(encode_frame(colour, "png", plan, None), np.uint8),
+                         cv2.IMREAD_UNCHANGED)
+    assert drawn.ndim == 3 and drawn.shape[0] == 120 and drawn.shape[1] >= 160
+    assert tuple(drawn[45, 55]) == tuple(img[45, 55]) or tuple(drawn[60, 80]) == tuple(img[60, 80])
