@@ -5,9 +5,9 @@ float) would allocate tens of GiB. So the file is read as a bounded regular file
 (:func:`graspd.config.files.read_regular`: no FIFO, no device, at most ``MAX_FILE_BYTES``), and
 its width and height are read from the header (PNG IHDR, JPEG SOFn, BMP info header, TIFF IFD0,
 WebP, PNM/PAM/PFM, Sun raster, Radiance HDR)
-and refused above the pixel limit, all before OpenCV sees a byte. A format whose header is not
-recognised is left to the decoder, whose own pixel cap (OpenCV's ``CV_IO_MAX_IMAGE_PIXELS``,
-2**30) still applies.
+and refused above the pixel limit, all before OpenCV sees a byte. A file whose header is none
+of these is refused too (EXR, JPEG 2000, AVIF, GIF, ...): its size cannot be known before
+decoding, and OpenCV's own cap (2**30 pixels) is far above what the planner can hold.
 """
 
 from __future__ import annotations
@@ -62,7 +62,8 @@ def check_pixels(data: bytes, max_pixels: int, what: str) -> None:
     """Refuse an image whose header declares more than ``max_pixels`` (before decoding)."""
     size = image_size(data)
     if size is None:
-        return
+        raise InputError(f"{what} is not a readable image: its header is not PNG, JPEG, BMP, "
+                         "TIFF, WebP, PNM, Sun raster or Radiance; refused before decoding")
     w, h = size
     if w * h > max_pixels:
         raise InputError(f"{what}: {w}x{h} pixels ({w * h / 1e6:.2f} Mpx) is over the limit of "

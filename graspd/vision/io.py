@@ -82,7 +82,10 @@ def read_image(path: str | Path, max_image_px: int = 4096,
     data = header.read_checked_image(p, max_input_mpx)
     if data.size == 0:
         raise InputError(f"image: {p} is empty (0 bytes)")
-    decoded = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+    try:
+        decoded = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+    except cv2.error:  # a header the checks passed that the decoder still rejects
+        decoded = None
     if decoded is None:
         raise InputError(f"image: {p} is not a readable image (PNG, JPEG, BMP or TIFF)")
     grey = to_grey(decoded, what=f"image: {p}")

@@ -87,3 +87,18 @@ def test_pam_and_lossy_webp_headers() -> None:
     assert ok and data.tobytes()[12:16] == b"VP8 "
     assert image_size(data.tobytes()) == (37, 5)
 
+
+
+@pytest.mark.parametrize("magic", [
+    b"GIF89a\x30\x75\x30\x75",                      # GIF declaring 30000 x 30000
+    b"\x76\x2f\x31\x01\x02\x00\x00\x00",            # OpenEXR
+    b"\x00\x00\x00\x0cjP  \r\n\x87\n",              # JPEG 2000
+    b"\x00\x00\x00\x1cftypavif",                    # AVIF
+])
+def test_a_format_whose_size_cannot_be_read_first_is_refused(tmp_path: Path,
+                                                              magic: bytes) -> None:
+    p = tmp_path / "frame.img"
+    p.write_bytes(magic + bytes(64))
+    with pytest.raises(InputError, match=r"not a readable image: its header is not PNG") as err:
+        read_image(p)
+    assert "\n" not in str(err.value)
