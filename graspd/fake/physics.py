@@ -1,0 +1,551 @@
+"""In-plane rigid-body physics of the fake table (pymunk, i.e. Chipmunk2D), seen from above.
+
+The model is written down in ``docs/physics.md``; in short:
+
+* Units: mm, kg, s (so a force is kg mm/s^2 = 1 mN inside the engine; the API speaks newtons).
+* Each object is one dynamic body: its boundary (outer ring and holes) as thin segment shapes,
+  its mass ``area x height x density`` and its moment of inertia from the same uniform slab
+  (exact polygon integrals, holes subtracted), its centre of mass the area centroid.
+* Support friction (the usual top-down construction): a pivot joint and a gear joint from the
+  object to the static table body, both with zero bias (they only resist velocity), the pivot's
+  maximum force ``mu_table m g`` (Coulomb sliding friction), the gear's maximum torque
+  ``mu_table m g r_f`` with ``r_f`` the mean distance of the footprint from the centre of mass
+  (the friction torque of a uniformly pressed footprint spinning about its centroid).
+* Each fingertip is a small dynamic disc on its closing line: a groove joint to a kinematic
+  *finger base* body (the pivot, turned to the closing direction, moved with the palm and the
+  spread) keeps it on the line, and the finger's elastic link pulls it toward the motor's
+  commanded extension with stiffness ``stiffness_n_per_mm`` (and critical damping). The
+  strain gauge reads that link force, which in equilibrium is the contact force the engine
+  applies; a motor cannot push its link beyond the stall force.
+* Finger-object contact has friction ``mu_finger``, object-object ``mu_objects``; a finger
+  only touches objects within its vertical reach (the caller says which, per object).
+* Lift: :func:`lift_check` decides from the contact forces the engine reports whether the
+  friction can carry the weight and the tilting moment of the centre of mass's offset from the
+  contacts (point contacts with Coulomb friction, the in-plane tangential load counted against
+  the same cone). A lifted object loses its table joints; in-plane it is then held by the
+  fingers alone, so a grip that is not in equilibrium inside the friction cones squirts out.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import pymunk
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+G_MM_S2 = 9810.0  # gravity
+MN_PER_N = 1000.0  # engine force unit (kg mm/s^2) per newton
+_SEGMENT_RADIUS_MM = 0.5
+_GROOVE_MM = 1000.0  # the groove runs this far out from the pivot
+_OBJECT, _FINGER = 1, 2  # collision types
+
+
+@dataclass(frozen=True)
+class PhysicsParams:
+    """Materials and the finger's elasticity (see the module doc)."""
+
+    density_kg_m3: float = 600.0  # objects: a hardwood / dense plastic slab
+    height_mm: float = 40.0  # objects: slab height (weight, not geometry)
+    mu_finger: float = 0.5  # fingertip (rubber pad) on the object
+    mu_table: float = 0.3  # object on the table
+    mu_objects: float = 0.4  # object on object
+    stiffness_n_per_mm: float = 6.0  # finger link: force per mm of tip lag behind the motor
+    tip_mass_kg: float = 0.2  # moving mass of a fingertip along its line
+    step_s: float = 0.004  # engine time step
+    iterations: int = 20  # solver iterations per step
+    rest_speed_mm_s: float = 0.05  # slower than this an object counts as at rest
+    patch_mm: float = 5.0  # fingertip pad: lever of the moment it resists about a grip line
+
+
+@dataclass(frozen=True)
+class FingerLine:
+    """A finger's closing line: pivot (mm) and unit direction k; contact = pivot + d k."""
+
+    pivot: tuple[float, float]
+    k: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Tip:
+    """What one fingertip is doing: where it is and what its link pushes with."""
+
+    extension_mm: float  # the contact point's extension along the line (disc edge, pivot side)
+    force_n: float  # link force toward the pivot (>= 0: pressing), what the strain gauge reads
+    object_index: int  # the object it touches (-1: none)
+
+
+@dataclass(frozen=True)
+class ContactForce:
+    """One finger's contact with one object, as the engine resolved it in the last step."""
+
+    finger: int
+    object_index: int
+    point_mm: tuple[float, float]
+    normal: tuple[float, float]  # the object's inward unit normal at the contact
+    normal_n: float  # force along the normal (pressing, >= 0)
+    tangential_n: float  # magnitude of the in-plane friction force
+
+
+@dataclass(frozen=True)
+class LiftVerdict:
+    """Whether the contacts carry the object off the table, and the numbers that decided."""
+
+    holds: bool
+    reason: str
+    weight_n: float
+    vertical_n: tuple[float, ...] = ()  # each contact's share of the weight (statics)
+    capacity_n: tuple[float, ...] = ()  # each contact's vertical friction capacity
+
+
+def polygon_mass_properties(rings: Sequence[Array]) -> tuple[float, Array, float]:
+    """Area (mm^2), centroid (mm) and polar second moment about the centroid (mm^4) of a
+    region bounded by ``rings`` (outer counter-clockwise in the shoelace sense, holes the other
+    way, so their integrals subtract)."""
+    area = 0.0
+    cx = cy = 0.0
+    jo = 0.0
+    for ring in rings:
+        p = np.asarray(ring, dtype=float)
+        q = np.roll(p, -1, axis=0)
+        cross = p[:, 0] * q[:, 1] - q[:, 0] * p[:, 1]
+        area += 0.5 * float(cross.sum())
+        cx += float(((p[:, 0] + q[:, 0]) * cross).sum()) / 6.0
+        cy += float(((p[:, 1] + q[:, 1]) * cross).sum()) / 6.0
+        jo += float(((p[:, 0] ** 2 + p[:, 0] * q[:, 0] + q[:, 0] ** 2
+                      + p[:, 1] ** 2 + p[:, 1] * q[:, 1] + q[:, 1] ** 2) * cross).sum()) / 12.0
+    if area <= 0.0:
+        raise ValueError("object polygon has no area (outer ring must be counter-clockwise "
+                         "in the shoelace sense, holes the other way)")
+    c = np.array([cx / area, cy / area])
+    return area, c, jo - area * float(c @ c)
+
+
+def inside(rings: Sequence[Array], pts: Array) -> NDArray[np.bool_]:
+    """Even-odd point-in-region test of many points (N, 2) against all rings."""
+    a = np.concatenate([np.asarray(r, dtype=float) for r in rings])
+    b = np.concatenate([np.roll(np.asarray(r, dtype=float), -1, axis=0) for r in rings])
+    x, y = pts[:, 0:1], pts[:, 1:2]
+    crosses = (a[None, :, 1] > y) != (b[None, :, 1] > y)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_at = a[None, :, 0] + (y - a[None, :, 1]) * (b[None, :, 0] - a[None, :, 0]) / (
+            b[None, :, 1] - a[None, :, 1])
+    out: NDArray[np.bool_] = (np.count_nonzero(crosses & (x < x_at), axis=1) % 2) == 1
+    return out
+
+
+def friction_radius_mm(rings: Sequence[Array], centroid: Array, cell_mm: float = 1.0) -> float:
+    """Mean distance of the footprint from ``centroid`` (midpoint rule on a ``cell_mm`` grid)."""
+    pts = np.concatenate([np.asarray(r, dtype=float) for r in rings])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    xs = np.arange(lo[0] + cell_mm / 2, hi[0], cell_mm)
+    ys = np.arange(lo[1] + cell_mm / 2, hi[1], cell_mm)
+    grid = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
+    grid = grid[inside(rings, grid)]
+    if grid.size == 0:
+        return 0.0
+    return float(np.linalg.norm(grid - centroid, axis=1).mean())
+
+
+def lift_check(contacts: Sequence[ContactForce], com_mm: Sequence[float], weight_n: float,
+               mu: float, patch_mm: float = 5.0) -> LiftVerdict:
+    """Can the contacts, with Coulomb friction ``mu``, carry ``weight_n`` at ``com_mm``?
+
+    All contacts lie at one height, so the vertical friction forces f_i obey statics: their sum
+    is the weight and their moments about the centre of mass cancel (the tilting moment).
+    Contact i can carry |f_i| <= c_i = sqrt((mu N_i)^2 - T_i^2), N_i its normal force and T_i
+    the in-plane friction it already uses. Three non-collinear contacts fix the f_i (a tripod).
+    Two contacts, or collinear ones, leave the moment about their line W*e (e: the centre of
+    mass's distance from the line) to the fingertip pads: a pad of lever ``patch_mm`` carries
+    a moment up to patch_mm * (c_i - |f_i|), the friction it has left (soft contact, linear
+    interaction); the split of the weight along the line is searched exactly (its admissible
+    interval and the break points of the remaining capacity). Holds when some statically
+    admissible split fits.
+    """
+    pressing = [c for c in contacts if c.normal_n > 0.0]
+    if not pressing:
+        return LiftVerdict(False, "no finger presses on the object", weight_n)
+    cap = np.array([math.sqrt(max(0.0, (mu * c.normal_n) ** 2 - c.tangential_n ** 2))
+                    for c in pressing])
+    capacity = tuple(float(v) for v in cap)
+    pts = np.array([c.point_mm for c in pressing], dtype=float)
+    com = np.asarray(com_mm, dtype=float)
+    a = np.vstack([np.ones(len(pressing)), (pts - com).T])
+    off = 0.0
+    if len(pressing) > 3:
+        raise ValueError("lift_check supports up to three contacts")
+    if np.linalg.matrix_rank(a, tol=1e-9 * max(1.0, float(np.abs(a).max()))) < 3:
+        # Collinear: statics along the line through the contacts, the moment about it to the
+        # pads. The centre of mass is replaced by its foot on that line.
+        mean = pts.mean(axis=0)
+        d = (np.linalg.svd(pts - mean)[2][0] if len(pts) > 1 else np.array([1.0, 0.0]))
+        foot = mean + float((com - mean) @ d) * d
+        off = float(np.linalg.norm(com - foot))
+        a = np.vstack([np.ones(len(pressing)), (pts - foot) @ d])
+    b = np.zeros(a.shape[0])
+    b[0] = weight_n
+    f0, *_ = np.linalg.lstsq(a, b, rcond=None)
+    if np.linalg.norm(a @ f0 - b) > 1e-9 * max(1.0, weight_n):
+        return LiftVerdict(False, "one contact under the object's side: it tips out", weight_n,
+                           capacity_n=capacity)
+    null = _null_space(a)
+    z = null[:, 0] if null.shape[1] else np.zeros(len(pressing))
+    lo, hi = (-math.inf, math.inf) if null.shape[1] else (0.0, 0.0)
+    for fi, zi, ci in zip(f0, z, cap, strict=True):
+        if abs(zi) < 1e-12:
+            if abs(fi) > ci + 1e-9:
+                lo, hi = 1.0, 0.0
+            continue
+        t1, t2 = (-ci - fi) / zi, (ci - fi) / zi
+        lo, hi = max(lo, min(t1, t2)), min(hi, max(t1, t2))
+    if lo > hi + 1e-12:
+        f = f0
+        worst = int(np.argmax(np.abs(f) - cap))
+        return LiftVerdict(False, f"friction cannot carry the weight: a contact needs "
+                           f"{abs(float(f[worst])):.2f} N vertically and can take "
+                           f"{capacity[worst]:.2f} N", weight_n,
+                           tuple(float(v) for v in f), capacity)
+    # The split leaving the pads the most friction: ends of the interval or a zero crossing.
+    cands = [lo, hi] + [-fi / zi for fi, zi in zip(f0, z, strict=True) if abs(zi) > 1e-12]
+    cands = [t for t in cands if lo - 1e-12 <= t <= hi + 1e-12]
+    best_t = max(cands, key=lambda t: float(np.sum(cap - np.abs(f0 + t * z))))
+    f = f0 + best_t * z
+    share = tuple(float(v) for v in f)
+    slack = float(np.sum(cap - np.abs(f)))
+    if off > 0.0 and weight_n * off > patch_mm * slack + 1e-12:
+        return LiftVerdict(False, f"the centre of mass is {off:.1f} mm off the line of the "
+                           f"{len(pressing)} contacts and the pads cannot resist the tilt "
+                           f"({weight_n * off:.0f} N mm > {patch_mm * slack:.0f} N mm)",
+                           weight_n, share, capacity)
+    return LiftVerdict(True, "friction carries the weight and the tilting moment", weight_n,
+                       share, capacity)
+
+
+def _null_space(a: Array) -> Array:
+    _, s, vt = np.linalg.svd(a)
+    rank = int(np.sum(s > 1e-9 * max(1.0, float(s.max()))))
+    out: Array = vt[rank:].T
+    return out
+
+
+@dataclass
+class _Object:
+    name: str
+    body: pymunk.Body
+    local_rings: tuple[Array, ...]  # rings relative to the centre of mass at angle 0
+    mass_kg: float
+    support: tuple[pymunk.Constraint, ...]
+    reachable: bool = True
+    lifted: bool = False
+
+
+@dataclass
+class _Finger:
+    base: pymunk.Body
+    disc: pymunk.Body
+    groove: pymunk.GrooveJoint
+    line: FingerLine
+    target: FingerLine
+    command_mm: float  # the motor's commanded contact extension
+    command_rate_mm_s: float = 0.0
+    force_mn: float = 0.0
+    contact_object: int = -1
+    contacts: list[ContactForce] = field(default_factory=list)
+
+
+class PhysicsWorld:
+    """Objects on the table and up to three fingertips (see the module doc)."""
+
+    def __init__(self, params: PhysicsParams | None = None, fingertip_radius_mm: float = 8.0,
+                 fingers: Iterable[int] = (1, 2, 3)) -> None:
+        self.params = params or PhysicsParams()
+        self.radius_mm = fingertip_radius_mm
+        self.space = pymunk.Space()
+        self.space.iterations = self.params.iterations
+        self.space.collision_slop = 0.01  # mm of overlap allowed
+        self.space.on_collision(_FINGER, _OBJECT, pre_solve=self._finger_object)
+        self.space.on_collision(_OBJECT, _OBJECT, pre_solve=self._object_object)
+        self._objects: list[_Object] = []
+        self._shape_object: dict[pymunk.Shape, int] = {}
+        self._fingers: dict[int, _Finger] = {}
+        self.time_s = 0.0
+        self._fingers_down = True
+        far = FingerLine((0.0, 0.0), (1.0, 0.0))
+        for f in fingers:
+            self._fingers[f] = self._make_finger(far)
+
+    # ---- objects -------------------------------------------------------------------------
+
+    def add_object(self, outer: Array, holes: Sequence[Array] = (), name: str = "",
+                   density_kg_m3: float | None = None, height_mm: float | None = None) -> int:
+        """Place a rigid object (table-frame rings, mm); returns its index."""
+        p = self.params
+        rings = (np.asarray(outer, dtype=float), *(np.asarray(h, dtype=float) for h in holes))
+        area, com, polar = polygon_mass_properties(rings)
+        rho = (p.density_kg_m3 if density_kg_m3 is None else density_kg_m3) * 1e-9  # kg/mm^3
+        h = p.height_mm if height_mm is None else height_mm
+        mass = rho * h * area
+        body = pymunk.Body(mass, rho * h * polar)
+        body.position = (float(com[0]), float(com[1]))
+        local = tuple(r - com for r in rings)
+        index = len(self._objects)
+        shapes = []
+        for ring in local:
+            for a, b in zip(ring, np.roll(ring, -1, axis=0), strict=True):
+                s = pymunk.Segment(body, (float(a[0]), float(a[1])), (float(b[0]), float(b[1])),
+                                   _SEGMENT_RADIUS_MM)
+                s.collision_type = _OBJECT
+                s.friction = 1.0  # arbiter friction is set per pair in the handlers
+                shapes.append(s)
+                self._shape_object[s] = index
+        self.space.add(body, *shapes)
+        support = self._support(body, mass, friction_radius_mm(local, np.zeros(2)))
+        self._objects.append(_Object(name, body, local, mass, support))
+        return index
+
+    def _support(self, body: pymunk.Body, mass: float, r_f: float) -> tuple[pymunk.Constraint,
+                                                                              ...]:
+        friction = self.params.mu_table * mass * G_MM_S2
+        pivot = pymunk.PivotJoint(self.space.static_body, body, (0, 0), (0, 0))
+        gear = pymunk.GearJoint(self.space.static_body, body, 0.0, 1.0)
+        for c, limit in ((pivot, friction), (gear, friction * r_f)):
+            c.max_bias = 0.0
+            c.max_force = limit
+            c.collide_bodies = False
+        self.space.add(pivot, gear)
+        return pivot, gear
+
+    @property
+    def object_count(self) -> int:
+        return len(self._objects)
+
+    def mass_kg(self, index: int) -> float:
+        return self._objects[index].mass_kg
+
+    def com_mm(self, index: int) -> tuple[float, float]:
+        x, y = self._objects[index].body.position
+        return float(x), float(y)
+
+    def angle_deg(self, index: int) -> float:
+        return math.degrees(self._objects[index].body.angle)
+
+    def rings(self, index: int) -> tuple[Array, ...]:
+        """The object's rings in the table frame now."""
+        o = self._objects[index]
+        a = o.body.angle
+        rot = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+        c = np.array(self.com_mm(index))
+        return tuple(r @ rot.T + c for r in o.local_rings)
+
+    def set_reachable(self, index: int, reachable: bool) -> None:
+        """Whether the fingertips are at the object's height (the caller knows the palm z)."""
+        self._objects[index].reachable = reachable
+
+    def lifted(self, index: int) -> bool:
+        return self._objects[index].lifted
+
+    def set_lifted(self, index: int, lifted: bool) -> None:
+        """Take the object off the table (no support friction) or put it back on it."""
+        o = self._objects[index]
+        if o.lifted == lifted:
+            return
+        o.lifted = lifted
+        if lifted:
+            self.space.remove(*o.support)
+        else:
+            self.space.add(*o.support)
+
+    def moving(self) -> bool:
+        """Is any object moving faster than ``rest_speed_mm_s`` (or spinning likewise)?"""
+        rest = self.params.rest_speed_mm_s
+        for o in self._objects:
+            b = o.body
+            scale = max(1.0, float(np.abs(np.concatenate(o.local_rings)).max()))
+            if b.velocity.length > rest or abs(b.angular_velocity) * scale > rest:
+                return True
+        return False
+
+    # ---- fingers -------------------------------------------------------------------------
+
+    def _make_finger(self, line: FingerLine) -> _Finger:
+        base = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        base.position = line.pivot
+        base.angle = math.atan2(line.k[1], line.k[0])
+        disc = pymunk.Body(self.params.tip_mass_kg, math.inf)
+        disc.position = _point(line, _GROOVE_MM / 2 + self.radius_mm)
+        # The object's boundary segments are _SEGMENT_RADIUS_MM thick: the disc is that much
+        # smaller, so contact happens where the geometry says.
+        shape = pymunk.Circle(disc, max(0.01, self.radius_mm - _SEGMENT_RADIUS_MM))
+        shape.collision_type = _FINGER
+        shape.friction = 1.0
+        groove = pymunk.GrooveJoint(base, disc, (0.0, 0.0), (_GROOVE_MM, 0.0), (0.0, 0.0))
+        groove.collide_bodies = False
+        self.space.add(base, disc, shape, groove)
+        return _Finger(base, disc, groove, line, line, _GROOVE_MM / 2)
+
+    def fingers(self) -> tuple[int, ...]:
+        return tuple(self._fingers)
+
+    def set_finger_line(self, finger: int, line: FingerLine) -> None:
+        """Where the finger's closing line will be at the end of the next step (palm, spread)."""
+        self._fingers[finger].target = line
+
+    def place_finger(self, finger: int, line: FingerLine, extension_mm: float) -> None:
+        """Put a free fingertip on ``line`` at ``extension_mm`` at once (no contact checks):
+        for fingers that are out of reach or far from everything."""
+        f = self._fingers[finger]
+        f.line = f.target = line
+        f.base.position = line.pivot
+        f.base.angle = math.atan2(line.k[1], line.k[0])
+        f.base.velocity = (0.0, 0.0)
+        f.base.angular_velocity = 0.0
+        f.disc.position = _point(line, extension_mm + self.radius_mm)
+        f.disc.velocity = (0.0, 0.0)
+        f.command_mm = extension_mm
+        f.command_rate_mm_s = 0.0
+        f.force_mn = 0.0
+        f.contact_object = -1
+        f.contacts = []
+        self.space.reindex_shapes_for_body(f.disc)
+
+    def command(self, finger: int, extension_mm: float, dt_s: float) -> None:
+        """The motor drives the finger's link toward ``extension_mm`` over the next ``dt_s``."""
+        f = self._fingers[finger]
+        f.command_rate_mm_s = (extension_mm - f.command_mm) / dt_s if dt_s > 0 else 0.0
+        f.command_mm = extension_mm
+
+    def tip(self, finger: int) -> Tip:
+        f = self._fingers[finger]
+        return Tip(self._extension(f), max(0.0, f.force_mn) / MN_PER_N, f.contact_object)
+
+    def finger_contacts(self, finger: int) -> tuple[ContactForce, ...]:
+        return tuple(self._fingers[finger].contacts)
+
+    def contacts_on(self, index: int) -> tuple[ContactForce, ...]:
+        """Every finger's contact with object ``index`` in the last step."""
+        return tuple(c for f in self._fingers.values() for c in f.contacts
+                     if c.object_index == index)
+
+    def lift_verdict(self, index: int) -> LiftVerdict:
+        """:func:`lift_check` of object ``index`` with the contact forces of the last step."""
+        o = self._objects[index]
+        return lift_check(self.contacts_on(index), self.com_mm(index),
+                          o.mass_kg * G_MM_S2 / MN_PER_N, self.params.mu_finger,
+                          self.params.patch_mm)
+
+    # ---- time ----------------------------------------------------------------------------
+
+    def step(self, dt_s: float) -> None:
+        """Advance by ``dt_s`` in steps of at most ``params.step_s``."""
+        n = max(1, math.ceil(dt_s / self.params.step_s - 1e-9))
+        h = dt_s / n
+        starts = {k: (f.line, f.command_mm - f.command_rate_mm_s * dt_s)
+                  for k, f in self._fingers.items()}
+        for i in range(1, n + 1):
+            for k, f in self._fingers.items():
+                line0, cmd0 = starts[k]
+                self._move_base(f, _lerp_line(line0, f.target, i / n), h)
+                self._drive(f, cmd0 + (f.command_mm - cmd0) * i / n)
+            self.space.step(h)
+            self.time_s += h
+        for f in self._fingers.values():
+            f.line = f.target
+        self._collect(h)
+
+    def _move_base(self, f: _Finger, line: FingerLine, h: float) -> None:
+        b = f.base
+        x, y = b.position
+        b.velocity = ((line.pivot[0] - x) / h, (line.pivot[1] - y) / h)
+        turn = (math.atan2(line.k[1], line.k[0]) - b.angle + math.pi) % (2 * math.pi) - math.pi
+        b.angular_velocity = turn / h
+
+    def _drive(self, f: _Finger, command_mm: float) -> None:
+        """The elastic link: spring toward the commanded extension, critically damped."""
+        p = self.params
+        k_mn_mm = p.stiffness_n_per_mm * MN_PER_N
+        kx, ky = math.cos(f.base.angle), math.sin(f.base.angle)
+        lag = self._extension(f) - command_mm  # > 0: the tip is held back (pressing)
+        rel_v = (f.disc.velocity[0] - f.base.velocity[0]) * kx + (
+            f.disc.velocity[1] - f.base.velocity[1]) * ky - f.command_rate_mm_s
+        damping = 2.0 * math.sqrt(k_mn_mm * p.tip_mass_kg)
+        f.force_mn = k_mn_mm * lag
+        along = -(f.force_mn + damping * rel_v)
+        f.disc.force = (along * kx, along * ky)
+
+    def _extension(self, f: _Finger) -> float:
+        dx = f.disc.position[0] - f.base.position[0]
+        dy = f.disc.position[1] - f.base.position[1]
+        return dx * math.cos(f.base.angle) + dy * math.sin(f.base.angle) - self.radius_mm
+
+    def _collect(self, h: float) -> None:
+        """Read each fingertip's contacts (points, normals, forces) from the last step."""
+        for k, f in self._fingers.items():
+            found: dict[int, list[tuple[Array, Array]]] = {}
+
+            def visit(arb: pymunk.Arbiter, found: dict[int, list[tuple[Array, Array]]] = found,
+                      f: _Finger = f) -> None:
+                index = next((self._shape_object[s] for s in arb.shapes
+                              if s in self._shape_object), -1)
+                pts = arb.contact_point_set.points
+                if index < 0 or not pts:
+                    return
+                c = np.array(f.disc.position)
+                pa, pb = np.array(pts[0].point_a), np.array(pts[0].point_b)
+                point = pa if np.linalg.norm(pa - c) < np.linalg.norm(pb - c) else pb
+                j = np.array(arb.total_impulse) / h / MN_PER_N
+                found.setdefault(index, []).append((point, j))
+
+            f.disc.each_arbiter(visit)
+            f.contacts = []
+            for index, hits in found.items():
+                centre = np.array(f.disc.position)
+                total = np.sum([j for _, j in hits], axis=0)
+                point = np.mean([p for p, _ in hits], axis=0)
+                n = point - centre
+                n = n / max(float(np.linalg.norm(n)), 1e-9)
+                normal = abs(float(total @ n))
+                tangential = float(np.linalg.norm(total - (total @ n) * n))
+                f.contacts.append(ContactForce(k, index, (float(point[0]), float(point[1])),
+                                               (float(n[0]), float(n[1])), normal, tangential))
+            f.contact_object = (max(f.contacts, key=lambda c: c.normal_n).object_index
+                                if f.contacts else -1)
+
+    # ---- collision handlers ----------------------------------------------------------------
+
+    def _finger_object(self, arb: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        index = next(self._shape_object[s] for s in arb.shapes if s in self._shape_object)
+        if not self._objects[index].reachable:
+            arb.process_collision = False
+            return
+        arb.friction = self.params.mu_finger
+
+    def _object_object(self, arb: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        a, b = (self._objects[self._shape_object[s]] for s in arb.shapes)
+        if a.lifted != b.lifted:
+            arb.process_collision = False  # one is above the other
+            return
+        arb.friction = self.params.mu_objects
+
+
+def _point(line: FingerLine, s: float) -> tuple[float, float]:
+    return line.pivot[0] + s * line.k[0], line.pivot[1] + s * line.k[1]
+
+
+def _lerp_line(a: FingerLine, b: FingerLine, t: float) -> FingerLine:
+    if a == b or t >= 1.0:
+        return b
+    ta, tb = math.atan2(a.k[1], a.k[0]), math.atan2(b.k[1], b.k[0])
+    turn = (tb - ta + math.pi) % (2 * math.pi) - math.pi
+    ang = ta + t * turn
+    return FingerLine((a.pivot[0] + t * (b.pivot[0] - a.pivot[0]),
+                       a.pivot[1] + t * (b.pivot[1] - a.pivot[1])),
+                      (math.cos(ang), math.sin(ang)))
+
+
+def tips(world: PhysicsWorld) -> Mapping[int, Tip]:
+    """Every fingertip's state (a convenience for callers and tests)."""
+    return {f: world.tip(f) for f in world.fingers()}
