@@ -336,6 +336,43 @@ class DaemonConfig:
 
 
 @dataclass(frozen=True)
+class RankingConfig:
+    """How usable configurations are ordered (``graspd learn --write`` fills the model)."""
+
+    policy: str = opt("q", "rank by the paper's Q, by epsilon, by positioning tolerance, or by "
+                      "the learned P(held)", choices=("q", "epsilon", "tolerance", "learned"))
+    features: list[str] = opt([], "learned model: feature names (graspd.planner.learned)")
+    weights: list[float] = opt([], "learned model: weight of each standardised feature")
+    bias: float = opt(0.0, "learned model: intercept", -1e6, 1e6)
+    mean: list[float] = opt([], "learned model: feature means used to standardise")
+    scale: list[float] = opt([], "learned model: feature scales used to standardise")
+
+    def model(self) -> Any:
+        """The configured :class:`~graspd.planner.learned.LearnedModel`, or None."""
+        if not self.features:
+            return None
+        from graspd.planner.learned import LearnedModel
+
+        return LearnedModel(tuple(self.features), tuple(self.weights), self.bias,
+                            tuple(self.mean), tuple(self.scale))
+
+    def validate(self) -> None:
+        model = self.model()
+        if self.policy == "learned" and model is None:
+            raise ConfigError('config: ranking.policy = "learned" needs a model (ranking.'
+                              "features, weights, mean, scale: run graspd learn --write)")
+
+
+@dataclass(frozen=True)
+class HistoryConfig:
+    """The execution log (docs/history.md)."""
+
+    enabled: bool = opt(True, "record every execution in the log")
+    path: str = opt("", "log database; empty = $STATE_DIRECTORY/history.sqlite3 under systemd, "
+                    "else ~/.local/state/graspd/history.sqlite3")
+
+
+@dataclass(frozen=True)
 class Config:
     """The whole configuration; each attribute is one ``[section]`` of the TOML file."""
 
@@ -351,6 +388,8 @@ class Config:
     arm: ArmConfig = field(default_factory=ArmConfig)
     executor: ExecutorConfig = field(default_factory=ExecutorConfig)
     daemon: DaemonConfig = field(default_factory=DaemonConfig)
+    ranking: RankingConfig = field(default_factory=RankingConfig)
+    history: HistoryConfig = field(default_factory=HistoryConfig)
 
 
 def _check_value(key: str, f: dataclasses.Field[Any], hint: Any, value: Any) -> Any:

@@ -114,6 +114,7 @@ class Configuration:
     rank: int = 0
     hand: str = "barrett"
     reason: str | None = None  # why it was discarded, when it was
+    predicted_success: float | None = None  # P(held) from the learned model, when configured
 
 
 @dataclass
@@ -142,6 +143,10 @@ class Plan:
     def merge_rejections(self, stage: str, counts: Counter[str] | dict[str, int]) -> None:
         for reason, n in counts.items():
             self.reject(stage, reason, n)
+
+    def source_epsilon(self, c: Configuration) -> float:
+        """The Ferrari-Canny epsilon of the pair or triplet ``c`` was made from."""
+        return (self.pairs[c.index] if c.source == "pair" else self.triplets[c.index]).epsilon
 
     def to_json(self) -> dict[str, Any]:
         """The plan JSON of DESIGN section 5."""
@@ -202,6 +207,8 @@ class Plan:
                 "feasible": c.feasible, "reachable": c.reachable,
                 "tolerance_mm": round(c.tolerance_mm, 3),
                 **({"reason": c.reason} if c.reason else {}),
+                **({"predicted_success": c.predicted_success}
+                   if c.predicted_success is not None else {}),
             } for c in self.configurations],
             "rejections": {stage: dict(sorted(c.items())) for stage, c in self.rejections.items()},
             "notes": list(self.notes),

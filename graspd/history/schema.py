@@ -45,6 +45,7 @@ COLUMNS: Final[tuple[tuple[str, str, str], ...]] = (
     ("strains_json", "TEXT", "measured strains {F1, F2, F3} (raw counts) after lifting"),
     ("verdict", "TEXT NOT NULL", "held | dropped | failed | aborted"),
     ("reason", "TEXT", "why, when not held"),
+    ("noise_json", "TEXT", "trials: the noise setting {pose_mm, angle_deg} (standard deviations)"),
     ("seed", "INTEGER", "trial seed (trials), else NULL"),
 )
 COLUMN_NAMES: Final = tuple(c[0] for c in COLUMNS)

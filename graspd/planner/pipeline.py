@@ -25,6 +25,7 @@ from graspd.plan import Plan, Region, SceneObject
 from graspd.planner.configure import configure
 from graspd.planner.geometry import RegionArrays
 from graspd.planner.hands import make_hand
+from graspd.planner.learned import apply_policy
 from graspd.planner.pairs import find_pairs
 from graspd.planner.regions import stacked_regions
 from graspd.planner.triplets import find_triplets
@@ -135,7 +136,9 @@ def hand_stage(plan: Plan, objects: Sequence[SceneObject], cfg: Config,
     """The plan's pairs and triplets as ranked hand configurations (all objects are obstacles)."""
     configurations, rejections = configure(objects, plan.regions, plan.pairs, plan.triplets, cfg,
                                            keep_all=keep_all)
-    plan.configurations = configurations
+    rk = cfg.ranking
+    plan.configurations = apply_policy(configurations, plan.source_epsilon,
+                                       rk.policy, rk.model())  # type: ignore[arg-type]
     plan.merge_rejections("hand", rejections)
     plan.params["hand"] = make_hand(cfg).params()
 
