@@ -255,6 +255,29 @@ class SceneConfig:
     rotate_deg: float = opt(0.0, "rotation of the sample about its centroid", -360, 360)
     noise_grey: float = opt(2.0, "sensor noise sigma in grey levels (0 = a clean render)", 0, 64)
     seed: int = opt(0, "noise generator seed (a given seed renders the same frames)", 0, 2**31)
+    physics: bool = opt(True, "objects are rigid bodies on a table with friction "
+                        "(docs/physics.md); false: fixed to the table, held by the direction rule")
+    density_kg_m3: float = opt(600.0, "physics: object density", 1, 30000)
+    height_mm: float = opt(40.0, "physics: object height (its weight; the view is from above)",
+                           0.1, 1000)
+    mu_finger: float = opt(0.5, "physics: fingertip-object friction coefficient", 0, 5)
+    mu_table: float = opt(0.3, "physics: object-table friction coefficient", 0, 5)
+    mu_objects: float = opt(0.4, "physics: object-object friction coefficient", 0, 5)
+    finger_stiffness_n_per_mm: float = opt(
+        5.0, "physics: fingertip force per mm it lags behind its motor (the link's elasticity)",
+        0.01, 1000)
+    finger_full_scale_n: float = opt(
+        20.0, "physics: fingertip force at the strain gauge's full scale", 0.1, 1000)
+
+    def physics_params(self) -> Any:
+        """The :class:`~graspd.fake.physics.PhysicsParams` these values describe."""
+        from graspd.fake.physics import PhysicsParams
+
+        return PhysicsParams(density_kg_m3=self.density_kg_m3, height_mm=self.height_mm,
+                             mu_finger=self.mu_finger, mu_table=self.mu_table,
+                             mu_objects=self.mu_objects,
+                             stiffness_n_per_mm=self.finger_stiffness_n_per_mm,
+                             full_scale_n=self.finger_full_scale_n)
 
 
 @dataclass(frozen=True)

@@ -75,6 +75,7 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field, replace
 
 from graspd.fake.faults import FaultPlan
+from graspd.fake.physical_world import PhysicalWorld
 from graspd.fake.world import FingerPress, GripState, World
 from graspd.kinematics import CountScale, LinkModel
 
@@ -344,6 +345,8 @@ class HandSim:
         self.params = params or SimParams()
         self.links = links or LinkModel()
         self.world = world
+        # A physical world is driven every step; its fingertips give strain and blocking.
+        self._table = world if isinstance(world, PhysicalWorld) else None
         self._clock = clock
         self._lock = threading.RLock()
         self._t = clock()
@@ -798,6 +801,10 @@ class HandSim:
                 return
             dt = fine
             horizon = min(self._time_to_event(m, st) for m, st in self._m.items())
+            if self._table is not None and any(self._m[m].drive is not None
+                                               for m in FINGER_MOTORS):
+                # Objects move: a touch can come sooner than the sweep predicts.
+                horizon = min(horizon, self._table.params.step_s)
             if horizon > fine:
                 dt = min(remaining, horizon, self.params.max_step_s)
                 dt = max(fine, fine * math.floor(dt / fine))
@@ -867,6 +874,7 @@ class HandSim:
         self._peak_c = max(self._peak_c, self._temp_c)
         self._t = now
         self._check_overtemp()
+        self._advance_table(span)
         self._update_strain_all()
 
     @staticmethod
@@ -894,6 +902,10 @@ class HandSim:
                 continue
             d.after = ()
             effort += self._step_motor(m, st, d, dt)
+        if self._table is not None:
+            self._advance_table(dt)
+            for m in FINGER_MOTORS:
+                self._strain(m, self._m[m])
         self._temp_c += (effort * self.params.heat_c_per_s
                          - (self._temp_c - self.params.ambient_c) / self.params.cool_tau_s) * dt
         self._peak_c = max(self._peak_c, self._temp_c)
@@ -990,6 +1002,17 @@ class HandSim:
             return d.target, 0.0, v_des  # never overshoot the goal
         return q_new, v_new, v_des
 
+    def _advance_table(self, dt: float) -> None:
+        """Drive the physical world over ``dt``: each finger's link toward the extension of
+        its inner joint (after a breakaway the inner joint stays where the clutch slipped)."""
+        if self._table is None or dt <= 0.0:
+            return
+        cpd = self.scale.finger_counts_per_deg
+        top = min(self.links.monotone_max_deg, self.spec.finger_max_deg)
+        ext = {m: self.links.extension_mm(min(top, max(0.0, self._inner_q(self._m[m]) / cpd)))
+               for m in FINGER_MOTORS}
+        self._table.advance(dt, self._spread_deg(), ext)
+
     def _closing_block(self, m: int, st: _MotorState) -> float:
         """Highest q a closing finger can reach now (object squeeze or outer-link stop)."""
         cpd = self.scale.finger_counts_per_deg
@@ -997,6 +1020,16 @@ class HandSim:
             coupled_deg = st.bp_mech / cpd * self.links.coupling
             remaining = max(0.0, self.params.distal_max_deg - coupled_deg)
             return st.bp_mech + remaining * cpd * 93.75 / 125.0
+        if self._table is not None:
+            # The motor stalls when its link presses with the stall force on the fingertip.
+            tip = self._table.tip(m)
+            if tip.object_index < 0:
+                return math.inf
+            p = self._table.params
+            stall_n = p.full_scale_n * self.params.squeeze_stall_deg / self.params.squeeze_full_deg
+            ext = tip.extension_mm - stall_n / p.stiffness_n_per_mm
+            ext = min(self.links.max_extension_mm, max(self.links.min_extension_mm, ext))
+            return self.links.inner_deg(ext) * cpd
         qc = self._contact_q(m, st)
         if qc is None:
             return math.inf
@@ -1006,6 +1039,14 @@ class HandSim:
         """Update the strain of finger ``m`` from its squeeze, and the breakaway."""
         if st.bp_mech is not None and st.q <= st.bp_mech:
             st.bp_mech = None  # opened back: the clutch has re-engaged
+        if self._table is not None:
+            tip = self._table.tip(m)
+            st.contact_obj = tip.object_index
+            st.strain_frac = min(1.0, tip.force_n / self._table.params.full_scale_n)
+            if closing and st.bp_mech is None and st.strain_frac >= self.params.breakaway_frac:
+                st.bp_mech = st.q
+                st.bd, st.bp = True, st.q - st.zero
+            return
         if not closing and st.strain_frac == 0.0 and st.contact_obj < 0:
             return  # free and not closing: nothing can touch it
         qc = self._contact_q(m, st)

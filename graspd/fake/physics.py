@@ -54,7 +54,8 @@ class PhysicsParams:
     mu_finger: float = 0.5  # fingertip (rubber pad) on the object
     mu_table: float = 0.3  # object on the table
     mu_objects: float = 0.4  # object on object
-    stiffness_n_per_mm: float = 6.0  # finger link: force per mm of tip lag behind the motor
+    stiffness_n_per_mm: float = 5.0  # finger link: force per mm of tip lag behind the motor
+    full_scale_n: float = 20.0  # link force at the strain gauge's full scale
     tip_mass_kg: float = 0.2  # moving mass of a fingertip along its line
     step_s: float = 0.004  # engine time step
     iterations: int = 20  # solver iterations per step
@@ -239,6 +240,7 @@ class _Object:
     local_rings: tuple[Array, ...]  # rings relative to the centre of mass at angle 0
     mass_kg: float
     support: tuple[pymunk.Constraint, ...]
+    radius_mm: float  # farthest boundary point from the centre of mass
     reachable: bool = True
     lifted: bool = False
 
@@ -255,6 +257,7 @@ class _Finger:
     force_mn: float = 0.0
     contact_object: int = -1
     contacts: list[ContactForce] = field(default_factory=list)
+    tip: Tip | None = None  # cached until the next step or placement
 
 
 class PhysicsWorld:
@@ -304,7 +307,8 @@ class PhysicsWorld:
                 self._shape_object[s] = index
         self.space.add(body, *shapes)
         support = self._support(body, mass, friction_radius_mm(local, np.zeros(2)))
-        self._objects.append(_Object(name, body, local, mass, support))
+        radius = max(1.0, float(np.linalg.norm(np.concatenate(local), axis=1).max()))
+        self._objects.append(_Object(name, body, local, mass, support, radius))
         return index
 
     def _support(self, body: pymunk.Body, mass: float, r_f: float) -> tuple[pymunk.Constraint,
@@ -364,8 +368,7 @@ class PhysicsWorld:
         rest = self.params.rest_speed_mm_s
         for o in self._objects:
             b = o.body
-            scale = max(1.0, float(np.abs(np.concatenate(o.local_rings)).max()))
-            if b.velocity.length > rest or abs(b.angular_velocity) * scale > rest:
+            if b.velocity.length > rest or abs(b.angular_velocity) * o.radius_mm > rest:
                 return True
         return False
 
@@ -410,6 +413,7 @@ class PhysicsWorld:
         f.force_mn = 0.0
         f.contact_object = -1
         f.contacts = []
+        f.tip = None
         self.space.reindex_shapes_for_body(f.disc)
 
     def command(self, finger: int, extension_mm: float, dt_s: float) -> None:
@@ -419,8 +423,21 @@ class PhysicsWorld:
         f.command_mm = extension_mm
 
     def tip(self, finger: int) -> Tip:
+        """The fingertip after the last step (or placement)."""
         f = self._fingers[finger]
-        return Tip(self._extension(f), max(0.0, f.force_mn) / MN_PER_N, f.contact_object)
+        if f.tip is None:
+            f.tip = Tip(self._extension(f), max(0.0, f.force_mn) / MN_PER_N, f.contact_object)
+        return f.tip
+
+    def tip_speed_mm_s(self, finger: int) -> float:
+        """How fast the fingertip moves relative to its base."""
+        f = self._fingers[finger]
+        return float((f.disc.velocity - f.base.velocity).length)
+
+    def stall_extension_mm(self, finger: int, force_n: float) -> float:
+        """The commanded extension at which the link would press with ``force_n`` on the
+        fingertip where it is now (the motor cannot push its link further than that)."""
+        return self._extension(self._fingers[finger]) - force_n / self.params.stiffness_n_per_mm
 
     def finger_contacts(self, finger: int) -> tuple[ContactForce, ...]:
         return tuple(self._fingers[finger].contacts)
@@ -454,6 +471,7 @@ class PhysicsWorld:
             self.time_s += h
         for f in self._fingers.values():
             f.line = f.target
+            f.tip = None
         self._collect(h)
 
     def _move_base(self, f: _Finger, line: FingerLine, h: float) -> None:
@@ -507,6 +525,7 @@ class PhysicsWorld:
                 point = np.mean([p for p, _ in hits], axis=0)
                 n = point - centre
                 n = n / max(float(np.linalg.norm(n)), 1e-9)
+                point = point + _SEGMENT_RADIUS_MM * n  # from the pad's skin to the boundary
                 normal = abs(float(total @ n))
                 tangential = float(np.linalg.norm(total - (total @ n) * n))
                 f.contacts.append(ContactForce(k, index, (float(point[0]), float(point[1])),

@@ -13,6 +13,7 @@ import numpy as np
 from graspd.calibration import Calibration
 from graspd.config import CameraConfig, SceneConfig
 from graspd.drivers.camera import FrameSource, PolygonSet, SceneGrabber
+from graspd.fake.physical_world import PhysicalWorld
 from graspd.fake.world import World, WorldObject
 from graspd.samples import Sample, get_sample, shapes
 
@@ -38,6 +39,8 @@ def sample_objects(scene: SceneConfig, cal: Calibration) -> tuple[Sample, list[W
 def build_world(scene: SceneConfig, cal: Calibration) -> tuple[World, Sample]:
     """A fake world holding the configured sample."""
     sample, objects = sample_objects(scene, cal)
+    if scene.physics:
+        return PhysicalWorld(objects, params=scene.physics_params()), sample
     return World(objects), sample
 
 

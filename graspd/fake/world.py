@@ -182,7 +182,12 @@ def sweep_contact(obj: WorldObject, origin: Array, k: Array, radius_mm: float,
 
 
 class World:
-    """Objects on the table and the palm above them (see the module doc for the rules)."""
+    """Objects on the table and the palm above them (see the module doc for the rules).
+
+    The objects of this world are fixed to the table (only lifting moves them);
+    :class:`~graspd.fake.physical_world.PhysicalWorld` makes them rigid bodies."""
+
+    physical = False  # True: the hand simulation drives advance() and reads tip()
 
     def __init__(self, objects: Iterable[WorldObject] = (), palm: PalmPose | None = None,
                  geometry: HandGeometry | None = None, *, hold_strain_frac: float = 0.1,
@@ -223,6 +228,7 @@ class World:
     def add_object(self, obj: WorldObject) -> int:
         """Place an object; returns its index."""
         with self._lock:
+            self._placed(obj)
             self._objects.append(obj)
             self._version += 1
             return len(self._objects) - 1
@@ -230,7 +236,14 @@ class World:
     def clear_objects(self) -> None:
         with self._lock:
             self._objects.clear()
+            self._cleared()
             self._version += 1
+
+    def _placed(self, obj: WorldObject) -> None:
+        """Hook (lock held): ``obj`` is being added."""
+
+    def _cleared(self) -> None:
+        """Hook (lock held): every object was removed."""
 
     def bind_grip(self, source: Callable[[], GripState]) -> None:
         """Tell the world how to ask the hand which fingers press with what strain."""

@@ -24,7 +24,7 @@ from helpers.daemon_helpers import (
 
 from graspd.config import load_config
 from graspd.daemon.service import Service
-from graspd.fake.world import WorldObject
+from graspd.fake.world import World, WorldObject
 from graspd.rpc.client import RemoteError, RpcClient
 from graspd.rpc.jsonrpc import Code
 
@@ -111,15 +111,21 @@ async def test_hand_unplugged_during_the_close(model: str) -> None:
         assert r["state"] == "FAULT"
 
 
+def shift_the_object(world: World, dx_mm: float) -> WorldObject:
+    """Move the world's only object by ``dx_mm`` along x (after planning); returns it as it was."""
+    (obj,) = world.objects
+    world.clear_objects()
+    shift = np.array([dx_mm, 0.0])
+    world.add_object(WorldObject(obj.name, obj.outer + shift, tuple(h + shift for h in obj.holes)))
+    return obj
+
+
 async def test_object_not_where_the_plan_said() -> None:
-    async with daemon("bh8-262") as (svc, c):
+    """Bolted to the table (no physics), an object 20 mm off is where the fingers find it."""
+    async with daemon("bh8-262", **{"scene.physics": False}) as (svc, c):
         await c.call("plan")
         assert svc.world is not None
-        (obj,) = svc.world.objects
-        svc.world.clear_objects()
-        shift = np.array([20.0, 0.0])
-        svc.world.add_object(WorldObject(obj.name, obj.outer + shift,
-                                         tuple(h + shift for h in obj.holes)))
+        shift_the_object(svc.world, 20.0)
         started = await c.call("execute", {"rank": 1})
         notes = await action_notes(c, started["action"])
         done = notes[-1]
@@ -129,6 +135,21 @@ async def test_object_not_where_the_plan_said() -> None:
         sim = svc.hand.sim  # type: ignore[attr-defined]
         assert all(sim.position_deg(m) < 1.0 for m in (1, 2, 3))  # opened again
         assert (await c.call("status"))["state"] == "IDLE"
+
+
+async def test_on_the_physical_table_the_first_finger_pushes_it_back_into_the_grip() -> None:
+    """The same 20 mm error on the physical table: the rectangle slides back under the
+    closing fingers, which find it within tolerance and lift it."""
+    async with daemon("bh8-262") as (svc, c):
+        await c.call("plan")
+        assert svc.world is not None and svc.world.physical
+        obj = shift_the_object(svc.world, 20.0)
+        started = await c.call("execute", {"rank": 1})
+        done = (await action_notes(c, started["action"]))[-1]
+        assert done["verdict"] == "held", done
+        (moved,) = svc.world.objects
+        travel = (moved.outer.mean(axis=0) - obj.outer.mean(axis=0))[0]
+        assert travel < 20.0 - 5.0  # pushed at least 5 mm back toward the planned place
 
 
 async def test_the_camera_gone_is_a_reported_fault(tmp_path: Path) -> None:

@@ -1,0 +1,69 @@
+"""The simulated hand on the physical table: strain is the link force, lifting is friction."""
+
+from __future__ import annotations
+
+import pytest
+
+from graspd.fake.hand_sim import HandSim, ManualClock
+from graspd.fake.physical_world import PhysicalWorld
+from graspd.fake.physics import G_MM_S2, PhysicsParams
+from graspd.fake.world import PalmPose, sample_object
+
+
+def closed_on_box(params: PhysicsParams) -> tuple[HandSim, ManualClock, PhysicalWorld]:
+    """The hand at spread 0 over the 200 x 80 mm box (its ends at extension 100 mm), closed
+    with HSG 60 (of 255), then held (HOLD = 1)."""
+    world = PhysicalWorld([sample_object("box")], PalmPose(0.0, 0.0, 0.0, 40.0),
+                          params=params)
+    clock = ManualClock()
+    sim = HandSim("bh8-262", clock=clock, world=world)
+    for m in (1, 2, 3):
+        sim.set(m, "HSG", 60)
+        sim.set(m, "HOLD", 1)
+    sim.command([1, 2, 3], "C")
+    for _ in range(5000):
+        clock.advance(0.001)
+        if sim.all_stopped():
+            break
+    clock.advance(0.3)  # settle
+    return sim, clock, world
+
+
+def lift(world: PhysicalWorld, sim: HandSim, clock: ManualClock, dz_mm: float = 60.0) -> None:
+    p = world.palm
+    for i in range(1, 31):
+        world.set_palm(p.x_mm, p.y_mm, p.theta_deg, p.z_mm + dz_mm * i / 30)
+        clock.advance(0.01)
+        sim.snapshot()
+
+
+def test_the_gauge_reads_the_link_force_and_the_box_is_carried() -> None:
+    params = PhysicsParams()
+    sim, clock, world = closed_on_box(params)
+    for m in (1, 2, 3):
+        assert sim.stop_reason(m) == "strain"
+        tip = world.tip(m)
+        assert tip.object_index == 0 and tip.force_n > 0.0
+        assert sim.get(m, "SG") == round(255 * min(1.0, tip.force_n / params.full_scale_n))
+    # In-plane equilibrium on the table: the thumb balances F1 + F2 (table friction is small).
+    forces = {m: world.tip(m).force_n for m in (1, 2, 3)}
+    friction_n = params.mu_table * world.mass_kg(0) * G_MM_S2 / 1000.0
+    assert abs(forces[3] - forces[1] - forces[2]) <= friction_n + 1e-6
+    lift(world, sim, clock)
+    assert world.held_objects() == (0,)
+    assert world.objects[0].z_mm == pytest.approx(60.0, abs=0.5)
+    assert all(sim.get(m, "SG") > 25 for m in (1, 2, 3))  # still pressing, up in the air
+
+
+def test_a_heavy_box_slips_out_of_a_light_grip() -> None:
+    """Steel-like density (7.8 t/m^3): 5 kg, 49 N. Squeezed with a few newtons per finger, the
+    friction cannot carry it: the palm rises without it, the fingertips leave its height and
+    the gauges fall to rest."""
+    params = PhysicsParams(density_kg_m3=7800.0)
+    sim, clock, world = closed_on_box(params)
+    assert world.mass_kg(0) == pytest.approx(200 * 80 * 40 * 7800e-9)
+    lift(world, sim, clock)
+    assert world.held_objects() == ()
+    assert world.objects[0].z_mm == 0.0
+    assert not world.last_lift[0].holds
+    assert all(sim.get(m, "SG") == 0 for m in (1, 2, 3))
