@@ -10,11 +10,12 @@ from __future__ import annotations
 import abc
 import contextlib
 import enum
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from graspd.errors import HandError, InputError
-from graspd.kinematics import LinkModel
+from graspd.kinematics import HandModel, LinkModel
 
 
 class Motor(enum.IntEnum):
@@ -58,6 +59,13 @@ class CloseParams:
     deadline_s: float
 
 
+class Reading(NamedTuple):
+    """Joint angles (deg) and raw strain-gauge values, read one after the other."""
+
+    positions_deg: dict[Motor, float]
+    strains: dict[Motor, int]
+
+
 class Hand(abc.ABC):
     """An initialised-or-not Barrett Hand behind some transport.
 
@@ -67,7 +75,7 @@ class Hand(abc.ABC):
     out of range, in which case nothing was sent.
     """
 
-    model: str  # "bh8-262" or "bh8-280"
+    model: HandModel
     links: LinkModel  # the finger link model: horizontal extension mm <-> inner joint deg
 
     @abc.abstractmethod
@@ -78,9 +86,20 @@ class Hand(abc.ABC):
     async def initialize(self, deadline_s: float) -> None:
         """Run HI (and, on CAN, wake and check the pucks first); the hand moves to open."""
 
+    _exit_hooks: tuple[Callable[[], None], ...] = ()
+
     @abc.abstractmethod
     async def disconnect(self) -> None:
-        """Stop the motors if still reachable, then close the transport."""
+        """Stop the motors if still reachable, close the transport, then run the exit hooks."""
+
+    def add_exit_hook(self, hook: Callable[[], None]) -> None:
+        """Have :meth:`disconnect` call ``hook`` once the link is closed (not on reconnect):
+        the factory stops the in-process fake a driver talks to this way."""
+        self._exit_hooks = (*self._exit_hooks, hook)
+
+    def _run_exit_hooks(self) -> None:
+        for hook in self._exit_hooks:
+            hook()
 
     async def reconnect(self) -> None:
         """Close the link (stopping the motors if they answer) and connect again.
@@ -132,6 +151,10 @@ class Hand(abc.ABC):
     @abc.abstractmethod
     async def read_strain(self) -> dict[Motor, int]:
         """Raw strain-gauge values of the three fingers."""
+
+    async def read(self) -> Reading:
+        """The finger positions, then the strains."""
+        return Reading(await self.read_positions(), await self.read_strain())
 
     @abc.abstractmethod
     async def read_temperature(self) -> float:

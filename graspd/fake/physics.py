@@ -42,7 +42,16 @@ G_MM_S2 = 9810.0  # gravity
 MN_PER_N = 1000.0  # engine force unit (kg mm/s^2) per newton
 _SEGMENT_RADIUS_MM = 0.5
 _GROOVE_MM = 1000.0  # the groove runs this far out from the pivot
-_OBJECT, _FINGER = 1, 2  # collision types
+# Collision categories: fingertips touch objects within reach on the table and lifted ones;
+# objects touch objects on the same level (the table, or up in the hand).
+_REACH_BIT, _OUT_BIT, _LIFTED_BIT, _FINGER_BIT = 1, 2, 4, 8
+
+
+def _filter(reachable: bool, lifted: bool) -> pymunk.ShapeFilter:
+    if lifted:
+        return pymunk.ShapeFilter(categories=_LIFTED_BIT, mask=_LIFTED_BIT | _FINGER_BIT)
+    return pymunk.ShapeFilter(categories=_REACH_BIT if reachable else _OUT_BIT,
+                              mask=_REACH_BIT | _OUT_BIT | _FINGER_BIT)
 
 
 @dataclass(frozen=True)
@@ -247,14 +256,13 @@ class _Object:
 
 @dataclass
 class _Finger:
-    base: pymunk.Body
-    disc: pymunk.Body
-    groove: pymunk.GrooveJoint
+    base: pymunk.Body  # kinematic: the pivot, turned to the closing direction
+    motor: pymunk.Body  # kinematic: where the motor puts the link's end (the commanded tip)
+    disc: pymunk.Body  # the fingertip
     line: FingerLine
     target: FingerLine
     command_mm: float  # the motor's commanded contact extension
-    command_rate_mm_s: float = 0.0
-    force_mn: float = 0.0
+    command_from_mm: float  # ... at the start of the next step
     contact_object: int = -1
     contacts: list[ContactForce] = field(default_factory=list)
     tip: Tip | None = None  # cached until the next step or placement
@@ -270,8 +278,10 @@ class PhysicsWorld:
         self.space = pymunk.Space()
         self.space.iterations = self.params.iterations
         self.space.collision_slop = 0.01  # mm of overlap allowed
-        self.space.on_collision(_FINGER, _OBJECT, pre_solve=self._finger_object)
-        self.space.on_collision(_OBJECT, _OBJECT, pre_solve=self._object_object)
+        # Pair frictions are products of the shapes' (Chipmunk): fingertip x object = mu_finger,
+        # object x object = mu_objects.
+        self._object_friction = math.sqrt(self.params.mu_objects)
+        self._finger_friction = self.params.mu_finger / max(self._object_friction, 1e-9)
         self._objects: list[_Object] = []
         self._shape_object: dict[pymunk.Shape, int] = {}
         self._fingers: dict[int, _Finger] = {}
@@ -301,8 +311,8 @@ class PhysicsWorld:
             for a, b in zip(ring, np.roll(ring, -1, axis=0), strict=True):
                 s = pymunk.Segment(body, (float(a[0]), float(a[1])), (float(b[0]), float(b[1])),
                                    _SEGMENT_RADIUS_MM)
-                s.collision_type = _OBJECT
-                s.friction = 1.0  # arbiter friction is set per pair in the handlers
+                s.friction = self._object_friction
+                s.filter = _filter(True, False)
                 shapes.append(s)
                 self._shape_object[s] = index
         self.space.add(body, *shapes)
@@ -347,7 +357,15 @@ class PhysicsWorld:
 
     def set_reachable(self, index: int, reachable: bool) -> None:
         """Whether the fingertips are at the object's height (the caller knows the palm z)."""
-        self._objects[index].reachable = reachable
+        o = self._objects[index]
+        if o.reachable != reachable:
+            o.reachable = reachable
+            self._refilter(o)
+
+    def _refilter(self, o: _Object) -> None:
+        flt = _filter(o.reachable, o.lifted)
+        for shape in o.body.shapes:
+            shape.filter = flt
 
     def lifted(self, index: int) -> bool:
         return self._objects[index].lifted
@@ -362,6 +380,7 @@ class PhysicsWorld:
             self.space.remove(*o.support)
         else:
             self.space.add(*o.support)
+        self._refilter(o)
 
     def moving(self) -> bool:
         """Is any object moving faster than ``rest_speed_mm_s`` (or spinning likewise)?"""
@@ -383,12 +402,21 @@ class PhysicsWorld:
         # The object's boundary segments are _SEGMENT_RADIUS_MM thick: the disc is that much
         # smaller, so contact happens where the geometry says.
         shape = pymunk.Circle(disc, max(0.01, self.radius_mm - _SEGMENT_RADIUS_MM))
-        shape.collision_type = _FINGER
-        shape.friction = 1.0
+        shape.friction = self._finger_friction
+        shape.filter = pymunk.ShapeFilter(categories=_FINGER_BIT, mask=_REACH_BIT | _LIFTED_BIT)
         groove = pymunk.GrooveJoint(base, disc, (0.0, 0.0), (_GROOVE_MM, 0.0), (0.0, 0.0))
         groove.collide_bodies = False
-        self.space.add(base, disc, shape, groove)
-        return _Finger(base, disc, groove, line, line, _GROOVE_MM / 2)
+        motor = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        motor.position = disc.position
+        # The finger's link: a spring (rest length 0) from the motor's point to the tip, along
+        # the groove; critically damped relative to the motor (which moves: no false force).
+        p = self.params
+        k = p.stiffness_n_per_mm * MN_PER_N
+        link = pymunk.DampedSpring(motor, disc, (0.0, 0.0), (0.0, 0.0), 0.0, k,
+                                   2.0 * math.sqrt(k * p.tip_mass_kg))
+        link.collide_bodies = False
+        self.space.add(base, motor, disc, shape, groove, link)
+        return _Finger(base, motor, disc, line, line, _GROOVE_MM / 2, _GROOVE_MM / 2)
 
     def fingers(self) -> tuple[int, ...]:
         return tuple(self._fingers)
@@ -406,27 +434,28 @@ class PhysicsWorld:
         f.base.angle = math.atan2(line.k[1], line.k[0])
         f.base.velocity = (0.0, 0.0)
         f.base.angular_velocity = 0.0
-        f.disc.position = _point(line, extension_mm + self.radius_mm)
-        f.disc.velocity = (0.0, 0.0)
-        f.command_mm = extension_mm
-        f.command_rate_mm_s = 0.0
-        f.force_mn = 0.0
+        f.disc.position = f.motor.position = _point(line, extension_mm + self.radius_mm)
+        f.disc.velocity = f.motor.velocity = (0.0, 0.0)
+        f.command_mm = f.command_from_mm = extension_mm
         f.contact_object = -1
         f.contacts = []
         f.tip = None
         self.space.reindex_shapes_for_body(f.disc)
 
-    def command(self, finger: int, extension_mm: float, dt_s: float) -> None:
-        """The motor drives the finger's link toward ``extension_mm`` over the next ``dt_s``."""
+    def command(self, finger: int, extension_mm: float, dt_s: float = 0.0) -> None:
+        """The motor drives the finger's link from where it was to ``extension_mm`` over the
+        next step (at an even speed)."""
         f = self._fingers[finger]
-        f.command_rate_mm_s = (extension_mm - f.command_mm) / dt_s if dt_s > 0 else 0.0
+        f.command_from_mm = f.command_mm
         f.command_mm = extension_mm
 
     def tip(self, finger: int) -> Tip:
         """The fingertip after the last step (or placement)."""
         f = self._fingers[finger]
         if f.tip is None:
-            f.tip = Tip(self._extension(f), max(0.0, f.force_mn) / MN_PER_N, f.contact_object)
+            ext = self._extension(f)
+            force_n = self.params.stiffness_n_per_mm * (ext - f.command_mm)
+            f.tip = Tip(ext, max(0.0, force_n), f.contact_object)
         return f.tip
 
     def tip_speed_mm_s(self, finger: int) -> float:
@@ -457,21 +486,33 @@ class PhysicsWorld:
     # ---- time ----------------------------------------------------------------------------
 
     def step(self, dt_s: float) -> None:
-        """Advance by ``dt_s`` in steps of at most ``params.step_s``."""
+        """Advance by ``dt_s`` in steps of at most ``params.step_s``. The motors move their
+        link ends at an even speed from the last command to the new one; the finger bases
+        follow the palm and the spread from the last lines to the new ones."""
         n = max(1, math.ceil(dt_s / self.params.step_s - 1e-9))
         h = dt_s / n
-        starts = {k: (f.line, f.command_mm - f.command_rate_mm_s * dt_s)
-                  for k, f in self._fingers.items()}
+        r = self.radius_mm
+        turning = []
+        for f in self._fingers.values():
+            a = _point(f.line, f.command_from_mm + r)
+            b = _point(f.target, f.command_mm + r)
+            f.motor.position = a
+            f.motor.velocity = ((b[0] - a[0]) / dt_s, (b[1] - a[1]) / dt_s)
+            f.command_from_mm = f.command_mm
+            if f.target != f.line:
+                turning.append(f)
+            else:
+                f.base.velocity = (0.0, 0.0)
+                f.base.angular_velocity = 0.0
         for i in range(1, n + 1):
-            for k, f in self._fingers.items():
-                line0, cmd0 = starts[k]
-                self._move_base(f, _lerp_line(line0, f.target, i / n), h)
-                self._drive(f, cmd0 + (f.command_mm - cmd0) * i / n)
+            for f in turning:
+                self._move_base(f, _lerp_line(f.line, f.target, i / n), h)
             self.space.step(h)
             self.time_s += h
         for f in self._fingers.values():
             f.line = f.target
             f.tip = None
+            f.motor.velocity = (0.0, 0.0)
         self._collect(h)
 
     def _move_base(self, f: _Finger, line: FingerLine, h: float) -> None:
@@ -480,19 +521,6 @@ class PhysicsWorld:
         b.velocity = ((line.pivot[0] - x) / h, (line.pivot[1] - y) / h)
         turn = (math.atan2(line.k[1], line.k[0]) - b.angle + math.pi) % (2 * math.pi) - math.pi
         b.angular_velocity = turn / h
-
-    def _drive(self, f: _Finger, command_mm: float) -> None:
-        """The elastic link: spring toward the commanded extension, critically damped."""
-        p = self.params
-        k_mn_mm = p.stiffness_n_per_mm * MN_PER_N
-        kx, ky = math.cos(f.base.angle), math.sin(f.base.angle)
-        lag = self._extension(f) - command_mm  # > 0: the tip is held back (pressing)
-        rel_v = (f.disc.velocity[0] - f.base.velocity[0]) * kx + (
-            f.disc.velocity[1] - f.base.velocity[1]) * ky - f.command_rate_mm_s
-        damping = 2.0 * math.sqrt(k_mn_mm * p.tip_mass_kg)
-        f.force_mn = k_mn_mm * lag
-        along = -(f.force_mn + damping * rel_v)
-        f.disc.force = (along * kx, along * ky)
 
     def _extension(self, f: _Finger) -> float:
         dx = f.disc.position[0] - f.base.position[0]
@@ -532,22 +560,6 @@ class PhysicsWorld:
                                                (float(n[0]), float(n[1])), normal, tangential))
             f.contact_object = (max(f.contacts, key=lambda c: c.normal_n).object_index
                                 if f.contacts else -1)
-
-    # ---- collision handlers ----------------------------------------------------------------
-
-    def _finger_object(self, arb: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
-        index = next(self._shape_object[s] for s in arb.shapes if s in self._shape_object)
-        if not self._objects[index].reachable:
-            arb.process_collision = False
-            return
-        arb.friction = self.params.mu_finger
-
-    def _object_object(self, arb: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
-        a, b = (self._objects[self._shape_object[s]] for s in arb.shapes)
-        if a.lifted != b.lifted:
-            arb.process_collision = False  # one is above the other
-            return
-        arb.friction = self.params.mu_objects
 
 
 def _point(line: FingerLine, s: float) -> tuple[float, float]:

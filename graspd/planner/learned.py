@@ -17,6 +17,7 @@ from typing import Any, Final, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from graspd.config import RankingConfig
 from graspd.errors import ConfigError
 from graspd.plan import Configuration
 
@@ -92,6 +93,14 @@ class LearnedModel:
         except (KeyError, TypeError, ValueError) as err:
             raise ConfigError(f"ranking: the model needs features, weights, bias, mean and "
                               f"scale ({err})") from None
+
+
+def model_of(cfg: RankingConfig) -> LearnedModel | None:
+    """The model ``[ranking]`` holds, or None when it holds none."""
+    if not cfg.features:
+        return None
+    return LearnedModel(tuple(cfg.features), tuple(cfg.weights), cfg.bias, tuple(cfg.mean),
+                        tuple(cfg.scale))
 
 
 def score_function(policy: Policy, model: LearnedModel | None

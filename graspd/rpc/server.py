@@ -15,7 +15,8 @@ What it guarantees, whatever a client does (``docs/socket-protocol.md``):
   (SO_PEERCRED) are logged with every state-changing request; methods marked ``operator`` are
   refused (-32003) to peers ``authorize`` rejects.
 
-The server knows nothing about hands: the service passes it a table of :class:`Method`.
+The server knows nothing about hands: the service passes it a table of :class:`Method` and
+one ``errors`` function that turns a handler's exception into the reply's code and message.
 """
 
 from __future__ import annotations
@@ -30,16 +31,25 @@ import struct
 from collections.abc import Awaitable, Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
 from graspd import logs
-from graspd.errors import GraspdError, HandError, HandTimeoutError, InputError
 from graspd.rpc import jsonrpc
 from graspd.rpc.jsonrpc import Code, Param, RpcError
 
 log = logs.get("server")
 
 TOPICS = ("state", "plan", "action")
+
+
+class Topics(TypedDict):
+    """The result of ``subscribe`` and ``unsubscribe``."""
+
+    topics: list[str]
+
+
+class BindError(Exception):
+    """The control socket cannot be bound; the message is one line naming the path."""
 
 
 @dataclass(frozen=True)
@@ -65,6 +75,12 @@ class Call:
 
 
 Handler = Callable[[Call, dict[str, Any]], Awaitable[Any]]
+ErrorMapper = Callable[[Exception], RpcError | None]
+"""A handler's exception -> its error reply; None leaves it to the server (timeout or bug)."""
+
+
+def _no_mapping(err: Exception) -> RpcError | None:
+    return None
 
 
 @dataclass(frozen=True)
@@ -185,6 +201,7 @@ class ControlServer:
     def __init__(self, path: str | Path, methods: Mapping[str, Method], *,
                  hello: Callable[[], Mapping[str, Any]],
                  authorize: Callable[[Peer], bool],
+                 errors: ErrorMapper = _no_mapping,
                  limits: Limits | None = None) -> None:
         self.path = Path(path)
         self.limits = limits or Limits()
@@ -195,6 +212,7 @@ class ControlServer:
                                                        doc="stop notifications of topics"))
         self._hello = hello
         self._authorize = authorize
+        self._errors = errors
         self._clients: dict[int, Client] = {}
         self._ids = itertools.count(1)
         self._server: asyncio.Server | None = None
@@ -205,7 +223,8 @@ class ControlServer:
         return list(self._clients.values())
 
     async def start(self) -> None:
-        """Bind the socket (mode 0660) and accept; a live socket already at the path is an error."""
+        """Bind the socket (mode 0660) and accept; BindError beside a live socket, or when the
+        path cannot be bound."""
         _remove_stale_socket(self.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         old = os.umask(0o117)
@@ -213,7 +232,7 @@ class ControlServer:
             self._server = await asyncio.start_unix_server(
                 self._serve, path=str(self.path), limit=self.limits.max_line_bytes)
         except OSError as err:
-            raise GraspdError(f"cannot bind control socket {self.path}: {err.strerror}") from err
+            raise BindError(f"cannot bind control socket {self.path}: {err.strerror}") from err
         finally:
             os.umask(old)
         log.info("socket_listening", path=str(self.path))
@@ -277,7 +296,7 @@ class ControlServer:
                 line = await reader.readline()
             except ValueError:
                 # Over the limit: the rest of the long line would come back as a line of its
-                # own, so answer once and close (daemon-conventions 6.2).
+                # own, so answer once and close (docs/socket-protocol.md, Limits).
                 client.send(jsonrpc.error(
                     None, Code.PARSE_ERROR,
                     f"parse error: line longer than {self.limits.max_line_bytes} bytes"))
@@ -344,24 +363,16 @@ class ControlServer:
             client.close_after_flush("too many bad requests")
 
     async def _run(self, client: Client, req: jsonrpc.Request, method: Method) -> None:
+        reply: jsonrpc.Reply
         try:
             async with asyncio.timeout(self.limits.request_timeout_s):
                 value = await method.handler(Call(client.peer, client), req.params)
         except RpcError as err:
             reply = jsonrpc.error(req.id, err.code, err.message, err.data)
-        except TimeoutError as err:
-            reply = jsonrpc.error(req.id, Code.TIMEOUT, _timeout_message(req.method, err))
-        except HandError as err:
-            reply = jsonrpc.error(req.id, Code.HAND_FAULT, str(err))
-        except InputError as err:
-            reply = jsonrpc.error(req.id, Code.INVALID_PARAMS, str(err))
-        except GraspdError as err:
-            reply = jsonrpc.error(req.id, Code.INTERNAL_ERROR, str(err))
         except asyncio.CancelledError:
             raise
         except Exception as err:  # a handler bug must not take the daemon down
-            log.exception("handler_failed", method=req.method)
-            reply = jsonrpc.error(req.id, Code.INTERNAL_ERROR, f"internal error: {err}")
+            reply = self._error_reply(req, err)
         else:
             reply = jsonrpc.result(req.id, value)
         if not req.notification:
@@ -372,12 +383,23 @@ class ControlServer:
                 client.send(jsonrpc.error(req.id, Code.INTERNAL_ERROR,
                                           "internal error: result is not JSON"))
 
-    async def _subscribe(self, call: Call, params: dict[str, Any]) -> dict[str, Any]:
+    def _error_reply(self, req: jsonrpc.Request, err: Exception) -> jsonrpc.ErrorMessage:
+        """The reply for a handler's exception: the mapper's, else a timeout, else a bug."""
+        mapped = self._errors(err)
+        if mapped is not None:
+            return jsonrpc.error(req.id, mapped.code, mapped.message, mapped.data)
+        if isinstance(err, TimeoutError):
+            return jsonrpc.error(req.id, Code.TIMEOUT,
+                                 f"timeout: {req.method} did not finish in time")
+        log.exception("handler_failed", method=req.method)
+        return jsonrpc.error(req.id, Code.INTERNAL_ERROR, f"internal error: {err}")
+
+    async def _subscribe(self, call: Call, params: dict[str, Any]) -> Topics:
         topics = _topics(params)
         call.client.topics.update(topics)
         return {"topics": sorted(call.client.topics)}
 
-    async def _unsubscribe(self, call: Call, params: dict[str, Any]) -> dict[str, Any]:
+    async def _unsubscribe(self, call: Call, params: dict[str, Any]) -> Topics:
         call.client.topics.difference_update(_topics(params))
         return {"topics": sorted(call.client.topics)}
 
@@ -392,12 +414,6 @@ def _topics(params: Mapping[str, Any]) -> set[str]:
         raise RpcError(Code.INVALID_PARAMS,
                        f"invalid params: unknown topic {bad[0]!r} (topics: {', '.join(TOPICS)})")
     return set(topics)
-
-
-def _timeout_message(method: str, err: BaseException) -> str:
-    if isinstance(err, HandTimeoutError) and str(err):
-        return str(err)
-    return f"timeout: {method} did not finish in time"
 
 
 def _peer(cid: int, writer: asyncio.StreamWriter) -> Peer:
@@ -415,7 +431,7 @@ def _remove_stale_socket(path: Path) -> None:
     if not path.exists() and not path.is_symlink():
         return
     if not path.is_socket():
-        raise GraspdError(f"cannot bind control socket {path}: exists and is not a socket")
+        raise BindError(f"cannot bind control socket {path}: exists and is not a socket")
     probe = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     try:
         probe.settimeout(0.5)
@@ -425,7 +441,7 @@ def _remove_stale_socket(path: Path) -> None:
             with contextlib.suppress(FileNotFoundError):
                 path.unlink()
             return
-        raise GraspdError(f"cannot bind control socket {path}: {err.strerror}") from err
+        raise BindError(f"cannot bind control socket {path}: {err.strerror}") from err
     finally:
         probe.close()
-    raise GraspdError(f"cannot bind control socket {path}: another graspd is listening there")
+    raise BindError(f"cannot bind control socket {path}: another graspd is listening there")

@@ -18,6 +18,7 @@ from helpers.daemon_helpers import (
     daemon,
     daemon_overrides,
     oracle_plan,
+    rig_of,
     short_tmpdir,
     wait_state,
 )
@@ -31,6 +32,8 @@ from graspd.rpc.jsonrpc import Code
 GRASP_STEPS = ["PRESHAPING", "APPROACHING", "CLOSING", "HOLDING", "LIFTING"]
 
 
+@pytest.mark.pty
+@pytest.mark.slow
 @pytest.mark.parametrize("model", ["bh8-262", "bh8-280"])
 async def test_full_grasp_over_the_socket(model: str) -> None:
     async with daemon(model) as (svc, c):
@@ -51,7 +54,7 @@ async def test_full_grasp_over_the_socket(model: str) -> None:
         fingers = closing["detail"]["fingers"]
         assert set(fingers) == {"F1", "F2", "F3"}
         for f in fingers.values():
-            assert abs(f["error_mm"]) < 5.0 and f["reason"] in ("contact", "stall")
+            assert abs(f["error_mm"]) < 5.0 and f["reason"] in ("contact", "stall"), fingers
         assert svc.world is not None and svc.world.objects[0].z_mm > 0  # lifted for real
         release = await c.call("open")
         notes = await action_notes(c, release["action"])
@@ -61,8 +64,9 @@ async def test_full_grasp_over_the_socket(model: str) -> None:
         assert (await c.call("status"))["state"] == "IDLE"
 
 
+@pytest.mark.slow
 async def test_estop_during_the_close_latches_until_reset() -> None:
-    async with daemon("bh8-280", **{"hand.fake_speed": 2.0}) as (svc, c):
+    async with daemon("bh8-280", **{"hand.sim.speed": 2.0}) as (svc, c):
         await c.call("plan")
         await c.call("subscribe", {"topics": ["state"]})
         started = await c.call("execute", {})
@@ -73,7 +77,7 @@ async def test_estop_during_the_close_latches_until_reset() -> None:
             assert r["state"] == "ESTOP" and "in CLOSING" in r["reason"]
             notes = await action_notes(c, started["action"])
             assert notes[-1]["verdict"] == "aborted"
-            sim = svc.hand.sim  # type: ignore[attr-defined]
+            sim = rig_of(svc).sim
             assert sim.all_stopped()
             with pytest.raises(RemoteError) as e:
                 await c.call("execute", {})
@@ -87,15 +91,17 @@ async def test_estop_during_the_close_latches_until_reset() -> None:
             await other.close()
 
 
+@pytest.mark.pty
+@pytest.mark.slow
 @pytest.mark.parametrize("model", ["bh8-262", "bh8-280"])
 async def test_hand_unplugged_during_the_close(model: str) -> None:
-    async with daemon(model, **{"hand.fake_speed": 2.0, "hand.exchange_timeout_s": 0.2}) \
+    async with daemon(model, **{"hand.sim.speed": 2.0, "hand.exchange_timeout_s": 0.2}) \
             as (svc, c):
         await c.call("plan")
         await c.call("subscribe", {"topics": ["state"]})
         started = await c.call("execute", {})
         await wait_state(c, "CLOSING")
-        fake = svc.hand.fake  # type: ignore[attr-defined]
+        fake = rig_of(svc).fake
         await asyncio.to_thread(fake.stop if model == "bh8-262" else fake.close)
         fault = await wait_state(c, "FAULT")
         assert "CLOSING" in fault["reason"]
@@ -120,6 +126,7 @@ def shift_the_object(world: World, dx_mm: float) -> WorldObject:
     return obj
 
 
+@pytest.mark.pty
 async def test_object_not_where_the_plan_said() -> None:
     """Bolted to the table (no physics), an object 20 mm off is where the fingers find it."""
     async with daemon("bh8-262", **{"scene.physics": False}) as (svc, c):
@@ -132,11 +139,12 @@ async def test_object_not_where_the_plan_said() -> None:
         assert done["verdict"] == "failed"
         assert "contacts do not match the plan" in done["reason"]
         assert [p["state"] for p in notes][-3:] == ["CLOSING", "RELEASING", "IDLE"]
-        sim = svc.hand.sim  # type: ignore[attr-defined]
+        sim = rig_of(svc).sim
         assert all(sim.position_deg(m) < 1.0 for m in (1, 2, 3))  # opened again
         assert (await c.call("status"))["state"] == "IDLE"
 
 
+@pytest.mark.pty
 async def test_on_the_physical_table_the_first_finger_pushes_it_back_into_the_grip() -> None:
     """The same 20 mm error on the physical table: the rectangle slides back under the
     closing fingers, which find it within tolerance and lift it."""
@@ -152,6 +160,7 @@ async def test_on_the_physical_table_the_first_finger_pushes_it_back_into_the_gr
         assert travel < 20.0 - 5.0  # pushed at least 5 mm back toward the planned place
 
 
+@pytest.mark.pty
 async def test_the_camera_gone_is_a_reported_fault(tmp_path: Path) -> None:
     for i in range(2):
         cv2.imwrite(str(tmp_path / f"f{i}.png"), np.full((120, 160), 200, np.uint8))
@@ -171,6 +180,7 @@ async def test_the_camera_gone_is_a_reported_fault(tmp_path: Path) -> None:
         assert status["state"] == "IDLE" and "ended" in status["camera"]["fault"]
 
 
+@pytest.mark.pty
 async def test_plan_for_one_object_and_bad_requests() -> None:
     async with daemon("bh8-262") as (_, c):
         full = await c.call("plan")
@@ -200,6 +210,7 @@ async def test_plan_for_one_object_and_bad_requests() -> None:
         assert (await c.call("hand.get", {"name": "TSTOP", "motor": 1}))["value"] == 60
 
 
+@pytest.mark.pty
 async def test_continuous_planning_publishes_plans_of_new_frames() -> None:
     async with daemon("bh8-262", **{"daemon.planning": "continuous",
                                     "daemon.plan_interval_s": 0.0}) as (_, c):
@@ -216,8 +227,9 @@ async def test_continuous_planning_publishes_plans_of_new_frames() -> None:
         assert latest["frame_id"] >= frames[-1]
 
 
+@pytest.mark.pty
 async def test_a_grasp_with_the_external_arm_controller() -> None:
-    from graspd.drivers.arm import FakeArm
+    from graspd.fake.arm import FakeArm
     from graspd.fake.arm_controller import ArmControllerServer
 
     with short_tmpdir() as d:
@@ -255,6 +267,8 @@ async def test_a_grasp_with_the_external_arm_controller() -> None:
             await ctl.close()
 
 
+@pytest.mark.pty
+@pytest.mark.slow
 async def test_a_camera_that_goes_silent_is_announced_to_subscribers() -> None:
     async with daemon("bh8-262", **{"camera.frame_timeout_s": 0.3}) as (svc, c):
         await c.call("subscribe", {"topics": ["state"]})

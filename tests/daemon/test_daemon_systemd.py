@@ -23,7 +23,7 @@ from typing import Any
 import pytest
 from helpers.daemon_helpers import short_tmpdir
 
-from graspd.config import HandConfig, load_config
+from graspd.config import HandConfig, HandSimConfig, load_config
 from graspd.drivers.factory import make_sim
 from graspd.fake.bh262 import Fake262, Fake262Options
 from graspd.fake.faults import FaultPlan
@@ -56,7 +56,7 @@ class Notify:
 
 @pytest.fixture
 def hand() -> Iterator[tuple[HandSim, str]]:
-    sim = make_sim(HandConfig(model="bh8-262", fake_speed=25.0))
+    sim = make_sim(HandConfig(model="bh8-262", sim=HandSimConfig(speed=25.0)))
     fake = Fake262(sim, FaultPlan(), Fake262Options(baud=9600))
     path = fake.open_pty()
     try:
@@ -85,7 +85,8 @@ def write_config(d: Path, serial_port: str) -> Path:
 [hand]
 model = "bh8-262"
 fake = false
-serial_port = "{serial_port}"
+[hand.serial]
+port = "{serial_port}"
 [camera]
 source = "scene"
 rate_hz = 10.0
@@ -98,6 +99,9 @@ socket = "{d / 'g.sock'}"
     return cfg
 
 
+@pytest.mark.pty
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_ready_watchdog_and_a_clean_sigterm(hand: tuple[HandSim, str]) -> None:
     sim, port = hand
     with short_tmpdir() as d:
@@ -137,6 +141,8 @@ def test_ready_watchdog_and_a_clean_sigterm(hand: tuple[HandSim, str]) -> None:
         assert events.index("stopping") < events.index("hand_stopped") < events.index("stopped")
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_an_unreachable_hand_fails_the_start_with_one_line() -> None:
     with short_tmpdir() as d:
         notify = Notify(d / "notify")
@@ -185,6 +191,7 @@ def test_unit_file_is_what_systemd_needs() -> None:
         ln.split("=", 1)[1] for ln in unit.splitlines() if ln.startswith("DeviceAllow=")}
 
 
+@pytest.mark.subprocess
 @pytest.mark.skipif(shutil.which("systemd-analyze") is None, reason="no systemd-analyze here")
 def test_unit_file_verifies_with_systemd_analyze(tmp_path: Path) -> None:
     analyze = shutil.which("systemd-analyze")
@@ -254,8 +261,11 @@ def test_log_lines_for_people_and_for_journald() -> None:
     assert logs.under_systemd({"INVOCATION_ID": "x"}) and not logs.under_systemd({})
 
 
+@pytest.mark.pty
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_sigterm_during_hand_initialisation_stops_cleanly() -> None:
-    sim = make_sim(HandConfig(model="bh8-262", fake_speed=0.02))  # HI takes minutes
+    sim = make_sim(HandConfig(model="bh8-262", sim=HandSimConfig(speed=0.02)))  # HI takes minutes
     fake = Fake262(sim, FaultPlan(), Fake262Options(baud=9600))
     port = fake.open_pty()
     try:

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from graspd.fake.hand_sim import HandSim, ManualClock
+from graspd.fake.clock import ManualClock
+from graspd.fake.hand_sim import HandSim
 from graspd.fake.physical_world import PhysicalWorld
 from graspd.fake.physics import G_MM_S2, PhysicsParams
 from graspd.fake.world import PalmPose, sample_object

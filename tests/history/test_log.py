@@ -102,6 +102,7 @@ while True:
 """
 
 
+@pytest.mark.subprocess
 def test_kill_9_during_writes_loses_at_most_the_row_in_flight(tmp_path: Path) -> None:
     """A writer inserting as fast as it can is killed with SIGKILL after it has reported
     200 commits; the file then passes integrity_check and holds every reported row (and at

@@ -1,52 +1,28 @@
-"""Configuration: typed sections, strict TOML loading, command-line overrides.
+"""The configuration's sections: one frozen dataclass per ``[section]`` of the TOML file.
 
-Every tunable number lives in one of the frozen dataclasses below, with its unit in its name
-and a one-line doc in the field metadata. Loading is strict: an unknown section or key, a value
-of the wrong type or out of its range is a :class:`ConfigError` that names the key, so a typo
-never silently falls back to a default. ``config/graspd.toml`` is rendered from these classes
-(``render_toml``) and a test keeps the two identical.
+Every tunable number lives here, with its unit in its name, its one-line doc and its range in
+:func:`~graspd.config.schema.opt`; a kind with a fixed set of values is a ``Literal`` (the
+loader rejects any other). ``config/graspd.toml`` is rendered from these classes.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import math
-import tomllib
-import types
-import typing
-from collections.abc import Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
+from typing import Literal
 
+from graspd.config.schema import opt
 from graspd.errors import ConfigError
-from graspd.kinematics import LinkModel
-
-
-def opt(
-    default: Any,
-    doc: str,
-    lo: float | None = None,
-    hi: float | None = None,
-    choices: tuple[str, ...] | None = None,
-) -> Any:
-    """A config field with its one-line doc and its allowed range or choices."""
-    meta = {"doc": doc, "lo": lo, "hi": hi, "choices": choices}
-    if isinstance(default, list | dict):
-        return field(default_factory=lambda: type(default)(default), metadata=meta)
-    return field(default=default, metadata=meta)
+from graspd.kinematics import HandModel, LinkModel
 
 
 @dataclass(frozen=True)
 class VisionConfig:
     """Segmentation and contour extraction."""
 
-    polarity: str = opt(
-        "auto", "object vs background: auto (border decides), dark or light objects",
-        choices=("auto", "dark", "light"))
-    threshold: str = opt(
-        "otsu", "global Otsu, adaptive (Otsu after flattening uneven light) or fixed",
-        choices=("otsu", "adaptive", "fixed"))
+    polarity: Literal["auto", "dark", "light"] = opt(
+        "auto", "object vs background: auto (border decides), dark or light objects")
+    threshold: Literal["otsu", "adaptive", "fixed"] = opt(
+        "otsu", "global Otsu, adaptive (Otsu after flattening uneven light) or fixed")
     fixed_level: int = opt(128, "grey level for threshold = fixed", 0, 255)
     adaptive_degree: int = opt(
         2, "adaptive: polynomial degree of the fitted background illumination", 1, 4)
@@ -95,8 +71,8 @@ class PlannerConfig:
 class HandModelConfig:
     """Which gripper the planner constrains grasps to (paper section 5)."""
 
-    kind: str = opt("barrett", "hand model used to turn grasps into configurations",
-                    choices=("barrett", "parallel_jaw"))
+    kind: Literal["barrett", "parallel_jaw"] = opt(
+        "barrett", "hand model used to turn grasps into configurations")
     forces_in_cones: bool = opt(
         True, "feasible also needs every finger's push inside its contact's friction cone")
     contact_margin_mm: float = opt(
@@ -154,37 +130,74 @@ class ParallelJawConfig:
 
 
 @dataclass(frozen=True)
-class HandConfig:
-    """The hand driver: which hand, over which transport."""
+class HandSerialConfig:
+    """``[hand.serial]``: the BH8-262 on RS-232."""
 
-    model: str = opt("bh8-262", "hand protocol", choices=("bh8-262", "bh8-280"))
-    fake: bool = opt(False, "drive an in-process protocol-faithful fake instead of a device")
-    serial_port: str = opt("/dev/ttyS0", "BH8-262 serial device")
+    port: str = opt("/dev/ttyS0", "BH8-262 serial device")
     baud: int = opt(9600, "BH8-262 serial rate (the hand's saved BAUD x 100)", 600, 115200)
-    can_interface: str = opt("socketcan", "python-can interface for the BH8-280")
-    can_channel: str = opt("can0", "python-can channel for the BH8-280")
-    can_bitrate: int = opt(1000000, "CAN bit rate", 10000, 1000000)
-    host_id: int = opt(0, "CAN node id the host sends as (libbarrett 0, BHand API 6)", 0, 31)
-    exchange_timeout_s: float = opt(0.5, "deadline for one request/reply exchange", 0.001, 60)
-    init_deadline_s: float = opt(20.0, "deadline for HI (initialisation)", 0.1, 300)
-    # BH8-280 (CAN) driver
-    can_wake_time_s: float = opt(
-        1.0, "BH8-280: wait after SET STAT 2 before checking the pucks (libbarrett 1.0 s)", 0, 10)
-    can_wake_window_s: float = opt(
-        1.0, "BH8-280: after that wait, how long a puck may take to report STAT 2", 0.001, 10)
-    can_wake_spacing_s: float = opt(
-        0.01, "BH8-280: pause between SET STAT 2 to successive pucks (bus-off risk)", 0, 1)
-    can_poll_interval_s: float = opt(
-        0.025, "BH8-280: MODE polling period while waiting for a move (pyHand 25 ms)", 0.001, 1)
-    can_max_temp_c: float = opt(
-        65.0, "BH8-280: a puck hotter than this is a fault; the motors are stopped", 20, 150)
-    can_position_tolerance_deg: float = opt(
-        3.0, "BH8-280: a move ending farther than this from its target is a fault", 0.01, 45)
-    # BH8-262 (serial) driver
     resync_quiet_s: float = opt(
         0.05, "BH8-262: after a prompt, silence this long ends a resync (stray bytes)", 0.001, 5)
     baud_switch_wait_s: float = opt(
         1.0, "BH8-262: wait after PSET BAUD before the host talks at the new rate", 0, 10)
+
+
+@dataclass(frozen=True)
+class HandCanConfig:
+    """``[hand.can]``: the BH8-280 on CAN."""
+
+    interface: str = opt("socketcan", "python-can interface for the BH8-280")
+    channel: str = opt("can0", "python-can channel for the BH8-280")
+    bitrate: int = opt(1000000, "CAN bit rate", 10000, 1000000)
+    host_id: int = opt(0, "CAN node id the host sends as (libbarrett 0, BHand API 6)", 0, 31)
+    wake_time_s: float = opt(
+        1.0, "BH8-280: wait after SET STAT 2 before checking the pucks (libbarrett 1.0 s)", 0, 10)
+    wake_window_s: float = opt(
+        1.0, "BH8-280: after that wait, how long a puck may take to report STAT 2", 0.001, 10)
+    wake_spacing_s: float = opt(
+        0.01, "BH8-280: pause between SET STAT 2 to successive pucks (bus-off risk)", 0, 1)
+    poll_interval_s: float = opt(
+        0.025, "BH8-280: MODE polling period while waiting for a move (pyHand 25 ms)", 0.001, 1)
+    max_temp_c: float = opt(
+        65.0, "BH8-280: a puck hotter than this is a fault; the motors are stopped", 20, 150)
+    position_tolerance_deg: float = opt(
+        3.0, "BH8-280: a move ending farther than this from its target is a fault", 0.01, 45)
+
+
+@dataclass(frozen=True)
+class HandLinksConfig:
+    """``[hand.links]``: the finger link model (reference section 3.3; kinematics.LinkModel)."""
+
+    knuckle_mm: float = opt(50.0, "pivot to proximal joint (part of the extension)", 1, 200)
+    proximal_mm: float = opt(70.0, "proximal (inner) link length", 1, 200)
+    distal_mm: float = opt(50.0, "distal link length to the fingertip contact", 1, 200)
+    coupling: float = opt(0.3333333333, "outer angle per inner-joint angle", 0, 2)
+    offset_deg: float = opt(42.0, "outer-link angle offset (DH Phi3)", -90, 90)
+
+    def link_model(self) -> LinkModel:
+        """The finger link model these values describe."""
+        return LinkModel(self.knuckle_mm, self.proximal_mm, self.distal_mm, self.coupling,
+                         self.offset_deg)
+
+
+@dataclass(frozen=True)
+class HandSimConfig:
+    """``[hand.sim]``: the in-process fake hand (``hand.fake = true``) and its world."""
+
+    speed: float = opt(1.0, "simulated time runs this many times faster than real", 0.01, 1000)
+    object: str = opt("", "sample object under the palm (box, bar, disc, nut; empty = none)")
+    faults: str = opt("", "fault plan spec (graspd.fake.faults), empty = none")
+    echo_cr: bool = opt(True, "BH8-262 fake: echo the CR that ends a command")
+    fingertip_radius_mm: float = opt(8.0, "fake world: fingertip disc radius", 0.1, 50)
+
+
+@dataclass(frozen=True)
+class HandConfig:
+    """The hand driver: which hand, its deadlines and motion defaults; transports in tables."""
+
+    model: HandModel = opt(HandModel.BH8_262, "hand protocol")
+    fake: bool = opt(False, "drive an in-process protocol-faithful fake instead of a device")
+    exchange_timeout_s: float = opt(0.5, "deadline for one request/reply exchange", 0.001, 60)
+    init_deadline_s: float = opt(20.0, "deadline for HI (initialisation)", 0.1, 300)
     stop_timeout_s: float = opt(1.0, "deadline for the stop (T) exchange", 0.01, 30)
     # motion defaults (both models)
     preshape_deadline_s: float = opt(10.0, "deadline of a preshape move", 0.1, 300)
@@ -196,40 +209,54 @@ class HandConfig:
         0.25, "contact threshold as a fraction of the gauge's full scale (262 255, 280 4095)",
         0.001, 1)
     tstop_ms: int = opt(50, "TSTOP: a stalled motor is stopped after this long", 0, 65535)
-    # finger link model (reference section 3.3; kinematics.LinkModel)
-    knuckle_mm: float = opt(50.0, "pivot to proximal joint (part of the extension)", 1, 200)
-    proximal_mm: float = opt(70.0, "proximal (inner) link length", 1, 200)
-    distal_mm: float = opt(50.0, "distal link length to the fingertip contact", 1, 200)
-    distal_coupling: float = opt(0.3333333333, "outer angle per inner-joint angle", 0, 2)
-    distal_offset_deg: float = opt(42.0, "outer-link angle offset (DH Phi3)", -90, 90)
-    # the in-process fake hand (fake = true) and `graspd fake-hand`
-    fake_speed: float = opt(1.0, "simulated time runs this many times faster than real", 0.01,
-                            1000)
-    fake_object: str = opt("", "sample object under the palm (box, bar, disc, nut; empty = none)")
-    fake_faults: str = opt("", "fault plan spec (graspd.fake.faults), empty = none")
-    fake_echo_cr: bool = opt(True, "BH8-262 fake: echo the CR that ends a command")
-    fingertip_radius_mm: float = opt(8.0, "fake world: fingertip disc radius", 0.1, 50)
+    serial: HandSerialConfig = field(default_factory=HandSerialConfig)
+    can: HandCanConfig = field(default_factory=HandCanConfig)
+    links: HandLinksConfig = field(default_factory=HandLinksConfig)
+    sim: HandSimConfig = field(default_factory=HandSimConfig)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "model", HandModel(self.model))  # TOML gives the value
 
     def link_model(self) -> LinkModel:
-        """The finger link model these values describe."""
-        return LinkModel(self.knuckle_mm, self.proximal_mm, self.distal_mm,
-                         self.distal_coupling, self.distal_offset_deg)
+        """The finger link model ``[hand.links]`` describes."""
+        return self.links.link_model()
 
     def strain_full_scale(self) -> int:
         """Full scale of the strain gauges: 8-bit on the 262, 12-bit on the 280 (ref. 1.7, 2.5)."""
-        return 255 if self.model == "bh8-262" else 4095
+        return self.model.facts.strain_full_scale
 
     def strain_threshold_counts(self) -> int:
         """``contact_strain_frac`` in raw SG counts of this hand model."""
         return max(1, round(self.contact_strain_frac * self.strain_full_scale()))
 
 
+# Keys that moved when [hand] became nested tables: a file or flag using one gets a one-line
+# error naming the new key, never a silent default.
+MOVED_KEYS = {
+    **{f"hand.{old}": f"hand.serial.{new}" for old, new in (
+        ("serial_port", "port"), ("baud", "baud"), ("resync_quiet_s", "resync_quiet_s"),
+        ("baud_switch_wait_s", "baud_switch_wait_s"))},
+    **{f"hand.{old}": f"hand.can.{new}" for old, new in (
+        ("can_interface", "interface"), ("can_channel", "channel"), ("can_bitrate", "bitrate"),
+        ("host_id", "host_id"), ("can_wake_time_s", "wake_time_s"),
+        ("can_wake_window_s", "wake_window_s"), ("can_wake_spacing_s", "wake_spacing_s"),
+        ("can_poll_interval_s", "poll_interval_s"), ("can_max_temp_c", "max_temp_c"),
+        ("can_position_tolerance_deg", "position_tolerance_deg"))},
+    **{f"hand.{old}": f"hand.links.{new}" for old, new in (
+        ("knuckle_mm", "knuckle_mm"), ("proximal_mm", "proximal_mm"), ("distal_mm", "distal_mm"),
+        ("distal_coupling", "coupling"), ("distal_offset_deg", "offset_deg"))},
+    **{f"hand.{old}": f"hand.sim.{new}" for old, new in (
+        ("fake_speed", "speed"), ("fake_object", "object"), ("fake_faults", "faults"),
+        ("fake_echo_cr", "echo_cr"), ("fingertip_radius_mm", "fingertip_radius_mm"))},
+}
+
+
 @dataclass(frozen=True)
 class CameraConfig:
     """Where frames come from."""
 
-    source: str = opt("scene", "camera (OpenCV), replay (image files) or scene (synthetic)",
-                      choices=("camera", "replay", "scene"))
+    source: Literal["camera", "replay", "scene"] = opt(
+        "scene", "camera (OpenCV), replay (image files) or scene (synthetic)")
     device: str = opt("0", "camera: an OpenCV device index, a device path or a stream URL")
     width_px: int = opt(0, "camera: requested frame width (0 = the driver's default)", 0, 16384)
     height_px: int = opt(0, "camera: requested frame height (0 = the driver's default)", 0, 16384)
@@ -269,23 +296,13 @@ class SceneConfig:
     finger_full_scale_n: float = opt(
         20.0, "physics: fingertip force at the strain gauge's full scale", 0.1, 1000)
 
-    def physics_params(self) -> Any:
-        """The :class:`~graspd.fake.physics.PhysicsParams` these values describe."""
-        from graspd.fake.physics import PhysicsParams
-
-        return PhysicsParams(density_kg_m3=self.density_kg_m3, height_mm=self.height_mm,
-                             mu_finger=self.mu_finger, mu_table=self.mu_table,
-                             mu_objects=self.mu_objects,
-                             stiffness_n_per_mm=self.finger_stiffness_n_per_mm,
-                             full_scale_n=self.finger_full_scale_n)
-
 
 @dataclass(frozen=True)
 class ArmConfig:
     """The arm that carries the hand."""
 
-    kind: str = opt("fake", "fake (moves the hand in the fake world) or external (JSON lines)",
-                    choices=("fake", "external"))
+    kind: Literal["fake", "external"] = opt(
+        "fake", "fake (moves the hand in the fake world) or external (JSON lines)")
     speed_mm_s: float = opt(250.0, "fake arm: linear palm speed", 1, 5000)
     turn_speed_deg_s: float = opt(180.0, "fake arm: wrist rotation speed", 1, 5000)
     tick_s: float = opt(0.02, "fake arm: interval between palm pose updates", 0.001, 1)
@@ -331,11 +348,11 @@ class DaemonConfig:
     operator_group: str = opt(
         "graspd", "group whose members may move the hand and write properties (uid 0 and the "
         "daemon's own uid may too)")
-    planning: str = opt("on_demand", "plan when asked, or on every new frame while idle",
-                        choices=("on_demand", "continuous"))
-    planner_worker: str = opt(
+    planning: Literal["on_demand", "continuous"] = opt(
+        "on_demand", "plan when asked, or on every new frame while idle")
+    planner_worker: Literal["process", "thread"] = opt(
         "process", "plan in a worker process (the event loop never waits for the GIL) or a "
-        "thread", choices=("process", "thread"))
+        "thread")
     plan_interval_s: float = opt(1.0, "continuous planning: least time between two plans",
                                  0, 3600)
     plan_max_age_s: float = opt(120.0, "execute refuses a plan older than this (0 = no limit)",
@@ -354,36 +371,30 @@ class DaemonConfig:
                                      1, 100000)
     request_timeout_s: float = opt(60.0, "deadline of any one request (plan included)",
                                    0.1, 3600)
-    log_level: str = opt("info", "least level logged",
-                         choices=("debug", "info", "warning", "error"))
+    log_level: Literal["debug", "info", "warning", "error"] = opt("info", "least level logged")
 
 
 @dataclass(frozen=True)
 class RankingConfig:
     """How usable configurations are ordered (``graspd learn --write`` fills the model)."""
 
-    policy: str = opt("q", "rank by the paper's Q, by epsilon, by positioning tolerance, or by "
-                      "the learned P(held)", choices=("q", "epsilon", "tolerance", "learned"))
+    policy: Literal["q", "epsilon", "tolerance", "learned"] = opt(
+        "q", "rank by the paper's Q, by epsilon, by positioning tolerance, or by the learned "
+        "P(held)")
     features: list[str] = opt([], "learned model: feature names (graspd.planner.learned)")
     weights: list[float] = opt([], "learned model: weight of each standardised feature")
     bias: float = opt(0.0, "learned model: intercept", -1e6, 1e6)
     mean: list[float] = opt([], "learned model: feature means used to standardise")
     scale: list[float] = opt([], "learned model: feature scales used to standardise")
 
-    def model(self) -> Any:
-        """The configured :class:`~graspd.planner.learned.LearnedModel`, or None."""
-        if not self.features:
-            return None
-        from graspd.planner.learned import LearnedModel
-
-        return LearnedModel(tuple(self.features), tuple(self.weights), self.bias,
-                            tuple(self.mean), tuple(self.scale))
-
     def validate(self) -> None:
-        model = self.model()
-        if self.policy == "learned" and model is None:
+        if self.policy == "learned" and not self.features:
             raise ConfigError('config: ranking.policy = "learned" needs a model (ranking.'
                               "features, weights, mean, scale: run graspd learn --write)")
+        n = len(self.features)
+        if (len(self.weights), len(self.mean), len(self.scale)) != (n, n, n):
+            raise ConfigError("config: ranking.features, weights, mean and scale must be lists "
+                              "of one length")
 
 
 @dataclass(frozen=True)
@@ -413,149 +424,3 @@ class Config:
     daemon: DaemonConfig = field(default_factory=DaemonConfig)
     ranking: RankingConfig = field(default_factory=RankingConfig)
     history: HistoryConfig = field(default_factory=HistoryConfig)
-
-
-def _check_value(key: str, f: dataclasses.Field[Any], hint: Any, value: Any) -> Any:
-    """Type- and range-check one value; return it converted to the field's type."""
-    origin = typing.get_origin(hint)
-    if hint is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(f"config: {key} must be true or false, not {value!r}")
-    elif hint is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"config: {key} must be an integer, not {value!r}")
-    elif hint is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(f"config: {key} must be a number, not {value!r}")
-        value = float(value)
-        if not math.isfinite(value):
-            raise ConfigError(f"config: {key} must be finite, not {value!r}")
-    elif hint is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"config: {key} must be a string, not {value!r}")
-    elif origin is list:
-        if not isinstance(value, list):
-            raise ConfigError(f"config: {key} must be a list, not {value!r}")
-        (inner,) = typing.get_args(hint)
-        value = [_check_value(f"{key}[{i}]", f, inner, v) for i, v in enumerate(value)]
-    elif origin is dict:
-        if not isinstance(value, dict):
-            raise ConfigError(f"config: {key} must be a table, not {value!r}")
-    elif isinstance(hint, types.UnionType | typing._UnionGenericAlias):  # type: ignore[attr-defined]
-        # Only "X | None" is used; TOML has no null, so a present value is an X.
-        (inner,) = [a for a in typing.get_args(hint) if a is not type(None)]
-        value = _check_value(key, f, inner, value)
-    lo, hi, choices = f.metadata.get("lo"), f.metadata.get("hi"), f.metadata.get("choices")
-    if choices is not None and value not in choices:
-        raise ConfigError(f"config: {key} = {value!r} is not one of {', '.join(choices)}")
-    if isinstance(value, int | float) and not isinstance(value, bool):
-        if lo is not None and value < lo:
-            raise ConfigError(f"config: {key} = {value!r} is below its minimum {lo:g}")
-        if hi is not None and value > hi:
-            raise ConfigError(f"config: {key} = {value!r} is above its maximum {hi:g}")
-    return value
-
-
-def _build(cls: type[Any], table: Mapping[str, Any], where: str) -> Any:
-    """Build a section dataclass from a TOML table, rejecting unknown keys."""
-    hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    kwargs: dict[str, Any] = {}
-    for key, value in table.items():
-        if key not in fields:
-            raise ConfigError(f"config: unknown key {where}{key}")
-        hint = hints[key]
-        if dataclasses.is_dataclass(hint):
-            if not isinstance(value, dict):
-                raise ConfigError(f"config: [{where}{key}] must be a table")
-            kwargs[key] = _build(hint, value, f"{where}{key}.")  # type: ignore[arg-type]
-        else:
-            kwargs[key] = _check_value(f"{where}{key}", fields[key], hint, value)
-    obj = cls(**kwargs)
-    validate = getattr(obj, "validate", None)
-    if validate is not None:
-        validate()
-    return obj
-
-
-def config_from_mapping(data: Mapping[str, Any]) -> Config:
-    """Build and validate a :class:`Config` from parsed TOML."""
-    return typing.cast(Config, _build(Config, data, ""))
-
-
-def load_config(path: str | Path | None = None,
-                overrides: Mapping[str, Any] | None = None) -> Config:
-    """Load ``path`` (or the defaults when None), then apply ``{"section.key": value}`` overrides.
-
-    Overrides are what command-line flags set; they go through the same checks as the file.
-    """
-    data: dict[str, Any] = {}
-    if path is not None:
-        p = Path(path)
-        try:
-            data = tomllib.loads(p.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise ConfigError(f"config: no such file {p}") from None
-        except (OSError, UnicodeDecodeError) as err:
-            raise ConfigError(f"config: cannot read {p}: {err}") from None
-        except tomllib.TOMLDecodeError as err:
-            raise ConfigError(f"config: {p} is not valid TOML: {err}") from None
-    for dotted, value in (overrides or {}).items():
-        if value is None:
-            continue
-        *sections, key = dotted.split(".")
-        node = data
-        for s in sections:
-            node = node.setdefault(s, {})
-        node[key] = value
-    return config_from_mapping(data)
-
-
-def _toml_value(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(value, float):
-        return repr(value)
-    if isinstance(value, list):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    if isinstance(value, dict):
-        return "{" + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items()) + "}"
-    return str(value)
-
-
-def render_toml(cfg: Config | None = None) -> str:
-    """The configuration as commented TOML (what ``config/graspd.toml`` holds)."""
-    cfg = cfg or Config()
-    lines = ["# graspd configuration: every key, its default and its meaning.",
-             "# Generated by `python -m graspd.config`; loading rejects unknown keys.", ""]
-
-    def emit(obj: Any, name: str) -> None:
-        lines.append(f"[{name}]")
-        nested = []
-        for f in dataclasses.fields(obj):
-            value = getattr(obj, f.name)
-            if dataclasses.is_dataclass(value):
-                nested.append((value, f"{name}.{f.name}"))
-                continue
-            doc = f.metadata.get("doc", "")
-            rng = ""
-            if f.metadata.get("choices"):
-                rng = f" ({' | '.join(f.metadata['choices'])})"
-            elif f.metadata.get("lo") is not None or f.metadata.get("hi") is not None:
-                lo, hi = f.metadata.get("lo"), f.metadata.get("hi")
-                rng = f" [{'' if lo is None else f'{lo:g}'}..{'' if hi is None else f'{hi:g}'}]"
-            lines.append(f"# {doc}{rng}")
-            lines.append(f"{f.name} = {_toml_value(value)}")
-        lines.append("")
-        for value, sub in nested:
-            emit(value, sub)
-
-    for f in dataclasses.fields(cfg):
-        emit(getattr(cfg, f.name), f.name)
-    return "\n".join(lines)
-
-
-if __name__ == "__main__":
-    print(render_toml(), end="")
