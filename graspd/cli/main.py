@@ -11,7 +11,8 @@ from graspd import __version__
 from graspd.errors import GraspdError
 
 # Sub-command modules under graspd.cli.commands, in the order ``graspd --help`` lists them.
-COMMANDS = ("plan", "demo", "run", "fake_hand", "calibrate", "bench", "history", "learn")
+COMMANDS = ("plan", "demo", "run", "fake_hand", "calibrate", "bench", "history", "learn",
+            "trials")
 
 
 def build_parser() -> argparse.ArgumentParser:

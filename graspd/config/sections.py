@@ -317,6 +317,14 @@ class ArmConfig:
         "unix:/run/graspd/arm.sock", "external arm: unix:PATH or tcp:HOST:PORT of the controller")
     external_timeout_s: float = opt(
         2.0, "external arm: allowance beyond a move's own deadline for the reply", 0.01, 120)
+    error_mm: list[float] = opt(
+        [], "fake arm: fixed palm position error [x, y] (where it goes minus where it is sent)")
+    error_deg: float = opt(0.0, "fake arm: fixed wrist angle error", -180, 180)
+    error_sigma_mm: float = opt(
+        0.0, "fake arm: standard deviation of a random x and y error, drawn once per run", 0, 100)
+    error_sigma_deg: float = opt(
+        0.0, "fake arm: standard deviation of a random wrist angle error, drawn once", 0, 45)
+    error_seed: int = opt(0, "fake arm: seed of the random error", 0, 2**31)
 
 
 @dataclass(frozen=True)

@@ -41,7 +41,6 @@ import asyncio
 import contextlib
 import enum
 import itertools
-import time
 from collections.abc import AsyncIterator, Awaitable, Callable
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
@@ -78,6 +77,11 @@ from graspd.errors import (
 from graspd.plan import Configuration
 
 log = logs.get("executor")
+
+
+def _now() -> float:
+    """The running loop's clock: time.monotonic under asyncio.run, simulated time in trials."""
+    return asyncio.get_running_loop().time()
 
 T = TypeVar("T")
 
@@ -157,7 +161,7 @@ class Action:
     id: int
     kind: Kind
     target: Target | None
-    started: float  # time.monotonic()
+    started: float  # the event loop's clock (time.monotonic, or simulated time)
     steps: list[Step] = field(default_factory=list)
     verdict: Verdict | None = None
     reason: str | None = None
@@ -167,7 +171,7 @@ class Action:
         return self.verdict is not None
 
     def elapsed_ms(self) -> float:
-        return (time.monotonic() - self.started) * 1000.0
+        return (_now() - self.started) * 1000.0
 
     def to_json(self) -> ActionJson:
         out: ActionJson = {"action": self.id, "kind": self.kind.value, "done": self.done,
@@ -295,7 +299,7 @@ class Executor:
         """Start a grasp; returns at once with the action (progress goes to the listener)."""
         self._require_idle("execute")
         self.check_target(target)
-        action = Action(next(self._ids), Kind.GRASP, target, time.monotonic())
+        action = Action(next(self._ids), Kind.GRASP, target, _now())
         self.action = action
         self._start(self._grasp(action), State.PRESHAPING)
         return action
@@ -307,7 +311,7 @@ class Executor:
             self._refuse(estop=False, then="; stop first")
             raise Refused(Refusal.STATE, f"cannot open in {self.state.value}; reset first")
         held = self.state is State.HELD
-        action = Action(next(self._ids), Kind.RELEASE, None, time.monotonic())
+        action = Action(next(self._ids), Kind.RELEASE, None, _now())
         self.action = action
         self._start(self._release(action, put_down=held), State.RELEASING)
         return action
@@ -583,14 +587,14 @@ class Executor:
         action.steps.append(step)
         self._emit("action", {"action": action.id, "state": state.value, "event": "step",
                               "t_ms": round(step.started_ms, 2), "detail": detail})
-        t0 = time.monotonic()
+        t0 = _now()
         try:
             async with asyncio.timeout(self.cfg.step_deadline_s):
                 value = await coro
         except TimeoutError:
             raise StepFailed(f"{state.value} did not finish within "
                              f"{self.cfg.step_deadline_s:g} s") from None
-        step.duration_ms = (time.monotonic() - t0) * 1000.0
+        step.duration_ms = (_now() - t0) * 1000.0
         return value
 
     async def _fault(self, reason: str) -> None:

@@ -19,6 +19,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import can
+import numpy as np
 
 from graspd.calibration import Calibration
 from graspd.config import ArmConfig, Config, HandConfig
@@ -33,7 +34,7 @@ from graspd.drivers.camera import (
     Grabber,
     ReplayGrabber,
 )
-from graspd.fake.arm import FakeArm
+from graspd.fake.arm import FakeArm, PoseError
 from graspd.fake.bh262 import Fake262, Fake262Options
 from graspd.fake.bh280 import VirtualFake
 from graspd.fake.clock import ScaledClock
@@ -65,10 +66,11 @@ def make_world(cfg: HandConfig) -> World:
     return world
 
 
-def make_sim(cfg: HandConfig, world: World | None = None,
-             faults: FaultPlan | None = None) -> HandSim:
-    """The simulated hand for ``cfg`` (its model, link model, time scale, stall faults)."""
-    return HandSim(cfg.model, clock=ScaledClock(cfg.sim.speed),
+def make_sim(cfg: HandConfig, world: World | None = None, faults: FaultPlan | None = None,
+             clock: Callable[[], float] | None = None) -> HandSim:
+    """The simulated hand for ``cfg`` (its model, link model, time scale, stall faults); on
+    ``clock`` when given (simulated time), else on real time scaled by ``cfg.sim.speed``."""
+    return HandSim(cfg.model, clock=clock or ScaledClock(cfg.sim.speed),
                    world=world if world is not None else make_world(cfg),
                    faults=faults, links=cfg.link_model())
 
@@ -105,11 +107,14 @@ def can_hand(cfg: HandConfig, open_bus: Callable[[], can.BusABC] | None = None) 
                    position_tolerance_deg=c.position_tolerance_deg, links=cfg.link_model())
 
 
-def make_fake(cfg: HandConfig, world: World | None = None) -> FakeRig:
+def make_fake(cfg: HandConfig, world: World | None = None,
+              clock: Callable[[], float] | None = None) -> FakeRig:
     """The real driver for ``cfg.model`` on a started in-process fake; disconnecting the
-    driver stops the fake (an exit hook), reconnecting keeps it."""
+    driver stops the fake (an exit hook), reconnecting keeps it. With ``clock`` (an event
+    loop's simulated time, ``graspd trials``) the pucks wake at once: the driver's wake wait
+    is simulated time, the fake's would be wall time."""
     faults = FaultPlan.parse(cfg.sim.faults)
-    sim = make_sim(cfg, world, faults)
+    sim = make_sim(cfg, world, faults, clock)
     assert sim.world is not None
     fake: Fake262 | VirtualFake
     hand: Hand
@@ -118,7 +123,8 @@ def make_fake(cfg: HandConfig, world: World | None = None) -> FakeRig:
         hand = serial_hand(cfg, fake.open_pty())
         hand.add_exit_hook(fake.stop)
     else:
-        fake = VirtualFake(sim, faults, wake_time_s=cfg.can.wake_time_s / max(1.0, cfg.sim.speed))
+        wake_s = 0.0 if clock is not None else cfg.can.wake_time_s / max(1.0, cfg.sim.speed)
+        fake = VirtualFake(sim, faults, wake_time_s=wake_s)
         hand = can_hand(cfg, fake.open_bus)
         hand.add_exit_hook(fake.close)
     return FakeRig(hand, sim, sim.world, fake)
@@ -139,7 +145,17 @@ def make_arm(cfg: ArmConfig, world: World | None) -> Arm:
         return ExternalArm(cfg.external_address, cfg.external_timeout_s)
     if world is None:
         raise ArmError("arm: the fake arm needs the fake world (hand.fake = true)")
-    return FakeArm(world, cfg.speed_mm_s, cfg.turn_speed_deg_s, cfg.tick_s)
+    return FakeArm(world, cfg.speed_mm_s, cfg.turn_speed_deg_s, cfg.tick_s, arm_error(cfg))
+
+
+def arm_error(cfg: ArmConfig) -> PoseError:
+    """The fake arm's positioning error: the fixed part plus one seeded random draw."""
+    rng = np.random.default_rng(cfg.error_seed)
+    dx, dy = (rng.normal(0.0, cfg.error_sigma_mm, 2) if cfg.error_sigma_mm > 0
+              else np.zeros(2))
+    dt = float(rng.normal(0.0, cfg.error_sigma_deg)) if cfg.error_sigma_deg > 0 else 0.0
+    fixed = [*cfg.error_mm, 0.0, 0.0][:2]
+    return PoseError(fixed[0] + float(dx), fixed[1] + float(dy), cfg.error_deg + dt)
 
 
 def make_frames(cfg: Config, cal: Calibration, world: World | None,

@@ -5,9 +5,23 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
+from dataclasses import dataclass
 
 from graspd.fake.world import World
 from graspd.protocol.arm import Arm, ArmError, ArmTimeoutError, Pose, angle_diff_deg
+
+
+@dataclass(frozen=True)
+class PoseError:
+    """Where the palm really goes relative to where it is sent (table frame: mm, degrees)."""
+
+    x_mm: float = 0.0
+    y_mm: float = 0.0
+    theta_deg: float = 0.0
+
+    def to_json(self) -> dict[str, float]:
+        return {"x_mm": round(self.x_mm, 4), "y_mm": round(self.y_mm, 4),
+                "theta_deg": round(self.theta_deg, 4)}
 
 
 class FakeArm(Arm):
@@ -19,8 +33,9 @@ class FakeArm(Arm):
     """
 
     def __init__(self, world: World, speed_mm_s: float = 250.0, turn_speed_deg_s: float = 180.0,
-                 tick_s: float = 0.02) -> None:
+                 tick_s: float = 0.02, error: PoseError | None = None) -> None:
         self.world = world
+        self.error = error or PoseError()  # the arm does not know it: pose() is the command
         self.speed_mm_s = speed_mm_s
         self.turn_speed_deg_s = turn_speed_deg_s
         self.tick_s = tick_s
@@ -34,8 +49,8 @@ class FakeArm(Arm):
         await self.stop()
 
     async def pose(self) -> Pose:
-        p = self.world.palm
-        return Pose(p.x_mm, p.y_mm, p.z_mm, p.theta_deg)
+        p, e = self.world.palm, self.error
+        return Pose(p.x_mm - e.x_mm, p.y_mm - e.y_mm, p.z_mm, p.theta_deg - e.theta_deg)
 
     async def stop(self) -> None:
         self._stopped.set()
@@ -52,10 +67,12 @@ class FakeArm(Arm):
         self.moves += 1
         while True:
             elapsed = loop.time() - t0
-            f = 1.0 if duration <= 0 else min(1.0, elapsed / duration)
-            self.world.set_palm(start.x_mm + f * (pose.x_mm - start.x_mm),
-                                start.y_mm + f * (pose.y_mm - start.y_mm),
-                                start.theta_deg + f * turn,
+            # (Within a nanosecond is there: on a simulated clock time only moves by waits.)
+            f = 1.0 if elapsed >= duration - 1e-9 else elapsed / duration
+            e = self.error
+            self.world.set_palm(start.x_mm + f * (pose.x_mm - start.x_mm) + e.x_mm,
+                                start.y_mm + f * (pose.y_mm - start.y_mm) + e.y_mm,
+                                start.theta_deg + f * turn + e.theta_deg,
                                 start.z_mm + f * (pose.z_mm - start.z_mm))
             if f >= 1.0:
                 return

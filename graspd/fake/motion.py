@@ -218,9 +218,12 @@ class Motion:
                 return
             dt = fine
             horizon = min(self._time_to_event(m, st) for m, st in self._m.items())
-            if self._table is not None and any(self._m[m].drive is not None
-                                               for m in FINGER_MOTORS):
-                # Objects move: a touch can come sooner than the sweep predicts.
+            if self._table is not None and self._table.within_reach() and any(
+                    self._m[m].drive is not None and (self._m[m].v > 0.0
+                                                      or self._m[m].strain_frac > 0.0)
+                    for m in FINGER_MOTORS):
+                # A finger closes or presses near objects that move: a touch can come sooner
+                # than the sweep predicts, and what it pushes must be integrated.
                 horizon = min(horizon, self._table.params.step_s)
             if horizon > fine:
                 dt = min(remaining, horizon, self.params.max_step_s)

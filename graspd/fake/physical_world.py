@@ -117,6 +117,12 @@ class PhysicalWorld(World):
             self._lines = lines
             self._commands = dict(extensions_mm)
 
+    def within_reach(self) -> bool:
+        """Can the fingertips touch anything (an object at their height, or a held one)?"""
+        with self._lock:
+            return any(self._reachable(o) for o in self._objects) or any(
+                self._phys.lifted(i) for i in range(len(self._objects)))
+
     def tip(self, finger: int) -> Tip:
         """Where fingertip ``finger`` is and what its link pushes with (the strain)."""
         with self._lock:

@@ -6,7 +6,9 @@ a deadline) and nothing else is ready, the clock jumps to that timer instead: an
 ``asyncio.sleep`` takes no wall time. Work handed to threads through ``run_in_executor`` is
 waited for in real time with the clock stopped, so a driver that does its blocking I/O on a
 worker thread (the BH8-280 driver) runs unchanged and deterministically: nothing can time out
-while a thread is busy. Give the fake hand ``clock=loop.time`` and the fakes, the drivers, the
+while a thread is busy. With ``inline_executor`` that work runs on the loop's own thread at
+once (for I/O that never blocks, e.g. :mod:`graspd.fake.can_loopback`): no thread at all.
+Give the fake hand ``clock=loop.time`` and the fakes, the drivers, the
 executor and the fake arm all live on one simulated time line (``graspd trials``).
 """
 
@@ -59,9 +61,10 @@ class _JumpingSelector(selectors.BaseSelector):
 class VirtualTimeLoop(asyncio.SelectorEventLoop):
     """An event loop on a virtual clock (see the module doc)."""
 
-    def __init__(self, start_s: float = 0.0) -> None:
+    def __init__(self, start_s: float = 0.0, *, inline_executor: bool = False) -> None:
         super().__init__()
         self._now = start_s
+        self.inline_executor = inline_executor
         self._busy = 0
         self._busy_lock = threading.Lock()
         self._selector = _JumpingSelector(self._selector, self)  # type: ignore[has-type]
@@ -80,9 +83,23 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
 
     def run_in_executor(self, executor: Any, func: Callable[..., T],  # type: ignore[override]
                         *args: Any) -> asyncio.Future[T]:
+        if self.inline_executor:
+            # A simulated world has no parallelism: run the blocking call here and now (the
+            # caller still awaits a future, so its code path is the threaded one).
+            fut: asyncio.Future[T] = self.create_future()
+            try:
+                fut.set_result(func(*args))
+            except BaseException as err:  # handed to the awaiting caller
+                fut.set_exception(err)
+            return fut
         with self._busy_lock:
             self._busy += 1
-        fut = super().run_in_executor(executor, func, *args)
+        try:
+            fut = super().run_in_executor(executor, func, *args)
+        except BaseException:  # e.g. the executor was shut down: nothing will run
+            with self._busy_lock:
+                self._busy -= 1
+            raise
 
         def done(_: Any) -> None:
             with self._busy_lock:
@@ -92,9 +109,10 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
         return fut
 
 
-def run(coro: Coroutine[Any, Any, T], start_s: float = 0.0) -> T:
+def run(coro: Coroutine[Any, Any, T], start_s: float = 0.0, *,
+        inline_executor: bool = False) -> T:
     """``asyncio.run`` on a fresh :class:`VirtualTimeLoop`."""
-    loop = VirtualTimeLoop(start_s)
+    loop = VirtualTimeLoop(start_s, inline_executor=inline_executor)
     try:
         asyncio.set_event_loop(loop)
         return loop.run_until_complete(coro)
