@@ -160,8 +160,10 @@ class Plan:
             self.reject(stage, reason, n)
 
     def source_epsilon(self, c: Configuration) -> float:
-        """The Ferrari-Canny epsilon of the pair or triplet ``c`` was made from."""
-        return (self.pairs[c.index] if c.source == "pair" else self.triplets[c.index]).epsilon
+        """The Ferrari-Canny epsilon of the pair or triplet ``c`` was made from (0 when the
+        plan does not hold it, as in a hand-made plan of configurations only)."""
+        sources: list[Pair] | list[Triplet] = self.pairs if c.source == "pair" else self.triplets
+        return sources[c.index].epsilon if 0 <= c.index < len(sources) else 0.0
 
     def to_json(self) -> dict[str, Any]:
         """The plan JSON of DESIGN section 5."""

@@ -1,4 +1,5 @@
-"""A check that the tests which open a pty or start a process carry the marker that says so.
+"""A check that the tests which open a pty or start a process carry the marker that says so,
+and a private state directory (where the execution log goes by default) for the whole run.
 
 The markers ``pty``, ``subprocess`` and ``slow`` are registered (with ``--strict-markers``)
 in pyproject.toml's ``[tool.pytest.ini_options]``. So ``pytest -m "not pty and not
@@ -16,6 +17,14 @@ from typing import Any
 import pytest
 
 _used: set[str] = set()
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _private_state_directory(tmp_path_factory: pytest.TempPathFactory) -> None:
+    """The execution log's default place is the user's state directory: during the tests
+    (and in the processes they start) it is a temporary one."""
+    os.environ.pop("STATE_DIRECTORY", None)
+    os.environ["XDG_STATE_HOME"] = str(tmp_path_factory.mktemp("state"))
 
 
 def pytest_configure(config: pytest.Config) -> None:

@@ -201,6 +201,18 @@ async def _dispatch(client: RpcClient, args: argparse.Namespace) -> int:
         print(f"verdict: {done.get('verdict')}" + (f" ({done['reason']})" if done.get("reason")
                                                    else ""))
         return EXIT_OK if ok else EXIT_FAILED
+    if cmd == "history":
+        from graspd.cli.commands.history import render_rows, render_summary
+
+        r = await client.call("history", {"last": args.last}, timeout_s=t)
+        if args.json:
+            print(json.dumps(r, indent=2))
+        else:
+            print(render_summary(r["summary"]))
+            if r["rows"]:
+                print()
+                print(render_rows(r["rows"]))
+        return EXIT_OK
     if cmd in ("stop", "estop", "reset"):
         r = await client.call(cmd, timeout_s=t)
         print(f"{cmd}: state {r['state']}" + (f" ({r['reason']})" if r.get("reason") else ""))
@@ -259,6 +271,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("name")
     s.add_argument("value", type=int)
     s.add_argument("--motor", type=int, choices=(1, 2, 3, 4))
+    s = sub.add_parser("history", help="the daemon's execution log: summary, last rows")
+    s.add_argument("--last", type=int, default=10, help="rows to list (default 10)")
+    s.add_argument("--json", action="store_true")
     s = sub.add_parser("raw", help="send one request object")
     s.add_argument("json_request", metavar="JSON")
     return p

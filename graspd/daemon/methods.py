@@ -72,6 +72,8 @@ class SocketMethods:
             "estop": Method(self.estop, changes_state=True, doc="stop at once and latch"),
             "reset": Method(self.reset, operator=True, changes_state=True,
                             doc="leave FAULT / ESTOP: re-initialise the hand"),
+            "history": Method(self.history, {"last": Param(int, lo=0, hi=10000)},
+                              doc="the execution log: summary and the last executions"),
             "hand.get": Method(self.hand_get, {"name": Param(str, required=True),
                                                "motor": motor}, doc="read a property"),
             "hand.set": Method(self.hand_set, {"name": Param(str, required=True),
@@ -194,11 +196,21 @@ class SocketMethods:
                                          f"{max_age:g} s): plan again")
         config = pick_configuration(record.plan, params.get("rank"))
         action = svc.executor.execute(Target(config, config.rank, record.frame_id))
+        svc.recorder.started(action.id, record.plan, config, record.frame_id)
         svc.requesters[action.id] = call.client
         log.info("execute", action=action.id, rank=config.rank, frame=record.frame_id,
                  **call.peer.fields())
         return {"action": action.id, "rank": config.rank, "frame_id": record.frame_id,
                 "object": config.object, "state": svc.executor.state.value}
+
+    async def history(self, call: Call, params: dict[str, Any]) -> dict[str, Any]:
+        rec = self.svc.recorder
+        if rec.log is None:
+            raise RpcError(Code.INVALID_STATE, "the execution log is off ([history] enabled "
+                                               "= false, or it could not be opened)")
+        last = params.get("last", 20)
+        return {"path": rec.path, "summary": rec.log.summary(),
+                "rows": rec.log.rows(last=last) if last else []}
 
     async def open(self, call: Call, params: dict[str, Any]) -> OpenResult:
         action = self.svc.executor.release()

@@ -45,11 +45,12 @@ from graspd.daemon.planning import (
     PlanRecord,
     default_plan_function,
 )
+from graspd.daemon.recorder import Recorder
 from graspd.daemon.wire import ActionEvent, LoopLag, StateChange
 from graspd.drivers.api import Hand
 from graspd.drivers.arm import Arm
 from graspd.drivers.camera import FrameSource
-from graspd.drivers.factory import World, make_arm, make_frames, make_scene
+from graspd.drivers.factory import World, fake_facts, make_arm, make_frames, make_scene
 from graspd.errors import GraspdError
 from graspd.rpc.server import BindError, Client, ControlServer, Limits
 
@@ -82,9 +83,12 @@ class Service:
         self.plan_function = plan_function
         self.world: World | None
         self.world, sample = make_scene(cfg, self.cal)
+        self.sample = sample
         self.frames: FrameSource = make_frames(cfg, self.cal, self.world, sample)
         self.hand: Hand = hand_factory(cfg, self.world)
         self.arm: Arm = make_arm(cfg.arm, self.world)
+        self.recorder = Recorder(cfg, "daemon", fake_facts(self.world, self.arm),
+                                 sample.name if sample is not None else None)
         self.executor = Executor(self.hand, self.arm, cfg.executor, cfg.arm, cfg.hand,
                                  preshape_clearance_mm=cfg.barrett.preshape_clearance_mm,
                                  listener=self._on_executor)
@@ -159,6 +163,7 @@ class Service:
             self.frames.stop(join_s=0.5)
             await self.server.close()
             self.planner.close()
+            self.recorder.close()
             for signum in (signal.SIGTERM, signal.SIGINT):
                 with contextlib.suppress(NotImplementedError, RuntimeError):
                     loop.remove_signal_handler(signum)
@@ -222,6 +227,7 @@ class Service:
             self.server.publish("state", "state", {**params, "camera": self.frames.fault})
             sd_notify.status(self._status_line())
             return
+        self.recorder.on_event(topic, params)
         action = params.get("action")
         requester = self.requesters.get(action) if isinstance(action, int) else None
         self.server.publish("action", "action", params,

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import can
 import numpy as np
@@ -40,6 +41,7 @@ from graspd.fake.bh280 import VirtualFake
 from graspd.fake.clock import ScaledClock
 from graspd.fake.faults import FaultPlan
 from graspd.fake.hand_sim import HandSim
+from graspd.fake.physical_world import PhysicalWorld
 from graspd.fake.scene import build_world, scene_grabber
 from graspd.fake.world import HandGeometry, World, sample_object
 from graspd.kinematics import HandModel
@@ -146,6 +148,30 @@ def make_arm(cfg: ArmConfig, world: World | None) -> Arm:
     if world is None:
         raise ArmError("arm: the fake arm needs the fake world (hand.fake = true)")
     return FakeArm(world, cfg.speed_mm_s, cfg.turn_speed_deg_s, cfg.tick_s, arm_error(cfg))
+
+
+@dataclass(frozen=True)
+class FakeFacts:
+    """What only the fake world and arm know about an execution (for the execution log)."""
+
+    contacts: Callable[[], list[dict[str, Any]]] | None = None  # physical table's contacts
+    mu: float | None = None  # fingertip friction of the physical table
+    pose_error: dict[str, float] | None = None  # the fake arm's injected error
+
+
+def fake_facts(world: World | None, arm: Arm) -> FakeFacts:
+    """The log's fake-only columns for this world and arm (all None on hardware)."""
+    from graspd.history.record import contact_json
+
+    contacts, mu = None, None
+    if isinstance(world, PhysicalWorld):
+        table = world
+
+        def contacts() -> list[dict[str, Any]]:
+            return contact_json(table.contacts())
+
+        mu = world.params.mu_finger
+    return FakeFacts(contacts, mu, arm.error.to_json() if isinstance(arm, FakeArm) else None)
 
 
 def arm_error(cfg: ArmConfig) -> PoseError:

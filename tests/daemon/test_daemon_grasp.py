@@ -23,6 +23,7 @@ from helpers.daemon_helpers import (
     wait_state,
 )
 
+from graspd.cli.ctl import main as ctl_main
 from graspd.config import load_config
 from graspd.daemon.service import Service
 from graspd.fake.world import World, WorldObject
@@ -283,3 +284,27 @@ async def test_a_camera_that_goes_silent_is_announced_to_subscribers() -> None:
         with pytest.raises(RemoteError) as e:
             await c.call("plan")
         assert e.value.code == Code.CAMERA_FAULT
+
+
+@pytest.mark.pty
+async def test_each_grasp_is_a_row_of_the_log_and_history_serves_it(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    db = tmp_path / "h.sqlite3"
+    async with daemon("bh8-262", **{"history.path": str(db)}) as (svc, c):
+        await c.call("plan")
+        started = await c.call("execute", {"rank": 1})
+        done = (await action_notes(c, started["action"]))[-1]
+        h = await c.call("history", {"last": 5})
+        code = await asyncio.to_thread(ctl_main, ["--socket", str(svc.socket), "history",
+                                                  "--last", "3"])
+    assert code == 0
+    printed = capsys.readouterr().out
+    assert printed.startswith("1 executions: 1 held") and "rectangle" in printed
+    assert h["path"] == str(db) and h["summary"]["executions"] == 1
+    (row,) = h["rows"]
+    assert row["source"] == "daemon" and row["object"] == "rectangle"
+    assert row["verdict"] == done["verdict"] == "held"
+    assert row["rank"] == 1 and set(row["timings"]) >= {"CLOSING", "LIFTING"}
+    assert len(row["actual_contacts"]) == 3 and row["mu"] == 0.5
+    assert all(c["normal_n"] > 0 for c in row["actual_contacts"])
+    assert row["pose_error"] == {"x_mm": 0.0, "y_mm": 0.0, "theta_deg": 0.0}

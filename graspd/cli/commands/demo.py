@@ -27,8 +27,9 @@ from graspd.config import Config, load_config
 from graspd.daemon.executor import Action, Executor, Target
 from graspd.daemon.methods import pick_configuration
 from graspd.daemon.planning import PlanFunction, default_plan_function
+from graspd.daemon.recorder import Recorder
 from graspd.daemon.service import default_hand_factory
-from graspd.drivers.factory import make_arm, make_frames
+from graspd.drivers.factory import fake_facts, make_arm, make_frames
 from graspd.errors import GraspdError
 from graspd.fake.scene import build_world, place
 from graspd.kinematics import HandModel
@@ -128,9 +129,14 @@ async def demo(cfg: Config, out: str | None = None, rank: int | None = None,
     frames = make_frames(cfg, cal, world, sample)
     hand = default_hand_factory(cfg, world)
     arm = make_arm(cfg.arm, world)
+    recorder = Recorder(cfg, "demo", fake_facts(world, arm), sample.name)
+
+    def listener(topic: str, params: Any) -> None:
+        pr.executor_event(topic, params)
+        recorder.on_event(topic, params)
+
     ex = Executor(hand, arm, cfg.executor, cfg.arm, cfg.hand,
-                  preshape_clearance_mm=cfg.barrett.preshape_clearance_mm,
-                  listener=pr.executor_event)
+                  preshape_clearance_mm=cfg.barrett.preshape_clearance_mm, listener=listener)
     frames.start()
     try:
         t = time.monotonic()
@@ -157,6 +163,7 @@ async def demo(cfg: Config, out: str | None = None, rank: int | None = None,
         t = time.monotonic()
         try:
             action = ex.execute(Target(config, config.rank, frame.id))
+            recorder.started(action.id, plan, config, frame.id)
         except GraspdError as err:
             pr.line(f"verdict: failed: {err}")
             return 1
@@ -179,6 +186,7 @@ async def demo(cfg: Config, out: str | None = None, rank: int | None = None,
     finally:
         await ex.shutdown()
         frames.stop(join_s=0.5)
+        recorder.close()
 
 
 def summary(plan: Plan) -> str:

@@ -47,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
 
 def render_summary(s: dict[str, Any]) -> str:
     lines = [f"{s['executions']} executions: " + ", ".join(
-        f"{v} {n}" for v, n in sorted(s["by_verdict"].items()))]
+        f"{n} {v}" for v, n in sorted(s["by_verdict"].items()))]
     for key in ("object", "source"):
         lines.append(f"by {key}:")
         for name, g in s[f"by_{key}"].items():
