@@ -134,11 +134,7 @@ async def _execute(cfg: Config, plan: Plan, c: Configuration, spec: TrialSpec) -
             act = ex.execute(Target(c, c.rank, 1))
             while not act.done:
                 await asyncio.sleep(0.05)
-            action = dict(act.to_json())
-            if act.verdict == "held":
-                release = ex.release()
-                while not release.done:
-                    await asyncio.sleep(0.05)
+            action = dict(act.to_json())  # the verdict is in: no release (a third of a trial)
     finally:
         await ex.shutdown()
     return execution_row("trials", plan, c, action, object_name=sample.name, frame_id=1,
