@@ -46,8 +46,11 @@ class PhysicalWorld(World):
         self._phys = PhysicsWorld(self.params, self.geometry.fingertip_radius_mm, FINGERS)
         self._commands: dict[int, float] = {}
         self._lines: dict[int, FingerLine] = {}
-        self._rings_at = -1.0
-        self._spread_deg = 0.0  # physics time the cached object rings are from
+        self._rings_at = -1.0  # physics time the cached object rings are from
+        self._spread_deg = 0.0
+        self._unplaced = False  # the engine's fingertips lag behind the palm (out of reach)
+        self._lines_key: tuple[PalmPose, float] | None = None
+        self._lines_cached: dict[int, FingerLine] = {}
         self.last_lift: dict[int, LiftVerdict] = {}
         self._gripped_at: dict[int, float] = {}  # palm z when fingers began to press it
         for obj in objects:
@@ -60,8 +63,9 @@ class PhysicalWorld(World):
 
     def _cleared(self) -> None:
         self._phys = PhysicsWorld(self.params, self.geometry.fingertip_radius_mm, FINGERS)
-        self._lines.clear()
-        self._commands.clear()
+        self._unplaced = False
+        self._lines, self._commands = {}, {}  # (new dicts: the lines dict is the cache's)
+        self._lines_key = None
         self._gripped_at.clear()
 
     @property
@@ -95,17 +99,17 @@ class PhysicalWorld(World):
             for i, r in enumerate(reach):
                 self._phys.set_reachable(i, r or self._phys.lifted(i))
             if not any(reach) and not self._phys.moving():
-                for f in FINGERS:  # in the air, far from everything: no dynamics to run
-                    self._phys.place_finger(f, lines[f], extensions_mm[f])
+                # In the air, far from everything: no dynamics to run; the fingertips are put
+                # where they belong when they next matter (_place).
+                self._unplaced = True
                 self._phys.time_s += dt_s
             elif (lines == self._lines and all(abs(extensions_mm[f] - self._commands.get(
                     f, math.nan)) < 1e-9 for f in FINGERS) and not self._phys.moving()
                     and self._tips_settled()):
                 self._phys.time_s += dt_s  # static equilibrium: nothing changes
             else:
-                if not self._lines:
-                    for f in FINGERS:
-                        self._phys.place_finger(f, lines[f], extensions_mm[f])
+                if not self._lines or self._unplaced:
+                    self._place(self._lines or lines, self._commands or extensions_mm)
                 for f in FINGERS:
                     self._phys.set_finger_line(f, lines[f])
                     self._phys.command(f, extensions_mm[f], dt_s)
@@ -126,6 +130,8 @@ class PhysicalWorld(World):
     def tip(self, finger: int) -> Tip:
         """Where fingertip ``finger`` is and what its link pushes with (the strain)."""
         with self._lock:
+            if self._unplaced:
+                self._place(self._lines, self._commands)
             return self._phys.tip(finger)
 
     def contacts(self) -> tuple[ContactForce, ...]:
@@ -159,12 +165,10 @@ class PhysicalWorld(World):
                     self._objects[i] = replace(obj, z_mm=max(0.0, z))
             self._try_lift()
             if self._lines and not any(self._reachable(o) for o in self._objects):
-                # Above everything: the fingertips go with the palm at once, so that the next
-                # step does not drag them from the old place to the new one through objects.
-                lines = self._finger_lines(self._spread_deg)
-                for f in FINGERS:
-                    self._phys.place_finger(f, lines[f], self._commands[f])
-                self._lines = lines
+                # Above everything: the fingertips go with the palm (placed when they next
+                # matter), so that no step drags them from the old place through objects.
+                self._lines = self._finger_lines(self._spread_deg)
+                self._unplaced = True
             self._version += 1
 
     def lift(self, dz_mm: float) -> tuple[int, ...]:
@@ -206,8 +210,19 @@ class PhysicalWorld(World):
                 self._phys.set_lifted(i, True)
                 self._objects[i] = replace(obj, z_mm=z - start)
 
+    def _place(self, lines: Mapping[int, FingerLine], commands: Mapping[int, float]) -> None:
+        for f in FINGERS:
+            self._phys.place_finger(f, lines[f], commands[f])
+        self._unplaced = False
+
     def _finger_lines(self, spread_deg: float) -> dict[int, FingerLine]:
-        """Each finger's closing line for the palm now (DESIGN section 4)."""
+        """Each finger's closing line for the palm now (DESIGN section 4), cached."""
+        key = (self._palm, spread_deg)
+        if self._lines_key != key:
+            self._lines_key, self._lines_cached = key, self._compute_lines(spread_deg)
+        return self._lines_cached
+
+    def _compute_lines(self, spread_deg: float) -> dict[int, FingerLine]:
         p = self._palm
         t = math.radians(p.theta_deg)
         c, s = math.cos(t), math.sin(t)

@@ -68,3 +68,29 @@ def test_a_heavy_box_slips_out_of_a_light_grip() -> None:
     assert world.objects[0].z_mm == 0.0
     assert not world.last_lift[0].holds
     assert all(sim.get(m, "SG") == 0 for m in (1, 2, 3))
+
+
+def test_objects_replaced_while_the_hand_is_up_are_met_where_they_now_are() -> None:
+    """Clearing and re-adding objects (as a test or an operator might) with the palm above
+    everything, then lowering it: the fingertips are placed on the new lines, none inside
+    the box; the thumb closing alone meets the box at its new place and pushes it along +x
+    (toward the palm centre) until F1 and F2, still open, stop it."""
+    world = PhysicalWorld([sample_object("box")], PalmPose(0.0, 0.0, 0.0, 250.0))
+    clock = ManualClock()
+    sim = HandSim("bh8-262", clock=clock, world=world)
+    clock.advance(0.1)
+    sim.snapshot()
+    world.clear_objects()
+    world.add_object(sample_object("box", 10.0))  # its ends now at x = -90 and 110
+    clock.advance(0.1)
+    assert world.tip(3).object_index == -1
+    world.set_palm(0.0, 0.0, 0.0, 40.0)
+    sim.set(3, "HSG", 60)
+    sim.command([3], "C")
+    for _ in range(5000):
+        clock.advance(0.001)
+        if sim.all_stopped():
+            break
+    assert sim.stop_reason(3) == "strain" and world.tip(3).object_index == 0
+    x, y = world.com_mm(0)
+    assert x > 10.0 + 20.0 and y == pytest.approx(0.0, abs=0.5)

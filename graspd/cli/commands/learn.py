@@ -28,7 +28,9 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--write", metavar="CONFIG",
                    help='store the model and policy = "learned" in this config file')
     p.add_argument("--json", metavar="OUT", help="write the figures as JSON here")
-    p.add_argument("--l2", type=float, default=1.0, help="L2 penalty on the weights (default 1)")
+    p.add_argument("--l2", type=float, default=30.0,
+                   help="L2 penalty on the standardised weights (default 30: on the bundled "
+                        "samples' trials it beat 1 in held-out log-loss, docs/trials.md)")
     p.set_defaults(func=run)
 
 
