@@ -282,6 +282,15 @@ class SceneConfig:
     rotate_deg: float = opt(0.0, "rotation of the sample about its centroid", -360, 360)
     noise_grey: float = opt(2.0, "sensor noise sigma in grey levels (0 = a clean render)", 0, 64)
     seed: int = opt(0, "noise generator seed (a given seed renders the same frames)", 0, 2**31)
+    calibration_error_mm: list[float] = opt(
+        [], "the camera's true image-to-table map differs from [calibration] by this shift "
+        "[x, y] (the plan's table coordinates are off by it)")
+    calibration_error_deg: float = opt(
+        0.0, "... and by this rotation about the view's centre", -180, 180)
+    calibration_error_sigma_mm: float = opt(
+        0.0, "random part of the shift: standard deviation, drawn once with seed", 0, 100)
+    calibration_error_sigma_deg: float = opt(
+        0.0, "random part of the rotation: standard deviation, drawn once with seed", 0, 45)
     physics: bool = opt(True, "objects are rigid bodies on a table with friction "
                         "(docs/physics.md); false: fixed to the table, held by the direction rule")
     density_kg_m3: float = opt(600.0, "physics: object density", 1, 30000)

@@ -96,9 +96,44 @@ def snapshot(world: World) -> PolygonSet:
     return [list(o.rings()) for o in world.objects]
 
 
+def calibration_error(scene: SceneConfig) -> tuple[float, float, float]:
+    """The injected calibration error (dx mm, dy mm, rotation deg): fixed part plus one
+    draw seeded by ``scene.seed``."""
+    rng = np.random.default_rng([scene.seed, 1])
+    dx, dy = ([*scene.calibration_error_mm, 0.0, 0.0])[:2]
+    dt = scene.calibration_error_deg
+    if scene.calibration_error_sigma_mm > 0:
+        ex, ey = rng.normal(0.0, scene.calibration_error_sigma_mm, 2)
+        dx, dy = dx + float(ex), dy + float(ey)
+    if scene.calibration_error_sigma_deg > 0:
+        dt += float(rng.normal(0.0, scene.calibration_error_sigma_deg))
+    return float(dx), float(dy), float(dt)
+
+
+def true_calibration(scene: SceneConfig, cal: Calibration) -> Calibration:
+    """The map the synthetic camera really has, when ``cal`` (what graspd believes) is off by
+    the injected error E: the plan's table point is E(true point), so true = E^-1 o cal. E
+    turns about the view's centre, then shifts."""
+    dx, dy, dt = calibration_error(scene)
+    if dx == 0.0 and dy == 0.0 and dt == 0.0:
+        return cal
+    cx, cy = cal.px_to_mm(np.array([[scene.width_px / 2.0, scene.height_px / 2.0]]))[0]
+    a = np.radians(dt)
+    c, s = np.cos(a), np.sin(a)
+    rot = np.array([[c, -s], [s, c]])
+    centre = np.array([cx, cy])
+    e = np.eye(3)
+    e[:2, :2] = rot
+    e[:2, 2] = centre - rot @ centre + np.array([dx, dy])
+    h = np.linalg.inv(e) @ cal.H
+    return Calibration(h / h[2, 2], cal.mm_per_px)
+
+
 def scene_grabber(world: World, sample: Sample, scene: SceneConfig,
                   cal: Calibration) -> SceneGrabber:
-    """The synthetic camera over ``world``, in the sample's grey levels."""
+    """The synthetic camera over ``world``, in the sample's grey levels, through the true map
+    (``cal`` off by the configured calibration error)."""
+    cal = true_calibration(scene, cal)
     return SceneGrabber(lambda: snapshot(world), cal, scene.width_px, scene.height_px,
                         scene.noise_grey, scene.seed, name=f"scene {sample.name}",
                         object_grey=sample.object_grey, background_grey=sample.background_grey)
