@@ -46,7 +46,7 @@ class PhysicalWorld(World):
         self._phys = PhysicsWorld(self.params, self.geometry.fingertip_radius_mm, FINGERS)
         self._commands: dict[int, float] = {}
         self._lines: dict[int, FingerLine] = {}
-        self._rings_at = -1.0  # physics time the cached object rings are from
+        self._rings_at = -1  # world version the cached object rings are from
         self._spread_deg = 0.0
         self._unplaced = False  # the engine's fingertips lag behind the palm (out of reach)
         self._lines_key: tuple[PalmPose, float] | None = None
@@ -243,10 +243,10 @@ class PhysicalWorld(World):
         return all(self._phys.tip_speed_mm_s(f) <= rest for f in FINGERS)
 
     def _sync_rings(self) -> None:
-        if self._rings_at == self._phys.time_s:
+        if self._rings_at == self._version:  # bumped whenever an object moved
             return
         for i, obj in enumerate(self._objects):
             outer, *holes = self._phys.rings(i)
             self._objects[i] = replace(obj, outer=outer, holes=tuple(holes))
-        self._rings_at = self._phys.time_s
+        self._rings_at = self._version
 

@@ -161,6 +161,18 @@ def friction_radius_mm(rings: Sequence[Array], centroid: Array, cell_mm: float =
     return float(np.linalg.norm(grid - centroid, axis=1).mean())
 
 
+_FRICTION_RADIUS: dict[bytes, float] = {}
+
+
+def _friction_radius_cached(local: Sequence[Array]) -> float:
+    """:func:`friction_radius_mm` about the origin, remembered per shape (trials place the
+    same objects again and again; the grid integral is the costly part of adding one)."""
+    key = b"|".join(np.round(r, 6).tobytes() for r in local)
+    if key not in _FRICTION_RADIUS:
+        _FRICTION_RADIUS[key] = friction_radius_mm(local, np.zeros(2))
+    return _FRICTION_RADIUS[key]
+
+
 def lift_check(contacts: Sequence[ContactForce], com_mm: Sequence[float], weight_n: float,
                mu: float, patch_mm: float = 5.0) -> LiftVerdict:
     """Can the contacts, with Coulomb friction ``mu``, carry ``weight_n`` at ``com_mm``?
@@ -316,7 +328,7 @@ class PhysicsWorld:
                 shapes.append(s)
                 self._shape_object[s] = index
         self.space.add(body, *shapes)
-        support = self._support(body, mass, friction_radius_mm(local, np.zeros(2)))
+        support = self._support(body, mass, _friction_radius_cached(local))
         radius = max(1.0, float(np.linalg.norm(np.concatenate(local), axis=1).max()))
         self._objects.append(_Object(name, body, local, mass, support, radius))
         return index
