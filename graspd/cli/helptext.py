@@ -93,6 +93,28 @@ examples:
   graspd config check config/graspd.toml
   graspd config show --config config/demo.toml   # every key, with the file applied
 """,
+    "history": """\
+exit status: 0 summarised (also an empty log), 1 unreadable log or bad config, 2 bad usage.
+
+examples:
+  graspd history                                 # the default log ([history] path)
+  graspd history --db trials.db --last 20 --json
+""",
+    "learn": """\
+exit status: 0 fitted (and written with --write), 1 too few executions or both verdicts
+missing, unreadable log or config, 2 bad usage.
+
+examples:
+  graspd trials --samples all --n 10 --db trials.db && graspd learn --db trials.db
+  graspd learn --db trials.db --write config/graspd.toml   # then [ranking] policy = "learned"
+""",
+    "trials": """\
+exit status: 0 the trials ran (whatever their verdicts), 1 bad samples or config, 2 bad usage.
+
+examples:
+  graspd trials --samples nut,rectangle --n 5 --pose-noise-mm 0,2
+  graspd trials --samples all --ranks 3 --n 10 --jobs 2 --db trials.db --json trials.json
+""",
 }
 
 CTL = """\
@@ -106,4 +128,5 @@ examples:
   graspctl watch --json | jq .                 # every state, plan and action event
   graspctl estop; graspctl reset               # reset re-initialises the hand (about 20 s)
   graspctl hand; graspctl frame now.png --annotate
+  graspctl history --last 5                    # the last executions and success by object
 """

@@ -13,7 +13,7 @@ from graspd.errors import GraspdError
 
 # Sub-command modules under graspd.cli.commands, in the order ``graspd --help`` lists them.
 COMMANDS = ("plan", "demo", "run", "view", "metrics", "ros_bridge", "config", "fake_hand",
-            "calibrate", "bench")
+            "calibrate", "bench", "history", "learn", "trials")
 
 
 def build_parser() -> argparse.ArgumentParser:

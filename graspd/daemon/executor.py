@@ -41,7 +41,6 @@ import asyncio
 import contextlib
 import enum
 import itertools
-import time
 from collections.abc import AsyncIterator, Awaitable, Callable
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
@@ -82,6 +81,12 @@ from graspd.errors import (
 from graspd.plan import Configuration
 
 log = logs.get("executor")
+
+
+def _now() -> float:
+    """The running loop's clock: time.monotonic under asyncio.run, simulated time in trials."""
+    return asyncio.get_running_loop().time()
+
 
 T = TypeVar("T")
 
@@ -176,7 +181,7 @@ class Action:
     id: int
     kind: Kind
     target: Target | None
-    started: float  # time.monotonic()
+    started: float  # the event loop's clock (time.monotonic, or simulated time)
     steps: list[Step] = field(default_factory=list)
     verdict: Verdict | None = None
     reason: str | None = None
@@ -186,7 +191,7 @@ class Action:
         return self.verdict is not None
 
     def elapsed_ms(self) -> float:
-        return (time.monotonic() - self.started) * 1000.0
+        return (_now() - self.started) * 1000.0
 
     def to_json(self) -> ActionJson:
         out: ActionJson = {"action": self.id, "kind": self.kind.value, "done": self.done,
@@ -229,7 +234,7 @@ class Executor:
         self.counters: Counters = {"faults": {}, "hand_timeouts": 0, "estops": 0,
                                    "actions": {}}
         self._fault_kind: str | None = None  # what the next entry into FAULT is counted as
-        self._last_health = time.monotonic()  # the last temperature read (health or step)
+        self._last_health: float | None = None  # loop clock of the last temperature read
 
     # -- status -----------------------------------------------------------------------------
 
@@ -321,7 +326,7 @@ class Executor:
         """Start a grasp; returns at once with the action (progress goes to the listener)."""
         self._require_idle("execute")
         self.check_target(target)
-        action = Action(next(self._ids), Kind.GRASP, target, time.monotonic())
+        action = Action(next(self._ids), Kind.GRASP, target, _now())
         self.action = action
         self._start(self._grasp(action), State.PRESHAPING)
         return action
@@ -333,7 +338,7 @@ class Executor:
             self._refuse(estop=False, then="; stop first")
             raise Refused(Refusal.STATE, f"cannot open in {self.state.value}; reset first")
         held = self.state is State.HELD
-        action = Action(next(self._ids), Kind.RELEASE, None, time.monotonic())
+        action = Action(next(self._ids), Kind.RELEASE, None, _now())
         self.action = action
         self._start(self._release(action, put_down=held), State.RELEASING)
         return action
@@ -401,7 +406,9 @@ class Executor:
 
     def _health_due(self) -> bool:
         interval = self.cfg.health_interval_s  # 0: never
-        return bool(interval) and time.monotonic() - self._last_health >= interval
+        if self._last_health is None:  # the interval runs from the first question
+            self._last_health = _now()
+        return bool(interval) and _now() - self._last_health >= interval
 
     async def get_property(self, motor: Motor | None, name: str) -> int:
         """Read a property between actions (waits for a health check, not for an action)."""
@@ -644,7 +651,7 @@ class Executor:
         action.steps.append(step)
         self._emit("action", {"action": action.id, "state": state.value, "event": "step",
                               "t_ms": round(step.started_ms, 2), "detail": detail})
-        t0 = time.monotonic()
+        t0 = _now()
         try:
             async with asyncio.timeout(self.cfg.step_deadline_s) as deadline:
                 value = await coro
@@ -653,13 +660,13 @@ class Executor:
                 raise  # the driver's own (HandTimeoutError): it says which command failed
             raise StepFailed(f"{state.value} did not finish within "
                              f"{self.cfg.step_deadline_s:g} s") from None
-        step.duration_ms = (time.monotonic() - t0) * 1000.0
+        step.duration_ms = (_now() - t0) * 1000.0
         await self._check_temperature()
         return value
 
     async def _check_temperature(self) -> None:
         """A hand at or above ``hand.max_temp_c`` is a fault (its motors stop on their own)."""
-        self._last_health = time.monotonic()
+        self._last_health = _now()
         async with asyncio.timeout(self.cfg.stop_timeout_s):
             temp_c = await self.hand.read_temperature()
         limit_c = self.hand_cfg.max_temp_c

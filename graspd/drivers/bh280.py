@@ -167,6 +167,20 @@ class CanHand(Hand):
             for p in codec.HAND_PUCKS if pucks is None else pucks:
                 self._hold[p] = value
 
+    async def _set_together(self, pucks: Iterable[int], name: str, value: int) -> None:
+        """SET one property on several pucks in one bus-thread job: the frames leave
+        back to back, so the fingers start together (no thread round trip between them)."""
+        table = self._table()
+        pid, wide = table.id_of(name), table.is_wide(name)
+        link = self.link
+        targets = [link.to_puck(p) for p in pucks]
+
+        def send_all() -> None:
+            for target in targets:
+                link.set(target, pid, value, wide)
+
+        await self._run(send_all)
+
     async def _group_get(self, name: str, pucks: Iterable[int] = codec.HAND_PUCKS
                          ) -> dict[int, int]:
         return await self._run(self.link.group_get, self._pid(name), tuple(pucks))
@@ -438,8 +452,7 @@ class CanHand(Hand):
                     await self._set((puck,), "TSTOP", params.tstop_ms)
                     await self._set((puck,), "MV", velocity)
                     await self._set((puck,), "MCV", velocity)
-                for puck in pucks:
-                    await self._set((puck,), "CMD", codec.Cmd.C)
+                await self._set_together(pucks, "CMD", codec.Cmd.C)
                 await self._wait_done(pucks, deadline, "close until contact", classify)
         finally:
             with contextlib.suppress(HandError):
