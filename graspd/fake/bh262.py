@@ -148,7 +148,7 @@ class Fake262:
         self.faults = faults or FaultPlan()
         self.options = options or Fake262Options()
         self.exchanges = 0
-        self._t0_s = sim.now()  # fault plans' @Ts count from here
+        self._t0_s = sim.clock_s()  # fault plans' @Ts count from here
         self._last_t_s = float("-inf")
         self.path = ""
         self.unplugged = False
@@ -301,8 +301,9 @@ class Fake262:
             self._line.baud, self._new_baud = self._new_baud, None
 
     def _exchange_faults(self) -> ExchangeFaults:
-        """This exchange's faults: by its number, and by simulated time since creation."""
-        t_s = self.sim.now() - self._t0_s
+        """This exchange's faults: by its number, and by simulated time since creation (read
+        off the clock: asking the time must not advance the hand, see HandSim.clock_s)."""
+        t_s = self.sim.clock_s() - self._t0_s
         faults = self.faults.at(self.exchanges, t_s, self._last_t_s)
         self._last_t_s = t_s
         return faults

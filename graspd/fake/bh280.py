@@ -97,7 +97,7 @@ class FakePucks:
         self.wake_time_s = wake_time_s
         self.pucks = {p: _Puck(p, never_wakes=p in self.faults.nowake) for p in pucks}
         self.exchanges = 0
-        self._t0_s = sim.now()  # fault plans' @Ts count from here
+        self._t0_s = sim.clock_s()  # fault plans' @Ts count from here
         self._last_t_s = float("-inf")
         self.replies_sent = 0
         self.dead = False  # unplugged or bus-off: deaf and mute for good
@@ -162,8 +162,9 @@ class FakePucks:
                 self.handle(msg.arbitration_id, bytes(msg.data))
 
     def _exchange_faults(self) -> ExchangeFaults:
-        """This exchange's faults: by its number, and by simulated time since creation."""
-        t_s = self.sim.now() - self._t0_s
+        """This exchange's faults: by its number, and by simulated time since creation (read
+        off the clock: asking the time must not advance the hand, see HandSim.clock_s)."""
+        t_s = self.sim.clock_s() - self._t0_s
         faults = self.faults.at(self.exchanges, t_s, self._last_t_s)
         self._last_t_s = t_s
         return faults

@@ -295,6 +295,16 @@ class HandSim(Motion):
             self._advance()
             return self._t
 
+    def clock_s(self) -> float:
+        """The simulated time now, read off the clock without integrating up to it.
+
+        For front ends that only need the time (timed fault plans): an advance is real work
+        (each step drives the physical table), and at a sped-up clock one more per exchange
+        lets simulated time run on between frames sent back to back, so the last finger of a
+        close would start late and the first ones push the object into it.
+        """
+        return self._clock()
+
     def mode(self, motor: int) -> int:
         """280 MODE: the running drive's mode, else 3 (stopped with HOLD = 1) or 0."""
         self._check_motor(motor)
