@@ -63,7 +63,9 @@ Grey = NDArray[np.uint8]
 
 def machine_info() -> dict[str, Any]:
     """The machine the bench ran on: CPU, cores, load, Python and library versions, BLAS env."""
-    cpu = platform.processor() or platform.machine()
+    # Neither platform.processor() nor platform.platform(): on Linux both run `uname -p`.
+    u = os.uname()
+    cpu = u.machine
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             if line.startswith("model name"):
@@ -79,11 +81,13 @@ def machine_info() -> dict[str, Any]:
         load = [round(x, 2) for x in os.getloadavg()]
     except OSError:
         load = []
+    lib, lib_version = platform.libc_ver()
+    system = f"{u.sysname}-{u.release}-{u.machine}" + (f"-with-{lib}{lib_version}" if lib else "")
     env = {k: os.environ.get(k, "unset") for k in
            ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
     return {
         "cpu": cpu, "cores": os.cpu_count() or 1, "usable_cores": usable, "load_avg": load,
-        "os": platform.platform(), "python": platform.python_version(),
+        "os": system, "python": platform.python_version(),
         "numpy": np.__version__, "opencv": cv2.__version__,
         "opencv_threads": cv2.getNumThreads(), "env": env,
     }
