@@ -220,6 +220,18 @@ async def _dispatch(client: RpcClient, args: argparse.Namespace) -> int:
         print(f"verdict: {done.get('verdict')}" + (f" ({done['reason']})" if done.get("reason")
                                                    else ""))
         return EXIT_OK if ok else EXIT_FAILED
+    if cmd == "history":
+        from graspd.cli.commands.history import render_rows, render_summary
+
+        r = await client.call("history", {"last": args.last}, timeout_s=t)
+        if args.json:
+            print(json.dumps(r, indent=2))
+        else:
+            print(render_summary(r["summary"]))
+            if r["rows"]:
+                print()
+                print(render_rows(r["rows"]))
+        return EXIT_OK
     if cmd in ("stop", "estop", "reset"):
         if cmd == "reset":
             print("reset: re-initialising the hand (about 20 s on a real BH8-262) ...",
@@ -305,6 +317,9 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("frame", help="save the latest camera frame")
     s.add_argument("out", metavar="OUT", help="file to write (.png lossless, else JPEG)")
     s.add_argument("--annotate", action="store_true", help="draw the latest plan on it")
+    s = sub.add_parser("history", help="the daemon's execution log: summary, last rows")
+    s.add_argument("--last", type=int, default=10, help="rows to list (default 10)")
+    s.add_argument("--json", action="store_true")
     s = sub.add_parser("raw", help="send one request object")
     s.add_argument("json_request", metavar="JSON")
     return p

@@ -354,6 +354,28 @@ class SceneConfig:
     rotate_deg: float = opt(0.0, "rotation of the sample about its centroid", -360, 360)
     noise_grey: float = opt(2.0, "sensor noise sigma in grey levels (0 = a clean render)", 0, 64)
     seed: int = opt(0, "noise generator seed (a given seed renders the same frames)", 0, 2**31)
+    calibration_error_mm: list[float] = opt(
+        [], "the camera's true image-to-table map differs from [calibration] by this shift "
+        "[x, y] (the plan's table coordinates are off by it)")
+    calibration_error_deg: float = opt(
+        0.0, "... and by this rotation about the view's centre", -180, 180)
+    calibration_error_sigma_mm: float = opt(
+        0.0, "random part of the shift: standard deviation, drawn once with seed", 0, 100)
+    calibration_error_sigma_deg: float = opt(
+        0.0, "random part of the rotation: standard deviation, drawn once with seed", 0, 45)
+    physics: bool = opt(True, "objects are rigid bodies on a table with friction "
+                        "(docs/physics.md); false: fixed to the table, held by the direction rule")
+    density_kg_m3: float = opt(600.0, "physics: object density", 1, 30000)
+    height_mm: float = opt(40.0, "physics: object height (its weight; the view is from above)",
+                           0.1, 1000)
+    mu_finger: float = opt(0.5, "physics: fingertip-object friction coefficient", 0, 5)
+    mu_table: float = opt(0.3, "physics: object-table friction coefficient", 0, 5)
+    mu_objects: float = opt(0.4, "physics: object-object friction coefficient", 0, 5)
+    finger_stiffness_n_per_mm: float = opt(
+        5.0, "physics: fingertip force per mm it lags behind its motor (the link's elasticity)",
+        0.01, 1000)
+    finger_full_scale_n: float = opt(
+        20.0, "physics: fingertip force at the strain gauge's full scale", 0.1, 1000)
 
 
 @dataclass(frozen=True)
@@ -377,6 +399,14 @@ class ArmConfig:
         "unix:/run/graspd/arm.sock", "external arm: unix:PATH or tcp:HOST:PORT of the controller")
     external_timeout_s: float = opt(
         2.0, "external arm: allowance beyond a move's own deadline for the reply", 0.01, 120)
+    error_mm: list[float] = opt(
+        [], "fake arm: fixed palm position error [x, y] (where it goes minus where it is sent)")
+    error_deg: float = opt(0.0, "fake arm: fixed wrist angle error", -180, 180)
+    error_sigma_mm: float = opt(
+        0.0, "fake arm: standard deviation of a random x and y error, drawn once per run", 0, 100)
+    error_sigma_deg: float = opt(
+        0.0, "fake arm: standard deviation of a random wrist angle error, drawn once", 0, 45)
+    error_seed: int = opt(0, "fake arm: seed of the random error", 0, 2**31)
 
 
 @dataclass(frozen=True)
@@ -511,6 +541,38 @@ class RosConfig:
 
 
 @dataclass(frozen=True)
+class RankingConfig:
+    """How usable configurations are ordered (``graspd learn --write`` fills the model)."""
+
+    policy: Literal["q", "epsilon", "tolerance", "learned"] = opt(
+        "q", "rank by the paper's Q, by epsilon, by positioning tolerance, or by the learned "
+        "P(held)")
+    features: list[str] = opt([], "learned model: feature names (graspd.planner.learned)")
+    weights: list[float] = opt([], "learned model: weight of each standardised feature")
+    bias: float = opt(0.0, "learned model: intercept", -1e6, 1e6)
+    mean: list[float] = opt([], "learned model: feature means used to standardise")
+    scale: list[float] = opt([], "learned model: feature scales used to standardise")
+
+    def validate(self) -> None:
+        if self.policy == "learned" and not self.features:
+            raise ConfigError('config: ranking.policy = "learned" needs a model (ranking.'
+                              "features, weights, mean, scale: run graspd learn --write)")
+        n = len(self.features)
+        if (len(self.weights), len(self.mean), len(self.scale)) != (n, n, n):
+            raise ConfigError("config: ranking.features, weights, mean and scale must be lists "
+                              "of one length")
+
+
+@dataclass(frozen=True)
+class HistoryConfig:
+    """The execution log (docs/history.md)."""
+
+    enabled: bool = opt(True, "record every execution in the log")
+    path: str = opt("", "log database; empty = $STATE_DIRECTORY/history.sqlite3 under systemd, "
+                    "else ~/.local/state/graspd/history.sqlite3")
+
+
+@dataclass(frozen=True)
 class Config:
     """The whole configuration; each attribute is one ``[section]`` of the TOML file."""
 
@@ -529,4 +591,5 @@ class Config:
     view: ViewConfig = field(default_factory=ViewConfig)
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
     ros: RosConfig = field(default_factory=RosConfig)
-
+    ranking: RankingConfig = field(default_factory=RankingConfig)
+    history: HistoryConfig = field(default_factory=HistoryConfig)

@@ -23,9 +23,10 @@ from helpers.daemon_helpers import (
     wait_state,
 )
 
+from graspd.cli.ctl import main as ctl_main
 from graspd.config import load_config
 from graspd.daemon.service import Service
-from graspd.fake.world import WorldObject
+from graspd.fake.world import World, WorldObject
 from graspd.rpc.client import RemoteError, RpcClient
 from graspd.rpc.jsonrpc import Code
 
@@ -54,7 +55,7 @@ async def test_full_grasp_over_the_socket(model: str) -> None:
         fingers = closing["detail"]["fingers"]
         assert set(fingers) == {"F1", "F2", "F3"}
         for f in fingers.values():
-            assert abs(f["error_mm"]) < 5.0 and f["reason"] in ("contact", "stall")
+            assert abs(f["error_mm"]) < 5.0 and f["reason"] in ("contact", "stall"), fingers
         assert svc.world is not None and svc.world.objects[0].z_mm > 0  # lifted for real
         release = await c.call("open")
         notes = await action_notes(c, release["action"])
@@ -118,16 +119,22 @@ async def test_hand_unplugged_during_the_close(model: str) -> None:
         assert r["state"] == "FAULT"
 
 
+def shift_the_object(world: World, dx_mm: float) -> WorldObject:
+    """Move the world's only object by ``dx_mm`` along x (after planning); returns it as it was."""
+    (obj,) = world.objects
+    world.clear_objects()
+    shift = np.array([dx_mm, 0.0])
+    world.add_object(WorldObject(obj.name, obj.outer + shift, tuple(h + shift for h in obj.holes)))
+    return obj
+
+
 @pytest.mark.pty
 async def test_object_not_where_the_plan_said() -> None:
-    async with daemon("bh8-262") as (svc, c):
+    """Bolted to the table (no physics), an object 20 mm off is where the fingers find it."""
+    async with daemon("bh8-262", **{"scene.physics": False}) as (svc, c):
         await c.call("plan")
         assert svc.world is not None
-        (obj,) = svc.world.objects
-        svc.world.clear_objects()
-        shift = np.array([20.0, 0.0])
-        svc.world.add_object(WorldObject(obj.name, obj.outer + shift,
-                                         tuple(h + shift for h in obj.holes)))
+        shift_the_object(svc.world, 20.0)
         started = await c.call("execute", {"rank": 1})
         notes = await action_notes(c, started["action"])
         done = notes[-1]
@@ -137,6 +144,22 @@ async def test_object_not_where_the_plan_said() -> None:
         sim = rig_of(svc).sim
         assert all(sim.position_deg(m) < 1.0 for m in (1, 2, 3))  # opened again
         assert (await c.call("status"))["state"] == "IDLE"
+
+
+@pytest.mark.pty
+async def test_on_the_physical_table_the_first_finger_pushes_it_back_into_the_grip() -> None:
+    """The same 20 mm error on the physical table: the rectangle slides back under the
+    closing fingers, which find it within tolerance and lift it."""
+    async with daemon("bh8-262") as (svc, c):
+        await c.call("plan")
+        assert svc.world is not None and svc.world.physical
+        obj = shift_the_object(svc.world, 20.0)
+        started = await c.call("execute", {"rank": 1})
+        done = (await action_notes(c, started["action"]))[-1]
+        assert done["verdict"] == "held", done
+        (moved,) = svc.world.objects
+        travel = (moved.outer.mean(axis=0) - obj.outer.mean(axis=0))[0]
+        assert travel < 20.0 - 5.0  # pushed at least 5 mm back toward the planned place
 
 
 @pytest.mark.pty
@@ -263,3 +286,27 @@ async def test_a_camera_that_goes_silent_is_announced_to_subscribers() -> None:
         with pytest.raises(RemoteError) as e:
             await c.call("plan")
         assert e.value.code == Code.CAMERA_FAULT
+
+
+@pytest.mark.pty
+async def test_each_grasp_is_a_row_of_the_log_and_history_serves_it(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    db = tmp_path / "h.sqlite3"
+    async with daemon("bh8-262", **{"history.path": str(db)}) as (svc, c):
+        await c.call("plan")
+        started = await c.call("execute", {"rank": 1})
+        done = (await action_notes(c, started["action"]))[-1]
+        h = await c.call("history", {"last": 5})
+        code = await asyncio.to_thread(ctl_main, ["--socket", str(svc.socket), "history",
+                                                  "--last", "3"])
+    assert code == 0
+    printed = capsys.readouterr().out
+    assert printed.startswith("1 executions: 1 held") and "rectangle" in printed
+    assert h["path"] == str(db) and h["summary"]["executions"] == 1
+    (row,) = h["rows"]
+    assert row["source"] == "daemon" and row["object"] == "rectangle"
+    assert row["verdict"] == done["verdict"] == "held"
+    assert row["rank"] == 1 and set(row["timings"]) >= {"CLOSING", "LIFTING"}
+    assert len(row["actual_contacts"]) == 3 and row["mu"] == 0.5
+    assert all(c["normal_n"] > 0 for c in row["actual_contacts"])
+    assert row["pose_error"] == {"x_mm": 0.0, "y_mm": 0.0, "theta_deg": 0.0}
