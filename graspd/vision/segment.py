@@ -529,18 +529,22 @@ class _Table:
     check: tuple[NDArray[np.intp], NDArray[np.float32], float]  # samples, values, median
     rest: tuple[NDArray[np.intp], NDArray[np.float32]]  # the other pixels and their values
     sized: dict[tuple[int, int, int, int], tuple[Background, NDArray[np.float32] | None]]
+    reused: bool = False  # a later frame kept this estimate
 
     def model(self, w2: int, h2: int, w: int, h: int
               ) -> tuple[Background, Callable[[tuple[slice, slice]], NDArray[np.float32]]]:
-        """The half-size model, made once, and the full-size surface in a window: made for
-        the window alone when the frame is a whole multiple of the grid (the usual case),
-        else once for the whole frame."""
-        if (w2, h2, w, h) not in self.sized:
-            self.sized[(w2, h2, w, h)] = (from_frame(self.grid, w2, h2), None)
-        model, full = self.sized[(w2, h2, w, h)]
+        """The half-size model, made once, and the full-size surface in a window. An estimate
+        that later frames reused (a fixed camera) interpolates the whole surface once and
+        hands out views of it, so those frames allocate and interpolate nothing; a fresh one
+        interpolates each window alone when the frame is a whole multiple of the grid (the
+        usual case: a refitted table may not be seen again), else the whole frame once."""
+        key = (w2, h2, w, h)
+        if key not in self.sized:
+            self.sized[key] = (from_frame(self.grid, w2, h2), None)
+        model, full = self.sized[key]
         gh, gw = self.grid.shape[:2]
         f = w // gw
-        if f >= 1 and (gw * f, gh * f) == (w, h):
+        if full is None and not self.reused and f >= 1 and (gw * f, gh * f) == (w, h):
             grid = self.grid
 
             def window(win: tuple[slice, slice]) -> NDArray[np.float32]:
@@ -554,9 +558,9 @@ class _Table:
             return model, window
         if full is None:
             full = surface(self.grid, w, h)
-            self.sized[(w2, h2, w, h)] = (model, full)
+            self.sized[key] = (model, full)
         whole = full
-        return model, lambda win: np.asarray(whole[win])
+        return model, lambda win: whole[win]
 
 
 class _TableCache:
@@ -591,6 +595,7 @@ class _TableCache:
             if float(np.median(moved)) > TABLE_DRIFT_GREY:
                 return None
         self.hits += 1
+        table.reused = True
         return table
 
     def put(self, key: Any, small: NDArray[Any], ws_mask: Grey | None,

@@ -346,3 +346,27 @@ def test_the_table_estimate_is_kept_for_a_fixed_camera_and_refitted_when_the_sce
     plain = _compose(table, tlight, [(p, (50.0, 50.0, 50.0)) for p in outside])
     _score(find_objects(plain, VisionConfig(), CAL), outside)
     assert _TABLES.hits == hits + 1
+
+
+@pytest.mark.parametrize("grey", [True, False])
+def test_a_kept_table_estimate_segments_as_the_fresh_one_did(grey: bool) -> None:
+    """A fixed camera's later frames read the kept estimate's surface interpolated over the
+    whole frame once, the first frame its windows interpolated alone: the same values, so
+    the same frame gives the same mask and the same contour points."""
+    from graspd.vision.segment import _TABLES
+
+    base, light = _surface(120.0, texture=4.0, gradient=0.3, seed=7)
+    img = _compose(base, light, MIXED, seed=8)
+    if grey:
+        img = np.asarray(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY), np.uint8)
+    hits = _TABLES.hits
+    first = find_objects(img, VisionConfig(), CAL)
+    assert _TABLES.hits == hits  # a new scene: a fresh estimate
+    second = find_objects(img, VisionConfig(), CAL)
+    assert _TABLES.hits == hits + 1  # the same one: kept
+    assert first.mask is not None and second.mask is not None
+    assert np.array_equal(first.mask, second.mask)
+    assert len(first.objects) == len(second.objects) >= 4  # grey: some colours are lost
+    for a, b in zip(first.objects, second.objects, strict=True):
+        for ca, cb in zip(a.contours, b.contours, strict=True):
+            assert np.array_equal(ca.points_px, cb.points_px)
