@@ -445,8 +445,9 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
         y1, x1 = min(h, (y + bh) * half_px), min(w, (x + bw) * half_px)
         win = (slice(y0, y1), slice(x0, x1))
         near2 = cv2.dilate(mine2.astype(np.uint8), np.ones((3, 3), np.uint8))
-        near = cv2.resize(near2, (bw * half_px, bh * half_px),
-                          interpolation=cv2.INTER_NEAREST)[:y1 - y0, :x1 - x0]
+        near = np.asarray(cv2.resize(near2, (bw * half_px, bh * half_px),
+                                     interpolation=cv2.INTER_NEAREST)[:y1 - y0, :x1 - x0],
+                          np.uint8)
         py0, px0 = max(0, y0 - pad), max(0, x0 - pad)
         crop = frame[py0:min(h, y1 + pad), px0:min(w, x1 + pad)]
         blurred = (cv2.GaussianBlur(crop, (0, 0), vcfg.blur_px) if vcfg.blur_px > 0 else crop)
@@ -472,11 +473,11 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
             obj = np.broadcast_to(colour_k.astype(np.float32), b.shape)
             above = ((_distance(b, mean_win) > _distance(b, obj)).view(np.uint8)
                      * np.uint8(255))
+        if colour:
+            cut = np.asarray(cv2.bitwise_and(above, near * np.uint8(255)), np.uint8)
         else:
-            mid = (mean_win + np.float32(object_grey[k])) * np.float32(0.5)
-            side = (blurred < mid) if dark_region[k] else (blurred > mid)
-            above = side.view(np.uint8) * np.uint8(255)
-        cut = np.asarray(cv2.bitwise_and(above, near * np.uint8(255)), np.uint8)
+            cut = _grey_cut(np.asarray(blurred, np.uint8), mean_win,
+                            np.float32(object_grey[k]), bool(dark_region[k]), near)
         hull = cv2.contourArea(cv2.convexHull(outline))
         if (vcfg.neck_ratio > 0 and cv2.contourArea(outline) < CONVEX_SOLIDITY * hull
                 and has_neck(np.ascontiguousarray(mine2).view(np.uint8) * 255,
@@ -488,7 +489,8 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
                              f"{y0 + (y1 - y0) / 2:.0f}) px may be two touching objects (a "
                              f"neck {2 * radius * cal.mm_per_px:.1f} mm wide without a seam); "
                              "not split")
-        mask[win] |= cut
+        mine = mask[win]
+        cv2.bitwise_or(mine, cut, dst=mine)
         if sparse:
             ry, rx = np.nonzero(reach)
             sig = signal[win]
@@ -517,6 +519,32 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
     return Segmentation(np.asarray(mask, np.uint8), signal, labels_half, levels,
                         dark_region, object_grey, table_at, edge, polarity, tuple(notes),
                         small_blobs, half_px)
+
+
+def _grey_cut(blurred: Grey, mean: NDArray[np.float32], grey: np.float32, dark: bool,
+              near: Grey) -> Grey:
+    """255 where a pixel of ``blurred`` that is ``near`` (nonzero) the region lies on the
+    object's side of the level half-way between the table (``mean``) and the object's grey:
+    exactly what comparing every pixel with (mean + grey) / 2 in float32 gives. The level
+    spans only a few grey levels over a window, so a pixel outside that span is decided by
+    one uint8 threshold, and only the few inside it (edges) are compared one by one."""
+    lo, hi = cv2.minMaxLoc(mean)[:2]
+    mid_lo = float((np.float32(lo) + grey) * np.float32(0.5))
+    mid_hi = float((np.float32(hi) + grey) * np.float32(0.5))
+    if dark:  # v < level: surely where v < mid_lo, undecided from ceil(mid_lo) to mid_hi
+        first, last = math.ceil(mid_lo), math.ceil(mid_hi) - 1
+        sure = cv2.threshold(blurred, first - 1, 255, cv2.THRESH_BINARY_INV)[1]
+    else:  # v > level: surely where v > mid_hi, undecided from mid_lo to floor(mid_hi)
+        first, last = math.floor(mid_lo) + 1, math.floor(mid_hi)
+        sure = cv2.threshold(blurred, last, 255, cv2.THRESH_BINARY)[1]
+    cut = np.asarray(cv2.bitwise_and(sure, sure, mask=near), np.uint8)
+    if first <= last:
+        ys, xs = np.nonzero(cv2.inRange(blurred, first, last))
+        on = near[ys, xs] > 0
+        ys, xs = ys[on], xs[on]
+        v, mid = blurred[ys, xs], (mean[ys, xs] + grey) * np.float32(0.5)
+        cut[ys, xs] = np.where(v < mid if dark else v > mid, np.uint8(255), np.uint8(0))
+    return cut
 
 
 @dataclass
