@@ -92,11 +92,12 @@ def lab8(image: NDArray[Any]) -> NDArray[np.uint8]:
 _DE8_WEIGHTS = np.array([[1.0 / L8_PER_L**2, 1.0, 1.0]], np.float32)
 
 
-def delta_e8(a: NDArray[np.uint8], b: NDArray[np.uint8]) -> F32:
-    """Delta E 1976 (L* units) of two :func:`lab8` images; for grey ones |dL*| x 2.55."""
+def delta_e8(a: NDArray[np.uint8], b: NDArray[np.uint8]) -> NDArray[np.uint8] | F32:
+    """Delta E 1976 (L* units, float32) of two :func:`lab8` images; for grey ones |dL*| x 2.55
+    as uint8 (whole numbers: a float copy would only cost a pass over the frame)."""
     d = cv2.absdiff(a, b)
     if d.ndim == 2:
-        return np.asarray(d, np.float32)
+        return np.asarray(d, np.uint8)
     f = d.astype(np.float32)
     return np.asarray(cv2.sqrt(cv2.transform(f * f, _DE8_WEIGHTS)), np.float32)
 

@@ -358,8 +358,10 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
     else:
         least = max(vcfg.min_delta_e,
                     vcfg.noise_factor * _median_table_de(de, table_small) / unit)
-        material = np.asarray(cv2.threshold(de, least * unit, 255, cv2.THRESH_BINARY)[1],
-                              np.uint8)
+        # The level as float32 (what a float32 delta E is compared with); on a uint8 one
+        # (grey) OpenCV takes its floor, which decides whole numbers alike.
+        level = float(np.float32(least * unit))
+        material = np.asarray(cv2.threshold(de, level, 255, cv2.THRESH_BINARY)[1], np.uint8)
     if ws_half is not None:
         material = np.asarray(cv2.bitwise_and(material, ws_half), np.uint8)
     shadows = (_shadows(half, half8, model, material, vcfg, half_px) if material.any()
@@ -747,7 +749,7 @@ def _reference(vcfg: VisionConfig, frame: NDArray[np.uint8], notes: list[str]
     return model, frame
 
 
-def _median_table_de(de: NDArray[np.float32], table_small: Grey | None) -> float:
+def _median_table_de(de: NDArray[Any], table_small: Grey | None) -> float:
     """Median delta E of the table pixels (every few pixels): the frame's noise and texture."""
     sub = de[::4, ::4]
     if table_small is not None:
