@@ -501,9 +501,7 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
         elif colour:
             signal[win] = cv2.max(signal[win], _distance(frame[win], mean_win))
     if vcfg.open_px > 0:
-        r = vcfg.open_px
-        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-        mask = np.asarray(cv2.morphologyEx(mask, cv2.MORPH_OPEN, kernel), np.uint8)
+        _open(mask, vcfg.open_px)
     if not mask.any():
         notes.append(f"vision: blank frame (nothing differs from the table by more than "
                      f"{least:.1f} delta E)")
@@ -521,6 +519,20 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
     return Segmentation(np.asarray(mask, np.uint8), signal, labels_half, levels,
                         dark_region, object_grey, table_at, edge, polarity, tuple(notes),
                         small_blobs, half_px)
+
+
+def _open(mask: Grey, r: int) -> None:
+    """Open ``mask`` in place with the disc of radius ``r`` (speckle goes), within the
+    bounding box of its material grown by 2 r: the same as opening the whole frame (nothing
+    outside the box, and the box's empty margin makes its edge act as the frame's)."""
+    x, y, bw, bh = cv2.boundingRect(mask)
+    if bw == 0:
+        return
+    h, w = mask.shape
+    m = 2 * r
+    box = mask[max(0, y - m):min(h, y + bh + m), max(0, x - m):min(w, x + bw + m)]
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    cv2.morphologyEx(box, cv2.MORPH_OPEN, kernel, dst=box)
 
 
 def _grey_cut(blurred: Grey, mean: NDArray[np.float32], grey: np.float32, dark: bool,
