@@ -238,7 +238,7 @@ class Segmentation:
 
     mask: Grey  # 255 = material, after the opening
     signal: NDArray[Any]  # grey: the frame (uint8); colour: |frame - table| (float32)
-    labels: NDArray[np.int32]  # detection region of every pixel (0 = table), at label_px
+    labels: NDArray[np.integer[Any]]  # detection region of every pixel (0 = table), at label_px
     levels: NDArray[np.float64]  # per detection region: half its contrast
     dark: NDArray[np.bool_]  # per detection region: darker than the table
     object_grey: NDArray[np.float64]  # per detection region: its mean grey
@@ -402,9 +402,14 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
     if ws_mask is not None:
         edge = np.asarray(cv2.bitwise_and(ws_mask, cv2.bitwise_not(
             cv2.erode(ws_mask, np.ones((3, 3), np.uint8)))), np.uint8)
-    n, labels_cv = cv2.connectedComponents(material, connectivity=8)
-    labels_half = np.asarray(labels_cv, np.int32)
     outlines, links = cv2.findContours(material, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
+    tops = np.flatnonzero(links[0][:, 3] < 0) if links is not None else np.zeros(0, np.intp)
+    labels_half: NDArray[np.integer[Any]]
+    if len(tops) <= 1:  # one region (an outer boundary each) or none: labelled by the mask
+        n, labels_half = len(tops) + 1, (material > 0).view(np.uint8)
+    else:
+        n, labels_cv = cv2.connectedComponents(material, connectivity=8)
+        labels_half = np.asarray(labels_cv, np.int32)
     interior = cv2.erode(material, np.ones((3, 3), np.uint8))
     levels = np.full(n, np.inf)
     dark_region = np.zeros(n, bool)
@@ -416,7 +421,7 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
     small_blobs = 0
     darker = total = 0.0
     pad = int(np.ceil(3 * vcfg.blur_px)) + 2
-    for i in np.flatnonzero(links[0][:, 3] < 0) if links is not None else ():
+    for i in tops:
         outline = outlines[int(i)]
         x, y, bw, bh = cv2.boundingRect(outline)
         if bw * bh < min_px:
