@@ -41,10 +41,11 @@ def has_neck(region: U8, neck_ratio: float) -> bool:
     top = float(dist.max())
     if top < MIN_MARKER_PX:
         return False
-    n, cores, stats, _ = cv2.connectedComponentsWithStats(
-        (dist > neck_ratio * top).view(np.uint8), connectivity=8)
-    if n <= 2:
+    core = (dist > neck_ratio * top).view(np.uint8)
+    # Most regions have one core: counted without the (several times dearer) statistics.
+    if cv2.connectedComponents(core, connectivity=8)[0] <= 2:
         return False
+    n, cores, stats, _ = cv2.connectedComponentsWithStats(core, connectivity=8)
     peaks = []
     for k in range(1, n):  # each core's deepest point, inside its own box
         x, y, w, h = (int(v) for v in stats[k, :4])
