@@ -266,14 +266,10 @@ class Segmentation:
         h, w = self.labels.shape
         found = np.asarray(self.labels[c[:, 1], c[:, 0]], np.intp)
         miss = found == 0
-        if miss.any():
-            x, y = c[miss, 0], c[miss, 1]
-            best = np.zeros(len(x), np.intp)
-            for dy in (-1, 0, 1):
-                for dx in (-1, 0, 1):
-                    yy, xx = np.clip(y + dy, 0, h - 1), np.clip(x + dx, 0, w - 1)
-                    best = np.maximum(best, self.labels[yy, xx])
-            found[miss] = best
+        if miss.any():  # all nine neighbours (clamped at the border) in one look-up
+            yy = np.clip(c[miss, 1][None, :] + _AROUND[:, :1], 0, h - 1)
+            xx = np.clip(c[miss, 0][None, :] + _AROUND[:, 1:], 0, w - 1)
+            found[miss] = self.labels[yy, xx].max(axis=0)
         return found
 
     def refinement(self, chain: NDArray[Any], region: int
@@ -287,6 +283,9 @@ class Segmentation:
         if self.dark[region]:
             return 255.0 - mid, np.ones(len(chain), bool)
         return mid, np.zeros(len(chain), bool)
+
+
+_AROUND = np.array([(dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1)], np.intp)  # (9, 2)
 
 
 def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
