@@ -238,7 +238,7 @@ class Segmentation:
 
     mask: Grey  # 255 = material, after the opening
     signal: NDArray[Any]  # grey: the frame (uint8); colour: |frame - table| (float32)
-    labels: NDArray[np.int32]  # detection region of every pixel (0 = table), at label_px
+    labels: NDArray[np.integer[Any]]  # detection region of every pixel (0 = table), at label_px
     levels: NDArray[np.float64]  # per detection region: half its contrast
     dark: NDArray[np.bool_]  # per detection region: darker than the table
     object_grey: NDArray[np.float64]  # per detection region: its mean grey
@@ -266,14 +266,10 @@ class Segmentation:
         h, w = self.labels.shape
         found = np.asarray(self.labels[c[:, 1], c[:, 0]], np.intp)
         miss = found == 0
-        if miss.any():
-            x, y = c[miss, 0], c[miss, 1]
-            best = np.zeros(len(x), np.intp)
-            for dy in (-1, 0, 1):
-                for dx in (-1, 0, 1):
-                    yy, xx = np.clip(y + dy, 0, h - 1), np.clip(x + dx, 0, w - 1)
-                    best = np.maximum(best, self.labels[yy, xx])
-            found[miss] = best
+        if miss.any():  # all nine neighbours (clamped at the border) in one look-up
+            yy = np.clip(c[miss, 1][None, :] + _AROUND[:, :1], 0, h - 1)
+            xx = np.clip(c[miss, 0][None, :] + _AROUND[:, 1:], 0, w - 1)
+            found[miss] = self.labels[yy, xx].max(axis=0)
         return found
 
     def refinement(self, chain: NDArray[Any], region: int
@@ -287,6 +283,9 @@ class Segmentation:
         if self.dark[region]:
             return 255.0 - mid, np.ones(len(chain), bool)
         return mid, np.zeros(len(chain), bool)
+
+
+_AROUND = np.array([(dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1)], np.intp)  # (9, 2)
 
 
 def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
@@ -358,8 +357,10 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
     else:
         least = max(vcfg.min_delta_e,
                     vcfg.noise_factor * _median_table_de(de, table_small) / unit)
-        material = np.asarray(cv2.threshold(de, least * unit, 255, cv2.THRESH_BINARY)[1],
-                              np.uint8)
+        # The level as float32 (what a float32 delta E is compared with); on a uint8 one
+        # (grey) OpenCV takes its floor, which decides whole numbers alike.
+        level = float(np.float32(least * unit))
+        material = np.asarray(cv2.threshold(de, level, 255, cv2.THRESH_BINARY)[1], np.uint8)
     if ws_half is not None:
         material = np.asarray(cv2.bitwise_and(material, ws_half), np.uint8)
     shadows = (_shadows(half, half8, model, material, vcfg, half_px) if material.any()
@@ -400,9 +401,14 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
     if ws_mask is not None:
         edge = np.asarray(cv2.bitwise_and(ws_mask, cv2.bitwise_not(
             cv2.erode(ws_mask, np.ones((3, 3), np.uint8)))), np.uint8)
-    n, labels_cv = cv2.connectedComponents(material, connectivity=8)
-    labels_half = np.asarray(labels_cv, np.int32)
     outlines, links = cv2.findContours(material, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
+    tops = np.flatnonzero(links[0][:, 3] < 0) if links is not None else np.zeros(0, np.intp)
+    labels_half: NDArray[np.integer[Any]]
+    if len(tops) <= 1:  # one region (an outer boundary each) or none: labelled by the mask
+        n, labels_half = len(tops) + 1, (material > 0).view(np.uint8)
+    else:
+        n, labels_cv = cv2.connectedComponents(material, connectivity=8)
+        labels_half = np.asarray(labels_cv, np.int32)
     interior = cv2.erode(material, np.ones((3, 3), np.uint8))
     levels = np.full(n, np.inf)
     dark_region = np.zeros(n, bool)
@@ -414,7 +420,7 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
     small_blobs = 0
     darker = total = 0.0
     pad = int(np.ceil(3 * vcfg.blur_px)) + 2
-    for i in np.flatnonzero(links[0][:, 3] < 0) if links is not None else ():
+    for i in tops:
         outline = outlines[int(i)]
         x, y, bw, bh = cv2.boundingRect(outline)
         if bw * bh < min_px:
@@ -445,8 +451,9 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
         y1, x1 = min(h, (y + bh) * half_px), min(w, (x + bw) * half_px)
         win = (slice(y0, y1), slice(x0, x1))
         near2 = cv2.dilate(mine2.astype(np.uint8), np.ones((3, 3), np.uint8))
-        near = cv2.resize(near2, (bw * half_px, bh * half_px),
-                          interpolation=cv2.INTER_NEAREST)[:y1 - y0, :x1 - x0]
+        near = np.asarray(cv2.resize(near2, (bw * half_px, bh * half_px),
+                                     interpolation=cv2.INTER_NEAREST)[:y1 - y0, :x1 - x0],
+                          np.uint8)
         py0, px0 = max(0, y0 - pad), max(0, x0 - pad)
         crop = frame[py0:min(h, y1 + pad), px0:min(w, x1 + pad)]
         blurred = (cv2.GaussianBlur(crop, (0, 0), vcfg.blur_px) if vcfg.blur_px > 0 else crop)
@@ -472,11 +479,11 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
             obj = np.broadcast_to(colour_k.astype(np.float32), b.shape)
             above = ((_distance(b, mean_win) > _distance(b, obj)).view(np.uint8)
                      * np.uint8(255))
+        if colour:
+            cut = np.asarray(cv2.bitwise_and(above, near * np.uint8(255)), np.uint8)
         else:
-            mid = (mean_win + np.float32(object_grey[k])) * np.float32(0.5)
-            side = (blurred < mid) if dark_region[k] else (blurred > mid)
-            above = side.view(np.uint8) * np.uint8(255)
-        cut = np.asarray(cv2.bitwise_and(above, near * np.uint8(255)), np.uint8)
+            cut = _grey_cut(np.asarray(blurred, np.uint8), mean_win,
+                            np.float32(object_grey[k]), bool(dark_region[k]), near)
         hull = cv2.contourArea(cv2.convexHull(outline))
         if (vcfg.neck_ratio > 0 and cv2.contourArea(outline) < CONVEX_SOLIDITY * hull
                 and has_neck(np.ascontiguousarray(mine2).view(np.uint8) * 255,
@@ -488,7 +495,8 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
                              f"{y0 + (y1 - y0) / 2:.0f}) px may be two touching objects (a "
                              f"neck {2 * radius * cal.mm_per_px:.1f} mm wide without a seam); "
                              "not split")
-        mask[win] |= cut
+        mine = mask[win]
+        cv2.bitwise_or(mine, cut, dst=mine)
         if sparse:
             ry, rx = np.nonzero(reach)
             sig = signal[win]
@@ -497,9 +505,7 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
         elif colour:
             signal[win] = cv2.max(signal[win], _distance(frame[win], mean_win))
     if vcfg.open_px > 0:
-        r = vcfg.open_px
-        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-        mask = np.asarray(cv2.morphologyEx(mask, cv2.MORPH_OPEN, kernel), np.uint8)
+        _open(mask, vcfg.open_px)
     if not mask.any():
         notes.append(f"vision: blank frame (nothing differs from the table by more than "
                      f"{least:.1f} delta E)")
@@ -519,6 +525,46 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
                         small_blobs, half_px)
 
 
+def _open(mask: Grey, r: int) -> None:
+    """Open ``mask`` in place with the disc of radius ``r`` (speckle goes), within the
+    bounding box of its material grown by 2 r: the same as opening the whole frame (nothing
+    outside the box, and the box's empty margin makes its edge act as the frame's)."""
+    x, y, bw, bh = cv2.boundingRect(mask)
+    if bw == 0:
+        return
+    h, w = mask.shape
+    m = 2 * r
+    box = mask[max(0, y - m):min(h, y + bh + m), max(0, x - m):min(w, x + bw + m)]
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    cv2.morphologyEx(box, cv2.MORPH_OPEN, kernel, dst=box)
+
+
+def _grey_cut(blurred: Grey, mean: NDArray[np.float32], grey: np.float32, dark: bool,
+              near: Grey) -> Grey:
+    """255 where a pixel of ``blurred`` that is ``near`` (nonzero) the region lies on the
+    object's side of the level half-way between the table (``mean``) and the object's grey:
+    exactly what comparing every pixel with (mean + grey) / 2 in float32 gives. The level
+    spans only a few grey levels over a window, so a pixel outside that span is decided by
+    one uint8 threshold, and only the few inside it (edges) are compared one by one."""
+    lo, hi = cv2.minMaxLoc(mean)[:2]
+    mid_lo = float((np.float32(lo) + grey) * np.float32(0.5))
+    mid_hi = float((np.float32(hi) + grey) * np.float32(0.5))
+    if dark:  # v < level: surely where v < mid_lo, undecided from ceil(mid_lo) to mid_hi
+        first, last = math.ceil(mid_lo), math.ceil(mid_hi) - 1
+        sure = cv2.threshold(blurred, first - 1, 255, cv2.THRESH_BINARY_INV)[1]
+    else:  # v > level: surely where v > mid_hi, undecided from mid_lo to floor(mid_hi)
+        first, last = math.floor(mid_lo) + 1, math.floor(mid_hi)
+        sure = cv2.threshold(blurred, last, 255, cv2.THRESH_BINARY)[1]
+    cut = np.asarray(cv2.bitwise_and(sure, sure, mask=near), np.uint8)
+    if first <= last:
+        ys, xs = np.nonzero(cv2.inRange(blurred, first, last))
+        on = near[ys, xs] > 0
+        ys, xs = ys[on], xs[on]
+        v, mid = blurred[ys, xs], (mean[ys, xs] + grey) * np.float32(0.5)
+        cut[ys, xs] = np.where(v < mid if dark else v > mid, np.uint8(255), np.uint8(0))
+    return cut
+
+
 @dataclass
 class _Table:
     """A frame estimate of the table, kept for the next frames of the same camera."""
@@ -529,18 +575,22 @@ class _Table:
     check: tuple[NDArray[np.intp], NDArray[np.float32], float]  # samples, values, median
     rest: tuple[NDArray[np.intp], NDArray[np.float32]]  # the other pixels and their values
     sized: dict[tuple[int, int, int, int], tuple[Background, NDArray[np.float32] | None]]
+    reused: bool = False  # a later frame kept this estimate
 
     def model(self, w2: int, h2: int, w: int, h: int
               ) -> tuple[Background, Callable[[tuple[slice, slice]], NDArray[np.float32]]]:
-        """The half-size model, made once, and the full-size surface in a window: made for
-        the window alone when the frame is a whole multiple of the grid (the usual case),
-        else once for the whole frame."""
-        if (w2, h2, w, h) not in self.sized:
-            self.sized[(w2, h2, w, h)] = (from_frame(self.grid, w2, h2), None)
-        model, full = self.sized[(w2, h2, w, h)]
+        """The half-size model, made once, and the full-size surface in a window. An estimate
+        that later frames reused (a fixed camera) interpolates the whole surface once and
+        hands out views of it, so those frames allocate and interpolate nothing; a fresh one
+        interpolates each window alone when the frame is a whole multiple of the grid (the
+        usual case: a refitted table may not be seen again), else the whole frame once."""
+        key = (w2, h2, w, h)
+        if key not in self.sized:
+            self.sized[key] = (from_frame(self.grid, w2, h2), None)
+        model, full = self.sized[key]
         gh, gw = self.grid.shape[:2]
         f = w // gw
-        if f >= 1 and (gw * f, gh * f) == (w, h):
+        if full is None and not self.reused and f >= 1 and (gw * f, gh * f) == (w, h):
             grid = self.grid
 
             def window(win: tuple[slice, slice]) -> NDArray[np.float32]:
@@ -554,9 +604,9 @@ class _Table:
             return model, window
         if full is None:
             full = surface(self.grid, w, h)
-            self.sized[(w2, h2, w, h)] = (model, full)
+            self.sized[key] = (model, full)
         whole = full
-        return model, lambda win: np.asarray(whole[win])
+        return model, lambda win: whole[win]
 
 
 class _TableCache:
@@ -591,6 +641,7 @@ class _TableCache:
             if float(np.median(moved)) > TABLE_DRIFT_GREY:
                 return None
         self.hits += 1
+        table.reused = True
         return table
 
     def put(self, key: Any, small: NDArray[Any], ws_mask: Grey | None,
@@ -714,7 +765,7 @@ def _reference(vcfg: VisionConfig, frame: NDArray[np.uint8], notes: list[str]
     return model, frame
 
 
-def _median_table_de(de: NDArray[np.float32], table_small: Grey | None) -> float:
+def _median_table_de(de: NDArray[Any], table_small: Grey | None) -> float:
     """Median delta E of the table pixels (every few pixels): the frame's noise and texture."""
     sub = de[::4, ::4]
     if table_small is not None:
