@@ -1,9 +1,11 @@
 """The execution log database: open (WAL), record one execution per transaction, query.
 
 A kill -9 at any moment loses at most the row being written: each execution is one
-``INSERT`` in its own transaction, the journal is the write-ahead log (``journal_mode=WAL``,
-``synchronous=NORMAL``: a committed transaction survives the process dying; a power cut may
-lose the last few, never the file's integrity).
+``INSERT`` in its own transaction, the journal is the write-ahead log (``journal_mode=WAL``).
+With ``durable`` (the default: the daemon's and the demo's log) ``synchronous=FULL`` syncs the
+WAL at every commit, so a recorded execution also survives a power cut; trials, whose log can be
+made again, pass ``durable=False`` (``synchronous=NORMAL``: a committed row survives the process
+dying, a power cut may lose the last few, never the file's integrity).
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ def now_utc() -> str:
 class ExecutionLog:
     """One open log database (one connection; use from one thread)."""
 
-    def __init__(self, path: str | Path, *, create: bool = True) -> None:
+    def __init__(self, path: str | Path, *, create: bool = True, durable: bool = True) -> None:
         self.path = Path(path)
         if not create and not self.path.exists():
             raise InputError(f"history: no log at {self.path}")
@@ -47,7 +49,7 @@ class ExecutionLog:
                 self.path.parent.mkdir(parents=True, exist_ok=True)
             self._db = sqlite3.connect(self.path, isolation_level=None, timeout=10.0)
             self._db.execute("PRAGMA journal_mode=WAL")
-            self._db.execute("PRAGMA synchronous=NORMAL")
+            self._db.execute(f"PRAGMA synchronous={'FULL' if durable else 'NORMAL'}")
             self._migrate()
         except sqlite3.DatabaseError as err:
             raise InputError(f"history: {self.path} is not a graspd log: {err}") from None

@@ -138,3 +138,11 @@ def test_every_column_is_documented() -> None:
     assert f"schema version {SCHEMA_VERSION}" in doc
     for name, _, _ in COLUMNS:
         assert f"| `{name}` |" in doc, name
+
+
+@pytest.mark.parametrize(("durable", "level"), [(True, 2), (False, 1)])  # FULL 2, NORMAL 1
+def test_the_log_syncs_every_commit_unless_told_it_can_be_made_again(
+        tmp_path: Path, durable: bool, level: int) -> None:
+    with ExecutionLog(tmp_path / "h.sqlite3", durable=durable) as log:
+        assert log._db.execute("PRAGMA synchronous").fetchone()[0] == level
+        assert log._db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"

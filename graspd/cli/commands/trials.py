@@ -85,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
     specs = plan_of_work(samples, args.ranks, args.n, list(zip(pose, angle, strict=True)),
                          args.seed)
     db = args.db or cfg.history.path or str(default_path())
-    with ExecutionLog(db) as log:
+    with ExecutionLog(db, durable=False) as log:  # a trials log can be made again
         result = run_trials(cfg, specs, jobs=args.jobs, log=log, progress=progress_bar)
     print(file=sys.stderr)
     s = summary(cfg, result)
