@@ -24,6 +24,10 @@ class SimParams:
 
     step_s: float = 0.001  # integration step around events, simulated seconds
     max_step_s: float = 0.5  # longest step across an uneventful stretch
+    # Step while a finger presses on a physical object (PhysicalWorld): the strain is the
+    # engine's link force, whose dynamics are slow (link period 2 pi sqrt(m / k), 40 ms), so
+    # 2 ms (a twentieth of it) keeps the verdicts; without physics strain follows position.
+    press_step_s: float = 0.002
     squeeze_full_deg: float = 2.0  # inner-joint squeeze past contact for full-scale strain
     squeeze_stall_deg: float = 2.0  # squeeze at which the motor can push no further
     sg_rest_frac: float = 0.0  # SG at rest, fraction of full scale
@@ -244,6 +248,10 @@ class Motion:
             if tstop == 0 and self.spec.tstop_zero_never:
                 return math.inf  # pushing on, forever: nothing but heat changes
             return max(fine, tstop / 1000.0 - st.stall_t)
+        if d.kind == "hi" and st.v == 0.0 and st.q <= 0.0:
+            return max(fine, self.params.hi_settle_s - d.settle_s)  # on the stop: a wait
+        if st.strain_frac > 0.0 and self._table is not None and d.kind in ("pos", "vel"):
+            return self.params.press_step_s
         if d.kind not in ("pos", "vel") or st.strain_frac > 0.0:
             return fine
         v = st.v
