@@ -12,7 +12,7 @@ import multiprocessing
 import sys
 import time
 from collections import defaultdict
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -23,8 +23,9 @@ from graspd.config import Config
 from graspd.history.learn import noise_label, rank1_success
 from graspd.history.log import ExecutionLog
 from graspd.history.schema import Row
+from graspd.plan import Configuration, Plan
 from graspd.planner.learned import model_of
-from graspd.trials.run import TrialSpec, plan_for, run_trial
+from graspd.trials.run import TrialSpec, plan_for, run_trial, seed_plans
 
 Progress = Callable[[int, int, float], None]  # done, total, seconds so far
 
@@ -45,9 +46,10 @@ def plan_of_work(samples: Sequence[str], ranks: int, n: int,
 _WORKER_CFG: Config | None = None
 
 
-def _init_worker(cfg: Config) -> None:
+def _init_worker(cfg: Config, plans: Mapping[str, tuple[Plan, list[Configuration]]]) -> None:
     global _WORKER_CFG
     _WORKER_CFG = cfg
+    seed_plans(cfg, plans)
     logs.setup("error", stream=sys.stderr)
 
 
@@ -94,14 +96,15 @@ def run_trials(cfg: Config, specs: Sequence[TrialSpec], jobs: int = 2,
 
     chunks = [list(specs[i:i + chunk]) for i in range(0, len(specs), chunk)]
     if jobs <= 1:
-        _init_worker(cfg)
+        _init_worker(cfg, {})
         for c in chunks:
             take(_run_chunk(c), len(c))
     else:
         ctx = multiprocessing.get_context("forkserver")
+        plans = {s: plan_for(cfg, s) for s in dict.fromkeys(spec.sample for spec in specs)}
         with concurrent.futures.ProcessPoolExecutor(jobs, mp_context=ctx,
                                                     initializer=_init_worker,
-                                                    initargs=(cfg,)) as pool:
+                                                    initargs=(cfg, plans)) as pool:
             futures = {pool.submit(_run_chunk, c): len(c) for c in chunks}
             for fut in concurrent.futures.as_completed(futures):
                 take(fut.result(), futures[fut])

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -89,6 +90,14 @@ def plan_for(cfg: Config, sample: str) -> tuple[Plan, list[Configuration]]:
         plan = plan_image(grabbed[0], tcfg)
         _PLANS[key] = (plan, [c for c in plan.configurations if c.rank >= 1])
     return _PLANS[key]
+
+
+def seed_plans(cfg: Config, plans: Mapping[str, tuple[Plan, list[Configuration]]]) -> None:
+    """Take plans made elsewhere (the parent process) as :func:`plan_for`'s for ``cfg``: a
+    worker then does not plan every sample again (planning is deterministic, so the plans are
+    the ones it would make)."""
+    for sample, plan in plans.items():
+        _PLANS[(sample, id(cfg))] = plan
 
 
 def draw_error(spec: TrialSpec) -> PoseError:
