@@ -43,7 +43,7 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 
-from graspd.fake.faults import ExchangeFaults, FaultPlan
+from graspd.fake.faults import ExchangeFaults, FaultClock, FaultPlan
 from graspd.fake.hand_sim import HandSim, SimFault
 from graspd.fake.pty import open_raw_pty
 from graspd.kinematics import HandModel
@@ -148,8 +148,7 @@ class Fake262:
         self.faults = faults or FaultPlan()
         self.options = options or Fake262Options()
         self.exchanges = 0
-        self._t0_s = sim.clock_s()  # fault plans' @Ts count from here
-        self._last_t_s = float("-inf")
+        self._fault_clock = FaultClock(sim.clock_s())  # fault plans' @Ts count from here
         self.path = ""
         self.unplugged = False
         self._master = -1
@@ -301,12 +300,8 @@ class Fake262:
             self._line.baud, self._new_baud = self._new_baud, None
 
     def _exchange_faults(self) -> ExchangeFaults:
-        """This exchange's faults: by its number, and by simulated time since creation (read
-        off the clock: asking the time must not advance the hand, see HandSim.clock_s)."""
-        t_s = self.sim.clock_s() - self._t0_s
-        faults = self.faults.at(self.exchanges, t_s, self._last_t_s)
-        self._last_t_s = t_s
-        return faults
+        """This exchange's faults: by its number, and by simulated time since creation."""
+        return self._fault_clock.at(self.faults, self.exchanges, self.sim.clock_s())
 
     def _deliver(self, reply: bytes, faults: ExchangeFaults) -> None:
         if faults.unplug:

@@ -46,7 +46,7 @@ from dataclasses import dataclass, field
 
 import can
 
-from graspd.fake.faults import ExchangeFaults, FaultPlan
+from graspd.fake.faults import ExchangeFaults, FaultClock, FaultPlan
 from graspd.fake.hand_sim import HandSim, SimFault
 from graspd.fake.hand_spec import MOTORS
 from graspd.protocol import bh280 as codec
@@ -97,8 +97,7 @@ class FakePucks:
         self.wake_time_s = wake_time_s
         self.pucks = {p: _Puck(p, never_wakes=p in self.faults.nowake) for p in pucks}
         self.exchanges = 0
-        self._t0_s = sim.clock_s()  # fault plans' @Ts count from here
-        self._last_t_s = float("-inf")
+        self._fault_clock = FaultClock(sim.clock_s())  # fault plans' @Ts count from here
         self.replies_sent = 0
         self.dead = False  # unplugged or bus-off: deaf and mute for good
         self._pending: list[_Pending] = []
@@ -162,12 +161,8 @@ class FakePucks:
                 self.handle(msg.arbitration_id, bytes(msg.data))
 
     def _exchange_faults(self) -> ExchangeFaults:
-        """This exchange's faults: by its number, and by simulated time since creation (read
-        off the clock: asking the time must not advance the hand, see HandSim.clock_s)."""
-        t_s = self.sim.clock_s() - self._t0_s
-        faults = self.faults.at(self.exchanges, t_s, self._last_t_s)
-        self._last_t_s = t_s
-        return faults
+        """This exchange's faults: by its number, and by simulated time since creation."""
+        return self._fault_clock.at(self.faults, self.exchanges, self.sim.clock_s())
 
     def _finish_wake(self, p: _Puck, now: float) -> None:
         if p.wake_at is not None and now >= p.wake_at:

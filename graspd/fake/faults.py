@@ -218,3 +218,22 @@ def _number(item: str, text: str) -> float:
     if x != x or x in (float("inf"), float("-inf")):
         raise InputError(f"fault spec: {item!r}: {text!r} is not finite")
     return x
+
+
+@dataclass
+class FaultClock:
+    """Where a front end is in simulated time for its plan's ``@Ts`` items.
+
+    ``now_s`` must be read off the clock without advancing the hand (``HandSim.clock_s``):
+    asking the time must not move the simulation.
+    """
+
+    t0_s: float  # @Ts counts from here (the front end's creation)
+    last_t_s: float = float("-inf")
+
+    def at(self, plan: FaultPlan, exchange: int, now_s: float) -> ExchangeFaults:
+        """The faults of exchange number ``exchange``, made at simulated ``now_s``."""
+        t_s = now_s - self.t0_s
+        faults = plan.at(exchange, t_s, self.last_t_s)
+        self.last_t_s = t_s
+        return faults

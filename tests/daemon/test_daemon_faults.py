@@ -71,7 +71,8 @@ async def test_a_reply_delayed_by_a_timed_fault_is_caught_by_the_idle_health_che
         fake: Any = rig.fake
         await c.call("subscribe", {"topics": ["state"]})
         # Aimed by simulated time (no exchange counting): 2 s of sim time from now.
-        fake.faults = FaultPlan.parse(f"delay_ms=5000@{rig.sim.clock_s() - fake._t0_s + 2.0:.3f}s")
+        in_2_s = rig.sim.clock_s() - fake._fault_clock.t0_s + 2.0
+        fake.faults = FaultPlan.parse(f"delay_ms=5000@{in_2_s:.3f}s")
         fault = await wait_state(c, "FAULT")
         assert fault["reason"] == (f"hand lost while IDLE: BH8-262 on {fake.path}: no reply to "
                                    "'PGET TEMP' within 0.50 s")
