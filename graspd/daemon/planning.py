@@ -104,7 +104,8 @@ class Planning:
         """
         if not fresh and self.latest is not None:
             return self.latest
-        if self._running is not None and not self._running.done():
+        if self.computing:
+            assert self._running is not None
             return await asyncio.shield(self._running)
         frame = self.frames.latest
         if self.frames.fault or frame is None:

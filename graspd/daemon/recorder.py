@@ -16,7 +16,7 @@ from graspd import logs
 from graspd.config import Config
 from graspd.drivers.factory import FakeFacts
 from graspd.errors import GraspdError
-from graspd.history.log import ExecutionLog, default_path
+from graspd.history.log import ExecutionLog, log_path
 from graspd.history.record import execution_row
 from graspd.plan import Configuration, Plan
 
@@ -32,7 +32,7 @@ class Recorder:
         self.facts = facts or FakeFacts()
         self.object_name = object_name
         self.log: ExecutionLog | None = None
-        self.path = cfg.history.path or str(default_path())
+        self.path = log_path(cfg.history.path)
         self._started: dict[int, tuple[Plan, Configuration, int | None]] = {}
         self._contacts: dict[int, list[dict[str, Any]]] = {}
         if cfg.history.enabled:

@@ -67,10 +67,10 @@ class HandTelemetry:
                 if temp is None or t0 - temp[0] >= TEMPERATURE_PERIOD_S:
                     temp = (t0, await ex.hand.read_temperature())
                     self._temperature = temp
-        except (GraspdError, TimeoutError) as err:
-            return self._stale(f"reading failed: {err}")
         except Refused as err:  # an action took the hand between the check and the read
             return self._stale(str(err))
+        except (GraspdError, TimeoutError) as err:
+            return self._stale(f"reading failed: {err}")
         self.samples += 1
         reading: HandReading = {
             "time": time.time(), "stale": False, "why": None, "state": ex.state.value,

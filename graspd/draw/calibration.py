@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspd.calibration import Calibration
-from graspd.draw.legend import Image, Mark, draw_legend
+from graspd.draw.legend import TEXT, Image, Mark, draw_legend
 from graspd.draw.plan import to_bgr
 from graspd.vision.calibrate import BoardCalibration
 from graspd.vision.lens import Lens
@@ -26,7 +26,6 @@ CORNER = (0, 215, 255)
 RESIDUAL = (255, 60, 220)
 X_AXIS = (0, 0, 255)
 Y_AXIS = (0, 200, 0)
-TEXT = (255, 255, 255)
 RESIDUAL_GAIN = 20.0
 AXIS_MM = 50.0
 AXIS_STEPS = 16  # segments of a drawn axis (curved through a lens); a multiple of 4

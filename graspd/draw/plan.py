@@ -85,7 +85,7 @@ def draw_plan(image: NDArray[np.generic], plan: Plan, *, top: int = 1, everythin
     occupied = drawn_mask(canvas, base)
     if why:
         marks.append(Mark("text", WARN, why))
-    marks += draw_scale_bar(canvas, plan, scale, occupied)
+    draw_scale_bar(canvas, plan, scale, occupied)
     occupied = drawn_mask(canvas, base)
     # Labels first (they must stay clear of the drawing), then the legend clear of both.
     for x, y, w, h in place_labels(canvas, labels, occupied, scale):
@@ -266,7 +266,7 @@ def measured_contacts(c: Configuration, fingers: Mapping[str, Mapping[str, float
 
 
 def draw_scale_bar(canvas: Image, plan: Plan, scale: int, occupied: NDArray[np.bool_]
-                   ) -> list[Mark]:
+                   ) -> None:
     """A bar of a round number of mm, about a fifth of the picture wide, in the emptiest
     bottom corner; measured through the calibration at that place."""
     H, W = canvas.shape[:2]
@@ -275,22 +275,19 @@ def draw_scale_bar(canvas: Image, plan: Plan, scale: int, occupied: NDArray[np.b
     mm_per_px = cal.mm_per_px
     length_mm = min(SCALE_BAR_MM, key=lambda v: abs(v / mm_per_px - target_px))
     margin = 10 * scale
-    best: tuple[int, int] | None = None
+    y = H - margin
+    best: tuple[int, int, NDArray[np.float64]] | None = None  # (x, occupied pixels, end)
     for x0 in (margin, None):
         # Its length in pixels where it lies: through the calibration, homography included.
-        y = H - margin
         xs = x0 if x0 is not None else W - margin - int(length_mm / mm_per_px)
         start = cal.px_to_mm(np.array([[float(xs), float(y)]]))[0]
         end_px = cal.mm_to_px((start + np.array([length_mm, 0.0])).reshape(1, 2))[0]
         box = occupied[max(0, y - 20 * scale):H, max(0, xs):min(W, int(end_px[0]) + 1)]
         cost = int(box.sum())
         if best is None or cost < best[1]:
-            best = (xs, cost)
+            best = (xs, cost, end_px)
     assert best is not None
-    xs = best[0]
-    y = H - margin
-    start = cal.px_to_mm(np.array([[float(xs), float(y)]]))[0]
-    end_px = cal.mm_to_px((start + np.array([length_mm, 0.0])).reshape(1, 2))[0]
+    xs, _, end_px = best
     a, b = (xs, y), (round(float(end_px[0])), round(float(end_px[1])))
     for colour, width in (((0, 0, 0), 5 * scale), (TEXT, 2 * scale)):
         cv2.line(canvas, a, b, colour, width, cv2.LINE_AA)
@@ -303,7 +300,6 @@ def draw_scale_bar(canvas: Image, plan: Plan, scale: int, occupied: NDArray[np.b
                 3 * scale, cv2.LINE_AA)
     cv2.putText(canvas, text, org, cv2.FONT_HERSHEY_SIMPLEX, 0.45 * scale, TEXT, scale,
                 cv2.LINE_AA)
-    return []
 
 
 def q_digits(values: Sequence[float], lo: int = 2, hi: int = 6) -> int:

@@ -186,9 +186,6 @@ class HandSim(Motion):
             self._check_range(name, int(value))
             self._globals[name] = int(value)
 
-    def global_names(self) -> tuple[str, ...]:
-        return tuple(sorted({*self._globals, "TEMP", "PTEMP", "UPSECS"}))
-
     # ---- commands ------------------------------------------------------------------------
 
     def command(self, motors: Iterable[int], cmd: str, arg: int | None = None) -> None:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 from graspd.fake.hand_spec import FINGER_MOTORS, MOTORS, SPREAD, ModelSpec
 from graspd.fake.physical_world import PhysicalWorld
@@ -525,8 +525,3 @@ class Motion:
                                        hit.object_index)
         st.contact_obj = st.contact.obj
         return st.contact.q_contact
-
-
-def replace_params(params: SimParams, **changes: object) -> SimParams:
-    """A copy of ``params`` with some fields changed (convenience for tests and configs)."""
-    return replace(params, **changes)  # type: ignore[arg-type]

@@ -29,7 +29,7 @@ The model is written down in ``docs/physics.md``; in short:
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -345,10 +345,6 @@ class PhysicsWorld:
         self.space.add(pivot, gear)
         return pivot, gear
 
-    @property
-    def object_count(self) -> int:
-        return len(self._objects)
-
     def mass_kg(self, index: int) -> float:
         return self._objects[index].mass_kg
 
@@ -475,11 +471,6 @@ class PhysicsWorld:
         f = self._fingers[finger]
         return float((f.disc.velocity - f.base.velocity).length)
 
-    def stall_extension_mm(self, finger: int, force_n: float) -> float:
-        """The commanded extension at which the link would press with ``force_n`` on the
-        fingertip where it is now (the motor cannot push its link further than that)."""
-        return self._extension(self._fingers[finger]) - force_n / self.params.stiffness_n_per_mm
-
     def finger_contacts(self, finger: int) -> tuple[ContactForce, ...]:
         return tuple(self._fingers[finger].contacts)
 
@@ -587,8 +578,3 @@ def _lerp_line(a: FingerLine, b: FingerLine, t: float) -> FingerLine:
     return FingerLine((a.pivot[0] + t * (b.pivot[0] - a.pivot[0]),
                        a.pivot[1] + t * (b.pivot[1] - a.pivot[1])),
                       (math.cos(ang), math.sin(ang)))
-
-
-def tips(world: PhysicsWorld) -> Mapping[int, Tip]:
-    """Every fingertip's state (a convenience for callers and tests)."""
-    return {f: world.tip(f) for f in world.fingers()}

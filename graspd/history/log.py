@@ -33,6 +33,11 @@ def default_path() -> Path:
     return Path(base) / "graspd" / "history.sqlite3"
 
 
+def log_path(configured: str) -> str:
+    """The log file: ``[history] path`` when set, else :func:`default_path`."""
+    return configured or str(default_path())
+
+
 def now_utc() -> str:
     return datetime.datetime.now(datetime.UTC).isoformat(timespec="milliseconds")
 

@@ -10,11 +10,9 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from graspd.history.schema import Row
+from graspd.history.schema import VERDICTS, Row
 from graspd.plan import Configuration, Plan
 from graspd.planner.learned import features
-
-_GRASP_VERDICTS = {"held", "dropped", "failed", "aborted"}
 
 
 def execution_row(source: str, plan: Plan, c: Configuration, action: Mapping[str, Any], *,
@@ -25,7 +23,7 @@ def execution_row(source: str, plan: Plan, c: Configuration, action: Mapping[str
     """The row of one grasp action (see docs/history.md for the columns)."""
     eps = plan.source_epsilon(c)
     verdict = str(action.get("verdict") or "aborted")
-    if verdict not in _GRASP_VERDICTS:
+    if verdict not in VERDICTS:
         verdict = "aborted"
     steps = action.get("steps", [])
     timings = {s["state"]: s["duration_ms"] for s in steps if s.get("duration_ms") is not None}

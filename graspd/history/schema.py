@@ -13,8 +13,6 @@ SCHEMA_VERSION: Final = 1
 
 Verdict = Literal["held", "dropped", "failed", "aborted"]
 VERDICTS: Final[tuple[Verdict, ...]] = ("held", "dropped", "failed", "aborted")
-Source = Literal["daemon", "demo", "trials"]
-SOURCES: Final[tuple[Source, ...]] = ("daemon", "demo", "trials")
 
 # (column, SQL type, what it holds). JSON columns end in _json.
 COLUMNS: Final[tuple[tuple[str, str, str], ...]] = (

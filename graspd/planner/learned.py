@@ -123,13 +123,18 @@ def apply_policy(configurations: Sequence[Configuration], epsilon_of: Callable[
     """Re-rank the usable configurations (rank >= 1) by ``policy``, ties by their Q order;
     with a model, every configuration gets its predicted success. Discarded ones (rank 0)
     keep their place after the usable ones."""
+    predicted: dict[int, float] = {}  # id(configuration) -> P(held), each predicted once
     if model is not None:
-        configurations = [dataclasses.replace(
-            c, predicted_success=round(model.predict_one(features(c, epsilon_of(c))), 4))
-            for c in configurations]
+        configurations = list(configurations)
+        for i, c in enumerate(configurations):
+            p = model.predict_one(features(c, epsilon_of(c)))
+            configurations[i] = dataclasses.replace(c, predicted_success=round(p, 4))
+            predicted[id(configurations[i])] = p
     if policy == "q":
         return list(configurations)
-    score = score_function(policy, model)
+    score: Callable[[Configuration, float], float] = (
+        (lambda c, eps: -predicted[id(c)]) if policy == "learned" and model is not None
+        else score_function(policy, model))
     usable = [c for c in configurations if c.rank >= 1]
     rest = [c for c in configurations if c.rank < 1]
     usable.sort(key=lambda c: (score(c, epsilon_of(c)), c.rank))

@@ -260,13 +260,6 @@ class PropertyTable:
         except KeyError:
             raise ProtocolError(f"no property {name!r} in the {self.label} table") from None
 
-    def name_of(self, prop_id: int) -> str:
-        """The name of id ``prop_id``; ProtocolError if unused."""
-        try:
-            return self.names[prop_id]
-        except KeyError:
-            raise ProtocolError(f"no property id {prop_id} in the {self.label} table") from None
-
     def is_wide(self, name: str) -> bool:
         """True for a 32-bit property (SET length 6, reply length 6)."""
         return self.canonical(name) in WIDE_PROPERTIES

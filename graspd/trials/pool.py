@@ -46,11 +46,13 @@ def plan_of_work(samples: Sequence[str], ranks: int, n: int,
 _WORKER_CFG: Config | None = None
 
 
-def _init_worker(cfg: Config, plans: Mapping[str, tuple[Plan, list[Configuration]]]) -> None:
+def _init_worker(cfg: Config, plans: Mapping[str, tuple[Plan, list[Configuration]]],
+                 pool_worker: bool = True) -> None:
     global _WORKER_CFG
     _WORKER_CFG = cfg
     seed_plans(cfg, plans)
-    logs.setup("error", stream=sys.stderr)
+    if pool_worker:  # a worker process's own logging; the serial path keeps the caller's
+        logs.setup("error", stream=sys.stderr)
 
 
 def _run_chunk(specs: Sequence[TrialSpec]) -> list[Row | None]:
@@ -96,7 +98,7 @@ def run_trials(cfg: Config, specs: Sequence[TrialSpec], jobs: int = 2,
 
     chunks = [list(specs[i:i + chunk]) for i in range(0, len(specs), chunk)]
     if jobs <= 1:
-        _init_worker(cfg, {})
+        _init_worker(cfg, {}, pool_worker=False)
         for c in chunks:
             take(_run_chunk(c), len(c))
     else:

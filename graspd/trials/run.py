@@ -33,7 +33,6 @@ from graspd.fake.scene import build_world, scene_grabber
 from graspd.fake.virtual_time import run as run_virtual
 from graspd.history.record import contact_json, execution_row
 from graspd.history.schema import Row
-from graspd.kinematics import HandModel
 from graspd.plan import Configuration, Plan
 from graspd.planner.pipeline import plan_image
 
@@ -69,7 +68,6 @@ def _trial_config(cfg: Config, sample: str) -> Config:
     data = dataclasses.asdict(cfg)
     for section, values in TRIAL_OVERRIDES.items():
         data[section].update(values)
-    data["hand"]["model"] = HandModel.BH8_280.value
     data["scene"]["sample"] = sample
     return config_from_mapping(data)
 

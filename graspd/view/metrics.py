@@ -45,7 +45,6 @@ class Exporter(Collector):
                                       buckets=PLAN_BUCKETS_S, registry=self.registry)
         self.registry.register(self)
         self.status: dict[str, Any] | None = None
-        self.status_at = 0.0
         self.scrape_ms = 0.0
 
     # -- events -----------------------------------------------------------------------------
@@ -70,7 +69,6 @@ class Exporter(Collector):
             self.status = await self.link.call("status", timeout_s=2.0)
         except (DaemonUnavailable, RemoteError):
             self.status = None
-        self.status_at = time.time()
 
     # -- exposition -------------------------------------------------------------------------
 

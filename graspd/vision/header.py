@@ -28,6 +28,8 @@ MAX_INPUT_MPX = 25.0  # vision.max_input_mpx's default
 def read_checked_image(path: Path, max_input_mpx: float = MAX_INPUT_MPX) -> NDArray[np.uint8]:
     """The bytes of an image file, refused unless regular, bounded and within the pixel limit."""
     data = read_regular(path, "image", MAX_FILE_BYTES)
+    if not data:
+        raise InputError(f"image: {path} is empty (0 bytes)")
     check_pixels(data, round(max_input_mpx * 1e6), f"image: {path}")
     return np.frombuffer(data, dtype=np.uint8)
 

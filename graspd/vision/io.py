@@ -80,8 +80,6 @@ def read_image(path: str | Path, max_image_px: int = 4096,
     has colour); every failure is a one-line :class:`InputError`."""
     p = Path(path)
     data = header.read_checked_image(p, max_input_mpx)
-    if data.size == 0:
-        raise InputError(f"image: {p} is empty (0 bytes)")
     try:
         decoded = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
     except cv2.error:  # a header the checks passed that the decoder still rejects
@@ -115,7 +113,10 @@ def colour_of(decoded: NDArray[np.generic], width: int, height: int, what: str =
 def to_bgr(image: NDArray[np.generic], what: str = "image") -> NDArray[np.uint8]:
     """A decoded BGR or BGRA image (uint8/uint16/float) as BGR uint8; alpha is composited
     over the grey background :func:`to_grey` uses, in every channel."""
-    unit = _to_unit(np.asarray(image), what)
+    a = np.asarray(image)
+    if a.dtype == np.uint8 and a.ndim == 3 and a.shape[2] == 3:
+        return a  # already what is asked for: no float round trip
+    unit = _to_unit(a, what)
     bgr = unit[:, :, :3]
     if unit.shape[2] == 4:
         alpha = unit[:, :, 3]

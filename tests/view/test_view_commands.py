@@ -77,8 +77,7 @@ def test_an_open_event_stream_does_not_hold_the_stop(tmp_path: Path) -> None:
         stream = urllib.request.urlopen(url + "events", timeout=10)
         assert stream.readline().startswith(b"event: link")
         assert stop(proc) == 0  # within stop()'s 10 s; aiohttp's default would wait 60 s
-        stream.read()  # the rest of the first event, then the end (a timeout if it stayed open)
-        assert stream.read(1) == b""
+        stream.read()  # to its end: this raises a timeout if the stream stayed open
         stream.close()
     finally:
         if proc.poll() is None:

@@ -11,7 +11,7 @@ import pytest
 from helpers.vision_helpers import chessboard
 
 from graspd.calibration import Calibration
-from graspd.cli.commands.calibrate import set_section_values, write_calibration
+from graspd.cli.commands.calibrate import set_section_values, write_values
 from graspd.cli.main import main
 from graspd.config import load_config
 from graspd.errors import InputError
@@ -179,7 +179,7 @@ def test_rewrite_keeps_comments_order_and_untouched_lines_byte_for_byte() -> Non
 def test_write_creates_a_missing_file(tmp_path: Path) -> None:
     path = tmp_path / "new.toml"
     H = np.array([[0.5, 0.0, -10.0], [0.0, 0.5, -5.0], [0.0, 0.0, 1.0]])
-    write_calibration(path, H, 0.5)
+    write_values(path, "calibration", {"homography": H.tolist(), "mm_per_px": 0.5})
     cfg = load_config(path)
     assert cfg.calibration.homography == H.tolist() and cfg.calibration.mm_per_px == 0.5
 

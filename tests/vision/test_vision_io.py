@@ -97,7 +97,7 @@ def test_text_file_is_not_an_image(tmp_path: Path) -> None:
 
 
 def test_zero_size(tmp_path: Path) -> None:
-    path = tmp_path / "empty.png"
+    path = tmp_path / "zero.png"  # "empty" must come from the message, not the name
     path.write_bytes(b"")
     with pytest.raises(InputError, match="empty"):
         read_image(path)

@@ -237,37 +237,28 @@ def _background(args: argparse.Namespace, cfg: Config, config_path: Path | None)
     return 0
 
 
-def write_calibration(path: Path, H: np.ndarray, mm_per_px: float) -> None:
-    """Store the homography and scale in ``path`` (created if missing), keeping the rest."""
-    rows = [[float(v) for v in row] for row in H]
-    write_values(path, SECTION, {"homography": rows, "mm_per_px": float(mm_per_px)})
-
-
-def write_values(path: Path, section: str, values: Mapping[str, Any]) -> None:
+def write_values(path: Path, section: str, values: Mapping[str, Any],
+                 who: str = "calibrate") -> None:
     """Set ``values`` in ``[section]`` of ``path`` (created if missing), keeping the rest;
-    the result must load as a valid configuration and read the values back."""
+    the result must load as a valid configuration and read the values back (``who`` names
+    the command in errors)."""
     text = ""
     if path.exists():
         try:
             text = path.read_text(encoding="utf-8")
         except (OSError, UnicodeDecodeError) as err:
-            raise InputError(f"calibrate: cannot read {path}: {err}") from None
+            raise InputError(f"{who}: cannot read {path}: {err}") from None
     new = set_section_values(text, section, values)
     try:
         cfg = config_from_mapping(tomllib.loads(new))
     except (tomllib.TOMLDecodeError, ConfigError) as err:
-        raise InputError(f"calibrate: not writing {path}: the result would not load ({err})") \
+        raise InputError(f"{who}: not writing {path}: the result would not load ({err})") \
             from None
     stored = getattr(cfg, section)
     for key, value in values.items():
         if getattr(stored, key) != value:
-            raise InputError(f"calibrate: not writing {path}: {section}.{key} did not read back")
-    _replace_file(path, new)
-
-
-def _replace_file(path: Path, text: str) -> None:
-    """Replace ``path`` by ``text``: fsync'd temporary file, rename, fsync'd directory."""
-    write_atomic(path, text, "calibrate")
+            raise InputError(f"{who}: not writing {path}: {section}.{key} did not read back")
+    write_atomic(path, new, who)  # fsync'd temporary file, rename, fsync'd directory
 
 
 def set_section_values(text: str, section: str, values: Mapping[str, Any]) -> str:

@@ -6,7 +6,7 @@ import argparse
 import json
 from typing import Any
 
-from graspd.history.log import ExecutionLog, default_path
+from graspd.history.log import ExecutionLog, default_path, log_path
 from graspd.history.schema import Row
 
 
@@ -28,7 +28,7 @@ def db_path(args: argparse.Namespace) -> str:
     from graspd.config import load_config
 
     cfg = load_config(args.config)
-    return cfg.history.path or str(default_path())
+    return log_path(cfg.history.path)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -13,7 +13,8 @@ import json
 from pathlib import Path
 from typing import Any
 
-from graspd.errors import InputError
+from graspd.cli.commands.calibrate import write_values
+from graspd.config.files import write_atomic
 from graspd.history.learn import Evaluation, evaluate
 from graspd.history.log import ExecutionLog, default_path
 from graspd.planner.learned import LearnedModel
@@ -40,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
     ev = evaluate(rows, l2=args.l2)
     print(render(ev))
     if args.json:
-        write_text(args.json, json.dumps(ev.to_json(), indent=1) + "\n")
+        write_atomic(args.json, json.dumps(ev.to_json(), indent=1) + "\n", "learn")
     if args.write:
         write_model(args.write, ev.model)
         print(f'model written to {args.write} ([ranking] policy = "learned")')
@@ -65,31 +66,12 @@ def render(ev: Evaluation) -> str:
     return "\n".join(lines)
 
 
-def write_text(path: str, text: str) -> None:
-    try:
-        Path(path).write_text(text)
-    except OSError as err:
-        raise InputError(f"learn: cannot write {path}: {err.strerror or err}") from None
-
-
 def write_model(path: str, model: LearnedModel) -> None:
-    """Set ``[ranking]`` policy and model in the TOML file at ``path`` (created if missing)."""
-    import tomlkit
-
-    p = Path(path)
-    try:
-        doc = tomlkit.parse(p.read_text()) if p.exists() else tomlkit.document()
-    except (OSError, tomlkit.exceptions.ParseError) as err:
-        raise InputError(f"learn: cannot read {path}: {err}") from None
-    table = doc.get("ranking")
-    if table is None:
-        table = tomlkit.table()
-        doc["ranking"] = table
-    table["policy"] = "learned"
-    model_json = model.to_json()
-    table["features"] = model_json["features"]
-    table["weights"] = [round(v, 6) for v in model_json["weights"]]
-    table["bias"] = round(model_json["bias"], 6)
-    table["mean"] = [round(v, 6) for v in model_json["mean"]]
-    table["scale"] = [round(v, 6) for v in model_json["scale"]]
-    write_text(path, tomlkit.dumps(doc))
+    """Set ``[ranking]`` policy and model in the TOML file at ``path`` (created if missing),
+    keeping the rest; the result must load and read back (calibrate's writer)."""
+    m = model.to_json()
+    write_values(Path(path), "ranking", {
+        "policy": "learned", "features": m["features"],
+        "weights": [round(v, 6) for v in m["weights"]], "bias": round(m["bias"], 6),
+        "mean": [round(v, 6) for v in m["mean"]], "scale": [round(v, 6) for v in m["scale"]]},
+        who="learn")

@@ -63,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
     textfile = Path(os.path.expanduser(textfile_name)) if textfile_name else None
 
     async def main() -> int:
-        exporter = Exporter(DaemonLink(sock, topics=("state", "plan", "action")))
+        exporter = Exporter(DaemonLink(sock, topics=("plan",)))
         app = make_app(exporter)
 
         async def also() -> None:

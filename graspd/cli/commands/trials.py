@@ -18,7 +18,7 @@ from typing import Any
 from graspd import logs
 from graspd.config import load_config
 from graspd.errors import InputError
-from graspd.history.log import ExecutionLog, default_path
+from graspd.history.log import ExecutionLog, default_path, log_path
 from graspd.samples import SAMPLES
 
 
@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("trials: none of the samples has a usable configuration")
     specs = plan_of_work(samples, args.ranks, args.n, list(zip(pose, angle, strict=True)),
                          args.seed)
-    db = args.db or cfg.history.path or str(default_path())
+    db = args.db or log_path(cfg.history.path)
     with ExecutionLog(db, durable=False) as log:  # a trials log can be made again
         result = run_trials(cfg, specs, jobs=args.jobs, log=log, progress=progress_bar)
     print(file=sys.stderr)

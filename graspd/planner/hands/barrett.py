@@ -283,12 +283,12 @@ class BarrettHand(HandModel):
                     infeasible: bool = True) -> tuple[GraspSet, Counter[str]]:
         """Pairs (the virtual finger, and with refined contacts two fingers on one face),
         then triplets."""
-        virtual, rejected = self._virtual_finger(pairs, scene, infeasible)
+        sq = [(i, p) for i, p in pairs if p.kind == PairKind.SQUEEZE]
+        virtual, rejected = self._virtual_finger(sq, len(pairs), scene, infeasible)
         faces: list[tuple[int, Triplet]] = []
         desired = np.zeros((0, 3, 2))
         source = np.zeros((0, 2), dtype=np.intp)
         if scene.refine is not None:
-            sq = [(i, p) for i, p in pairs if p.kind == "squeeze"]
             faces, desired, source = self._face_tripods(sq, scene, scene.refine, rejected)
         parts = [virtual]
         if faces:
@@ -311,12 +311,12 @@ class BarrettHand(HandModel):
             parts.append(trip)
         return GraspSet.join(parts), rejected
 
-    def _virtual_finger(self, pairs: Sequence[tuple[int, Pair]], scene: Scene,
+    def _virtual_finger(self, sq: Sequence[tuple[int, Pair]], n_pairs: int, scene: Scene,
                         infeasible: bool) -> tuple[GraspSet, Counter[str]]:
+        """The squeeze pairs ``sq`` (of ``n_pairs``) through the virtual finger."""
         rejected: Counter[str] = Counter()
-        sq = [(i, p) for i, p in pairs if p.kind == PairKind.SQUEEZE]
-        if len(sq) < len(pairs):
-            rejected[Reason.EXPANSION] += 2 * (len(pairs) - len(sq))
+        if len(sq) < n_pairs:
+            rejected[Reason.EXPANSION] += 2 * (n_pairs - len(sq))
         if not sq:
             return GraspSet.empty(3), rejected
         B = len(sq)
