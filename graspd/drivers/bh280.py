@@ -103,7 +103,7 @@ class CanHand(Hand):
         self._link: PuckLink | None = None
         self._executor: ThreadPoolExecutor | None = None
         self._tables: dict[int, codec.PropertyTable] = {}
-        self._cts: dict[int, int] = {}
+        self._scales: dict[int, CountScale] = {}  # per puck, from its CTS at initialisation
         self._hold: dict[int, int] = {}
         self._saved: dict[str, dict[int, int]] = {}  # TSTOP, MV, MCV as found after init
         self._limits: dict[int, tuple[int, int]] = {}  # OT, CT per puck
@@ -142,7 +142,8 @@ class CanHand(Hand):
         return self._table().id_of(name)
 
     def _scale(self, puck: int) -> CountScale:
-        return CountScale.for_model(self.model, self._cts.get(puck))
+        scale = self._scales.get(puck)
+        return scale if scale is not None else CountScale.for_model(self.model)
 
     def _to_deg(self, puck: int, counts: int) -> float:
         return self._scale(puck).to_deg(puck - 10, counts)
@@ -297,7 +298,7 @@ class CanHand(Hand):
             cts = await self._run(link.get, puck, self._pid("CTS"))
             if cts <= 0:
                 raise HandFaultError(f"puck {puck} reports CTS {cts} counts per revolution")
-            self._cts[puck] = cts
+            self._scales[puck] = CountScale.for_model(self.model, cts)
             self.ipnm[puck] = await self._run(link.get, puck, self._pid("IPNM"))
         self._hold = await self._group_get("HOLD")
         tstop = await self._group_get("TSTOP")

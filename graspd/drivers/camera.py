@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 from graspd import logs
 from graspd.errors import CameraError, GraspdError, InputError, SourceEnded
 from graspd.vision.header import MAX_INPUT_MPX
-from graspd.vision.io import colour_of, limit_size, read_image, to_grey
+from graspd.vision.io import colour_of, limit_size, limited_size, read_image, to_grey
 from graspd.vision.lens import Undistorter
 
 log = logs.get("frames")
@@ -283,13 +283,14 @@ class CameraGrabber(Grabber):
         if not ok or image is None:
             return None
         what = f"camera {self.device}"
+        if self.colour and image.ndim == 3:  # a colour frame needs no grey copy
+            h, w = image.shape[:2]
+            bgr = colour_of(image, *limited_size(w, h, self.max_image_px), what=what)
+            if bgr is not None:
+                return bgr, self.name
         grey = to_grey(image, what=what)
         if max(grey.shape) > self.max_image_px:
             grey = limit_size(grey, self.max_image_px).grey
-        if self.colour:
-            bgr = colour_of(image, grey.shape[1], grey.shape[0], what=what)
-            if bgr is not None:
-                return bgr, self.name
         return grey, self.name
 
     def close(self) -> None:

@@ -180,13 +180,20 @@ def border_pixels(a: NDArray[Any]) -> NDArray[Any]:
     return np.concatenate([a[0, :], a[-1, :], a[1:-1, 0], a[1:-1, -1]])
 
 
+def limited_size(w: int, h: int, max_image_px: int) -> tuple[int, int]:
+    """The size a ``w`` x ``h`` frame is planned at: longest side at most ``max_image_px``."""
+    if max(w, h) <= max_image_px:
+        return w, h
+    f = max_image_px / max(w, h)
+    return max(1, round(w * f)), max(1, round(h * f))
+
+
 def limit_size(grey: Grey, max_image_px: int, path: str | None = None) -> LoadedImage:
     """Downscale ``grey`` so its longest side is at most ``max_image_px``, saying so."""
     h, w = grey.shape
     if max(w, h) <= max_image_px:
         return LoadedImage(grey, path, (w, h))
-    f = max_image_px / max(w, h)
-    nw, nh = max(1, round(w * f)), max(1, round(h * f))
+    nw, nh = limited_size(w, h, max_image_px)
     small = cv2.resize(grey, (nw, nh), interpolation=cv2.INTER_AREA)
     sx, sy = nw / w, nh / h
     note = (f"image: downscaled {w}x{h} to {nw}x{nh} (longest side above "

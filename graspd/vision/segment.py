@@ -484,8 +484,8 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
         else:
             cut = _grey_cut(np.asarray(blurred, np.uint8), mean_win,
                             np.float32(object_grey[k]), bool(dark_region[k]), near)
-        hull = cv2.contourArea(cv2.convexHull(outline))
-        if (vcfg.neck_ratio > 0 and cv2.contourArea(outline) < CONVEX_SOLIDITY * hull
+        if (vcfg.neck_ratio > 0 and cv2.contourArea(outline)
+                < CONVEX_SOLIDITY * cv2.contourArea(cv2.convexHull(outline))
                 and has_neck(np.ascontiguousarray(mine2).view(np.uint8) * 255,
                              vcfg.neck_ratio)):
             cut, joined = split(cut, np.asarray(blurred, np.uint8), 2.0 * levels[k],

@@ -37,7 +37,10 @@ GRASP_STEPS = ["PRESHAPING", "APPROACHING", "CLOSING", "HOLDING", "LIFTING"]
 @pytest.mark.slow
 @pytest.mark.parametrize("model", ["bh8-262", "bh8-280"])
 async def test_full_grasp_over_the_socket(model: str) -> None:
-    async with daemon(model) as (svc, c):
+    # 10x, not the helpers' 25x: the physical fake must keep up with its clock while three
+    # fingers press, or their CMD=C frames reach it simulated milliseconds apart and the first
+    # fingers push the object (the per-finger error checked below).
+    async with daemon(model, **{"hand.sim.speed": 10.0}) as (svc, c):
         assert c.hello["proto_major"] == 1 and c.hello["hand"] == model
         status = await c.call("status")
         assert status["state"] == "IDLE" and status["fake"] is True
