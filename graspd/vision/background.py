@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspd.errors import InputError
+from graspd.vision import polysurface
 from graspd.vision.colour import delta_e, lab, lab8
 
 F32 = NDArray[np.float32]
@@ -78,25 +79,16 @@ class Background:
         return cache[(width, height)]
 
 
-def _powers(degree: int) -> list[tuple[int, int]]:
-    return [(a, b) for b in range(degree + 1) for a in range(degree + 1 - b)]
-
-
 @lru_cache(maxsize=8)
 def _bases(sh: int, sw: int, degree: int) -> tuple[int, F64, F64]:
     """For a small copy's size: the sample step, the design matrix of the thinned grid
     (samples, terms) and the full grid's (pixels, terms); made once per size."""
     step = max(1, int(np.ceil(np.sqrt(sh * sw / MAX_SAMPLES))))  # evenly thinned: it is smooth
-    powers = _powers(degree)
-
-    def design(rows: NDArray[Any], cols: NDArray[Any]) -> F64:
-        u = 2.0 * (cols.ravel() + 0.5) / sw - 1.0
-        v = 2.0 * (rows.ravel() + 0.5) / sh - 1.0
-        return np.stack([u**a * v**b for a, b in powers], axis=1)
-
+    terms = polysurface.powers(degree)
     ys, xs = np.mgrid[0:sh:step, 0:sw:step]
     fy, fx = np.mgrid[0:sh, 0:sw]
-    return step, design(ys, xs), design(fy, fx)
+    return (step, polysurface.design(xs, ys, sw, sh, terms),
+            polysurface.design(fx, fy, sw, sh, terms))
 
 
 def estimate(small: NDArray[Any], table_small: NDArray[np.uint8] | None, degree: int) -> F32:
@@ -115,8 +107,7 @@ def estimate(small: NDArray[Any], table_small: NDArray[np.uint8] | None, degree:
         if inliers.sum() < 2 * design.shape[1]:
             break
         d_in = design[inliers]
-        coef = np.asarray(np.linalg.lstsq(d_in.T @ d_in, d_in.T @ values[inliers],
-                                          rcond=None)[0], np.float64)
+        coef = polysurface.lstsq(d_in, values[inliers])
         res = np.sqrt(((values - design @ coef) ** 2).sum(axis=1))
         med = float(np.median(res[inliers]))
         inliers = res < max(3.0 * 1.4826 * med, 1.5)

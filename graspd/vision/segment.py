@@ -40,6 +40,7 @@ from numpy.typing import NDArray
 
 from graspd.calibration import Calibration
 from graspd.config import VisionConfig
+from graspd.vision import polysurface
 from graspd.vision.background import (
     Background,
     estimate,
@@ -175,11 +176,10 @@ def _flatten(grey: Grey, degree: int) -> Grey:
     h, w = grey.shape
     step = max(1, round(np.sqrt(h * w / 1500.0)))
     ys, xs = np.arange(step // 2, h, step), np.arange(step // 2, w, step)
-    powers = [(a, b) for b in range(degree + 1) for a in range(degree + 1 - b)]
+    powers = polysurface.powers(degree)
 
     def design(cols: NDArray[np.float64], rows: NDArray[np.float64]) -> NDArray[np.float64]:
-        u, v = 2.0 * (cols + 0.5) / w - 1.0, 2.0 * (rows + 0.5) / h - 1.0
-        return np.stack([u**a * v**b for a, b in powers], axis=1)
+        return polysurface.design(cols, rows, w, h, powers)
 
     gy, gx = np.meshgrid(ys.astype(float), xs.astype(float), indexing="ij")
     grid = design(gx.ravel(), gy.ravel())
@@ -189,7 +189,7 @@ def _flatten(grey: Grey, degree: int) -> Grey:
     b = grey[by.astype(np.intp), bx.astype(np.intp)].astype(float)
     low = np.array([a + bb <= 2 for a, bb in powers])
     coef = np.zeros(len(powers))
-    coef[low] = _lstsq(design(bx, by)[:, low], b)
+    coef[low] = polysurface.lstsq(design(bx, by)[:, low], b)
     border_res = b - design(bx, by) @ coef
     centre = float(np.median(border_res))
     noise = max(1.4826 * float(np.median(np.abs(border_res - centre))), 0.5)
@@ -201,7 +201,7 @@ def _flatten(grey: Grey, degree: int) -> Grey:
         inliers = np.abs(res - centre) < half
         if inliers.sum() < 2 * len(powers):
             break
-        coef = _lstsq(grid[inliers], g[inliers])
+        coef = polysurface.lstsq(grid[inliers], g[inliers])
         centre = 0.0
     u = 2.0 * (np.arange(w) + 0.5) / w - 1.0
     v = 2.0 * (np.arange(h) + 0.5) / h - 1.0
@@ -215,11 +215,6 @@ def _flatten(grey: Grey, degree: int) -> Grey:
     mean = max(float(np.median(grid @ coef)), 8.0)
     flat = cv2.divide(grey.astype(np.float32), background, scale=mean)
     return np.asarray(cv2.convertScaleAbs(flat), np.uint8)  # rounded, saturated to 0..255
-
-def _lstsq(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Least squares through the (tiny, well-conditioned on [-1, 1]) normal equations."""
-    return np.asarray(np.linalg.lstsq(a.T @ a, a.T @ b, rcond=None)[0])
-
 
 # -- segmentation against a model of the table (vision.segmentation = "background") ----------
 
