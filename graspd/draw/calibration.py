@@ -16,8 +16,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspd.calibration import Calibration
+from graspd.draw.labels import drawn_mask
 from graspd.draw.legend import TEXT, Image, Mark, draw_legend
-from graspd.draw.plan import to_bgr
+from graspd.draw.plan import line_scale, to_bgr
 from graspd.vision.calibrate import BoardCalibration
 from graspd.vision.lens import Lens
 
@@ -40,7 +41,7 @@ def draw_calibration(image: NDArray[np.generic], fit: BoardCalibration, lens: Le
     order (default: ``fit.corners_px``, the corners the homography was fitted on)."""
     canvas = to_bgr(image)
     base = canvas.copy()
-    scale = max(1, round(max(canvas.shape[:2]) / 640))
+    scale = line_scale(canvas)
     cal = Calibration(fit.H, fit.mm_per_px)
 
     def to_raw(mm: Array) -> Array:
@@ -73,7 +74,7 @@ def draw_calibration(image: NDArray[np.generic], fit: BoardCalibration, lens: Le
              Mark("arrow", X_AXIS, f"table x, {AXIS_MM:g} mm from the origin{lens_note}"),
              Mark("arrow", Y_AXIS, f"table y, {AXIS_MM:g} mm"),
              Mark("text", TEXT, f"{fit.mm_per_px:.4g} mm/px at the image centre")]
-    occupied = np.any(canvas != base, axis=2)
+    occupied = drawn_mask(canvas, base, grow_px=0)
     canvas, *_ = draw_legend(canvas, marks, scale, occupied)
     return canvas
 

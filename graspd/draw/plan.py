@@ -66,7 +66,7 @@ def draw_plan(image: NDArray[np.generic], plan: Plan, *, top: int = 1, everythin
     """
     canvas = to_bgr(image)
     base = canvas.copy()
-    scale = _line_scale(canvas)
+    scale = line_scale(canvas)
     marks: list[Mark] = []
     marks += draw_contours(canvas, plan, scale)
     marks += draw_regions(canvas, plan, scale)
@@ -127,7 +127,7 @@ def to_bgr(image: NDArray[np.generic]) -> Image:
     return np.array(a[:, :, :3], dtype=np.uint8)
 
 
-def _line_scale(canvas: Image) -> int:
+def line_scale(canvas: Image) -> int:
     """Line widths grow with the picture so they stay visible on large frames."""
     return max(1, round(max(canvas.shape[:2]) / 640))
 
