@@ -234,7 +234,8 @@ class Executor:
         self.counters: Counters = {"faults": {}, "hand_timeouts": 0, "estops": 0,
                                    "actions": {}}
         self._fault_kind: str | None = None  # what the next entry into FAULT is counted as
-        self._last_health: float | None = None  # loop clock of the last temperature read
+        self._last_health: float | None = None  # loop clock of the last health question
+        self.temperature: tuple[float, float] | None = None  # (loop clock, deg C), last read
 
     # -- status -----------------------------------------------------------------------------
 
@@ -664,11 +665,21 @@ class Executor:
         await self._check_temperature()
         return value
 
+    async def read_temperature(self, max_age_s: float = 0.0) -> float:
+        """The hand's temperature, read now unless a read is at most ``max_age_s`` old (the
+        health check and the telemetry share it, so neither asks the hand twice in a row)."""
+        last = self.temperature
+        if last is not None and _now() - last[0] <= max_age_s:
+            return last[1]
+        temp_c = await self.hand.read_temperature()
+        self.temperature = (_now(), temp_c)
+        return temp_c
+
     async def _check_temperature(self) -> None:
         """A hand at or above ``hand.max_temp_c`` is a fault (its motors stop on their own)."""
         self._last_health = _now()
         async with asyncio.timeout(self.cfg.stop_timeout_s):
-            temp_c = await self.hand.read_temperature()
+            temp_c = await self.read_temperature()
         limit_c = self.hand_cfg.max_temp_c
         if temp_c >= limit_c:
             raise HandFaultError(f"{self.hand.model}: over temperature, {temp_c:.1f} C "

@@ -51,7 +51,6 @@ class HandTelemetry:
         self.period_s = 1.0 / rate_hz
         self.last: HandReading | None = None
         self.samples = 0
-        self._temperature: tuple[float, float] | None = None  # (monotonic, deg C)
 
     async def reading(self) -> HandReading:
         """One reading now if the hand is free, else the last one marked stale."""
@@ -63,10 +62,7 @@ class HandTelemetry:
             async with ex.hand_reading():
                 pos = await ex.hand.read_positions()
                 strain = await ex.hand.read_strain()
-                temp = self._temperature
-                if temp is None or t0 - temp[0] >= TEMPERATURE_PERIOD_S:
-                    temp = (t0, await ex.hand.read_temperature())
-                    self._temperature = temp
+                temp_c = await ex.read_temperature(max_age_s=TEMPERATURE_PERIOD_S)
         except Refused as err:  # an action took the hand between the check and the read
             return self._stale(str(err))
         except (GraspdError, TimeoutError) as err:
@@ -78,7 +74,7 @@ class HandTelemetry:
                               if m in pos},
             "strain": {m.name: int(strain[m]) for m in FINGERS if m in strain},
             "strain_full_scale": self.strain_full_scale,
-            "temperature_c": {"hand": round(float(temp[1]), 1)},
+            "temperature_c": {"hand": round(float(temp_c), 1)},
             "read_ms": round((time.monotonic() - t0) * 1000.0, 2)}
         self.last = reading
         return reading

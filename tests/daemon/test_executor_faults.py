@@ -17,6 +17,7 @@ from helpers.grasp_targets import BOX_AT, box_configuration
 
 from graspd.config import ArmConfig, ExecutorConfig, HandConfig
 from graspd.daemon.executor import Executor, State, Target
+from graspd.daemon.telemetry import HandTelemetry
 from graspd.drivers.api import CloseParams, FingerResult, Motor
 from graspd.errors import CommunicationError, HandTimeoutError
 from graspd.fake.arm import FakeArm
@@ -171,3 +172,19 @@ async def test_a_zero_health_interval_means_never_even_for_property_reads() -> N
     await ex.get_property(Motor.F1, "P")
     assert hand.temperatures_read == before
 
+
+
+async def test_a_reading_that_runs_an_overdue_health_check_asks_the_temperature_once() -> None:
+    world = World([sample_object("box", *BOX_AT)])
+    hand = FaultyHand(world, "", "hot")
+    arm = FakeArm(world, speed_mm_s=5000.0, turn_speed_deg_s=5000.0, tick_s=0.002)
+    ex = Executor(hand, arm, ExecutorConfig(health_interval_s=1e-9),
+                  ArmConfig(home_mm=[0.0, 0.0, 250.0]),
+                  HandConfig(model="bh8-262", init_deadline_s=1.0))
+    assert await ex.start()
+    telemetry = HandTelemetry(ex, lambda r: None, lambda: 1, rate_hz=10.0,
+                              strain_full_scale=255)
+    before = hand.temperatures_read
+    reading = await telemetry.reading()
+    assert not reading["stale"] and reading["temperature_c"] == {"hand": 30.0}
+    assert hand.temperatures_read - before == 1  # the health check's read serves the reading
