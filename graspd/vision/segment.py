@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
 from typing import Any
 
@@ -322,8 +322,8 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
     w2, h2 = -(-w // half_px), -(-h // half_px)
     half = (frame if half_px == 1 else
             np.asarray(cv2.resize(frame, (w2, h2), interpolation=cv2.INTER_AREA), np.uint8))
-    ws_half = (None if ws_mask is None else np.asarray(
-        cv2.resize(ws_mask, (w2, h2), interpolation=cv2.INTER_NEAREST), np.uint8))
+    ws_half, edge = (table.masks(w2, h2) if table is not None
+                     else _workspace_masks(ws_mask, w2, h2))
     full_mean: Callable[[tuple[slice, slice]], NDArray[np.float32]]
     if ref is not None:
         model = ref.reduced(w2, h2)
@@ -392,10 +392,6 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
             return m
 
         full_mean = shaded_mean
-    edge = None
-    if ws_mask is not None:
-        edge = np.asarray(cv2.bitwise_and(ws_mask, cv2.bitwise_not(
-            cv2.erode(ws_mask, np.ones((3, 3), np.uint8)))), np.uint8)
     outlines, links = cv2.findContours(material, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
     tops = np.flatnonzero(links[0][:, 3] < 0) if links is not None else np.zeros(0, np.intp)
     labels_half: NDArray[np.integer[Any]]
@@ -560,6 +556,17 @@ def _grey_cut(blurred: Grey, mean: NDArray[np.float32], grey: np.float32, dark: 
     return cut
 
 
+def _workspace_masks(ws_mask: Grey | None, w2: int, h2: int) -> tuple[Grey | None, Grey | None]:
+    """The workspace at the detection size, and 255 on its inner boundary at full size (both
+    None for the whole frame)."""
+    if ws_mask is None:
+        return None, None
+    half = np.asarray(cv2.resize(ws_mask, (w2, h2), interpolation=cv2.INTER_NEAREST), np.uint8)
+    edge = np.asarray(cv2.bitwise_and(ws_mask, cv2.bitwise_not(
+        cv2.erode(ws_mask, np.ones((3, 3), np.uint8)))), np.uint8)
+    return half, edge
+
+
 @dataclass
 class _Table:
     """A frame estimate of the table, kept for the next frames of the same camera."""
@@ -571,6 +578,14 @@ class _Table:
     rest: tuple[NDArray[np.intp], NDArray[np.float32]]  # the other pixels and their values
     sized: dict[tuple[int, int, int, int], tuple[Background, NDArray[np.float32] | None]]
     reused: bool = False  # a later frame kept this estimate
+    sized_masks: dict[tuple[int, int], tuple[Grey | None, Grey | None]] = field(
+        default_factory=dict)
+
+    def masks(self, w2: int, h2: int) -> tuple[Grey | None, Grey | None]:
+        """:func:`_workspace_masks` of the kept workspace, made once per size."""
+        if (w2, h2) not in self.sized_masks:
+            self.sized_masks[(w2, h2)] = _workspace_masks(self.ws_mask, w2, h2)
+        return self.sized_masks[(w2, h2)]
 
     def model(self, w2: int, h2: int, w: int, h: int
               ) -> tuple[Background, Callable[[tuple[slice, slice]], NDArray[np.float32]]]:
