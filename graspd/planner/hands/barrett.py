@@ -500,7 +500,7 @@ class BarrettHand(HandModel):
                     theta[p], spread[p] = fam_theta[k], fres.t[k]
 
         failed = np.nonzero(~np.isfinite(best_q))[0]
-        near, why = diagnose(ev, failed, _DIAGNOSE_STEPS * step)
+        near, why = diagnose(ev, failed, _DIAGNOSE_STEPS * step, where=infeasible)
         theta[failed], spread[failed] = near, np.nan
         reasons: list[str | None] = [None] * P
         for q, r in zip(failed.tolist(), why, strict=True):

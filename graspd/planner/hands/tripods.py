@@ -188,16 +188,23 @@ class TripodEvaluator:
         np.subtract(p1, d[0] * cp, out=d[2])
         return _Solution(theta, c, s, f1, a1, a2, p1, sp, cp, np.arctan2(sp, cp), d)
 
+    def reach_slacks(self, sol: _Solution, out: Array | None = None) -> Array:
+        """(3, M) spread, low and high extension slacks, raw (rows 1-3 of ``slacks``)."""
+        b = self.b
+        S = np.empty((3, sol.t.size)) if out is None else out
+        np.minimum(sol.phi - b.phi_lo, b.phi_hi - sol.phi, out=S[0])
+        np.subtract(sol.d.min(axis=0), b.d_lo, out=S[1])
+        np.subtract(b.d_hi, sol.d.max(axis=0), out=S[2])
+        S[1:] /= b.eta
+        return S
+
     def slacks(self, ids: IntArray, sol: _Solution, cone: bool = True) -> Array:
         """(5, M) slacks, raw (nan and inf as computed); the cone row is 1 when unchecked."""
         b = self.b
         S = np.empty((5, ids.size))
         np.minimum(sol.a1, sol.a2, out=S[0])
         S[0] /= b.eta
-        np.minimum(sol.phi - b.phi_lo, b.phi_hi - sol.phi, out=S[1])
-        np.subtract(sol.d.min(axis=0), b.d_lo, out=S[2])
-        np.subtract(b.d_hi, sol.d.max(axis=0), out=S[3])
-        S[2:4] /= b.eta
+        self.reach_slacks(sol, S[1:4])
         cone_cos = self.rows.cone_cos
         if cone_cos is None or not cone:
             S[4] = 1.0  # off: always inside (a cos difference is at most 1)
@@ -490,20 +497,23 @@ def _pole_dead_zone(rows: TripodRows, ids: IntArray, which: IntArray, bounds: Ha
     return np.where(ok, root * (1.0 - 1e-6), 0.0)
 
 
-def diagnose(ev: TripodEvaluator, ids: IntArray, step: float) -> tuple[Array, list[str]]:
+def diagnose(ev: TripodEvaluator, ids: IntArray, step: float, where: bool = True
+             ) -> tuple[Array, list[str]]:
     """Why each of the rows ``ids`` has no feasible orientation, and where it came closest.
 
     The bounds are tried in order on a grid of spacing ``step``: the contacts on opposite
     sides of the thumb axis, then the spread and extension bounds (the hand's reach), then the
     friction cones. The first that no orientation meets together with the earlier ones is the
     reason; the orientation returned is the one that violates it least. Only the points where
-    the earlier bounds hold are solved further.
+    the earlier bounds hold are solved further. Without ``where`` only the reasons are
+    computed (the cone slacks only place the closest orientation), the orientations are nan.
     """
     with np.errstate(divide="ignore", invalid="ignore"):
-        return _diagnose(ev, ids, step)
+        return _diagnose(ev, ids, step, where)
 
 
-def _diagnose(ev: TripodEvaluator, ids: IntArray, step: float) -> tuple[Array, list[str]]:
+def _diagnose(ev: TripodEvaluator, ids: IntArray, step: float, where: bool
+              ) -> tuple[Array, list[str]]:
     n = ids.size
     N = max(3, math.ceil(TWO_PI / step))
     theta = -math.pi + TWO_PI * np.arange(N) / N
@@ -512,37 +522,45 @@ def _diagnose(ev: TripodEvaluator, ids: IntArray, step: float) -> tuple[Array, l
     rax, ray, rbx, rby = ev.rows.rel[:, ids]
     c, s = np.cos(theta), np.sin(theta)
     # The finger contacts' offsets (c - c3) . v at every grid point, (n, N).
-    aa = np.multiply.outer(ray, c) - np.multiply.outer(rax, s)
-    ab = np.multiply.outer(rby, c) - np.multiply.outer(rbx, s)
-    side = np.minimum(np.maximum(aa, ab), -np.minimum(aa, ab)) / ev.b.eta  # finite: no nan
-    rr, jj = np.nonzero(side > 0)
+    aa = np.multiply.outer(ray, c)
+    aa -= np.multiply.outer(rax, s)
+    ab = np.multiply.outer(rby, c)
+    ab -= np.multiply.outer(rbx, s)
+    # The contacts on opposite sides: min(max(aa, ab), -min(aa, ab)) > 0 (finite: no nan).
+    rr, jj = np.nonzero((np.maximum(aa, ab) > 0) & (np.minimum(aa, ab) < 0))
     cj, sj = c[jj], s[jj]
     sol = ev.solved(theta[jj], cj, sj, aa[rr, jj], ab[rr, jj], rax[rr] * cj + ray[rr] * sj,
                     rbx[rr] * cj + rby[rr] * sj)
-    S = _finite(ev.slacks(ids[rr], sol, cone=False))
-    reach_worst = np.full((n, N), -np.inf)  # -inf where side <= 0
-    reach_worst[rr, jj] = S[1:4].min(axis=0)
-    okr = np.nonzero(reach_worst[rr, jj] >= 0)[0]
-    cone_worst = np.full((n, N), -np.inf)
-    if okr.size:
-        cone_worst[rr[okr], jj[okr]] = _finite(ev.slacks(ids[rr[okr]], sol.take(okr))[4])
-    any_side = np.any(side > 0, axis=1)
-    any_reach = np.any(reach_worst >= 0, axis=1)
-    b_side, b_reach = np.argmax(side, axis=1), np.argmax(reach_worst, axis=1)
-    b_cone = np.argmax(cone_worst, axis=1)
-    best = np.where(~any_side, b_side, np.where(~any_reach, b_reach, b_cone))
+    reach = _finite(ev.reach_slacks(sol)).min(axis=0)
+    any_side = np.zeros(n, dtype=bool)
+    any_side[rr] = True
+    okr = np.nonzero(reach >= 0)[0]
+    any_reach = np.zeros(n, dtype=bool)
+    any_reach[rr[okr]] = True
+    lack = np.nonzero(any_side & ~any_reach)[0]
+    b_reach = np.zeros(n, dtype=np.intp)
+    if where or lack.size:
+        reach_worst = np.full((n, N), -np.inf)  # -inf where the contacts are on one side
+        reach_worst[rr, jj] = reach
+        b_reach = np.argmax(reach_worst, axis=1)
     # Which reach bound is worst where the reach came closest (solved afresh there: the
     # closest point may have had no solve when every reach slack was -inf).
-    lack = np.nonzero(any_side & ~any_reach)[0]
     worst = np.zeros(n, dtype=np.intp)
     if lack.size:
-        at = _finite(ev.slacks(ids[lack], ev.solution(ids[lack], theta[best[lack]]),
-                               cone=False))[1:4]
+        at = _finite(ev.reach_slacks(ev.solution(ids[lack], theta[b_reach[lack]])))
         worst[lack] = np.argmin(at, axis=0)
     names = (Reason.SPREAD, Reason.EXTENSION_LOW, Reason.EXTENSION_HIGH)
     reasons = [Reason.SAME_SIDE if not s_ok else names[w] if not r_ok else Reason.CONE
                for s_ok, r_ok, w in zip(any_side.tolist(), any_reach.tolist(), worst.tolist(),
                                         strict=True)]
+    if not where:
+        return np.full(n, np.nan), reasons
+    side = np.minimum(np.maximum(aa, ab), -np.minimum(aa, ab)) / ev.b.eta
+    cone_worst = np.full((n, N), -np.inf)
+    if okr.size:
+        cone_worst[rr[okr], jj[okr]] = _finite(ev.slacks(ids[rr[okr]], sol.take(okr))[4])
+    b_side, b_cone = np.argmax(side, axis=1), np.argmax(cone_worst, axis=1)
+    best = np.where(~any_side, b_side, np.where(~any_reach, b_reach, b_cone))
     return theta[best], reasons
 
 
