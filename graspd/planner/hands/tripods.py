@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -127,8 +128,7 @@ def tripod_rows(triplets: Sequence[tuple[int, Triplet]], scene: Scene, eta_mm: f
         focus_rel=np.ascontiguousarray((c3 - cent[n]).T))
 
 
-@dataclass(frozen=True)
-class _Solution:
+class _Solution(NamedTuple):
     """The closed-form solution's parts at (row, theta), one value per point."""
 
     t: Array  # theta, its cos and sin
@@ -163,12 +163,27 @@ class TripodEvaluator:
 
     def __init__(self, rows: TripodRows, bounds: HandBounds) -> None:
         self.rows, self.b = rows, bounds
+        # The per-row values of the slacks and of Q, each set gathered in one take.
+        self._slack_rows = np.concatenate([rows.g8, rows.alpha])
+        self._q_rows = np.concatenate([rows.delta, rows.delta_on, rows.focus_rel,
+                                       rows.n_fl[None], rows.n_cd[None]])
+        # prune's: the components, their Lipschitz bound L, their sums and differences, the
+        # bounds of a1 - a2 and h, of r, and the largest normal.
+        rax, ray, rbx, rby = rows.rel
+        sums, diffs = (rax + rbx, ray + rby), (rax - rbx, ray - rby)
+        Ld, Lh = np.hypot(*sums), np.hypot(*diffs)
+        N = rows.nrm
+        self._prune_rows = np.stack([
+            rax, ray, rbx, rby, np.maximum(np.hypot(rax, ray), np.hypot(rbx, rby)) / bounds.eta,
+            *sums, *diffs, Ld, Lh, np.hypot(Ld, Lh),
+            np.sqrt(np.max(N[0::2] ** 2 + N[1::2] ** 2, axis=0))])
 
-    def solution(self, ids: IntArray, theta: Array) -> _Solution:
-        """Paper eq. 2-4, as ``barrett.solve_tripod`` computes them."""
+    def solution(self, ids: IntArray, theta: Array, G: Array | None = None) -> _Solution:
+        """Paper eq. 2-4, as ``barrett.solve_tripod`` computes them (``G``: the rows' g8
+        already gathered)."""
         c, s = np.cos(theta), np.sin(theta)
-        G = self.rows.g8[:, ids]
-        aa, ab, pa, pb = G[:4] * c + G[4:] * s  # (c - c3) . v and (c - c3) . u
+        G = self.rows.g8[:, ids] if G is None else G
+        aa, ab, pa, pb = G[:4] * c + G[4:8] * s  # (c - c3) . v and (c - c3) . u
         return self.solved(theta, c, s, aa, ab, pa, pb)
 
     def solved(self, theta: Array, c: Array, s: Array, aa: Array, ab: Array, pa: Array,
@@ -198,8 +213,10 @@ class TripodEvaluator:
         S[1:] /= b.eta
         return S
 
-    def slacks(self, ids: IntArray, sol: _Solution, cone: bool = True) -> Array:
-        """(5, M) slacks, raw (nan and inf as computed); the cone row is 1 when unchecked."""
+    def slacks(self, ids: IntArray, sol: _Solution, cone: bool = True,
+               alpha: Array | None = None) -> Array:
+        """(5, M) slacks, raw (nan and inf as computed); the cone row is 1 when unchecked
+        (``alpha``: the rows' normal directions already gathered)."""
         b = self.b
         S = np.empty((5, ids.size))
         np.minimum(sol.a1, sol.a2, out=S[0])
@@ -210,7 +227,7 @@ class TripodEvaluator:
             S[4] = 1.0  # off: always inside (a cos difference is at most 1)
             return S
         # cos(push, normal) - cos(beta) of each finger, pushing along -k1, -k2 and u.
-        A = self.rows.alpha[:, ids]
+        A = self.rows.alpha[:, ids] if alpha is None else alpha
         f1 = sol.f1
         X = np.empty((3, ids.size))
         np.subtract(sol.t + sol.phi, np.where(f1, A[0], A[1]), out=X[0])
@@ -223,23 +240,21 @@ class TripodEvaluator:
 
     def objective(self, ids: IntArray, sol: _Solution) -> Array:
         """Q = FL/N_FL + FE/N_FE + CD/N_CD of the solutions (as ``quality.criteria``)."""
-        rows = self.rows
-        D = rows.delta[:, ids]
+        D = self._q_rows[:, ids]  # delta, delta_on, focus_rel, n_fl, n_cd
         f1, t, phi = sol.f1, sol.t, sol.phi
         X = np.empty((3, ids.size))  # push angle - desired angle of each finger
         np.subtract(t + phi + math.pi, np.where(f1, D[0], D[1]), out=X[0])
         np.subtract(t - phi + math.pi, np.where(f1, D[1], D[0]), out=X[1])
         np.subtract(t, D[2], out=X[2])
         X -= TWO_PI * np.round(X / TWO_PI)  # to [-pi, pi]
-        X *= rows.delta_on[:, ids]
+        X *= D[3:6]
         d = sol.d
         fl = np.sum(X * X, axis=0)
         e = d[[0, 0, 1]] - d[[1, 2, 2]]
         fe = np.sum(e * e, axis=0)
         x = sol.p1 - sol.a1 * sol.cp / sol.sp  # focus = c3 + x u
-        P = rows.focus_rel[:, ids]  # c3 - centroid
-        cd = np.hypot(P[0] + x * sol.c, P[1] + x * sol.s)
-        q = fl / rows.n_fl[ids] + fe / self.b.eta ** 2 + cd / rows.n_cd[ids]
+        cd = np.hypot(D[6] + x * sol.c, D[7] + x * sol.s)  # D[6:8]: c3 - centroid
+        q = fl / D[8] + fe / self.b.eta ** 2 + cd / D[9]
         return np.asarray(np.where(np.isfinite(q), q, np.inf))
 
     def prune(self, ids: IntArray, t0: Array, t1: Array, width: Array, S0: Array, S1: Array
@@ -256,14 +271,14 @@ class TripodEvaluator:
         r = |(a1 - a2, h)| changes by at most |(|ra + rb|, |ra - rb|)|.
         """
         b = self.b
-        rax, ray, rbx, rby = self.rows.rel[:, ids]
-        L = np.maximum(np.hypot(rax, ray), np.hypot(rbx, rby)) / b.eta
+        K = self._prune_rows[:, ids]
+        rax, ray, rbx, rby, L = K[:5]
         side = 0.5 * (S0[0] + S1[0] + L * width)
         dead = side < (b.w / 2) / b.eta - 1e-9
         if self.rows.cone_cos is None:
             return np.asarray(dead)
-        sums, diffs = (rax + rbx, ray + rby), (rax - rbx, ray - rby)
-        Ld, Lh = np.hypot(*sums), np.hypot(*diffs)
+        sums, diffs = K[5:7], K[7:9]
+        Ld, Lh, L_r, n_max = K[9:]
         parts = []
         for t in (t0, t1):
             c, s = np.cos(t), np.sin(t)
@@ -272,9 +287,7 @@ class TripodEvaluator:
             h = diffs[0] * c + diffs[1] * s  # (ra - rb) . u, +-h
             parts.append((f1, diff >= 0, np.hypot(diff, h)))
         (f0, p0, r0), (f1_, p1, r1) = parts
-        r_lo = 0.5 * (r0 + r1 - np.hypot(Ld, Lh) * width)
-        N = self.rows.nrm[:, ids]
-        n_max = np.sqrt(np.max(N[0::2] ** 2 + N[1::2] ** 2, axis=0))
+        r_lo = 0.5 * (r0 + r1 - L_r * width)
         M = n_max * (1.0 + (Ld + Lh) / r_lo)
         cone = 0.5 * (S0[4] + S1[4] + M * width)
         smooth = (f0 == f1_) & (p0 == p1) & (r_lo > 0) & np.isfinite(cone)
@@ -283,8 +296,9 @@ class TripodEvaluator:
     def __call__(self, ids: IntArray, theta: Array, want_f: bool) -> tuple[Array, Array]:
         """The search's ``Evaluate``: slacks with non-finite ones as -inf, and Q where every
         slack is > 0 (inf elsewhere) when ``want_f``."""
-        sol = self.solution(ids, theta)
-        S = self.slacks(ids, sol)
+        G = self._slack_rows[:, ids]  # g8, alpha
+        sol = self.solution(ids, theta, G)
+        S = self.slacks(ids, sol, alpha=G[8:])
         np.copyto(S, -np.inf, where=~np.isfinite(S))
         if not want_f:
             return S, np.zeros(0)
