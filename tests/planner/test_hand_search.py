@@ -43,7 +43,8 @@ def test_periodic_search_wraps_around() -> None:
     assert abs(math.remainder(res.t[0] - math.pi, 2 * math.pi)) < 1e-6
 
 
-def _random_rows(seed: int, n: int, cones: bool) -> tuple[BarrettHand, Scene, list[Triplet]]:
+def _random_rows(seed: int, n: int, cones: bool, focus_on: int | None = None
+                 ) -> tuple[BarrettHand, Scene, list[Triplet]]:
     rng = np.random.default_rng(seed)
     hand = BarrettHand(Config().barrett)
     obj = make_object(regular_polygon(9, 90.0))
@@ -54,7 +55,9 @@ def _random_rows(seed: int, n: int, cones: bool) -> tuple[BarrettHand, Scene, li
         chosen = (regions[faces[0]], regions[faces[1]], regions[faces[2]])
         contacts = np.stack([r.start_mm + rng.uniform(0.1, 0.9) * (r.end_mm - r.start_mm)
                              for r in chosen])
-        trips.append(triplet_on(obj, chosen, contacts, contacts.mean(axis=0) + rng.normal(0, 5, 2)))
+        focus = (contacts.mean(axis=0) + rng.normal(0, 5, 2) if focus_on is None
+                 else contacts[focus_on])  # on a contact: that contact's desired push is zero
+        trips.append(triplet_on(obj, chosen, contacts, focus))
     scene = Scene({r.id: r for r in regions}, {0: obj}, 15.0, forces_in_cones=cones)
     return hand, scene, trips
 
@@ -123,9 +126,10 @@ def test_windows_and_pruning_never_drop_a_feasible_orientation(cones: bool) -> N
         assert covered.all()
 
 
-@pytest.mark.parametrize("cones", [True, False])
-def test_fused_evaluator_matches_the_kinematics(cones: bool) -> None:
-    hand, scene, trips = _random_rows(3, 20, cones)
+@pytest.mark.parametrize(("cones", "focus_on"), [(True, None), (False, None), (False, 0),
+                                                 (False, 1), (False, 2)])
+def test_fused_evaluator_matches_the_kinematics(cones: bool, focus_on: int | None) -> None:
+    hand, scene, trips = _random_rows(3, 20, cones, focus_on)
     rows = tripod_rows(list(enumerate(trips)), scene, hand.eta_mm)
     ev = TripodEvaluator(rows, hand.bounds)
     rng = np.random.default_rng(1)

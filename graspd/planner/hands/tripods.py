@@ -247,7 +247,11 @@ class TripodEvaluator:
         np.subtract(t - phi + math.pi, np.where(f1, D[1], D[0]), out=X[1])
         np.subtract(t, D[2], out=X[2])
         X -= TWO_PI * np.round(X / TWO_PI)  # to [-pi, pi]
-        X *= D[3:6]
+        # A zero desired push (delta_on 0, in contact order a, b, thumb) has no FL term: the
+        # flags follow the fingers as the angles do (F1 on a where f1, else on b).
+        X[0] *= np.where(f1, D[3], D[4])
+        X[1] *= np.where(f1, D[4], D[3])
+        X[2] *= D[5]
         d = sol.d
         fl = np.sum(X * X, axis=0)
         e = d[[0, 0, 1]] - d[[1, 2, 2]]
