@@ -137,7 +137,7 @@ def search_contacts(idx: IntArray, lo: Array, hi: Array, g: RegionArrays, obj: S
 
     x are the contacts' arc lengths (k = n), unless ``to_u(rows, x)`` maps them to arc
     lengths (N, n) (a hand's own parametrisation; nan where x places no grasp, which scores
-    0).
+    0 without a hull test).
     """
     B = idx.shape[0]
     tab = _Tables(idx, g, obj, cfg)
@@ -149,8 +149,11 @@ def search_contacts(idx: IntArray, lo: Array, hi: Array, g: RegionArrays, obj: S
         if to_u is None:
             return tab.epsilon(rows, x)
         u = to_u(rows, x)
-        ok = np.all(np.isfinite(u), axis=1)
-        return np.where(ok, tab.epsilon(rows, np.where(ok[:, None], u, 0.0)), 0.0)
+        ok = np.all(np.isfinite(u), axis=1).nonzero()[0]
+        out = np.zeros(len(rows))
+        if ok.size:
+            out[ok] = tab.epsilon(rows[ok], u[ok])
+        return out
 
     frac = _grid(k_dims, GRID[k_dims])
     rows = np.repeat(every, len(frac))
