@@ -68,6 +68,8 @@ class BaselineFigures:
     region_best_pair: float
     region_best_triplet: float
     region_best_configuration: float | None  # at the hand's own contacts; None: no config
+    # the baseline's best triplet the hand makes and reaches (bench.hand_baseline); None: none
+    best_hand_triplet: float | None = None
 
     def ratios(self) -> dict[str, float | None]:
         """Time ratios (baseline / region method) and epsilon ratios (region / baseline).
@@ -75,7 +77,9 @@ class BaselineFigures:
         ``epsilon_ratio``: best of any grasp, pairs and triplets; ``_pairs``, ``_triplets``:
         the same kind on both sides; ``_spanning_triplets``: against the baseline's triplets
         of the region triplets' class; ``_configurations``: the best hand configuration's own
-        finger contacts against the baseline's best grasp.
+        finger contacts against the baseline's best grasp; ``_hand_baseline``: against the
+        baseline's best grasp the hand can make (what the planner misses of the hand's
+        grasps, not what the hand cannot do).
         """
         best = max(self.best_pair, self.best_triplet)
         return {
@@ -88,6 +92,8 @@ class BaselineFigures:
                                                       self.best_spanning_triplet),
             "epsilon_ratio_configurations": None if self.region_best_configuration is None
             else _ratio(self.region_best_configuration, best),
+            "epsilon_ratio_hand_baseline": None if self.best_hand_triplet is None
+            else _ratio(self.region_best_configuration or 0.0, self.best_hand_triplet),
         }
 
 

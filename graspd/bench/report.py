@@ -62,6 +62,7 @@ def figures_json(f: SampleFigures) -> dict[str, Any]:
             "region_best_pair_epsilon": rounded(b.region_best_pair, 6),
             "region_best_triplet_epsilon": rounded(b.region_best_triplet, 6),
             "region_best_configuration_epsilon": rounded(b.region_best_configuration, 6),
+            "best_hand_triplet_epsilon": rounded(b.best_hand_triplet, 6),
             **{k: rounded(v) for k, v in ratios.items() if k.startswith("epsilon_ratio_")},
         }
     return out
@@ -104,7 +105,8 @@ def _num(x: float | None, fmt: str) -> str:
 
 BASELINE_HEAD = ["object", "s mm", "points", "FC pairs", "FC triplets", "baseline ms",
                  "method ms", "ratio", "ratio incl. hand", "ε region", "ε baseline", "ε ratio",
-                 "pairs", "triplets", "spanning triplets", "hand"]
+                 "pairs", "triplets", "spanning triplets", "hand", "ε hand-made",
+                 "hand / hand-made"]
 
 
 def _baseline_row(f: SampleFigures) -> list[str]:
@@ -120,7 +122,8 @@ def _baseline_row(f: SampleFigures) -> list[str]:
             *(_num(q[k], ".3f") for k in ("epsilon_ratio", "epsilon_ratio_pairs",
                                           "epsilon_ratio_triplets",
                                           "epsilon_ratio_spanning_triplets",
-                                          "epsilon_ratio_configurations"))]
+                                          "epsilon_ratio_configurations")),
+            _num(b.best_hand_triplet, ".4f"), _num(q["epsilon_ratio_hand_baseline"], ".3f")]
 
 
 def machine_line(m: dict[str, Any]) -> str:
@@ -198,7 +201,10 @@ def format_report(report: BenchReport) -> str:
               "three-finger algorithm searches; the other triplets press two fingers on one "
               "face, which the hand step gets from pairs: the virtual finger and, with refined "
               "contacts, face tripods); hand = the best usable configuration's own three "
-              "finger contacts / the baseline's best."]
+              "finger contacts / the baseline's best; ε hand-made = the best baseline "
+              "triplet the hand makes and reaches (its kinematics and reachability, as the "
+              "planner's triplets get them), and hand / hand-made = what the planner misses "
+              "of the grasps the hand can make (the rest of the gap is the hand's)."]
     if report.baseline_spacing:
         L += ["", "The baseline at finer sample spacings (same frame)", ""]
         L += _table(BASELINE_HEAD, [_baseline_row(f) for f in report.baseline_spacing])

@@ -24,6 +24,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from graspd.bench.hand_baseline import hand_best
 from graspd.bench.metrics import (
     METHOD_STAGES,
     STAGES,
@@ -126,6 +127,9 @@ def baseline_figures(plan: Plan, cfg: Config, timings: Timings, runs: int,
         t0 = time.perf_counter()
         results = baseline_objects(plan.objects, cfg.planner, spacing_mm)
         times.append((time.perf_counter() - t0) * 1e3)
+    # Untimed: the force-closure triplets again, kept, for the hand's share of them.
+    made = [hand_best(r, plan.objects, cfg) for r in baseline_objects(
+        plan.objects, cfg.planner, spacing_mm, keep_triplets=True)]
 
     def best(values: Sequence[float]) -> float:
         return max(values, default=0.0)
@@ -149,6 +153,7 @@ def baseline_figures(plan: Plan, cfg: Config, timings: Timings, runs: int,
         region_best_pair=best([p.epsilon for p in plan.pairs]),
         region_best_triplet=best([t.epsilon for t in plan.triplets]),
         region_best_configuration=max(configuration_epsilons(plan, cfg), default=None),
+        best_hand_triplet=max((g.epsilon for g in made if g), default=None),
     )
 
 

@@ -30,9 +30,10 @@ closure, so no force-closure triplet is ever lost:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -88,6 +89,10 @@ class BaselineResult:
     # each of three regions); the others press two fingers against one face, which the hand
     # step covers with pairs and the virtual finger
     best_spanning_triplet: BaselineGrasp | None = None
+    # with ``keep_triplets``: every force-closure triplet (sample indices, (T, 3)) and its
+    # epsilon (T,), for searches that ask more of a grasp than force closure (a hand)
+    fc_triplets: IntArray = field(default_factory=lambda: np.zeros((0, 3), dtype=int))
+    fc_epsilon: Array = field(default_factory=lambda: np.zeros(0))
 
     @property
     def points(self) -> int:
@@ -205,12 +210,12 @@ def _best(best: BaselineGrasp | None, eps: Array, idx: IntArray,
 
 def brute_force(obj: SceneObject, samples: ContactSamples, mu: float,
                 chunk: int = CHUNK, prune: bool = True, triplets: bool = True,
-                span_margin_deg: float = 0.0) -> BaselineResult:
+                span_margin_deg: float = 0.0, keep_triplets: bool = False) -> BaselineResult:
     """Every pair and (unless not ``triplets``) every triplet of ``samples``, exactly scored.
 
     ``span_margin_deg`` defines the spanning class of ``best_spanning_triplet``: every gap
     between the three normals' angles within [margin, 180 - margin] degrees, as the triplet
-    stage asks of region normals.
+    stage asks of region normals. ``keep_triplets`` keeps every force-closure triplet.
     """
     center, scale = closure_scale(obj)  # the planner's epsilon definition
     beta = math.atan(mu)
@@ -232,6 +237,7 @@ def brute_force(obj: SceneObject, samples: ContactSamples, mu: float,
     best_triplet: BaselineGrasp | None = None
     best_spanning: BaselineGrasp | None = None
     triplets_fc = pruned = 0
+    kept: list[tuple[IntArray, Array]] = []
     for idx in triplet_chunks(n if triplets else 0, chunk):
         gap, least = _gaps(theta, idx)
         if prune:
@@ -240,18 +246,26 @@ def brute_force(obj: SceneObject, samples: ContactSamples, mu: float,
             idx, gap, least = idx[keep], gap[keep], least[keep]
         if len(idx):
             eps = epsilon(P[idx], Nrm[idx], mu, center, scale)
-            triplets_fc += int(np.count_nonzero(eps > MIN_EPSILON))
+            fc = eps > MIN_EPSILON
+            triplets_fc += int(np.count_nonzero(fc))
+            if keep_triplets:
+                kept.append((idx[fc], eps[fc]))
             best_triplet = _best(best_triplet, eps, idx, samples)
             spanning = (gap <= np.pi - margin) & (least >= margin) & (gap < np.pi)
             best_spanning = _best(best_spanning, eps[spanning], idx[spanning], samples)
-    return BaselineResult(obj.id, samples, n * (n - 1) // 2, pairs_fc,
-                          math.comb(n, 3) if triplets else 0, pruned,
-                          triplets_fc, best_pair, best_triplet, best_spanning)
+    out = BaselineResult(obj.id, samples, n * (n - 1) // 2, pairs_fc,
+                         math.comb(n, 3) if triplets else 0, pruned,
+                         triplets_fc, best_pair, best_triplet, best_spanning)
+    if kept:
+        out = dataclasses.replace(out, fc_triplets=np.concatenate([k for k, _ in kept]),
+                                  fc_epsilon=np.concatenate([e for _, e in kept]))
+    return out
 
 
 def baseline_objects(objects: Sequence[SceneObject], cfg: PlannerConfig,
                      spacing_mm: float | None = None, flat_only: bool = True,
-                     chunk: int = CHUNK, triplets: bool = True) -> list[BaselineResult]:
+                     chunk: int = CHUNK, triplets: bool = True,
+                     keep_triplets: bool = False) -> list[BaselineResult]:
     """The brute-force baseline on every plannable object (not cut by the image border).
 
     ``spacing_mm`` defaults to ``cfg.min_region_mm`` (the largest allowed); mu = tan beta.
@@ -260,5 +274,5 @@ def baseline_objects(objects: Sequence[SceneObject], cfg: PlannerConfig,
     s = cfg.min_region_mm if spacing_mm is None else spacing_mm
     mu = math.tan(math.radians(cfg.beta_deg))
     return [brute_force(o, sample_object(o, s, cfg, flat_only), mu, chunk, triplets=triplets,
-                        span_margin_deg=cfg.span_margin_deg)
+                        span_margin_deg=cfg.span_margin_deg, keep_triplets=keep_triplets)
             for o in objects if not o.touches_border]
