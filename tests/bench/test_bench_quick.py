@@ -55,6 +55,10 @@ def test_quick_json_has_every_figure_with_sane_types(quick_json: dict) -> None:
     assert b["points"] > 0 and b["triplets_possible"] == math.comb(b["points"], 3)
     assert 0 <= b["triplets_pruned"] <= b["triplets_possible"] - b["triplets_fc"]
     assert b["spacing_mm"] == Config().planner.min_region_mm * bench.BASELINE_SPACING
+    # the hand's share of the baseline: one of its triplets, so no better than the best
+    assert 0 < b["best_hand_triplet_epsilon"] <= b["best_triplet_epsilon"]
+    assert b["epsilon_ratio_hand_baseline"] == pytest.approx(
+        b["region_best_configuration_epsilon"] / b["best_hand_triplet_epsilon"], abs=1e-3)
     assert s["width"] == 640 and s["height"] == 480 and s["runs"] == 1
 
 
