@@ -56,7 +56,7 @@ MAX_TRIPLETS = 4  # triplets refined per object, those of largest focus epsilon 
 MAX_OFFSET_MM = 0.5  # refined contacts only where the contour is this close to the line
 
 
-@lru_cache(maxsize=8)
+@lru_cache(maxsize=4)
 def _grid(n: int, points: int) -> Array:
     """The coarse grid's fractions of each contact's range, (points^n, n)."""
     f = np.linspace(0.0, 1.0, points)
@@ -131,22 +131,19 @@ Mapping = Callable[[IntArray, Array], Array]
 
 
 def search_contacts(idx: IntArray, lo: Array, hi: Array, g: RegionArrays, obj: SceneObject,
-                    cfg: PlannerConfig, to_u: Mapping | None = None,
-                    grid_points: int | None = None) -> tuple[Array, Array]:
+                    cfg: PlannerConfig, to_u: Mapping | None = None) -> tuple[Array, Array]:
     """The point x in the boxes [lo, hi] (B, k) of largest epsilon that passes the robust test,
     for grasps on regions ``idx`` (B, n), rows of ``g``, and that epsilon (B,) (0: none).
 
     x are the contacts' arc lengths (k = n), unless ``to_u(rows, x)`` maps them to arc
     lengths (N, n) (a hand's own parametrisation; nan where x places no grasp, which scores
-    0 without a hull test). ``grid_points``: the coarse grid's points per axis (default
-    ``GRID``).
+    0 without a hull test).
     """
     B = idx.shape[0]
     tab = _Tables(idx, g, obj, cfg)
     every = np.arange(B)
     span = hi - lo
     k_dims = lo.shape[1]
-    points = GRID[k_dims] if grid_points is None else grid_points
 
     def score(rows: IntArray, x: Array) -> Array:
         if to_u is None:
@@ -158,7 +155,7 @@ def search_contacts(idx: IntArray, lo: Array, hi: Array, g: RegionArrays, obj: S
             out[ok] = tab.epsilon(rows[ok], u[ok])
         return out
 
-    frac = _grid(k_dims, points)
+    frac = _grid(k_dims, GRID[k_dims])
     rows = np.repeat(every, len(frac))
     x_grid = lo[rows] + np.tile(frac, (B, 1)) * span[rows]
     e_grid = score(rows, x_grid).reshape(B, len(frac))
@@ -166,7 +163,7 @@ def search_contacts(idx: IntArray, lo: Array, hi: Array, g: RegionArrays, obj: S
     x = x_grid.reshape(B, len(frac), k_dims)[every, best]
     e = e_grid[every, best]
     # Grasps the grid found no robust point for keep e = 0 (their focus contacts, or none).
-    spacing = span / (points - 1)
+    spacing = span / (GRID[k_dims] - 1)
     if k_dims == 2:  # zooms: a ZOOM x ZOOM grid over the best point's half-cells, each time
         return _descend(score, x, e, lo, hi, spacing / 2, (_grid(2, ZOOM) - 0.5) * 2.0,
                         ZOOM - 1, always=True)

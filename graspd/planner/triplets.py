@@ -40,13 +40,7 @@ from numpy.typing import NDArray
 from graspd.config import PlannerConfig
 from graspd.plan import Region, SceneObject, Triplet
 from graspd.planner import forceclosure, halfplanes
-from graspd.planner.geometry import (
-    _NEXT,
-    RegionArrays,
-    _within,
-    region_arrays,
-    verified_epsilon,
-)
+from graspd.planner.geometry import RegionArrays, region_arrays, verified_epsilon
 from graspd.planner.refine import MAX_TRIPLETS, refine_best
 
 Array = NDArray[np.float64]
@@ -142,113 +136,9 @@ def find_triplets(regions: Sequence[Region], obj: SceneObject, cfg: PlannerConfi
         contacts, eps = contacts.copy(), eps.copy()
         contacts[sel], eps[sel] = refine_best(contacts[sel], idx[sel], eps[sel], g, obj, cfg,
                                               MAX_TRIPLETS, focus[sel])
-    idx, contacts, focus, eps = (x.compress(closed, axis=0) for x in (idx, contacts, focus, eps))
-    if cfg.contacts == "refined":
-        # Each row's first failing reason above: 0 not spanning, 1 empty intersection, 2 not
-        # force closure, 3 found; the rows this finds are counted under none of them.
-        status = spans.astype(np.intp)
-        passed = pairwise.nonzero()[0][good]
-        status[passed] = 2
-        status[passed[closed]] = 3
-        at, m_contacts, m_eps = _thumb_behind(g, start, a, b, obj, cfg, rows, status < 3)
-        m_contacts, m_eps = refine_best(m_contacts, rows[at], m_eps, g, obj, cfg, MAX_TRIPLETS)
-        for code, why in enumerate(("not positively spanning", "empty intersection",
-                                    "not force closure")):
-            rej[why] -= int(np.count_nonzero(status[at] == code))
-        idx = np.concatenate([idx, rows[at]])
-        contacts = np.concatenate([contacts, m_contacts])
-        focus = np.concatenate([focus, m_contacts.mean(axis=1)])
-        eps = np.concatenate([eps, m_eps])
 
     ids = np.array([r.id for r in regions])
     return [Triplet(obj.id, (r0, r1, r2), c, f, e) for (r0, r1, r2), c, f, e in zip(
-        ids.take(idx).tolist(), list(contacts), list(focus), eps.tolist(), strict=True)]
-
-
-def _thumb_behind(g: RegionArrays, start: Array, a: Array, b: Array, obj: SceneObject,
-                  cfg: PlannerConfig, rows: IntArray, todo: NDArray[np.bool_]
-                  ) -> tuple[IntArray, Array, Array]:
-    """Force-closure triplets whose forces meet behind one contact: two contacts push toward
-    a point P beyond the third, which pushes away from it (two fingers on one side, the thumb
-    opposite between them; with P far away, the forces are all but parallel).
-
-    Ponce's condition asks of three contact forces only that they lie in their cones, meet
-    in one point and positively span the plane; the paper's triplets are those whose point lies
-    in front of all three (the interior projections meet). Here P is in the interior
-    projections of two regions and in the exterior projection of the third (the same cones
-    turned outward, ``interior_projections`` of the reversed normal), within a box of three
-    times the object's major semi-axis about its centroid (so the region is bounded);
-    among the candidate triplets ``todo`` (rows of ``rows``) whose normals can positively span
-    with friction and whose third normal opposes the other two. P is that polygon's centroid,
-    the contacts its projections on the regions (clamped), and the grasp is kept when the
-    forces through P lie inside the narrowed cones (the robust test's) and positively span,
-    a certificate of robust force closure, as ``focus_closure`` is for the paper's triplets.
-    Returns the rows found (M,) (one lone contact each, the one of largest epsilon),
-    their contacts (M, 3, 2) and verified epsilon (M,), all > MIN_EPSILON.
-    """
-    R = len(g.length)
-    none = (np.zeros(0, dtype=np.intp), np.zeros((0, 3, 2)), np.zeros(0))
-    if not todo.any():
-        return none
-    origin = np.asarray(obj.centroid_mm, dtype=float)
-    a_out, b_out = interior_projections(start, g.end - origin, g.direction, -g.normal,
-                                        cfg.beta_deg)
-    half = 3.0 * max(max(obj.semi_axes_mm), 1e-6)
-    box = np.array([[1, 0], [0, 1], [-1, 0], [0, -1], [0, -1], [0, -1]], dtype=float)
-    table = halfplanes.LineTable(np.concatenate([a.reshape(-1, 2), a_out.reshape(-1, 2), box]),
-                                 np.concatenate([b.ravel(), b_out.ravel(), np.full(6, half)]),
-                                 group_size=3)
-    meets = table.pair_meets()
-    theta = np.arctan2(g.normal[:, 1], g.normal[:, 0])
-    sorted_t = np.sort(theta[rows], axis=1)
-    widest = np.maximum(np.maximum(sorted_t[:, 1] - sorted_t[:, 0],
-                                   sorted_t[:, 2] - sorted_t[:, 1]),
-                        2 * math.pi - (sorted_t[:, 2] - sorted_t[:, 0]))
-    todo = todo & (widest < math.pi + 2 * math.radians(cfg.beta_deg))
-    cand = []
-    for k in range(3):
-        i, j = [x for x in range(3) if x != k]
-        ri, rj, rk = rows[:, i], rows[:, j], rows[:, k]
-        opposed = ((g.normal[rk] * g.normal[ri]).sum(axis=1) < 0) & (
-            (g.normal[rk] * g.normal[rj]).sum(axis=1) < 0)
-        ok = (todo & opposed & meets[ri, rj] & meets[ri, rk + R] & meets[rj, rk + R]).nonzero()[0]
-        cand.append(np.stack([ok, np.full(ok.size, k)], axis=1))
-    pick = np.concatenate(cand)
-    if len(pick) == 0:
-        return none
-    lone, row = pick[:, 1], pick[:, 0]
-    tri = rows[row]
-    who = tri[np.arange(len(tri)), lone]
-    others = np.where(lone[:, None] == 0, tri[:, [1, 2]],
-                      np.where(lone[:, None] == 1, tri[:, [0, 2]], tri[:, [0, 1]]))
-    groups = np.column_stack([others, who + R, np.full(len(tri), 2 * R),
-                              np.full(len(tri), 2 * R + 1)])
-    area, p = table.area_centroid(table.lines_of(groups), groups)
-    keep = (area > MIN_AREA_MM2).nonzero()[0]
-    tri, lone, p, row = tri[keep], lone[keep], p[keep], row[keep]
-    sd, dd = start.take(tri, axis=0), g.direction.take(tri, axis=0)
-    u = np.minimum(np.maximum(((p[:, None, :] - sd) * dd).sum(axis=2), 0.0), g.length.take(tri))
-    contacts = sd + u[..., None] * dd
-    err = g.normal_error_at(tri, u)
-    force = p[:, None, :] - contacts  # toward P, and away from it at the lone contact
-    force[np.arange(len(tri)), lone] *= -1.0
-    robust = np.clip(cfg.beta_deg - err - cfg.normal_tolerance_deg, 0.0, 89.0)
-    ok = _within(force, g.normal.take(tri, axis=0), robust).all(axis=1) & _span(force)
-    sel = ok.nonzero()[0]
-    contacts, row = contacts[sel] + origin, row[sel]
-    eps = verified_epsilon(contacts, g.normal.take(tri[sel], axis=0), err[sel], obj, cfg)
-    good = (eps > forceclosure.MIN_EPSILON).nonzero()[0]
-    # one triplet per row: its lone contact of largest epsilon
-    order = good[np.argsort(-eps[good], kind="stable")]
-    _, first = np.unique(row[order], return_index=True)
-    best = order[first]  # rows ascending
-    return row[best], contacts[best], eps[best]
-
-
-def _span(v: Array) -> NDArray[np.bool_]:
-    """Whether three plane vectors (B, 3, 2) positively span the plane (all cross products
-    taken round the three of one sign)."""
-    nxt = v.take(_NEXT, axis=1)
-    s = v[..., 0] * nxt[..., 1] - v[..., 1] * nxt[..., 0]
-    return np.asarray(np.all(s > 0, axis=1) | np.all(s < 0, axis=1))
+        ids.take(idx.compress(closed, axis=0)).tolist(), list(contacts.compress(closed, axis=0)),
+        list(focus.compress(closed, axis=0)), eps.compress(closed).tolist(), strict=True)]
 

@@ -67,7 +67,6 @@ from graspd.planner.hands.base import (
     fits_on_region,
     line_meets_region,
 )
-from graspd.planner.hands.placement import place_tripods
 from graspd.planner.hands.tripods import (
     TWO_PI,
     HandBounds,
@@ -89,7 +88,6 @@ _DIAGNOSE_STEPS = 3  # rejection reasons are looked for on a grid this many step
 _ISOSCELES_REL = 1e-9  # |c3c1| and |c3c2| equal to this relative precision: the isosceles case
 _FACE_MIN_SPREAD_MM = 1.0  # two fingers on one face: at least w + this apart (w: phi = 0)
 _FACE_ZOOM = 9  # spreads per finer grid of the face tripods' spread search
-_PLACED_PER_OBJECT = 8  # triplets per object placed within the hand's reach, best first
 
 
 def axes(theta_rad: Array) -> tuple[Array, Array]:
@@ -311,44 +309,7 @@ class BarrettHand(HandModel):
             trip, rej_t = self.from_triplets(triplets, scene, infeasible)
             rejected.update(rej_t)
             parts.append(trip)
-        if scene.refine is not None:
-            parts.append(self._placed(triplets, scene, scene.refine))
         return GraspSet.join(parts), rejected
-
-    def _placed(self, triplets: Sequence[tuple[int, Triplet]], scene: Scene,
-                cfg: PlannerConfig) -> GraspSet:
-        """The ``_PLACED_PER_OBJECT`` triplets of largest epsilon of each object, with each
-        thumb, their contacts placed within the hand's reach (``placement``): the feasible
-        ones only (their triplets' own contacts are counted in the rejections already)."""
-        perm = np.array([[1, 2, 0], [0, 2, 1], [0, 1, 2]], dtype=np.intp)  # a, b, thumb
-        src = [(i, j, t) for i, t in triplets for j in range(3)]
-        if not src:
-            return GraspSet.empty(3)
-        regions = np.array([[t.regions[k] for k in perm[j]] for _, j, t in src],
-                           dtype=np.intp).reshape(-1, 3)
-        objects = np.array([t.object for _, _, t in src], dtype=np.intp)
-        rows, contacts, eps = place_tripods(regions, objects, scene, cfg, self.bounds,
-                                            self.cfg.fingertip_radius_mm)
-        if rows.size == 0:
-            return GraspSet.empty(3)
-        index = np.array([src[r][0] for r in rows.tolist()], dtype=np.intp)
-        thumb = np.array([src[r][1] for r in rows.tolist()], dtype=np.intp)
-        # The pushes configure scores them by: toward the triplet's focus from its own
-        # contacts (a, b, thumb).
-        desired = np.stack([unit(np.asarray(t.focus_mm)[None, :]
-                                 - np.asarray(t.contacts_mm)[perm[j]])
-                            for _, j, t in (src[r] for r in rows.tolist())])
-        placed = [(k, Triplet(int(objects[r]), (int(regions[r, 0]), int(regions[r, 1]),
-                                                int(regions[r, 2])), contacts[k],
-                              src[r][2].focus_mm, float(eps[k])))
-                  for k, r in enumerate(rows.tolist())]
-        found, _ = self._tripods(placed, tripod_rows(placed, scene, self.cfg.eta_mm,
-                                                     thumbs=np.full(rows.size, 2),
-                                                     desired=desired), False)
-        k = found.source_index
-        # Back to the triplets' own contact order: a, b and thumb are perm[thumb].
-        return dataclasses.replace(found, source_index=index[k], thumb=thumb[k],
-                                   finger_source=perm[thumb[k][:, None], found.finger_source])
 
     def _virtual_finger(self, sq: Sequence[tuple[int, Pair]], n_pairs: int, scene: Scene,
                         infeasible: bool) -> tuple[GraspSet, Counter[str]]:
