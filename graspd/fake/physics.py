@@ -278,6 +278,10 @@ class _Finger:
     contact_object: int = -1
     contacts: list[ContactForce] = field(default_factory=list)
     tip: Tip | None = None  # cached until the next step or placement
+    # A placement's line, not yet written to the (kinematic) base: the next step does it.
+    pending: FingerLine | None = None
+    base_moving: bool = False  # the base has a velocity set (it follows a turning line)
+    disc_at_rest: bool = True  # the tip's velocity is zero (placed, not stepped since)
 
 
 class PhysicsWorld:
@@ -435,20 +439,36 @@ class PhysicsWorld:
 
     def place_finger(self, finger: int, line: FingerLine, extension_mm: float) -> None:
         """Put a free fingertip on ``line`` at ``extension_mm`` at once (no contact checks):
-        for fingers that are out of reach or far from everything."""
+        for fingers that are out of reach or far from everything.
+
+        The tip goes into the engine's spatial index now (the index's shape depends on every
+        placement); the kinematic base and motor, which nothing reads until the next step, are
+        set then (:meth:`_flush`): trials place free fingers at every arm tick."""
         f = self._fingers[finger]
         f.line = f.target = line
-        f.base.position = line.pivot
-        f.base.angle = math.atan2(line.k[1], line.k[0])
-        f.base.velocity = (0.0, 0.0)
-        f.base.angular_velocity = 0.0
-        f.disc.position = f.motor.position = _point(line, extension_mm + self.radius_mm)
-        f.disc.velocity = f.motor.velocity = (0.0, 0.0)
+        f.pending = line
         f.command_mm = f.command_from_mm = extension_mm
         f.contact_object = -1
         f.contacts = []
         f.tip = None
+        f.disc.position = _point(line, extension_mm + self.radius_mm)
+        if not f.disc_at_rest:
+            f.disc.velocity = (0.0, 0.0)
+            f.disc_at_rest = True
         self.space.reindex_shapes_for_body(f.disc)
+
+    def _flush(self, f: _Finger) -> None:
+        """Finish a placement before a step: the base on the pivot, at rest."""
+        if f.pending is None:
+            return
+        line, f.pending = f.pending, None
+        f.base.position = line.pivot
+        f.base.angle = math.atan2(line.k[1], line.k[0])
+        if f.base_moving:
+            f.base.velocity = (0.0, 0.0)
+            f.base.angular_velocity = 0.0
+            f.base_moving = False
+        # (The motor's position and velocity: the step sets them.)
 
     def command(self, finger: int, extension_mm: float, dt_s: float = 0.0) -> None:
         """The motor drives the finger's link from where it was to ``extension_mm`` over the
@@ -469,6 +489,8 @@ class PhysicsWorld:
     def tip_speed_mm_s(self, finger: int) -> float:
         """How fast the fingertip moves relative to its base."""
         f = self._fingers[finger]
+        if f.pending is not None:
+            return 0.0  # placed at rest
         return float((f.disc.velocity - f.base.velocity).length)
 
     def finger_contacts(self, finger: int) -> tuple[ContactForce, ...]:
@@ -497,6 +519,7 @@ class PhysicsWorld:
         r = self.radius_mm
         turning = []
         for f in self._fingers.values():
+            self._flush(f)
             a = _point(f.line, f.command_from_mm + r)
             b = _point(f.target, f.command_mm + r)
             f.motor.position = a
@@ -504,18 +527,20 @@ class PhysicsWorld:
             f.command_from_mm = f.command_mm
             if f.target != f.line:
                 turning.append(f)
-            else:
+            elif f.base_moving:
                 f.base.velocity = (0.0, 0.0)
                 f.base.angular_velocity = 0.0
+                f.base_moving = False
         for i in range(1, n + 1):
             for f in turning:
                 self._move_base(f, _lerp_line(f.line, f.target, i / n), h)
             self.space.step(h)
             self.time_s += h
+        # (The motors' velocities stay set: only a step reads them, and each sets them first.)
         for f in self._fingers.values():
             f.line = f.target
             f.tip = None
-            f.motor.velocity = (0.0, 0.0)
+            f.disc_at_rest = False
         self._collect(h)
 
     def _move_base(self, f: _Finger, line: FingerLine, h: float) -> None:
@@ -524,45 +549,63 @@ class PhysicsWorld:
         b.velocity = ((line.pivot[0] - x) / h, (line.pivot[1] - y) / h)
         turn = (math.atan2(line.k[1], line.k[0]) - b.angle + math.pi) % (2 * math.pi) - math.pi
         b.angular_velocity = turn / h
+        f.base_moving = True
 
     def _extension(self, f: _Finger) -> float:
-        dx = f.disc.position[0] - f.base.position[0]
-        dy = f.disc.position[1] - f.base.position[1]
-        return dx * math.cos(f.base.angle) + dy * math.sin(f.base.angle) - self.radius_mm
+        x, y = f.disc.position
+        if f.pending is not None:  # the base as the placement puts it
+            (bx, by), angle = f.pending.pivot, math.atan2(f.pending.k[1], f.pending.k[0])
+        else:
+            (bx, by), angle = f.base.position, f.base.angle
+        return (x - bx) * math.cos(angle) + (y - by) * math.sin(angle) - self.radius_mm
 
     def _collect(self, h: float) -> None:
-        """Read each fingertip's contacts (points, normals, forces) from the last step."""
-        for k, f in self._fingers.items():
-            found: dict[int, list[tuple[Array, Array]]] = {}
+        """Read each fingertip's contacts (points, normals, forces) from the last step.
 
-            def visit(arb: pymunk.Arbiter, found: dict[int, list[tuple[Array, Array]]] = found,
-                      f: _Finger = f) -> None:
+        Plain float arithmetic (the vectors are 2-D); a fingertip farther from every object
+        than the two can reach has no arbiters to visit."""
+        reach = self.radius_mm + 1.0  # disc + segment radius, and a margin
+        centres = [(o.body.position, o.radius_mm + reach) for o in self._objects]
+        for k, f in self._fingers.items():
+            cx, cy = f.disc.position
+            f.contacts = []
+            f.contact_object = -1
+            if not any((cx - ox) ** 2 + (cy - oy) ** 2 <= lim * lim
+                       for (ox, oy), lim in centres):
+                continue
+            found: dict[int, list[tuple[float, float, float, float]]] = {}
+
+            def visit(arb: pymunk.Arbiter, found: dict[int, list[tuple[float, float, float, float]]]
+                      = found, cx: float = cx, cy: float = cy) -> None:
                 index = next((self._shape_object[s] for s in arb.shapes
                               if s in self._shape_object), -1)
                 pts = arb.contact_point_set.points
                 if index < 0 or not pts:
                     return
-                c = np.array(f.disc.position)
-                pa, pb = np.array(pts[0].point_a), np.array(pts[0].point_b)
-                point = pa if np.linalg.norm(pa - c) < np.linalg.norm(pb - c) else pb
-                j = np.array(arb.total_impulse) / h / MN_PER_N
-                found.setdefault(index, []).append((point, j))
+                (ax, ay), (bx, by) = pts[0].point_a, pts[0].point_b
+                near_a = math.sqrt((ax - cx) ** 2 + (ay - cy) ** 2) < math.sqrt(
+                    (bx - cx) ** 2 + (by - cy) ** 2)
+                jx, jy = arb.total_impulse
+                found.setdefault(index, []).append(
+                    (ax if near_a else bx, ay if near_a else by,
+                     jx / h / MN_PER_N, jy / h / MN_PER_N))
 
             f.disc.each_arbiter(visit)
-            f.contacts = []
             for index, hits in found.items():
-                centre = np.array(f.disc.position)
-                total = np.sum([j for _, j in hits], axis=0)
-                point = np.mean([p for p, _ in hits], axis=0)
-                n = point - centre
-                n = n / max(float(np.linalg.norm(n)), 1e-9)
-                point = point + _SEGMENT_RADIUS_MM * n  # from the pad's skin to the boundary
-                normal = abs(float(total @ n))
-                tangential = float(np.linalg.norm(total - (total @ n) * n))
-                f.contacts.append(ContactForce(k, index, (float(point[0]), float(point[1])),
-                                               (float(n[0]), float(n[1])), normal, tangential))
-            f.contact_object = (max(f.contacts, key=lambda c: c.normal_n).object_index
-                                if f.contacts else -1)
+                px, py, tx, ty = hits[0]
+                for hx, hy, jx, jy in hits[1:]:
+                    px, py, tx, ty = px + hx, py + hy, tx + jx, ty + jy
+                px, py = px / len(hits), py / len(hits)
+                nx, ny = px - cx, py - cy
+                norm = max(math.sqrt(nx * nx + ny * ny), 1e-9)
+                nx, ny = nx / norm, ny / norm
+                along = tx * nx + ty * ny
+                rx, ry = tx - along * nx, ty - along * ny
+                f.contacts.append(ContactForce(
+                    k, index, (px + _SEGMENT_RADIUS_MM * nx, py + _SEGMENT_RADIUS_MM * ny),
+                    (nx, ny), abs(along), math.sqrt(rx * rx + ry * ry)))
+            if f.contacts:
+                f.contact_object = max(f.contacts, key=lambda c: c.normal_n).object_index
 
 
 def _point(line: FingerLine, s: float) -> tuple[float, float]:
