@@ -175,7 +175,7 @@ class Motion:
     def _overtemp_limit(self) -> float:
         prop = self.spec.overtemp_property
         if prop is not None:
-            return float(min(st.props.get(prop, 60) for st in self._m.values()))
+            return float(min([st.props.get(prop, 60) for st in self._m.values()]))
         return self.params.overtemp_c
 
     def _check_overtemp(self) -> None:
@@ -213,22 +213,27 @@ class Motion:
         if now <= self._t:
             return
         fine = self.params.step_s
+        motors = self._m
+        table = self._table
         while True:
-            if all(self._quiescent(st) for st in self._m.values()):
+            for st in motors.values():
+                if not self._quiescent(st):
+                    break
+            else:
                 self._idle_to(now)
                 return
             remaining = now - self._t
             if remaining < fine:
                 return
             dt = fine
-            horizon = min(self._time_to_event(m, st) for m, st in self._m.items())
-            if self._table is not None and self._table.within_reach() and any(
-                    self._m[m].drive is not None and (self._m[m].v > 0.0
-                                                      or self._m[m].strain_frac > 0.0)
-                    for m in FINGER_MOTORS):
+            horizon = min([self._time_to_event(m, st) for m, st in motors.items()])
+            if table is not None and horizon > table.params.step_s and any(
+                    motors[m].drive is not None and (motors[m].v > 0.0
+                                                     or motors[m].strain_frac > 0.0)
+                    for m in FINGER_MOTORS) and table.within_reach():
                 # A finger closes or presses near objects that move: a touch can come sooner
                 # than the sweep predicts, and what it pushes must be integrated.
-                horizon = min(horizon, self._table.params.step_s)
+                horizon = table.params.step_s
             if horizon > fine:
                 dt = min(remaining, horizon, self.params.max_step_s)
                 dt = max(fine, fine * math.floor(dt / fine))
@@ -437,8 +442,12 @@ class Motion:
             return
         cpd = self.scale.finger_counts_per_deg
         top = min(self.links.monotone_max_deg, self.spec.finger_max_deg)
-        ext = {m: self.links.extension_mm(min(top, max(0.0, self._inner_q(self._m[m]) / cpd)))
-               for m in FINGER_MOTORS}
+        extension = self.links.extension_mm
+        ext = {}
+        for m in FINGER_MOTORS:
+            st = self._m[m]
+            q = st.bp_mech if st.bp_mech is not None and st.q > st.bp_mech else st.q
+            ext[m] = extension(min(top, max(0.0, q / cpd)))
         self._table.advance(dt, self._spread_deg(), ext)
 
     def _closing_block(self, m: int, st: MotorState) -> float:

@@ -103,13 +103,22 @@ class PhysicalWorld(World):
                 # where they belong when they next matter (_place).
                 self._unplaced = True
                 self._phys.time_s += dt_s
-            elif (lines == self._lines and all(abs(extensions_mm[f] - self._commands.get(
-                    f, math.nan)) < 1e-9 for f in FINGERS) and not self._phys.moving()
-                    and self._tips_settled()):
-                self._phys.time_s += dt_s  # static equilibrium: nothing changes
+                self._lines = lines
+                self._commands = dict(extensions_mm)
+                return
+            placed = not self._lines or self._unplaced
+            if placed:
+                self._lines = self._lines or lines
+                self._commands = self._commands or dict(extensions_mm)
+                self._place(self._lines, self._commands)
+            if (lines == self._lines and all(abs(extensions_mm[f] - self._commands[f]) < 1e-9
+                                             for f in FINGERS)
+                    and not self._phys.moving() and self._tips_settled()
+                    and not (placed and self._phys.any_finger_near_object())):
+                # Static equilibrium (fingertips just put down count only where they touch
+                # nothing): nothing changes.
+                self._phys.time_s += dt_s
             else:
-                if not self._lines or self._unplaced:
-                    self._place(self._lines or lines, self._commands or extensions_mm)
                 for f in FINGERS:
                     self._phys.set_finger_line(f, lines[f])
                     self._phys.command(f, extensions_mm[f], dt_s)

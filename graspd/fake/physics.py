@@ -31,10 +31,13 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 import pymunk
 from numpy.typing import NDArray
+
+from graspd.planner.geometry import point_segment_distance
 
 Array = NDArray[np.float64]
 
@@ -264,6 +267,12 @@ class _Object:
     radius_mm: float  # farthest boundary point from the centre of mass
     reachable: bool = True
     lifted: bool = False
+
+    @cached_property
+    def edges(self) -> tuple[Array, Array]:
+        """Start and end points of the boundary segments, relative to the centre of mass."""
+        return (np.concatenate(self.local_rings),
+                np.concatenate([np.roll(r, -1, axis=0) for r in self.local_rings]))
 
 
 @dataclass
@@ -508,6 +517,30 @@ class PhysicsWorld:
                           o.mass_kg * G_MM_S2 / MN_PER_N, self.params.mu_finger,
                           self.params.patch_mm)
 
+    def any_finger_near_object(self, margin_mm: float = 0.5) -> bool:
+        """Is a fingertip within ``margin_mm`` of touching an object's boundary where it is?"""
+        tips = [f.disc.position for f in self._fingers.values()]
+        for o, (x, y, r2) in zip(self._objects, self._touch_circles(), strict=True):
+            near = [(tx - x, ty - y) for tx, ty in tips if (tx - x) ** 2 + (ty - y) ** 2 <= r2]
+            if not near:
+                continue
+            c, s = math.cos(o.body.angle), math.sin(o.body.angle)
+            local = np.array([(c * dx + s * dy, c * dy - s * dx) for dx, dy in near])
+            a, b = o.edges
+            gap = point_segment_distance(local[:, None, :], a[None], b[None])
+            if float(gap.min()) <= self.radius_mm + margin_mm:
+                return True
+        return False
+
+    def _touch_circles(self) -> list[tuple[float, float, float]]:
+        """Per object: centre and the squared distance within which a fingertip centre can
+        touch it (farthest boundary point + disc and segment radii, and a 1 mm margin)."""
+        out = []
+        for o in self._objects:
+            x, y = o.body.position
+            out.append((x, y, (o.radius_mm + self.radius_mm + 1.0) ** 2))
+        return out
+
     # ---- time ----------------------------------------------------------------------------
 
     def step(self, dt_s: float) -> None:
@@ -564,14 +597,12 @@ class PhysicsWorld:
 
         Plain float arithmetic (the vectors are 2-D); a fingertip farther from every object
         than the two can reach has no arbiters to visit."""
-        reach = self.radius_mm + 1.0  # disc + segment radius, and a margin
-        centres = [(o.body.position, o.radius_mm + reach) for o in self._objects]
+        centres = self._touch_circles()
         for k, f in self._fingers.items():
             cx, cy = f.disc.position
             f.contacts = []
             f.contact_object = -1
-            if not any((cx - ox) ** 2 + (cy - oy) ** 2 <= lim * lim
-                       for (ox, oy), lim in centres):
+            if not _near(cx, cy, centres):
                 continue
             found: dict[int, list[tuple[float, float, float, float]]] = {}
 
@@ -606,6 +637,10 @@ class PhysicsWorld:
                     (nx, ny), abs(along), math.sqrt(rx * rx + ry * ry)))
             if f.contacts:
                 f.contact_object = max(f.contacts, key=lambda c: c.normal_n).object_index
+
+
+def _near(x: float, y: float, circles: Iterable[tuple[float, float, float]]) -> bool:
+    return any((x - cx) ** 2 + (y - cy) ** 2 <= r2 for cx, cy, r2 in circles)
 
 
 def _point(line: FingerLine, s: float) -> tuple[float, float]:
