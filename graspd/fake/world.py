@@ -31,12 +31,10 @@ import math
 import threading
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field, replace
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
-
-from graspd.planner.geometry import cross2, point_segment_distance
 
 Array = NDArray[np.float64]
 
@@ -75,11 +73,15 @@ class WorldObject:
         return (self.outer, *self.holes)
 
     @cached_property
+    def edge_ends(self) -> NDArray[np.intp]:
+        """Index into ``edges[0]`` of each edge's end point (the next vertex of its ring)."""
+        return _ring_successors(tuple(len(r) for r in self.rings()))
+
+    @cached_property
     def edges(self) -> tuple[Array, Array]:
         """Start and end points of every boundary edge (outer ring and holes), (M, 2) each."""
         a = np.concatenate(self.rings())
-        b = np.concatenate([np.roll(r, -1, axis=0) for r in self.rings()])
-        return a, b
+        return a, a[self.edge_ends]
 
     def contains(self, point: Array) -> bool:
         """Is ``point`` in the material? (Even-odd over all rings: inside the outer ring and
@@ -102,6 +104,16 @@ class WorldObject:
 
         return replace(self, outer=tf(self.outer), holes=tuple(tf(h) for h in self.holes),
                        z_mm=max(0.0, self.z_mm + dz_mm))
+
+
+@lru_cache(maxsize=64)
+def _ring_successors(sizes: tuple[int, ...]) -> NDArray[np.intp]:
+    """For rings of ``sizes`` vertices stored one after the other: each vertex's successor."""
+    out, offset = [], 0
+    for n in sizes:
+        out.append(offset + np.roll(np.arange(n, dtype=np.intp), -1))
+        offset += n
+    return np.concatenate(out)
 
 
 @dataclass(frozen=True)
@@ -136,37 +148,54 @@ def sweep_contact(obj: WorldObject, origin: Array, k: Array, radius_mm: float,
     ``k`` is a unit vector; the disc moves from s_from toward s_to (s decreasing). Exact for
     polygons: the first touch is with an edge's interior (a line offset by the radius) or with
     a vertex (a circle of the radius). Returns None when the disc never touches.
+
+    Worked in the line's frame (u along k from ``origin``, v across it): an edge can only be
+    touched over [s_to, s_from] if it comes within the radius of the line there, and only the
+    edges crossing the line decide whether the start is inside; one vector pass picks those
+    and the exact tests run on them alone.
     """
-    start = origin + s_from * k
-    a, b = obj.edges
-    if obj.contains(start) or float(np.min(point_segment_distance(start, a, b))) <= radius_mm:
-        return s_from
+    r = radius_mm
+    a, _ = obj.edges
+    ends = obj.edge_ends
+    kx, ky = float(k[0]), float(k[1])
+    ox, oy = float(origin[0]), float(origin[1])
+    dx, dy = a[:, 0] - ox, a[:, 1] - oy
+    u, v = dx * kx + dy * ky, dy * kx - dx * ky
+    ub, vb = u[ends], v[ends]
+    lim = r + 1e-6
+    near = ((np.minimum(v, vb) <= lim) & (np.maximum(v, vb) >= -lim)
+            & (np.maximum(u, ub) >= s_to - lim) & (np.minimum(u, ub) <= s_from + lim))
+    idx = np.flatnonzero(near | ((v > 0.0) != (vb > 0.0)))
+    if idx.size == 0:
+        return None
+    rr = r * r
+    inside = False
     best: float | None = None
-    # Vertices: |origin + s k - E| = r, larger root.
-    w = a - origin
-    along = w @ k
-    perp2 = np.einsum("ij,ij->i", w, w) - along**2
-    ok = perp2 <= radius_mm**2
-    roots = along[ok] + np.sqrt(radius_mm**2 - perp2[ok])
-    roots = roots[(roots <= s_from + _EPS) & (roots >= s_to - _EPS)]
-    if roots.size:
-        best = float(roots.max())
-    # Edge interiors: the centre line meets an edge offset by +-r along its normal.
-    e = b - a
-    length = np.maximum(np.linalg.norm(e, axis=1), _EPS)
-    n = np.stack([-e[:, 1], e[:, 0]], axis=1) / length[:, None]
-    denom = cross2(np.broadcast_to(k, e.shape), e)
-    usable = np.abs(denom) > _EPS
-    for sign in (1.0, -1.0):
-        q = a + sign * radius_mm * n - origin
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s = cross2(q, e) / denom
-            t = cross2(q, np.broadcast_to(k, e.shape)) / denom
-        hit = usable & (t >= -_EPS) & (t <= 1 + _EPS) & (s <= s_from + _EPS) & (s >= s_to - _EPS)
-        if np.any(hit):
-            cand = float(s[hit].max())
-            best = cand if best is None else max(best, cand)
-    return best
+    for u0, v0, u1, v1 in zip(u[idx].tolist(), v[idx].tolist(), ub[idx].tolist(),
+                              vb[idx].tolist(), strict=True):
+        du, dv = u1 - u0, v1 - v0
+        # The start: within the radius of this edge (point-to-segment distance)?
+        den = du * du + dv * dv
+        t = min(1.0, max(0.0, ((s_from - u0) * du - v0 * dv) / den)) if den > 0 else 0.0
+        if math.hypot(s_from - (u0 + t * du), v0 + t * dv) <= r:
+            return s_from
+        if (v0 > 0.0) != (v1 > 0.0) and s_from < u0 - v0 * du / dv:
+            inside = not inside  # even-odd count of a ray from the start along +u
+        # The vertex at this edge's start: |(u0, v0) - (s, 0)| = r, larger root.
+        if v0 * v0 <= rr:
+            root = u0 + math.sqrt(rr - v0 * v0)
+            if s_to - _EPS <= root <= s_from + _EPS:
+                best = root if best is None else max(best, root)
+        # The interior: the line meets the edge offset by +-r along its normal.
+        if abs(dv) > _EPS:
+            length = max(math.sqrt(den), _EPS)
+            for sign in (1.0, -1.0):
+                ou, ov = -sign * r * dv / length, sign * r * du / length
+                t = -(v0 + ov) / dv
+                s = u0 + ou + t * du
+                if -_EPS <= t <= 1 + _EPS and s_to - _EPS <= s <= s_from + _EPS:
+                    best = s if best is None else max(best, s)
+    return s_from if inside else best
 
 
 class World:
