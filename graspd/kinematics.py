@@ -29,6 +29,7 @@ Two small, pure models that the drivers, the fake hand and the world share:
 
 from __future__ import annotations
 
+import bisect
 import enum
 import math
 from dataclasses import dataclass
@@ -153,21 +154,23 @@ class LinkModel:
                 hi = mid
         return lo
 
-    @property
+    @cached_property
     def max_extension_mm(self) -> float:
         """Extension of the open (flat) finger."""
         return self.extension_mm(0.0)
 
-    @property
+    @cached_property
     def min_extension_mm(self) -> float:
         """Smallest extension on the invertible range."""
         return self.extension_mm(self.monotone_max_deg)
 
     @cached_property
-    def _table(self) -> tuple[list[float], list[float]]:
-        """Extension at every whole degree of the invertible range (falling)."""
+    def _table(self) -> tuple[list[float], list[float], list[float]]:
+        """Extension at every whole degree of the invertible range (falling), and its
+        negation (rising, for bisection)."""
         degs = [float(d) for d in range(int(self.monotone_max_deg) + 1)] + [self.monotone_max_deg]
-        return degs, [self.extension_mm(d) for d in degs]
+        exts = [self.extension_mm(d) for d in degs]
+        return degs, exts, [-e for e in exts]
 
     def inner_deg(self, extension_mm: float) -> float:
         """Inner joint angle whose fingertip is at ``extension_mm`` (to ~1e-9 deg).
@@ -180,10 +183,9 @@ class LinkModel:
             raise ValueError(
                 f"extension {extension_mm:.1f} mm outside the finger's reach "
                 f"{lo_ext:.1f}..{hi_ext:.1f} mm")
-        degs, exts = self._table
-        i = 0
-        while i < len(exts) - 2 and exts[i + 1] > extension_mm:
-            i += 1
+        degs, exts, rising = self._table
+        # The last whole degree still beyond extension_mm (the table falls; at most len - 2).
+        i = min(len(exts) - 2, bisect.bisect_left(rising, -extension_mm, 1) - 1)
         lo, hi = degs[i], degs[i + 1]
         e_lo, e_hi = exts[i], exts[i + 1]
         t = lo if e_lo == e_hi else lo + (hi - lo) * (e_lo - extension_mm) / (e_lo - e_hi)

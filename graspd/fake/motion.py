@@ -111,6 +111,10 @@ class Motion:
         self._overtemp = False
         self._stall_q = {m: deg * self.scale.per_deg(m) for m, deg in stall_deg.items()}
         self._m: dict[int, MotorState] = {}
+        self._q_top = {m: (spec.spread_max_deg if m == SPREAD else spec.finger_max_deg)
+                       * self.scale.per_deg(m) for m in MOTORS}
+        # Per finger: the tip extension the last stall block was computed for, and the block.
+        self._block_at: dict[int, tuple[float, float]] = {}
 
     def _speed(self, m: int, name: str) -> float:
         props = self._m[m].props
@@ -126,8 +130,7 @@ class Motion:
         return max(-top, min(top, v))
 
     def _q_max(self, m: int) -> float:
-        deg = self.spec.spread_max_deg if m == SPREAD else self.spec.finger_max_deg
-        return deg * self.scale.per_deg(m)
+        return self._q_top[m]
 
     def _clamp_q(self, m: int, q: float) -> float:
         return max(0.0, min(self._q_max(m), q))
@@ -462,11 +465,16 @@ class Motion:
             tip = self._table.tip(m)
             if tip.object_index < 0:
                 return math.inf
+            last = self._block_at.get(m)
+            if last is not None and last[0] == tip.extension_mm:
+                return last[1]
             p = self._table.params
             stall_n = p.full_scale_n * self.params.squeeze_stall_deg / self.params.squeeze_full_deg
             ext = tip.extension_mm - stall_n / p.stiffness_n_per_mm
             ext = min(self.links.max_extension_mm, max(self.links.min_extension_mm, ext))
-            return self.links.inner_deg(ext) * cpd
+            block = self.links.inner_deg(ext) * cpd
+            self._block_at[m] = (tip.extension_mm, block)
+            return block
         qc = self._contact_q(m, st)
         if qc is None:
             return math.inf

@@ -332,14 +332,14 @@ class PhysicsWorld:
         local = tuple(r - com for r in rings)
         index = len(self._objects)
         shapes = []
+        flt, friction = _filter(True, False), self._object_friction
         for ring in local:
-            for a, b in zip(ring, np.roll(ring, -1, axis=0), strict=True):
-                s = pymunk.Segment(body, (float(a[0]), float(a[1])), (float(b[0]), float(b[1])),
-                                   _SEGMENT_RADIUS_MM)
-                s.friction = self._object_friction
-                s.filter = _filter(True, False)
+            for a, b in zip(ring.tolist(), np.roll(ring, -1, axis=0).tolist(), strict=True):
+                s = pymunk.Segment(body, a, b, _SEGMENT_RADIUS_MM)
+                s.friction = friction
+                s.filter = flt
                 shapes.append(s)
-                self._shape_object[s] = index
+        self._shape_object.update(dict.fromkeys(shapes, index))
         self.space.add(body, *shapes)
         support = self._support(body, mass, _friction_radius_cached(local))
         radius = max(1.0, float(np.linalg.norm(np.concatenate(local), axis=1).max()))
