@@ -489,7 +489,11 @@ class PhysicsWorld:
     def tip(self, finger: int) -> Tip:
         """The fingertip after the last step (or placement)."""
         f = self._fingers[finger]
-        if f.tip is None:
+        if f.tip is None and f.pending is not None:
+            # Just placed: at rest on the commanded extension, the link unloaded (computing it
+            # back from the engine's coordinates leaves a float residue the gauge would read).
+            f.tip = Tip(f.command_mm, 0.0, -1)
+        elif f.tip is None:
             ext = self._extension(f)
             force_n = self.params.stiffness_n_per_mm * (ext - f.command_mm)
             f.tip = Tip(ext, max(0.0, force_n), f.contact_object)
