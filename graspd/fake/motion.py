@@ -66,6 +66,7 @@ class ContactCache:
     from_q: float  # inner-joint q the sweep started at
     q_contact: float | None  # inner-joint q of the first contact
     obj: int
+    to_q: float = math.inf  # ... and ended at (None: no contact up to here)
 
 
 @dataclass
@@ -282,7 +283,15 @@ class Motion:
             hi = self._q_max(m)
             if m != SPREAD:
                 hi = min(hi, self._closing_block(m, st), self._stall_q.get(m, math.inf))
-                qc = self._contact_q(m, st)
+                until = math.inf
+                if self._table is not None and v > 0.0:
+                    # A touch farther than the table's step away cannot shorten the horizon:
+                    # with a finger closing near reachable objects, _advance caps it at that
+                    # step. So the sweep looks 0.1 s of travel ahead (at least that step),
+                    # not to the stop: fewer edges to test, and the answer lasts many steps.
+                    ahead_s = max(0.1, 1.01 * (self._table.params.step_s + fine))
+                    until = st.q + speed * ahead_s + 1.0
+                qc = self._contact_q(m, st, until)
                 if qc is not None and st.q < qc:
                     hi = min(hi, qc)  # the touch itself is an event: strain starts there
             t = min(t, (hi - st.q) / speed - fine)
@@ -506,8 +515,9 @@ class Motion:
             st.bp_mech = st.q
             st.bd, st.bp = True, st.q - st.zero
 
-    def _contact_q(self, m: int, st: MotorState) -> float | None:
-        """q where the finger's tip meets material (cached per world version and spread)."""
+    def _contact_q(self, m: int, st: MotorState, until_q: float = math.inf) -> float | None:
+        """q where the finger's tip meets material (cached per world version and spread);
+        None also when it meets nothing before ``until_q``."""
         if self.world is None:
             return None
         q_inner = self._inner_q(st)
@@ -522,7 +532,8 @@ class Motion:
                 self._spread_deg(), 9)
         key = (self.world.version, spread)
         c = st.contact
-        if c is not None and c.key == key and c.from_q <= q_inner + 1e-6:
+        if c is not None and c.key == key and c.from_q <= q_inner + 1e-6 and (
+                c.q_contact is not None or until_q <= c.to_q):
             st.contact_obj = c.obj
             return c.q_contact
         start = q_inner
@@ -531,10 +542,12 @@ class Motion:
         cpd = self.scale.finger_counts_per_deg
         top_deg = min(self.links.monotone_max_deg, self.spec.finger_max_deg)
         start_deg = min(max(0.0, start / cpd), top_deg)
+        end_deg = min(top_deg, max(start_deg, until_q / cpd))
         hit = self.world.first_contact(m, key[1], self.links.extension_mm(start_deg),
-                                       self.links.extension_mm(top_deg))
+                                       self.links.extension_mm(end_deg))
         if hit is None:
-            st.contact = ContactCache(key, start, None, -1)
+            st.contact = ContactCache(key, start, None, -1,
+                                      math.inf if end_deg >= top_deg else until_q)
         else:
             ext = min(self.links.max_extension_mm, max(self.links.min_extension_mm,
                                                          hit.extension_mm))
