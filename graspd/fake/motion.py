@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 from graspd.fake.hand_spec import FINGER_MOTORS, MOTORS, SPREAD, ModelSpec
 from graspd.fake.physical_world import PhysicalWorld
+from graspd.fake.physics import Tip
 from graspd.fake.world import World
 from graspd.kinematics import LinkModel
 from graspd.protocol.bh280 import Mode
@@ -116,6 +117,9 @@ class Motion:
                        * self.scale.per_deg(m) for m in MOTORS}
         # Per finger: the tip extension the last stall block was computed for, and the block.
         self._block_at: dict[int, tuple[float, float]] = {}
+        # The table's fingertips as last read; only a table step (or a move of the palm, which
+        # happens between advances) changes them.
+        self._tips: dict[int, Tip] = {}
 
     def _speed(self, m: int, name: str) -> float:
         props = self._m[m].props
@@ -216,6 +220,7 @@ class Motion:
         now = self._clock()
         if now <= self._t:
             return
+        self._tips.clear()
         fine = self.params.step_s
         motors = self._m
         table = self._table
@@ -460,7 +465,15 @@ class Motion:
             st = self._m[m]
             q = st.bp_mech if st.bp_mech is not None and st.q > st.bp_mech else st.q
             ext[m] = extension(min(top, max(0.0, q / cpd)))
+        self._tips.clear()
         self._table.advance(dt, self._spread_deg(), ext)
+
+    def _tip(self, m: int) -> Tip:
+        tip = self._tips.get(m)
+        if tip is None:
+            assert self._table is not None
+            tip = self._tips[m] = self._table.tip(m)
+        return tip
 
     def _closing_block(self, m: int, st: MotorState) -> float:
         """Highest q a closing finger can reach now (object squeeze or outer-link stop)."""
@@ -471,7 +484,7 @@ class Motion:
             return st.bp_mech + remaining * cpd * 93.75 / 125.0
         if self._table is not None:
             # The motor stalls when its link presses with the stall force on the fingertip.
-            tip = self._table.tip(m)
+            tip = self._tip(m)
             if tip.object_index < 0:
                 return math.inf
             last = self._block_at.get(m)
@@ -494,7 +507,7 @@ class Motion:
         if st.bp_mech is not None and st.q <= st.bp_mech:
             st.bp_mech = None  # opened back: the clutch has re-engaged
         if self._table is not None:
-            tip = self._table.tip(m)
+            tip = self._tip(m)
             st.contact_obj = tip.object_index
             st.strain_frac = min(1.0, tip.force_n / self._table.params.full_scale_n)
             if closing and st.bp_mech is None and st.strain_frac >= self.params.breakaway_frac:

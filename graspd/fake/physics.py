@@ -562,7 +562,7 @@ class PhysicsWorld:
             f.motor.position = a
             f.motor.velocity = ((b[0] - a[0]) / dt_s, (b[1] - a[1]) / dt_s)
             f.command_from_mm = f.command_mm
-            if f.target != f.line:
+            if f.target is not f.line and f.target != f.line:
                 turning.append(f)
             elif f.base_moving:
                 f.base.velocity = (0.0, 0.0)
@@ -639,7 +639,9 @@ class PhysicsWorld:
                 f.contacts.append(ContactForce(
                     k, index, (px + _SEGMENT_RADIUS_MM * nx, py + _SEGMENT_RADIUS_MM * ny),
                     (nx, ny), abs(along), math.sqrt(rx * rx + ry * ry)))
-            if f.contacts:
+            if len(f.contacts) == 1:
+                f.contact_object = f.contacts[0].object_index
+            elif f.contacts:
                 f.contact_object = max(f.contacts, key=lambda c: c.normal_n).object_index
 
 
