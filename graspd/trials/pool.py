@@ -10,6 +10,7 @@ from __future__ import annotations
 import concurrent.futures
 import multiprocessing
 import sys
+import threading
 import time
 from collections import defaultdict
 from collections.abc import Callable, Mapping, Sequence
@@ -102,7 +103,12 @@ def run_trials(cfg: Config, specs: Sequence[TrialSpec], jobs: int = 2,
         for c in chunks:
             take(_run_chunk(c), len(c))
     else:
-        ctx = multiprocessing.get_context("forkserver")
+        # A single-threaded parent forks its workers: they start at once, with its imports,
+        # plans and caches (forkserver workers import and warm up for a second first). With
+        # other threads running (a test session, a host program) a fork could copy a lock
+        # that one of them holds: forkserver then.
+        ctx = multiprocessing.get_context("fork" if threading.active_count() == 1
+                                          else "forkserver")
         plans = {s: plan_for(cfg, s) for s in dict.fromkeys(spec.sample for spec in specs)}
         with concurrent.futures.ProcessPoolExecutor(jobs, mp_context=ctx,
                                                     initializer=_init_worker,
