@@ -316,6 +316,8 @@ class World:
         """Where ``finger`` closing from ``from_extension_mm`` toward ``to_extension_mm`` first
         touches a reachable object, or None if it moves freely all the way."""
         with self._lock:
+            if finger in (1, 2, 3) and not any(self._reachable(o) for o in self._objects):
+                return None  # the palm is above everything (the preshape, the moves)
             pivot, k = self._finger_line(finger, spread_deg)
             r = self.geometry.fingertip_radius_mm
             origin = pivot + r * k
