@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 from graspd.fake.hand_spec import FINGER_MOTORS, MOTORS, SPREAD, ModelSpec
 from graspd.fake.physical_world import PhysicalWorld
+from graspd.fake.physics import Tip
 from graspd.fake.world import World
 from graspd.kinematics import LinkModel
 from graspd.protocol.bh280 import Mode
@@ -66,6 +67,7 @@ class ContactCache:
     from_q: float  # inner-joint q the sweep started at
     q_contact: float | None  # inner-joint q of the first contact
     obj: int
+    to_q: float = math.inf  # ... and ended at (None: no contact up to here)
 
 
 @dataclass
@@ -111,6 +113,13 @@ class Motion:
         self._overtemp = False
         self._stall_q = {m: deg * self.scale.per_deg(m) for m, deg in stall_deg.items()}
         self._m: dict[int, MotorState] = {}
+        self._q_top = {m: (spec.spread_max_deg if m == SPREAD else spec.finger_max_deg)
+                       * self.scale.per_deg(m) for m in MOTORS}
+        # Per finger: the tip extension the last stall block was computed for, and the block.
+        self._block_at: dict[int, tuple[float, float]] = {}
+        # The table's fingertips as last read; only a table step (or a move of the palm, which
+        # happens between advances) changes them.
+        self._tips: dict[int, Tip] = {}
 
     def _speed(self, m: int, name: str) -> float:
         props = self._m[m].props
@@ -126,8 +135,7 @@ class Motion:
         return max(-top, min(top, v))
 
     def _q_max(self, m: int) -> float:
-        deg = self.spec.spread_max_deg if m == SPREAD else self.spec.finger_max_deg
-        return deg * self.scale.per_deg(m)
+        return self._q_top[m]
 
     def _clamp_q(self, m: int, q: float) -> float:
         return max(0.0, min(self._q_max(m), q))
@@ -175,7 +183,7 @@ class Motion:
     def _overtemp_limit(self) -> float:
         prop = self.spec.overtemp_property
         if prop is not None:
-            return float(min(st.props.get(prop, 60) for st in self._m.values()))
+            return float(min([st.props.get(prop, 60) for st in self._m.values()]))
         return self.params.overtemp_c
 
     def _check_overtemp(self) -> None:
@@ -212,23 +220,29 @@ class Motion:
         now = self._clock()
         if now <= self._t:
             return
+        self._tips.clear()
         fine = self.params.step_s
+        motors = self._m
+        table = self._table
         while True:
-            if all(self._quiescent(st) for st in self._m.values()):
+            for st in motors.values():
+                if not self._quiescent(st):
+                    break
+            else:
                 self._idle_to(now)
                 return
             remaining = now - self._t
             if remaining < fine:
                 return
             dt = fine
-            horizon = min(self._time_to_event(m, st) for m, st in self._m.items())
-            if self._table is not None and self._table.within_reach() and any(
-                    self._m[m].drive is not None and (self._m[m].v > 0.0
-                                                      or self._m[m].strain_frac > 0.0)
-                    for m in FINGER_MOTORS):
+            horizon = min([self._time_to_event(m, st) for m, st in motors.items()])
+            if table is not None and horizon > table.params.step_s and any(
+                    motors[m].drive is not None and (motors[m].v > 0.0
+                                                     or motors[m].strain_frac > 0.0)
+                    for m in FINGER_MOTORS) and table.within_reach():
                 # A finger closes or presses near objects that move: a touch can come sooner
                 # than the sweep predicts, and what it pushes must be integrated.
-                horizon = min(horizon, self._table.params.step_s)
+                horizon = table.params.step_s
             if horizon > fine:
                 dt = min(remaining, horizon, self.params.max_step_s)
                 dt = max(fine, fine * math.floor(dt / fine))
@@ -274,7 +288,15 @@ class Motion:
             hi = self._q_max(m)
             if m != SPREAD:
                 hi = min(hi, self._closing_block(m, st), self._stall_q.get(m, math.inf))
-                qc = self._contact_q(m, st)
+                until = math.inf
+                if self._table is not None and v > 0.0:
+                    # A touch farther than the table's step away cannot shorten the horizon:
+                    # with a finger closing near reachable objects, _advance caps it at that
+                    # step. So the sweep looks 0.1 s of travel ahead (at least that step),
+                    # not to the stop: fewer edges to test, and the answer lasts many steps.
+                    ahead_s = max(0.1, 1.01 * (self._table.params.step_s + fine))
+                    until = st.q + speed * ahead_s + 1.0
+                qc = self._contact_q(m, st, until)
                 if qc is not None and st.q < qc:
                     hi = min(hi, qc)  # the touch itself is an event: strain starts there
             t = min(t, (hi - st.q) / speed - fine)
@@ -437,9 +459,21 @@ class Motion:
             return
         cpd = self.scale.finger_counts_per_deg
         top = min(self.links.monotone_max_deg, self.spec.finger_max_deg)
-        ext = {m: self.links.extension_mm(min(top, max(0.0, self._inner_q(self._m[m]) / cpd)))
-               for m in FINGER_MOTORS}
+        extension = self.links.extension_mm
+        ext = {}
+        for m in FINGER_MOTORS:
+            st = self._m[m]
+            q = st.bp_mech if st.bp_mech is not None and st.q > st.bp_mech else st.q
+            ext[m] = extension(min(top, max(0.0, q / cpd)))
+        self._tips.clear()
         self._table.advance(dt, self._spread_deg(), ext)
+
+    def _tip(self, m: int) -> Tip:
+        tip = self._tips.get(m)
+        if tip is None:
+            assert self._table is not None
+            tip = self._tips[m] = self._table.tip(m)
+        return tip
 
     def _closing_block(self, m: int, st: MotorState) -> float:
         """Highest q a closing finger can reach now (object squeeze or outer-link stop)."""
@@ -450,14 +484,19 @@ class Motion:
             return st.bp_mech + remaining * cpd * 93.75 / 125.0
         if self._table is not None:
             # The motor stalls when its link presses with the stall force on the fingertip.
-            tip = self._table.tip(m)
+            tip = self._tip(m)
             if tip.object_index < 0:
                 return math.inf
+            last = self._block_at.get(m)
+            if last is not None and last[0] == tip.extension_mm:
+                return last[1]
             p = self._table.params
             stall_n = p.full_scale_n * self.params.squeeze_stall_deg / self.params.squeeze_full_deg
             ext = tip.extension_mm - stall_n / p.stiffness_n_per_mm
             ext = min(self.links.max_extension_mm, max(self.links.min_extension_mm, ext))
-            return self.links.inner_deg(ext) * cpd
+            block = self.links.inner_deg(ext) * cpd
+            self._block_at[m] = (tip.extension_mm, block)
+            return block
         qc = self._contact_q(m, st)
         if qc is None:
             return math.inf
@@ -468,7 +507,7 @@ class Motion:
         if st.bp_mech is not None and st.q <= st.bp_mech:
             st.bp_mech = None  # opened back: the clutch has re-engaged
         if self._table is not None:
-            tip = self._table.tip(m)
+            tip = self._tip(m)
             st.contact_obj = tip.object_index
             st.strain_frac = min(1.0, tip.force_n / self._table.params.full_scale_n)
             if closing and st.bp_mech is None and st.strain_frac >= self.params.breakaway_frac:
@@ -489,8 +528,9 @@ class Motion:
             st.bp_mech = st.q
             st.bd, st.bp = True, st.q - st.zero
 
-    def _contact_q(self, m: int, st: MotorState) -> float | None:
-        """q where the finger's tip meets material (cached per world version and spread)."""
+    def _contact_q(self, m: int, st: MotorState, until_q: float = math.inf) -> float | None:
+        """q where the finger's tip meets material (cached per world version and spread);
+        None also when it meets nothing before ``until_q``."""
         if self.world is None:
             return None
         q_inner = self._inner_q(st)
@@ -505,7 +545,8 @@ class Motion:
                 self._spread_deg(), 9)
         key = (self.world.version, spread)
         c = st.contact
-        if c is not None and c.key == key and c.from_q <= q_inner + 1e-6:
+        if c is not None and c.key == key and c.from_q <= q_inner + 1e-6 and (
+                c.q_contact is not None or until_q <= c.to_q):
             st.contact_obj = c.obj
             return c.q_contact
         start = q_inner
@@ -514,10 +555,12 @@ class Motion:
         cpd = self.scale.finger_counts_per_deg
         top_deg = min(self.links.monotone_max_deg, self.spec.finger_max_deg)
         start_deg = min(max(0.0, start / cpd), top_deg)
+        end_deg = min(top_deg, max(start_deg, until_q / cpd))
         hit = self.world.first_contact(m, key[1], self.links.extension_mm(start_deg),
-                                       self.links.extension_mm(top_deg))
+                                       self.links.extension_mm(end_deg))
         if hit is None:
-            st.contact = ContactCache(key, start, None, -1)
+            st.contact = ContactCache(key, start, None, -1,
+                                      math.inf if end_deg >= top_deg else until_q)
         else:
             ext = min(self.links.max_extension_mm, max(self.links.min_extension_mm,
                                                          hit.extension_mm))
