@@ -31,6 +31,7 @@ from graspd.fake.physics import (
 from graspd.fake.world import Contact, HandGeometry, PalmPose, World, WorldObject
 
 FINGERS = (1, 2, 3)
+MIN_STEP_S = 1e-9  # shorter stretches are not integrated (see PhysicalWorld.advance)
 
 
 class PhysicalWorld(World):
@@ -91,8 +92,15 @@ class PhysicalWorld(World):
     def advance(self, dt_s: float, spread_deg: float, extensions_mm: Mapping[int, float]
                 ) -> None:
         """Integrate ``dt_s``: the fingers' links pull toward ``extensions_mm`` (commanded
-        contact extensions) on their closing lines at ``spread_deg``; objects respond."""
+        contact extensions) on their closing lines at ``spread_deg``; objects respond.
+
+        A stretch shorter than ``MIN_STEP_S`` (a float leftover of the hand's clock) only
+        passes time: an engine step that short resolves contacts with impulses that, divided
+        by it, read as forces of 1e11 N, which the lift check would believe."""
         with self._lock:
+            if dt_s < MIN_STEP_S:
+                self._phys.time_s += dt_s
+                return
             self._spread_deg = spread_deg
             lines = self._finger_lines(spread_deg)
             reach = [self._reachable(o) for o in self._objects]

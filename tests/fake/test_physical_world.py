@@ -94,3 +94,18 @@ def test_objects_replaced_while_the_hand_is_up_are_met_where_they_now_are() -> N
     assert sim.stop_reason(3) == "strain" and world.tip(3).object_index == 0
     x, y = world.com_mm(0)
     assert x > 10.0 + 20.0 and y == pytest.approx(0.0, abs=0.5)
+
+
+def test_a_float_leftover_of_time_reads_no_absurd_force() -> None:
+    """The hand's clock can leave a stretch of ~1e-14 s; integrating it would resolve the
+    contacts with impulses that, divided by it, read as 1e11 N (and fool the lift check)."""
+    params = PhysicsParams()
+    sim, clock, world = closed_on_box(params)
+    sim.snapshot()  # integrate the settling time first
+    before = {m: world.tip(m).force_n for m in (1, 2, 3)}
+    clock.advance(2.5e-14)
+    sim.snapshot()
+    world.advance(2.5e-14, 0.0, {m: world.tip(m).extension_mm for m in (1, 2, 3)})
+    for m in (1, 2, 3):
+        assert world.tip(m).force_n == pytest.approx(before[m], rel=1e-6, abs=1e-6)
+        assert world.tip(m).force_n < params.full_scale_n
