@@ -68,6 +68,10 @@ class PhysicsParams:
     mu_objects: float = 0.4  # object on object
     stiffness_n_per_mm: float = 5.0  # finger link: force per mm of tip lag behind the motor
     full_scale_n: float = 20.0  # link force at the strain gauge's full scale
+    # The engine's segments follow each outline within this (mass, centre and the kinematic
+    # world's contacts use the exact rings): a traced outline has a vertex every ~0.4 mm, and
+    # every segment costs the engine a shape and the fingertips' contact tests.
+    outline_tol_mm: float = 0.01
     tip_mass_kg: float = 0.2  # moving mass of a fingertip along its line
     step_s: float = 0.004  # engine time step
     iterations: int = 20  # solver iterations per step
@@ -167,13 +171,51 @@ def friction_radius_mm(rings: Sequence[Array], centroid: Array, cell_mm: float =
 _FRICTION_RADIUS: dict[bytes, float] = {}
 
 
+def _shape_key(local: Sequence[Array]) -> bytes:
+    """An object's rings (about its centre, to 1e-6 mm) as a dictionary key."""
+    return b"|".join(np.round(r, 6).tobytes() for r in local)
+
+
 def _friction_radius_cached(local: Sequence[Array]) -> float:
     """:func:`friction_radius_mm` about the origin, remembered per shape (trials place the
     same objects again and again; the grid integral is the costly part of adding one)."""
-    key = b"|".join(np.round(r, 6).tobytes() for r in local)
+    key = _shape_key(local)
     if key not in _FRICTION_RADIUS:
         _FRICTION_RADIUS[key] = friction_radius_mm(local, np.zeros(2))
     return _FRICTION_RADIUS[key]
+
+
+def simplified_ring(ring: Array, tol_mm: float) -> Array:
+    """The closed ring with the vertices (Douglas-Peucker) that keep every dropped one within
+    ``tol_mm`` of the new outline; the kept ones are the ring's own, in order."""
+    n = len(ring)
+    if n <= 4 or tol_mm <= 0.0:
+        return ring
+    keep = np.zeros(n, dtype=bool)
+    far = int(np.argmax(np.hypot(*(ring - ring[0]).T)))
+    keep[0] = keep[far] = True
+    spans = [(0, far), (far, n)]  # index n is vertex 0 again
+    while spans:
+        i, j = spans.pop()
+        if j - i < 2:
+            continue
+        d = point_segment_distance(ring[i + 1:j], ring[i], ring[j % n])
+        k = int(np.argmax(d))
+        if d[k] > tol_mm:
+            keep[i + 1 + k] = True
+            spans += [(i, i + 1 + k), (i + 1 + k, j)]
+    return ring[keep]
+
+
+_ENGINE_RINGS: dict[tuple[bytes, float], tuple[Array, ...]] = {}
+
+
+def _engine_rings(local: Sequence[Array], tol_mm: float) -> tuple[Array, ...]:
+    """:func:`simplified_ring` of each ring, remembered per shape (as the friction radius)."""
+    key = (_shape_key(local), tol_mm)
+    if key not in _ENGINE_RINGS:
+        _ENGINE_RINGS[key] = tuple(simplified_ring(r, tol_mm) for r in local)
+    return _ENGINE_RINGS[key]
 
 
 def lift_check(contacts: Sequence[ContactForce], com_mm: Sequence[float], weight_n: float,
@@ -333,7 +375,7 @@ class PhysicsWorld:
         index = len(self._objects)
         shapes = []
         flt, friction = _filter(True, False), self._object_friction
-        for ring in local:
+        for ring in _engine_rings(local, p.outline_tol_mm):
             for a, b in zip(ring.tolist(), np.roll(ring, -1, axis=0).tolist(), strict=True):
                 s = pymunk.Segment(body, a, b, _SEGMENT_RADIUS_MM)
                 s.friction = friction

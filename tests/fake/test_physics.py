@@ -16,8 +16,10 @@ from graspd.fake.physics import (
     friction_radius_mm,
     lift_check,
     polygon_mass_properties,
+    simplified_ring,
 )
 from graspd.planner.forceclosure import is_force_closure
+from graspd.planner.geometry import point_segment_distance
 
 MU = 0.5  # finger-object friction of these tests (beta = 26.57 deg)
 
@@ -201,3 +203,23 @@ def test_lift_check_two_contacts_leave_the_tilt_to_the_pads() -> None:
     assert not v.holds and "off the line" in v.reason
     assert not lift_check(cs, (9.0, 0.0), 8.0, 0.5).holds  # 7.6 N needed at one contact
     assert not lift_check([], (0.0, 0.0), 1.0, 0.5).holds
+
+
+def test_a_densely_traced_square_keeps_its_four_corners() -> None:
+    t = np.linspace(0.0, 1.0, 50, endpoint=False)[:, None]
+    corners = np.array([[0.0, 0.0], [40.0, 0.0], [40.0, 30.0], [0.0, 30.0]])
+    ring = np.concatenate([a + t * (b - a) for a, b in zip(corners, np.roll(corners, -1, 0),
+                                                             strict=True)])
+    np.testing.assert_array_equal(simplified_ring(ring, 0.01), corners)
+
+
+def test_a_simplified_circle_stays_within_the_tolerance_of_every_traced_vertex() -> None:
+    a = np.linspace(0.0, 2 * np.pi, 1000, endpoint=False)
+    ring = 50.0 * np.stack([np.cos(a), np.sin(a)], axis=1)
+    out = simplified_ring(ring, 0.01)
+    assert 40 < len(out) < 300  # a chord of 50 mm radius within 0.01 mm spans ~2 mm
+    kept = [int(np.flatnonzero((ring == p).all(axis=1))[0]) for p in out]
+    assert kept == sorted(kept)  # the ring's own vertices, in order
+    segs = np.stack([out, np.roll(out, -1, 0)], axis=1)  # (M, 2 ends, 2)
+    d = point_segment_distance(ring[:, None, :], segs[None, :, 0], segs[None, :, 1]).min(axis=1)
+    assert d.max() <= 0.01 + 1e-12
