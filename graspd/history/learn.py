@@ -118,8 +118,9 @@ def rank1_success(rows: Sequence[Row], fold_models: Mapping[str, LearnedModel]
     groups: dict[tuple[str, str], dict[tuple[Any, ...], list[Row]]] = defaultdict(
         lambda: defaultdict(list))
     for r in rows:
-        groups[(noise_label(r), str(r["object"]))][(r["kind"], r["source_index"], r["thumb"])
-                                                   ].append(r)
+        # A configuration is its grasp and its rank: one pair can give two (another spread).
+        groups[(noise_label(r), str(r["object"]))][
+            (r["kind"], r["source_index"], r["thumb"], r.get("rank"))].append(r)
     table: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
     for (noise, o), configs in groups.items():
         cands = list(configs.values())

@@ -7,7 +7,7 @@ import pytest
 from helpers.learn_helpers import config, synthetic_log
 
 from graspd.errors import ConfigError, InputError
-from graspd.history.learn import evaluate, fit_logistic, log_loss
+from graspd.history.learn import evaluate, fit_logistic, log_loss, rank1_success
 from graspd.plan import Configuration
 from graspd.planner.learned import FEATURES, LearnedModel, apply_policy
 
@@ -69,3 +69,13 @@ def test_leave_objects_out_learns_what_q_misses() -> None:
 def test_one_object_cannot_be_cross_validated() -> None:
     with pytest.raises(InputError, match="at least 2"):
         evaluate(synthetic_log(n_objects=1))
+
+
+def test_two_configurations_of_one_grasp_are_judged_apart() -> None:
+    # One pair gives ranks 1 and 2 (another spread): rank 1 (the better Q) always holds, rank 2
+    # never; ranked by Q the policy must pick rank 1's rate, not the pair's mixed one.
+    rows = [r for r in synthetic_log(n_objects=2) if r["source_index"] < 2]
+    for r in rows:
+        r["rank"], r["source_index"] = int(r["source_index"]) + 1, 0
+        r["verdict"] = "held" if r["rank"] == 1 else "failed"
+    assert rank1_success(rows, {})["3 mm / 3 deg"]["q"] == 1.0
