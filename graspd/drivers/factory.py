@@ -20,7 +20,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import can
-import numpy as np
 
 from graspd.calibration import Calibration
 from graspd.config import ArmConfig, Config, HandConfig
@@ -35,7 +34,7 @@ from graspd.drivers.camera import (
     Grabber,
     ReplayGrabber,
 )
-from graspd.fake.arm import FakeArm, PoseError
+from graspd.fake.arm import FakeArm, PoseError, seeded_error
 from graspd.fake.bh262 import Fake262, Fake262Options
 from graspd.fake.bh280 import VirtualFake
 from graspd.fake.clock import ScaledClock
@@ -177,12 +176,8 @@ def fake_facts(world: World | None, arm: Arm) -> FakeFacts:
 
 def arm_error(cfg: ArmConfig) -> PoseError:
     """The fake arm's positioning error: the fixed part plus one seeded random draw."""
-    rng = np.random.default_rng(cfg.error_seed)
-    dx, dy = (rng.normal(0.0, cfg.error_sigma_mm, 2) if cfg.error_sigma_mm > 0
-              else np.zeros(2))
-    dt = float(rng.normal(0.0, cfg.error_sigma_deg)) if cfg.error_sigma_deg > 0 else 0.0
-    fixed = [*cfg.error_mm, 0.0, 0.0][:2]
-    return PoseError(fixed[0] + float(dx), fixed[1] + float(dy), cfg.error_deg + dt)
+    return seeded_error(cfg.error_seed, cfg.error_sigma_mm, cfg.error_sigma_deg, cfg.error_mm,
+                        cfg.error_deg)
 
 
 def make_frames(cfg: Config, cal: Calibration, world: World | None,

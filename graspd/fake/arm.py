@@ -5,7 +5,10 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+
+import numpy as np
 
 from graspd.fake.world import World
 from graspd.protocol.arm import Arm, ArmError, ArmTimeoutError, Pose, angle_diff_deg
@@ -22,6 +25,17 @@ class PoseError:
     def to_json(self) -> dict[str, float]:
         return {"x_mm": round(self.x_mm, 4), "y_mm": round(self.y_mm, 4),
                 "theta_deg": round(self.theta_deg, 4)}
+
+
+def seeded_error(seed: int | Sequence[int], sigma_mm: float, sigma_deg: float,
+                 fixed_mm: Sequence[float] = (0.0, 0.0), fixed_deg: float = 0.0) -> PoseError:
+    """A positioning error: ``fixed_mm`` / ``fixed_deg`` plus one draw seeded by ``seed`` of
+    x, y (sd ``sigma_mm``) and then the angle (sd ``sigma_deg``); a zero sd draws nothing."""
+    rng = np.random.default_rng(seed)
+    dx, dy = (float(v) for v in (rng.normal(0.0, sigma_mm, 2) if sigma_mm > 0 else (0.0, 0.0)))
+    dt = float(rng.normal(0.0, sigma_deg)) if sigma_deg > 0 else 0.0
+    fx, fy = [*fixed_mm, 0.0, 0.0][:2]
+    return PoseError(fx + dx, fy + dy, fixed_deg + dt)
 
 
 class FakeArm(Arm):

@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from graspd.calibration import Calibration
 from graspd.config import SceneConfig
+from graspd.fake.arm import seeded_error
 from graspd.fake.physical_world import PhysicalWorld
 from graspd.fake.physics import PhysicsParams
 from graspd.fake.world import World, WorldObject
@@ -99,15 +100,10 @@ def snapshot(world: World) -> PolygonSet:
 def calibration_error(scene: SceneConfig) -> tuple[float, float, float]:
     """The injected calibration error (dx mm, dy mm, rotation deg): fixed part plus one
     draw seeded by ``scene.seed``."""
-    rng = np.random.default_rng([scene.seed, 1])
-    dx, dy = ([*scene.calibration_error_mm, 0.0, 0.0])[:2]
-    dt = scene.calibration_error_deg
-    if scene.calibration_error_sigma_mm > 0:
-        ex, ey = rng.normal(0.0, scene.calibration_error_sigma_mm, 2)
-        dx, dy = dx + float(ex), dy + float(ey)
-    if scene.calibration_error_sigma_deg > 0:
-        dt += float(rng.normal(0.0, scene.calibration_error_sigma_deg))
-    return float(dx), float(dy), float(dt)
+    e = seeded_error([scene.seed, 1], scene.calibration_error_sigma_mm,
+                     scene.calibration_error_sigma_deg, scene.calibration_error_mm,
+                     scene.calibration_error_deg)
+    return e.x_mm, e.y_mm, e.theta_deg
 
 
 def true_calibration(scene: SceneConfig, cal: Calibration) -> Calibration:

@@ -19,14 +19,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
 from graspd.calibration import Calibration
 from graspd.config import Config
 from graspd.config.loader import config_from_mapping
 from graspd.daemon.executor import Executor, Target
 from graspd.drivers.factory import can_hand, make_sim
-from graspd.fake.arm import FakeArm, PoseError
+from graspd.fake.arm import FakeArm, seeded_error
 from graspd.fake.can_loopback import LoopbackFake
 from graspd.fake.physical_world import PhysicalWorld
 from graspd.fake.scene import build_world, scene_grabber
@@ -98,13 +96,6 @@ def seed_plans(cfg: Config, plans: Mapping[str, tuple[Plan, list[Configuration]]
         _PLANS[(sample, id(cfg))] = plan
 
 
-def draw_error(spec: TrialSpec) -> PoseError:
-    rng = np.random.default_rng(spec.seed)
-    dx, dy = rng.normal(0.0, spec.pose_mm, 2) if spec.pose_mm > 0 else (0.0, 0.0)
-    dt = rng.normal(0.0, spec.angle_deg) if spec.angle_deg > 0 else 0.0
-    return PoseError(float(dx), float(dy), float(dt))
-
-
 def run_trial(cfg: Config, spec: TrialSpec) -> Row | None:
     """Execute ``spec``; its log row, or None when the sample has no configuration of that
     rank."""
@@ -124,7 +115,7 @@ async def _execute(cfg: Config, plan: Plan, c: Configuration, spec: TrialSpec) -
     fake = LoopbackFake(sim)
     hand = can_hand(cfg.hand, fake.open_bus)
     hand.add_exit_hook(fake.close)
-    error = draw_error(spec)
+    error = seeded_error(spec.seed, spec.pose_mm, spec.angle_deg)
     arm = FakeArm(world, cfg.arm.speed_mm_s, cfg.arm.turn_speed_deg_s, cfg.arm.tick_s, error)
     at_lift: list[dict[str, Any]] = []
 
