@@ -158,29 +158,23 @@ class CanHand(Hand):
 
     async def _set(self, pucks: Iterable[int] | None, name: str, value: int,
                    table: codec.PropertyTable | None = None) -> None:
-        """SET a property on each puck in ``pucks`` (None: one frame to the hand group)."""
+        """SET a property on each puck in ``pucks`` (None: one frame to the hand group), in
+        one bus-thread job: the frames leave back to back, so fingers sent CMD start together
+        (no thread round trip between them)."""
         table = table or self._table()
         pid, wide = table.id_of(name), table.is_wide(name)
-        targets = [self.link.to_hand()] if pucks is None else [self.link.to_puck(p) for p in pucks]
-        for target in targets:
-            await self._run(self.link.set, target, pid, value, wide)
-        if table.canonical(name) == "HOLD":
-            for p in codec.HAND_PUCKS if pucks is None else pucks:
-                self._hold[p] = value
-
-    async def _set_together(self, pucks: Iterable[int], name: str, value: int) -> None:
-        """SET one property on several pucks in one bus-thread job: the frames leave
-        back to back, so the fingers start together (no thread round trip between them)."""
-        table = self._table()
-        pid, wide = table.id_of(name), table.is_wide(name)
         link = self.link
-        targets = [link.to_puck(p) for p in pucks]
+        pucks = None if pucks is None else list(pucks)
+        targets = [link.to_hand()] if pucks is None else [link.to_puck(p) for p in pucks]
 
         def send_all() -> None:
             for target in targets:
                 link.set(target, pid, value, wide)
 
         await self._run(send_all)
+        if table.canonical(name) == "HOLD":
+            for p in codec.HAND_PUCKS if pucks is None else pucks:
+                self._hold[p] = value
 
     async def _group_get(self, name: str, pucks: Iterable[int] = codec.HAND_PUCKS
                          ) -> dict[int, int]:
@@ -453,7 +447,7 @@ class CanHand(Hand):
                     await self._set((puck,), "TSTOP", params.tstop_ms)
                     await self._set((puck,), "MV", velocity)
                     await self._set((puck,), "MCV", velocity)
-                await self._set_together(pucks, "CMD", codec.Cmd.C)
+                await self._set(pucks, "CMD", codec.Cmd.C)
                 await self._wait_done(pucks, deadline, "close until contact", classify)
         finally:
             with contextlib.suppress(HandError):
