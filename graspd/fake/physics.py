@@ -353,6 +353,8 @@ class PhysicsWorld:
         self._shape_object: dict[pymunk.Shape, int] = {}
         self._fingers: dict[int, _Finger] = {}
         self.time_s = 0.0
+        self._last_h = 0.0  # the engine's last step (s)
+        self._impulses: dict[tuple[pymunk.Shape, ...], tuple[float, float]] = {}  # its sums
         self._fingers_down = True
         far = FingerLine((0.0, 0.0), (1.0, 0.0))
         for f in fingers:
@@ -580,7 +582,8 @@ class PhysicsWorld:
 
     def _touch_circles(self) -> list[tuple[float, float, float]]:
         """Per object: centre and the squared distance within which a fingertip centre can
-        touch it (farthest boundary point + disc and segment radii, and a 1 mm margin)."""
+        touch it (farthest boundary point + the contact distance ``radius_mm``, and a 1 mm
+        margin)."""
         out = []
         for o in self._objects:
             x, y = o.body.position
@@ -610,17 +613,19 @@ class PhysicsWorld:
                 f.base.velocity = (0.0, 0.0)
                 f.base.angular_velocity = 0.0
                 f.base_moving = False
+        before_h = h if n > 1 else self._last_h  # the step before the last one
         for i in range(1, n + 1):
             for f in turning:
                 self._move_base(f, _lerp_line(f.line, f.target, i / n), h)
             self.space.step(h)
             self.time_s += h
+        self._last_h = h
         # (The motors' velocities stay set: only a step reads them, and each sets them first.)
         for f in self._fingers.values():
             f.line = f.target
             f.tip = None
             f.disc_at_rest = False
-        self._collect(h)
+        self._collect(h, h / before_h if before_h > 0.0 else 0.0)
 
     def _move_base(self, f: _Finger, line: FingerLine, h: float) -> None:
         b = f.base
@@ -638,12 +643,17 @@ class PhysicsWorld:
             (bx, by), angle = f.base.position, f.base.angle
         return (x - bx) * math.cos(angle) + (y - by) * math.sin(angle) - self.radius_mm
 
-    def _collect(self, h: float) -> None:
+    def _collect(self, h: float, dt_coef: float) -> None:
         """Read each fingertip's contacts (points, normals, forces) from the last step.
 
-        Plain float arithmetic (the vectors are 2-D); a fingertip farther from every object
-        than the two can reach has no arbiters to visit."""
+        Chipmunk warm-starts a contact with its last impulse scaled by ``dt_coef`` = this
+        step over the one before, but keeps the unscaled sum, so after a change of step the
+        sum is off by (1 - dt_coef) x the last one (2x the force after a 4 ms step and a 2 ms
+        one): that is taken off. Plain float arithmetic (the vectors are 2-D); a fingertip
+        farther from every object than the two can reach has no arbiters to visit."""
         centres = self._touch_circles()
+        last, self._impulses = self._impulses, {}
+        carry = 1.0 - dt_coef
         for k, f in self._fingers.items():
             cx, cy = f.disc.position
             f.contacts = []
@@ -663,6 +673,10 @@ class PhysicsWorld:
                 near_a = math.sqrt((ax - cx) ** 2 + (ay - cy) ** 2) < math.sqrt(
                     (bx - cx) ** 2 + (by - cy) ** 2)
                 jx, jy = arb.total_impulse
+                key = tuple(arb.shapes)
+                self._impulses[key] = (jx, jy)
+                if carry != 0.0 and key in last:
+                    jx, jy = jx - carry * last[key][0], jy - carry * last[key][1]
                 found.setdefault(index, []).append(
                     (ax if near_a else bx, ay if near_a else by,
                      jx / h / MN_PER_N, jy / h / MN_PER_N))

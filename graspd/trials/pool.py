@@ -105,8 +105,9 @@ def run_trials(cfg: Config, specs: Sequence[TrialSpec], jobs: int = 2,
     else:
         # A single-threaded parent forks its workers: they start at once, with its imports,
         # plans and caches (forkserver workers import and warm up for a second first). With
-        # other threads running (a test session, a host program) a fork could copy a lock
-        # that one of them holds: forkserver then.
+        # other Python threads running (a test session, a host program) a fork could copy a
+        # lock that one of them holds: forkserver then. (Native pools, OpenBLAS's and
+        # OpenCV's, survive a fork: the child's first use starts its own.)
         ctx = multiprocessing.get_context("fork" if threading.active_count() == 1
                                           else "forkserver")
         plans = {s: plan_for(cfg, s) for s in dict.fromkeys(spec.sample for spec in specs)}

@@ -96,16 +96,36 @@ def test_objects_replaced_while_the_hand_is_up_are_met_where_they_now_are() -> N
     assert x > 10.0 + 20.0 and y == pytest.approx(0.0, abs=0.5)
 
 
-def test_a_float_leftover_of_time_reads_no_absurd_force() -> None:
-    """The hand's clock can leave a stretch of ~1e-14 s; integrating it would resolve the
-    contacts with impulses that, divided by it, read as 1e11 N (and fool the lift check)."""
-    params = PhysicsParams()
-    sim, clock, world = closed_on_box(params)
-    sim.snapshot()  # integrate the settling time first
-    before = {m: world.tip(m).force_n for m in (1, 2, 3)}
-    clock.advance(2.5e-14)
+def _squeeze(world: PhysicalWorld, steps_s: tuple[float, ...]) -> list[tuple[float, ...]]:
+    """Advance the squeezed box by each step in turn (commands unchanged); the contact normal
+    forces after each."""
+    ext = dict(world._commands)  # as commanded: the link keeps pulling as it does
+    out = []
+    for i, dt in enumerate(steps_s):  # a nm more or less each time, so the engine does step
+        nudge_mm = 1e-6 if i % 2 else -1e-6
+        world.advance(dt, 0.0, {m: e + nudge_mm for m, e in ext.items()})
+        out.append(tuple(c.normal_n for c in sorted(world.contacts(), key=lambda c: c.finger)))
+    return out
+
+
+def test_contact_forces_survive_a_change_of_step() -> None:
+    """The engine warm-starts a step with the last one's impulses scaled by the ratio of the
+    steps but keeps the unscaled sums: read as force, the sum after a 4 ms and a 2 ms step was
+    twice the link force (half after 2 ms and 4 ms). Resting on the box, contact force is the
+    link force."""
+    sim, _, world = closed_on_box(PhysicsParams())
     sim.snapshot()
-    world.advance(2.5e-14, 0.0, {m: world.tip(m).extension_mm for m in (1, 2, 3)})
-    for m in (1, 2, 3):
-        assert world.tip(m).force_n == pytest.approx(before[m], rel=1e-6, abs=1e-6)
-        assert world.tip(m).force_n < params.full_scale_n
+    link = [world.tip(m).force_n for m in (1, 2, 3)]
+    for forces in _squeeze(world, (0.004, 0.004, 0.002, 0.002, 0.004, 0.004)):
+        assert forces == pytest.approx(link, rel=0.1)
+
+
+def test_a_float_leftover_of_time_waits_for_the_next_step() -> None:
+    """The hand's clock can leave a stretch of ~1e-14 s. Integrated alone, its impulses read as
+    1e5-1e12 N, and the next 4 ms step, warm-started with them scaled by 4e5, blew the
+    fingers off the box; it is now added to the next stretch."""
+    sim, _, world = closed_on_box(PhysicsParams())
+    sim.snapshot()
+    link = [world.tip(m).force_n for m in (1, 2, 3)]
+    for forces in _squeeze(world, (0.004, 2.5e-14, 0.004, 1e-8, 0.004, 1e-5, 0.002, 0.002)):
+        assert forces == pytest.approx(link, rel=0.1)
