@@ -1,10 +1,11 @@
 """One connection to the daemon, shared by every browser of ``graspd view`` and by ``metrics``.
 
 The view and the exporter are ordinary clients of the control socket: the daemon keeps no HTTP
-and its own hardened unit. ``DaemonLink`` connects (and reconnects, with a back-off, after the
-daemon restarts), subscribes to the topics the daemon offers, keeps the latest ``status``, and
-fans every notification out to bounded listener queues: a listener that does not keep up loses
-its oldest events (counted), never the daemon's connection.
+and its own hardened unit. ``DaemonLink``, a :class:`~graspd.rpc.link.ReconnectingLink`,
+connects (and reconnects, with a back-off, after the daemon restarts), subscribes to the topics
+the daemon offers, keeps the latest ``status``, and fans every notification out to bounded
+listener queues: a listener that does not keep up loses its oldest events (counted), never the
+daemon's connection.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from typing import Any
 from graspd import logs
 from graspd.rpc.client import DaemonUnavailable, RemoteError, RpcClient
 from graspd.rpc.jsonrpc import Code
+from graspd.rpc.link import ReconnectingLink
 
 log = logs.get("view.link")
 
@@ -54,28 +56,24 @@ class Listener:
         return self.events.popleft()
 
 
-class DaemonLink:
+class DaemonLink(ReconnectingLink):
     """The daemon's socket as seen by the view: calls, the latest status, fanned-out events."""
 
     def __init__(self, socket: str | Path, topics: Iterable[str] = WANTED_TOPICS,
                  listener_queue_max: int = 256, call_timeout_s: float = 30.0) -> None:
-        self.socket = Path(socket)
+        super().__init__(Path(socket))
         self.topics = tuple(topics)
         self.listener_queue_max = listener_queue_max
         self.call_timeout_s = call_timeout_s
-        self.client: RpcClient | None = None
         self.hello: dict[str, Any] = {}
         self.subscribed: list[str] = []
         self.status: dict[str, Any] | None = None
-        self.error: str | None = "not connected yet"
-        self.connects = 0
         self.listeners: set[Listener] = set()
-        self.connected = asyncio.Event()
         self._task: asyncio.Task[None] | None = None
         self._demands: set[asyncio.Task[None]] = set()
 
     def start(self) -> None:
-        self._task = asyncio.create_task(self._run(), name="daemon-link")
+        self._task = asyncio.create_task(self.run(), name="daemon-link")
 
     async def close(self) -> None:
         if self._task is not None:
@@ -119,39 +117,19 @@ class DaemonLink:
     async def call(self, method: str, params: dict[str, Any] | None = None,
                    timeout_s: float | None = None) -> Any:
         """One request to the daemon; DaemonUnavailable while it is away, else RemoteError."""
-        client = self.client
-        if client is None or client.closed:
-            raise DaemonUnavailable(f"graspd is not reachable: {self.error}")
-        return await client.call(method, params, timeout_s=timeout_s or self.call_timeout_s)
+        return await super().call(method, params, timeout_s or self.call_timeout_s)
 
-    async def _run(self) -> None:
-        delay = 0.1
-        while True:
-            try:
-                client = await RpcClient.connect(self.socket, timeout_s=5.0)
-            except DaemonUnavailable as err:
-                self._down(str(err))
-                await asyncio.sleep(delay)
-                delay = min(RECONNECT_MAX_S, delay * 2)
-                continue
-            delay = 0.1
-            try:
-                await self._serve(client)
-            except (DaemonUnavailable, RemoteError, TimeoutError) as err:
-                self._down(str(err))
-            finally:
-                self.client = None
-                self.connected.clear()
-                await client.close()
+    def _retry_s(self, failures: int) -> float:
+        """At once after a loss; then 0.1 s, doubling to RECONNECT_MAX_S."""
+        return min(RECONNECT_MAX_S, 0.1 * 2.0 ** min(failures - 1, 10)) if failures else 0.0
 
-    def _down(self, why: str) -> None:
-        if why != self.error:
+    def _went_down(self, why: str, changed: bool) -> None:
+        if changed:
             log.warning("daemon_unavailable", socket=str(self.socket), error=why)
-            self.error = why
             self.publish("link", {"connected": False, "error": why})
 
-    async def _serve(self, client: RpcClient) -> None:
-        self.client = client
+    async def _serve(self, client: RpcClient) -> str:
+        self.client = client  # already now: a first listener meanwhile subscribes its topics
         self.hello = client.hello
         offered = client.hello.get("topics") or []
         self.subscribed = [t for t in self.topics if t in offered]
@@ -159,9 +137,7 @@ class DaemonLink:
         if now:
             await client.call("subscribe", {"topics": now})
         self.status = await client.call("status")
-        self.error = None
-        self.connects += 1
-        self.connected.set()
+        self._up(client)
         log.info("daemon_connected", socket=str(self.socket), topics=self.subscribed)
         self.publish("link", {"connected": True, "error": None, "hello": self.hello})
         self.publish("status", self.status)
