@@ -20,7 +20,6 @@ from typing import Any
 
 from graspd import logs
 from graspd.rpc.client import DaemonUnavailable, RemoteError, RpcClient
-from graspd.rpc.jsonrpc import Code
 from graspd.rpc.link import ReconnectingLink
 
 log = logs.get("view.link")
@@ -152,8 +151,3 @@ class DaemonLink(ReconnectingLink):
                                "reason": params.get("reason")}
             self.publish(method, params)
 
-
-def is_unavailable(err: BaseException) -> bool:
-    """A failure of the link (not a refusal by the daemon)."""
-    return isinstance(err, DaemonUnavailable) or (
-        isinstance(err, RemoteError) and err.code == Code.TIMEOUT)
