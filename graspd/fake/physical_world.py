@@ -31,7 +31,6 @@ from graspd.fake.physics import (
 from graspd.fake.world import Contact, HandGeometry, PalmPose, World, WorldObject
 
 FINGERS = (1, 2, 3)
-MIN_STEP_S = 2.5e-4  # shorter stretches wait for the next (see PhysicalWorld.advance)
 
 
 class PhysicalWorld(World):
@@ -50,7 +49,6 @@ class PhysicalWorld(World):
         self._rings_at = -1  # world version the cached object rings are from
         self._spread_deg = 0.0
         self._unplaced = False  # the engine's fingertips lag behind the palm (out of reach)
-        self._owed_s = 0.0  # time not integrated yet (a stretch shorter than MIN_STEP_S)
         self._lines_key: tuple[PalmPose, float] | None = None
         self._lines_cached: dict[int, FingerLine] = {}
         self.last_lift: dict[int, LiftVerdict] = {}
@@ -93,19 +91,9 @@ class PhysicalWorld(World):
     def advance(self, dt_s: float, spread_deg: float, extensions_mm: Mapping[int, float]
                 ) -> None:
         """Integrate ``dt_s``: the fingers' links pull toward ``extensions_mm`` (commanded
-        contact extensions) on their closing lines at ``spread_deg``; objects respond.
-
-        A stretch shorter than ``MIN_STEP_S`` (e.g. a float leftover of the hand's clock) is
-        added to the next one instead: the engine warm-starts each step with the last one's
-        contact impulses scaled by the ratio of the steps, so a 1e-8 s step followed by a
-        4 ms one blows the fingers off the object (and that short step's own impulses, read
-        as forces, are 1e5-1e12 N)."""
+        contact extensions) on their closing lines at ``spread_deg``; objects respond (the
+        engine steps at one fixed length: :attr:`PhysicsParams.engine_step_s`)."""
         with self._lock:
-            dt_s += self._owed_s
-            if dt_s < MIN_STEP_S:
-                self._owed_s = dt_s
-                return
-            self._owed_s = 0.0
             self._spread_deg = spread_deg
             lines = self._finger_lines(spread_deg)
             reach = [self._reachable(o) for o in self._objects]

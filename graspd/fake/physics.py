@@ -73,7 +73,12 @@ class PhysicsParams:
     # every segment costs the engine a shape and the fingertips' contact tests.
     outline_tol_mm: float = 0.01
     tip_mass_kg: float = 0.2  # moving mass of a fingertip along its line
-    step_s: float = 0.004  # engine time step
+    step_s: float = 0.004  # the hand's longest step while a finger moves near objects
+    # The engine's one step length: Chipmunk warm-starts each step with the last one's
+    # impulses scaled by the ratio of the steps, but clamps (friction, the support joints'
+    # max force) act on the unscaled sums, so a change of step jerks a squeezed object (a 4 ms
+    # step after a 1 ms one threw the fingertips off a held box). Time short of a step is owed.
+    engine_step_s: float = 0.002
     iterations: int = 20  # solver iterations per step
     rest_speed_mm_s: float = 0.05  # slower than this an object counts as at rest
     patch_mm: float = 5.0  # fingertip pad: lever of the moment it resists about a grip line
@@ -325,7 +330,7 @@ class _Finger:
     line: FingerLine
     target: FingerLine
     command_mm: float  # the motor's commanded contact extension
-    command_from_mm: float  # ... at the start of the next step
+    integrated_mm: float  # ... as far as the engine has integrated it (the next step's start)
     contact_object: int = -1
     contacts: list[ContactForce] = field(default_factory=list)
     tip: Tip | None = None  # cached until the next step or placement
@@ -353,8 +358,7 @@ class PhysicsWorld:
         self._shape_object: dict[pymunk.Shape, int] = {}
         self._fingers: dict[int, _Finger] = {}
         self.time_s = 0.0
-        self._last_h = 0.0  # the engine's last step (s)
-        self._impulses: dict[tuple[pymunk.Shape, ...], tuple[float, float]] = {}  # its sums
+        self._owed_s = 0.0  # time not integrated yet: less than one engine step
         self._fingers_down = True
         far = FingerLine((0.0, 0.0), (1.0, 0.0))
         for f in fingers:
@@ -500,7 +504,7 @@ class PhysicsWorld:
         f = self._fingers[finger]
         f.line = f.target = line
         f.pending = line
-        f.command_mm = f.command_from_mm = extension_mm
+        f.command_mm = f.integrated_mm = extension_mm
         f.contact_object = -1
         f.contacts = []
         f.tip = None
@@ -524,11 +528,9 @@ class PhysicsWorld:
         # (The motor's position and velocity: the step sets them.)
 
     def command(self, finger: int, extension_mm: float, dt_s: float = 0.0) -> None:
-        """The motor drives the finger's link from where it was to ``extension_mm`` over the
-        next step (at an even speed)."""
-        f = self._fingers[finger]
-        f.command_from_mm = f.command_mm
-        f.command_mm = extension_mm
+        """The motor drives the finger's link from where the engine has it to
+        ``extension_mm`` over the next step (at an even speed)."""
+        self._fingers[finger].command_mm = extension_mm
 
     def tip(self, finger: int) -> Tip:
         """The fingertip after the last step (or placement)."""
@@ -593,39 +595,43 @@ class PhysicsWorld:
     # ---- time ----------------------------------------------------------------------------
 
     def step(self, dt_s: float) -> None:
-        """Advance by ``dt_s`` in steps of at most ``params.step_s``. The motors move their
-        link ends at an even speed from the last command to the new one; the finger bases
-        follow the palm and the spread from the last lines to the new ones."""
-        n = max(1, math.ceil(dt_s / self.params.step_s - 1e-9))
-        h = dt_s / n
+        """Advance by ``dt_s`` in whole steps of ``params.engine_step_s``, owing the rest to
+        the next call. The motors move their link ends at an even speed from the last
+        integrated command to the newest; the finger bases follow the palm and the spread
+        from the last integrated lines to the newest ones."""
+        h = self.params.engine_step_s
+        self._owed_s += dt_s
+        n = int(self._owed_s / h + 1e-9)
+        if n == 0:
+            return
+        span = n * h
+        self._owed_s = max(0.0, self._owed_s - span)
         r = self.radius_mm
         turning = []
         for f in self._fingers.values():
             self._flush(f)
-            a = _point(f.line, f.command_from_mm + r)
+            a = _point(f.line, f.integrated_mm + r)
             b = _point(f.target, f.command_mm + r)
             f.motor.position = a
-            f.motor.velocity = ((b[0] - a[0]) / dt_s, (b[1] - a[1]) / dt_s)
-            f.command_from_mm = f.command_mm
+            f.motor.velocity = ((b[0] - a[0]) / span, (b[1] - a[1]) / span)
+            f.integrated_mm = f.command_mm
             if f.target is not f.line and f.target != f.line:
                 turning.append(f)
             elif f.base_moving:
                 f.base.velocity = (0.0, 0.0)
                 f.base.angular_velocity = 0.0
                 f.base_moving = False
-        before_h = h if n > 1 else self._last_h  # the step before the last one
         for i in range(1, n + 1):
             for f in turning:
                 self._move_base(f, _lerp_line(f.line, f.target, i / n), h)
             self.space.step(h)
             self.time_s += h
-        self._last_h = h
         # (The motors' velocities stay set: only a step reads them, and each sets them first.)
         for f in self._fingers.values():
             f.line = f.target
             f.tip = None
             f.disc_at_rest = False
-        self._collect(h, h / before_h if before_h > 0.0 else 0.0)
+        self._collect(h)
 
     def _move_base(self, f: _Finger, line: FingerLine, h: float) -> None:
         b = f.base
@@ -643,17 +649,12 @@ class PhysicsWorld:
             (bx, by), angle = f.base.position, f.base.angle
         return (x - bx) * math.cos(angle) + (y - by) * math.sin(angle) - self.radius_mm
 
-    def _collect(self, h: float, dt_coef: float) -> None:
+    def _collect(self, h: float) -> None:
         """Read each fingertip's contacts (points, normals, forces) from the last step.
 
-        Chipmunk warm-starts a contact with its last impulse scaled by ``dt_coef`` = this
-        step over the one before, but keeps the unscaled sum, so after a change of step the
-        sum is off by (1 - dt_coef) x the last one (2x the force after a 4 ms step and a 2 ms
-        one): that is taken off. Plain float arithmetic (the vectors are 2-D); a fingertip
-        farther from every object than the two can reach has no arbiters to visit."""
+        Plain float arithmetic (the vectors are 2-D); a fingertip farther from every object
+        than the two can reach has no arbiters to visit."""
         centres = self._touch_circles()
-        last, self._impulses = self._impulses, {}
-        carry = 1.0 - dt_coef
         for k, f in self._fingers.items():
             cx, cy = f.disc.position
             f.contacts = []
@@ -673,10 +674,6 @@ class PhysicsWorld:
                 near_a = math.sqrt((ax - cx) ** 2 + (ay - cy) ** 2) < math.sqrt(
                     (bx - cx) ** 2 + (by - cy) ** 2)
                 jx, jy = arb.total_impulse
-                key = tuple(arb.shapes)
-                self._impulses[key] = (jx, jy)
-                if carry != 0.0 and key in last:
-                    jx, jy = jx - carry * last[key][0], jy - carry * last[key][1]
                 found.setdefault(index, []).append(
                     (ax if near_a else bx, ay if near_a else by,
                      jx / h / MN_PER_N, jy / h / MN_PER_N))

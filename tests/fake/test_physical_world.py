@@ -109,23 +109,40 @@ def _squeeze(world: PhysicalWorld, steps_s: tuple[float, ...]) -> list[tuple[flo
 
 
 def test_contact_forces_survive_a_change_of_step() -> None:
-    """The engine warm-starts a step with the last one's impulses scaled by the ratio of the
-    steps but keeps the unscaled sums: read as force, the sum after a 4 ms and a 2 ms step was
-    twice the link force (half after 2 ms and 4 ms). Resting on the box, contact force is the
-    link force."""
+    """Chipmunk warm-starts a step with the last one's impulses scaled by the ratio of the
+    steps but clamps the unscaled sums: with the hand's 1-4 ms steps fed to it as they came,
+    the force read after a 4 ms and a 2 ms step was twice the link force, and a 4 ms step
+    after a 1 ms one threw the fingertips off the box. Resting on the box, contact force is
+    the link force."""
     sim, _, world = closed_on_box(PhysicsParams())
     sim.snapshot()
     link = [world.tip(m).force_n for m in (1, 2, 3)]
-    for forces in _squeeze(world, (0.004, 0.004, 0.002, 0.002, 0.004, 0.004)):
+    for forces in _squeeze(world, (0.004, 0.004, 0.002, 0.002, 0.004, 0.001, 0.004, 0.001,
+                                   0.001, 0.004)):
         assert forces == pytest.approx(link, rel=0.1)
 
 
 def test_a_float_leftover_of_time_waits_for_the_next_step() -> None:
     """The hand's clock can leave a stretch of ~1e-14 s. Integrated alone, its impulses read as
     1e5-1e12 N, and the next 4 ms step, warm-started with them scaled by 4e5, blew the
-    fingers off the box; it is now added to the next stretch."""
+    fingers off the box; the engine owes it to the next stretch."""
     sim, _, world = closed_on_box(PhysicsParams())
     sim.snapshot()
     link = [world.tip(m).force_n for m in (1, 2, 3)]
     for forces in _squeeze(world, (0.004, 2.5e-14, 0.004, 1e-8, 0.004, 1e-5, 0.002, 0.002)):
         assert forces == pytest.approx(link, rel=0.1)
+
+
+def test_the_engine_steps_whole_steps_and_owes_the_rest() -> None:
+    params = PhysicsParams()
+    world = PhysicalWorld([sample_object("box")], PalmPose(0.0, 0.0, 0.0, 40.0), params=params)
+    phys = world._phys
+    h = params.engine_step_s
+    phys.step(0.4 * h)
+    assert phys.time_s == 0.0  # nothing integrated yet
+    phys.step(0.4 * h)
+    assert phys.time_s == 0.0
+    phys.step(0.4 * h)  # 1.2 steps owed: one is taken
+    assert phys.time_s == pytest.approx(h)
+    phys.step(2.9 * h)  # 0.2 + 2.9 = 3.1: three more
+    assert phys.time_s == pytest.approx(4 * h)
