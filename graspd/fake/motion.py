@@ -29,6 +29,9 @@ class SimParams:
     # engine's link force, whose dynamics are slow (link period 2 pi sqrt(m / k), 40 ms), so
     # 2 ms (a twentieth of it) keeps the verdicts; without physics strain follows position.
     press_step_s: float = 0.002
+    # Longest step while a finger closes or presses near objects that can move (a touch can
+    # come sooner than the sweep predicts, and what it pushes must be integrated).
+    near_step_s: float = 0.004
     squeeze_full_deg: float = 2.0  # inner-joint squeeze past contact for full-scale strain
     squeeze_stall_deg: float = 2.0  # squeeze at which the motor can push no further
     sg_rest_frac: float = 0.0  # SG at rest, fraction of full scale
@@ -236,13 +239,14 @@ class Motion:
                 return
             dt = fine
             horizon = min([self._time_to_event(m, st) for m, st in motors.items()])
-            if table is not None and horizon > table.params.step_s and any(
+            near = self.params.near_step_s
+            if table is not None and horizon > near and any(
                     motors[m].drive is not None and (motors[m].v > 0.0
                                                      or motors[m].strain_frac > 0.0)
                     for m in FINGER_MOTORS) and table.within_reach():
                 # A finger closes or presses near objects that move: a touch can come sooner
                 # than the sweep predicts, and what it pushes must be integrated.
-                horizon = table.params.step_s
+                horizon = near
             if horizon > fine:
                 dt = min(remaining, horizon, self.params.max_step_s)
                 dt = max(fine, fine * math.floor(dt / fine))
@@ -294,7 +298,7 @@ class Motion:
                     # with a finger closing near reachable objects, _advance caps it at that
                     # step. So the sweep looks 0.1 s of travel ahead (at least that step),
                     # not to the stop: fewer edges to test, and the answer lasts many steps.
-                    ahead_s = max(0.1, 1.01 * (self._table.params.step_s + fine))
+                    ahead_s = max(0.1, 1.01 * (self.params.near_step_s + fine))
                     until = st.q + speed * ahead_s + 1.0
                 qc = self._contact_q(m, st, until)
                 if qc is not None and st.q < qc:

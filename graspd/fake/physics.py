@@ -73,7 +73,6 @@ class PhysicsParams:
     # every segment costs the engine a shape and the fingertips' contact tests.
     outline_tol_mm: float = 0.01
     tip_mass_kg: float = 0.2  # moving mass of a fingertip along its line
-    step_s: float = 0.004  # the hand's longest step while a finger moves near objects
     # The engine's one step length: Chipmunk warm-starts each step with the last one's
     # impulses scaled by the ratio of the steps, but clamps (friction, the support joints'
     # max force) act on the unscaled sums, so a change of step jerks a squeezed object (a 4 ms

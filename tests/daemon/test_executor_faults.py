@@ -146,14 +146,20 @@ async def test_the_health_check_faults_a_hot_idle_hand() -> None:
                          "(hand.max_temp_c = 65 C)")
 
 
-async def test_property_reads_cannot_starve_the_health_check() -> None:
+async def _idle_executor(health_interval_s: float) -> tuple[FaultyHand, Executor]:
+    """A started executor (IDLE) over a hand that counts its temperature reads."""
     world = World([sample_object("box", *BOX_AT)])
     hand = FaultyHand(world, "", "hot")
     arm = FakeArm(world, speed_mm_s=5000.0, turn_speed_deg_s=5000.0, tick_s=0.002)
-    ex = Executor(hand, arm, ExecutorConfig(health_interval_s=1e-9),
+    ex = Executor(hand, arm, ExecutorConfig(health_interval_s=health_interval_s),
                   ArmConfig(home_mm=[0.0, 0.0, 250.0]),
                   HandConfig(model="bh8-262", init_deadline_s=1.0))
     assert await ex.start()
+    return hand, ex
+
+
+async def test_property_reads_cannot_starve_the_health_check() -> None:
+    hand, ex = await _idle_executor(health_interval_s=1e-9)
     before = hand.temperatures_read
     for _ in range(5):  # a 1 ns interval: every read finds the health check overdue
         await ex.get_property(Motor.F1, "P")
@@ -161,27 +167,14 @@ async def test_property_reads_cannot_starve_the_health_check() -> None:
 
 
 async def test_a_zero_health_interval_means_never_even_for_property_reads() -> None:
-    world = World([sample_object("box", *BOX_AT)])
-    hand = FaultyHand(world, "", "hot")
-    arm = FakeArm(world, speed_mm_s=5000.0, turn_speed_deg_s=5000.0, tick_s=0.002)
-    ex = Executor(hand, arm, ExecutorConfig(health_interval_s=0.0),
-                  ArmConfig(home_mm=[0.0, 0.0, 250.0]),
-                  HandConfig(model="bh8-262", init_deadline_s=1.0))
-    assert await ex.start()
+    hand, ex = await _idle_executor(health_interval_s=0.0)
     before = hand.temperatures_read
     await ex.get_property(Motor.F1, "P")
     assert hand.temperatures_read == before
 
 
-
 async def test_a_reading_that_runs_an_overdue_health_check_asks_the_temperature_once() -> None:
-    world = World([sample_object("box", *BOX_AT)])
-    hand = FaultyHand(world, "", "hot")
-    arm = FakeArm(world, speed_mm_s=5000.0, turn_speed_deg_s=5000.0, tick_s=0.002)
-    ex = Executor(hand, arm, ExecutorConfig(health_interval_s=1e-9),
-                  ArmConfig(home_mm=[0.0, 0.0, 250.0]),
-                  HandConfig(model="bh8-262", init_deadline_s=1.0))
-    assert await ex.start()
+    hand, ex = await _idle_executor(health_interval_s=1e-9)
     telemetry = HandTelemetry(ex, lambda r: None, lambda: 1, rate_hz=10.0,
                               strain_full_scale=255)
     before = hand.temperatures_read

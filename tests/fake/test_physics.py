@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from graspd.fake.motion import SimParams
 from graspd.fake.physics import (
     G_MM_S2,
     ContactForce,
@@ -43,7 +44,7 @@ def squeeze_and_lift(world: PhysicsWorld, lines: dict[int, FingerLine], force_n:
                      speed_mm_s: float = 20.0, settle_s: float = 0.5) -> tuple[bool, float]:
     """Close every finger from 10 mm outside its contact until its link presses with
     ``force_n`` (then the motor stops there), lift, let it settle; (held, object travel mm)."""
-    dt = world.params.step_s
+    dt = SimParams().near_step_s  # the hand's steps near objects
     command = {}
     for f, line in lines.items():
         world.place_finger(f, line, 130.0)
@@ -98,7 +99,7 @@ def test_one_early_finger_pushes_the_box_by_travel_minus_friction_over_stiffness
     world.add_object(rect(200, 80))
     line = FingerLine((-300.0, 0.0), (1.0, 0.0))  # contact at x = -300 + d, pushes to -x
     world.place_finger(1, line, 410.0)
-    dt, speed = params.step_s, 10.0
+    dt, speed = SimParams().near_step_s, 10.0
     d = 410.0
     for _ in range(int(2.0 / dt)):  # 20 mm of travel: touch at d = 400, then 10 mm of pushing
         d -= speed * dt
