@@ -1,6 +1,7 @@
 """A check that the tests which open a pty or start a process carry the marker that says so;
 the skip of the ``ros`` tests where rclpy is not installed; and a private state directory
-(where the execution log goes by default) for the whole run.
+(where the execution log goes by default) for the whole run; the planner's numba kernels
+compiled before the first test.
 
 The markers ``pty``, ``subprocess`` and ``slow`` are registered (with ``--strict-markers``)
 in pyproject.toml's ``[tool.pytest.ini_options]``. So ``pytest -m "not pty and not
@@ -33,6 +34,17 @@ def pytest_configure(config: pytest.Config) -> None:
     """Note each pty opened and each process started, for the running test."""
     _record(os, "openpty", "pty")
     _record(subprocess.Popen, "__init__", "subprocess")
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Compile the planner's numba kernels (when installed) into numba's disk cache before any
+    test starts a daemon, whose planner worker loads them at start ("auto") and would
+    otherwise compile them (~15 s) while the test waits for its first plan. This process
+    does not load them for itself, so "auto" keeps the numpy path in the tests' own plans."""
+    if importlib.util.find_spec("numba") is not None:
+        from graspd.planner.hands import tripod_kernel
+
+        tripod_kernel.warm_up()
 
 
 def _record(owner: Any, name: str, marker: str) -> None:

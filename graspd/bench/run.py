@@ -40,6 +40,7 @@ from graspd.calibration import Calibration
 from graspd.config import Config
 from graspd.errors import InputError
 from graspd.plan import Plan
+from graspd.planner import kernels
 from graspd.planner.baseline import BaselineResult, baseline_objects
 from graspd.planner.pipeline import plan_image
 from graspd.samples import SAMPLES, get_sample, load_sample
@@ -242,6 +243,10 @@ def run_bench(cfg: Config, samples: Sequence[str] | None = None, runs: int = 20,
     report = BenchReport(datetime.now(UTC).isoformat(timespec="seconds"), machine_info(),
                          runs, warmup, quick)
     report.notes.append(f"planner.contacts = {cfg.planner.contacts}")
+    # Kernels loaded at start, as the daemon's worker does (the load's time is not a run's).
+    k = kernels.load() if cfg.planner.kernels != "numpy" else kernels.status()
+    report.machine["kernels"] = k.describe()
+    report.notes.append(f"planner.kernels = {cfg.planner.kernels}: {k.describe()}")
     baseline_runs = (1 if quick else min(3, runs)) if baseline else 0
     for name in names:
         say(f"sample {name}")

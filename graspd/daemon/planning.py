@@ -191,33 +191,58 @@ def _plan_and_json(fn: PlanFunction, image: np.ndarray, cfg: Config
     return plan, plan.to_json()
 
 
-def _warm_up() -> bool:
+def _warm_up(kernels: str = "numpy") -> str:
+    """Imports, and the compiled kernels unless ``planner.kernels`` is numpy: done in the
+    worker before its first plan. Says which the planner will run."""
     import graspd.planner.pipeline  # noqa: F401
 
-    return True
+    if kernels == "numpy":
+        return "numpy (planner.kernels)"
+    from graspd.planner import kernels as compiled
+
+    return compiled.load().describe()
 
 
 class PlannerWorker:
     """Runs ``fn(image, cfg)`` in its worker (``fn`` must be picklable: a module-level
     function); at most one plan at a time."""
 
-    def __init__(self, kind: str, fn: PlanFunction) -> None:
+    def __init__(self, kind: str, fn: PlanFunction, kernels: str = "numpy") -> None:
         if kind not in ("process", "thread"):
             raise GraspdError(f"planner worker must be process or thread, not {kind!r}")
         self.kind = kind
         self.fn = fn
+        self.kernels = kernels  # planner.kernels: whether the warm-up loads them
         self._pool: concurrent.futures.Executor | None = None
 
     def start(self) -> None:
         self._pool = self._new_pool()
-        if self.kind == "process":
-            self._pool.submit(_warm_up)
 
     def _new_pool(self) -> concurrent.futures.Executor:
+        """A new worker, warming up (imports, kernels) before its first plan."""
+        pool: concurrent.futures.Executor
         if self.kind == "thread":
-            return concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="planner")
-        return concurrent.futures.ProcessPoolExecutor(
-            1, mp_context=multiprocessing.get_context("spawn"), initializer=_child_init)
+            pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="planner")
+        else:
+            pool = concurrent.futures.ProcessPoolExecutor(
+                1, mp_context=multiprocessing.get_context("spawn"), initializer=_child_init)
+        warm = pool.submit(_warm_up, self.kernels)
+        try:
+            loop = asyncio.get_running_loop()
+        except RuntimeError:  # no event loop here: nobody to tell
+            return pool
+        asyncio.wrap_future(warm, loop=loop).add_done_callback(lambda f: self._warmed(pool, f))
+        return pool
+
+    def _warmed(self, pool: concurrent.futures.Executor, done: asyncio.Future[str]) -> None:
+        """Log what the worker runs (in the loop's thread; not for a worker already gone)."""
+        if pool is not self._pool or done.cancelled():
+            return
+        err = done.exception()
+        if err is not None:
+            log.error("planner_warm_up_failed", error=str(err))
+        else:
+            log.info("planner_ready", kernels=done.result())
 
     async def plan(self, image: np.ndarray, cfg: Config) -> tuple[Plan, dict[str, Any]]:
         """The plan of ``image`` and its JSON form."""

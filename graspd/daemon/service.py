@@ -114,7 +114,7 @@ class Service:
                           d.request_timeout_s, d.first_request_timeout_s, d.estop_reserve))
         self.started = time.monotonic()
         self.loop_lag_ms: LoopLag = {"last": 0.0, "max": 0.0, "max_while_planning": 0.0}
-        self.planner = PlannerWorker(d.planner_worker, plan_function)
+        self.planner = PlannerWorker(d.planner_worker, plan_function, cfg.planner.kernels)
         self.planning = Planning(cfg, self.frames, self.planner, self._on_plan,
                                  idle=lambda: self.executor.state is State.IDLE)
         self.requesters: dict[int, Client] = {}  # who started each running action

@@ -22,9 +22,11 @@ from functools import lru_cache
 import numpy as np
 from numpy.typing import NDArray
 
+from graspd.planner import kernels
+
 Array = NDArray[np.float64]
 
-_REL_TOL = 1e-9  # relative tolerance of the side tests, against the wrench magnitudes
+REL_TOL = 1e-9  # relative tolerance of the side tests, against the wrench magnitudes
 MIN_EPSILON = 1e-9  # epsilon at or below this is not force closure (boundary, round-off)
 # Values per (triples x grasps) block of the hull test: a batch is cut into chunks of
 # _BLOCK // T grasps (204 for six wrenches), so that its temporaries (tens of kB) stay in
@@ -93,6 +95,10 @@ def hull_epsilon_columns(w: Array) -> Array:
     _, m, batch = w.shape
     if m < 4:  # fewer than four points never enclose a neighbourhood of the origin in R^3
         return np.zeros(batch)
+    if kernels.on():
+        from graspd.planner.hull_kernel import hull_epsilon_columns as compiled
+
+        return np.asarray(compiled(np.ascontiguousarray(w, dtype=float)))
     triples, others = _triples(m)
     chunk = max(1, _BLOCK // len(others))
     if batch <= chunk:
@@ -135,8 +141,8 @@ def _hull_epsilon_chunk(w: Array, triples: tuple[NDArray[np.intp], ...],
     for side in sides[1:]:
         side_max, side_min = np.maximum(side_max, side), np.minimum(side_min, side)
     mag = np.sqrt((w * w).sum(axis=0).max(axis=0))  # (B,) largest wrench
-    valid = norm > _REL_TOL * np.maximum(mag, 1e-300) ** 2
-    tol = (_REL_TOL * 10) * mag * norm
+    valid = norm > REL_TOL * np.maximum(mag, 1e-300) ** 2
+    tol = (REL_TOL * 10) * mag * norm
     below = side_max <= tol
     above = side_min >= -tol
     flat = (valid & below & above).any(axis=0)  # every point on one plane

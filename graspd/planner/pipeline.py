@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from graspd.calibration import Calibration
 from graspd.config import Config
 from graspd.plan import Plan, Region, SceneObject
+from graspd.planner import kernels
 from graspd.planner.configure import configure
 from graspd.planner.geometry import RegionArrays
 from graspd.planner.hands import make_hand
@@ -93,14 +94,15 @@ def _synthesise(plan: Plan, objects: Sequence[SceneObject], cfg: Config,
     plan.objects = list(objects)
     planned = [o for o in objects if not o.touches_border]
     plan.reject("regions", "object touches border", len(objects) - len(planned))
-    with _timed(plan, "regions"):
-        regions = regions_stage(plan, planned, cfg)
-    with _timed(plan, "pairs"):
-        pairs_stage(plan, planned, regions, cfg)
-    with _timed(plan, "triplets"):
-        triplets_stage(plan, planned, regions, cfg)
-    with _timed(plan, "hand"):
-        hand_stage(plan, objects, cfg, keep_all)
+    with kernels.scope(cfg.planner.kernels):
+        with _timed(plan, "regions"):
+            regions = regions_stage(plan, planned, cfg)
+        with _timed(plan, "pairs"):
+            pairs_stage(plan, planned, regions, cfg)
+        with _timed(plan, "triplets"):
+            triplets_stage(plan, planned, regions, cfg)
+        with _timed(plan, "hand"):
+            hand_stage(plan, objects, cfg, keep_all)
 
 
 Stacked = dict[int, tuple[list[Region], RegionArrays]]  # per object: regions, and as arrays

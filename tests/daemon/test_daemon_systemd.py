@@ -285,3 +285,12 @@ def test_sigterm_during_hand_initialisation_stops_cleanly() -> None:
             assert [sim.stop_reason(m) for m in (1, 2, 3, 4)] == ["terminated"] * 4
     finally:
         fake.stop()
+
+
+def test_unit_gives_numba_a_writable_cache() -> None:
+    unit = UNIT.read_text()
+    directives = {ln.split("=", 1)[0]: ln.split("=", 1)[1] for ln in unit.splitlines()
+                  if "=" in ln and not ln.startswith("#")}
+    assert directives["ProtectSystem"] == "strict"  # /opt (the __pycache__) is read-only
+    assert directives["CacheDirectory"] == "graspd"
+    assert "NUMBA_CACHE_DIR=/var/cache/graspd/numba" in directives["Environment"].split()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 
@@ -25,6 +26,8 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
                    help="one run, one small sample, a tiny baseline and sweep (for tests)")
     p.add_argument("--sample", nargs="+", metavar="NAME", help="only these bundled samples")
     p.add_argument("--config", metavar="F", help="configuration file (TOML)")
+    p.add_argument("--kernels", choices=("auto", "numpy", "numba"),
+                   help="planner.kernels for this run (auto: numba when installed)")
     p.add_argument("--no-baseline", action="store_true", help="skip the brute-force baseline")
     p.add_argument("--no-scaling", action="store_true", help="skip the scaling sweeps")
     p.add_argument("--json", metavar="FILE", help="write every figure as JSON to FILE")
@@ -46,6 +49,9 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("bench: --plot needs matplotlib, which is not installed "
                          "(pip install 'graspd[plot]')")
     cfg = load_config(args.config)
+    if args.kernels:
+        cfg = dataclasses.replace(cfg, planner=dataclasses.replace(cfg.planner,
+                                                                   kernels=args.kernels))
     report = bench.run_bench(
         cfg, args.sample, runs=args.runs, warmup=args.warmup, quick=args.quick,
         baseline=not args.no_baseline, scaling=not args.no_scaling,

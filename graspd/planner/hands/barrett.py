@@ -56,6 +56,7 @@ from numpy.typing import NDArray
 
 from graspd.config import BarrettConfig, PlannerConfig
 from graspd.plan import Pair, PairKind, Triplet
+from graspd.planner import kernels
 from graspd.planner.forceclosure import MIN_EPSILON
 from graspd.planner.geometry import region_arrays
 from graspd.planner.hands.base import (
@@ -469,7 +470,12 @@ class BarrettHand(HandModel):
         step = math.radians(self.cfg.theta_step_deg)
         ev = TripodEvaluator(rows, self.bounds)
         runs, h = orientation_runs(rows, self.bounds, step)
-        res = search(ev, P, runs, h, TWO_PI, ev.prune)
+        if kernels.on():
+            from graspd.planner.hands.tripod_kernel import search_rows
+
+            res = search_rows(ev, P, runs, h, TWO_PI)
+        else:
+            res = search(ev, P, runs, h, TWO_PI, ev.prune)
         best_q = res.f.copy()
         theta = res.t.copy()
         spread = np.full(P, np.nan)  # the isosceles family's spread, where it won

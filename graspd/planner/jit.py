@@ -1,0 +1,21 @@
+"""What the numba kernels share (imported only where numba is installed): the decorator,
+and numpy's nan-propagating minimum and maximum for scalars."""
+
+from __future__ import annotations
+
+from numba import njit
+
+# Cached on disk; float division by zero gives inf and nan, as numpy's does; no GIL held.
+jit = njit(cache=True, error_model="numpy", nogil=True)
+
+
+@jit
+def nan_min(a: float, b: float) -> float:
+    """np.minimum: nan when either is nan."""
+    return a if (a < b or a != a) else b
+
+
+@jit
+def nan_max(a: float, b: float) -> float:
+    """np.maximum: nan when either is nan."""
+    return a if (a > b or a != a) else b

@@ -1,0 +1,163 @@
+"""The compiled kernels (numba) against the numpy code they replace: the same results, on the
+bundled samples end to end and on random inputs piece by piece; and when they are used."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from test_hand_search import _random_rows
+
+from graspd.config import Config
+from graspd.errors import ConfigError
+from graspd.plan import Plan
+from graspd.planner import forceclosure, kernels, optimize
+from graspd.planner.hands import barrett
+from graspd.planner.hands.tripods import TripodEvaluator, orientation_runs, tripod_rows
+from graspd.planner.pipeline import plan_image
+from graspd.samples import SAMPLES, load_sample
+
+pytest.importorskip("numba")
+
+from graspd.planner.hands import tripod_kernel
+from graspd.planner.hull_kernel import hull_epsilon_columns
+
+
+def with_kernels(cfg: Config, choice: str) -> Config:
+    return dataclasses.replace(cfg, planner=dataclasses.replace(cfg.planner, kernels=choice))
+
+
+def sample_config(name: str, cfg: Config) -> tuple[np.ndarray, Config]:
+    image, mm_per_px = load_sample(name)
+    cal = dataclasses.replace(cfg.calibration, mm_per_px=mm_per_px, homography=[])
+    return image, dataclasses.replace(cfg, calibration=cal)
+
+
+def assert_same_plans(a: Plan, b: Plan) -> None:
+    """The same pairs, triplets and ranked configurations, numbers to round-off (a flat
+    optimum of Q moves with the last bit of atan2: up to ~1e-9 rad in theta, which near a
+    pole of the hand's solution is ~1e-6 in the spread and the extensions)."""
+    assert len(a.pairs) == len(b.pairs) and len(a.triplets) == len(b.triplets)
+    for p, q in zip(a.pairs + a.triplets, b.pairs + b.triplets, strict=True):
+        assert p.regions == q.regions
+        np.testing.assert_allclose(p.contacts_mm, q.contacts_mm, rtol=0, atol=1e-12)
+    assert [(c.source, c.index, c.thumb, c.rank) for c in a.configurations] == \
+        [(c.source, c.index, c.thumb, c.rank) for c in b.configurations]
+    for c, d in zip(a.configurations, b.configurations, strict=True):
+        np.testing.assert_allclose(
+            [c.theta_deg, c.spread_deg, *c.extensions_mm, c.tolerance_mm],
+            [d.theta_deg, d.spread_deg, *d.extensions_mm, d.tolerance_mm], rtol=0, atol=1e-5)
+        assert pytest.approx(d.Q, rel=1e-9) == c.Q
+
+
+@pytest.mark.parametrize("cones", [True, False])
+def test_every_sample_plans_the_same_with_and_without_kernels(cones: bool) -> None:
+    cfg = Config()
+    cfg = dataclasses.replace(cfg, hand_model=dataclasses.replace(cfg.hand_model,
+                                                                   forces_in_cones=cones))
+    compiled_searches = 0
+    for name in SAMPLES:
+        image, scfg = sample_config(name, cfg)
+        numpy_plan = plan_image(image, with_kernels(scfg, "numpy"))
+        compiled = plan_image(image, with_kernels(scfg, "numba"))
+        assert_same_plans(numpy_plan, compiled)
+        compiled_searches += len(compiled.triplets)
+    assert compiled_searches > 100  # the premise: the samples exercise the wrist search
+
+
+@pytest.mark.parametrize(("seed", "cones"), [(3, True), (4, False), (5, True)])
+def test_wrist_search_kernel_equals_the_numpy_search(seed: int, cones: bool) -> None:
+    hand, scene, trips = _random_rows(seed, 60, cones)
+    rows = tripod_rows(list(enumerate(trips)), scene, hand.eta_mm)
+    ev = TripodEvaluator(rows, hand.bounds)
+    runs, h = orientation_runs(rows, hand.bounds, math.radians(hand.cfg.theta_step_deg))
+    with np.errstate(all="ignore"):
+        want = optimize.search(ev, rows.size, runs, h, 2 * math.pi, ev.prune)
+        got = tripod_kernel.search_rows(ev, rows.size, runs, h, 2 * math.pi)
+    assert want.found.sum() >= 10  # the premise: feasible rows to compare
+    np.testing.assert_array_equal(got.found, want.found)
+    np.testing.assert_allclose(got.t[want.found], want.t[want.found], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(got.f[want.found], want.f[want.found], rtol=1e-12)
+
+
+def test_hull_kernel_is_bit_for_bit_the_numpy_hull() -> None:
+    rng = np.random.default_rng(11)
+    for n_contacts in (2, 3):
+        c = rng.normal(0.0, 20.0, (3000, n_contacts, 2))
+        n = rng.normal(0.0, 1.0, (3000, n_contacts, 2))
+        n[:200] = n[:200, :1]  # parallel normals: flat hulls or none in closure
+        c[200:400, 1:] = c[200:400, :1]  # coincident contacts
+        w = forceclosure.wrench_columns(c, n, 0.3, np.zeros(2), 15.0)
+        want = forceclosure.hull_epsilon_columns(w)
+        assert 0.01 < np.mean(want > 0) < 0.9  # the premise: both verdicts occur
+        np.testing.assert_array_equal(hull_epsilon_columns(np.ascontiguousarray(w)), want)
+
+
+def test_hull_dispatch_follows_the_scope(monkeypatch: pytest.MonkeyPatch) -> None:
+    calls: list[int] = []
+    import graspd.planner.hull_kernel as hk
+
+    def counted(w: np.ndarray) -> np.ndarray:
+        calls.append(w.shape[2])
+        return np.asarray(hull_epsilon_columns(w))
+
+    monkeypatch.setattr(hk, "hull_epsilon_columns", counted)
+    w = forceclosure.wrench_columns(np.array([[[0.0, 10.0], [0.0, -10.0]]]),
+                                    np.array([[[0.0, -1.0], [0.0, 1.0]]]), 0.3, np.zeros(2), 10.0)
+    forceclosure.hull_epsilon_columns(w)
+    assert calls == []
+    with kernels.scope("numba"):
+        assert forceclosure.hull_epsilon_columns(w)[0] > 0
+    assert calls == [1]
+
+
+def test_constants_agree_with_the_numpy_search() -> None:
+    assert tripod_kernel.T_TOL == optimize._T_TOL
+    assert tripod_kernel.RESCUE_TOL == optimize._RESCUE_TOL
+    assert tripod_kernel.PENALTY_CAP == optimize._PENALTY_CAP
+    assert tripod_kernel.BRENT_STEPS == optimize._BRENT_STEPS
+    assert tripod_kernel.PROBE_REL == optimize._PROBE_REL
+    assert tripod_kernel.INV_PHI == optimize._INV_PHI
+
+
+def test_which_implementation_runs(monkeypatch: pytest.MonkeyPatch) -> None:
+    assert not kernels.use("numpy")
+    monkeypatch.setattr(kernels, "_status", None)
+    assert not kernels.use("auto")  # not loaded in this process: one-shot commands stay numpy
+    assert kernels.use("numba")  # loads them
+    assert kernels.status().loaded and kernels.use("auto")
+    with kernels.scope("numpy"):
+        assert not kernels.on()
+    with kernels.scope("auto"):
+        assert kernels.on()
+    assert not kernels.on()  # outside any scope
+
+
+def test_numba_asked_for_but_not_installed_is_a_config_error(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(kernels, "_status", None)
+    monkeypatch.setattr(kernels, "available", lambda: False)
+    with pytest.raises(ConfigError, match=r"planner\.kernels.*numba is not installed"):
+        kernels.use("numba")
+    assert kernels.load().describe().startswith("numpy (numba is not installed")
+    assert not kernels.use("auto")
+
+
+def test_the_hand_uses_the_kernel_only_inside_a_kernels_scope(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    used: list[int] = []
+    real = tripod_kernel.search_rows
+
+    def spy(*args: object, **kw: object) -> optimize.SearchResult:
+        used.append(1)
+        return real(*args, **kw)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(tripod_kernel, "search_rows", spy)
+    image, cfg = sample_config("triangle", Config())
+    plan_image(image, with_kernels(cfg, "numpy"))
+    assert used == []
+    plan_image(image, with_kernels(cfg, "numba"))
+    assert used == [1]
+    assert barrett.kernels is kernels
