@@ -42,9 +42,9 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     otherwise compile them (~15 s) while the test waits for its first plan. This process
     does not load them for itself, so "auto" keeps the numpy path in the tests' own plans."""
     if importlib.util.find_spec("numba") is not None:
-        from graspd.planner.hands import tripod_kernel
+        from graspd.planner import kernels
 
-        tripod_kernel.warm_up()
+        kernels.compile_all()
 
 
 def _record(owner: Any, name: str, marker: str) -> None:

@@ -66,3 +66,8 @@ def hull_epsilon_columns(w):  # type: ignore[no-untyped-def]
                         eps = nan_min(eps, (offset if below else -offset) / norm)
         out[b] = 0.0 if (flat or not math.isfinite(eps)) else eps
     return out
+
+
+def warm_up() -> None:
+    """Compile, or read from numba's cache, the kernel (a call on empty inputs)."""
+    hull_epsilon_columns(np.zeros((3, 6, 0)))

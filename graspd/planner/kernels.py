@@ -26,6 +26,8 @@ from dataclasses import dataclass
 
 from graspd.errors import ConfigError
 
+# The kernel modules, each with a ``warm_up()`` that compiles (or loads) all of its kernels.
+MODULES = ("graspd.planner.hull_kernel", "graspd.planner.hands.tripod_kernel")
 _lock = threading.Lock()
 _on: ContextVar[bool] = ContextVar("graspd_kernels_on", default=False)
 
@@ -64,11 +66,16 @@ def load() -> KernelStatus:
                                        "'graspd[fast]'")
             else:
                 t0 = time.perf_counter()
-                from graspd.planner.hands import tripod_kernel
-
-                tripod_kernel.warm_up()
+                compile_all()
                 _status = KernelStatus(True, time.perf_counter() - t0)
         return _status
+
+
+def compile_all() -> None:
+    """Compile every kernel into numba's disk cache (or load it from there), without using
+    them in this process (``load`` does both). Needs numba."""
+    for name in MODULES:
+        importlib.import_module(name).warm_up()
 
 
 def status() -> KernelStatus:

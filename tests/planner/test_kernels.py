@@ -161,3 +161,16 @@ def test_the_hand_uses_the_kernel_only_inside_a_kernels_scope(
     plan_image(image, with_kernels(cfg, "numba"))
     assert used == [1]
     assert barrett.kernels is kernels
+
+
+def test_every_kernel_module_is_warmed_up_by_load() -> None:
+    import importlib
+    import pkgutil
+
+    import graspd
+
+    found = {m.name for m in pkgutil.walk_packages(graspd.__path__, "graspd.")
+             if m.name.endswith("_kernel")}
+    assert found == set(kernels.MODULES)
+    for name in kernels.MODULES:
+        assert callable(importlib.import_module(name).warm_up)

@@ -595,10 +595,7 @@ def search_rows(ev: TripodEvaluator, n_problems: int, seg: Segments, h: float, s
 
 
 def warm_up() -> None:
-    """Compile, or read from numba's cache, every kernel (calls on empty inputs)."""
-    from graspd.planner.hull_kernel import hull_epsilon_columns
-
-    hull_epsilon_columns(np.zeros((3, 6, 0)))
+    """Compile, or read from numba's cache, every kernel (a call on empty inputs)."""
     z, zi, zb = np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.bool_)
     rows = np.zeros((13, 0))
     search(rows[:8], rows[:3], rows[:10], rows, np.zeros(9), True, 0, zi, zi, zi, zb, z, z, z,
