@@ -27,7 +27,8 @@ from dataclasses import dataclass
 from graspd.errors import ConfigError
 
 # The kernel modules, each with a ``warm_up()`` that compiles (or loads) all of its kernels.
-MODULES = ("graspd.planner.hull_kernel", "graspd.planner.hands.tripod_kernel")
+MODULES = ("graspd.planner.hull_kernel", "graspd.planner.refine_kernel",
+           "graspd.planner.hands.tripod_kernel")
 _lock = threading.Lock()
 _on: ContextVar[bool] = ContextVar("graspd_kernels_on", default=False)
 

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Callable
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
@@ -42,6 +43,7 @@ from numpy.typing import NDArray
 
 from graspd.config import PlannerConfig
 from graspd.plan import SceneObject
+from graspd.planner import kernels
 from graspd.planner.forceclosure import MIN_EPSILON, hull_epsilon_columns
 from graspd.planner.geometry import RegionArrays, closure_scale, verified_epsilon
 
@@ -127,11 +129,45 @@ class _Tables:
         return np.where(ok, eps[N:], 0.0)
 
 
-Mapping = Callable[[IntArray, Array], Array]
+@dataclass(frozen=True)
+class FacePlacement:
+    """The Barrett Hand's face tripods (``BarrettHand._face_tripods``) as a search space:
+    x = (the thumb's arc length u_t, the fingers' separation s) -> arc lengths of F1 and F2
+    (symmetric about the thumb's foot on the face line) and of the thumb, nan where a
+    fingertip leaves the face or the spread would need the palm beyond the thumb contact.
+    Per grasp: the foot's position along the face, foot0 + foot1 u_t, the face's length, and
+    the thumb's distance from the face line, p0 + p1 u_t."""
+
+    foot0: Array
+    foot1: Array
+    face_mm: Array
+    p0: Array
+    p1: Array
+    radius_mm: float  # fingertip radius
+    wrist_mm: float  # wrist width w: s > w
+    reach: float  # s <= w + 2 p reach
+
+    def __call__(self, rows: IntArray, x: Array) -> Array:
+        ut, sep = x[:, 0], x[:, 1]
+        f = self.foot0[rows] + self.foot1[rows] * ut
+        u = np.stack([f - sep / 2, f + sep / 2, ut], axis=1)
+        r, w = self.radius_mm, self.wrist_mm
+        fits = ((u[:, 0] >= r) & (u[:, 1] <= self.face_mm[rows] - r)
+                & (sep <= w + 2 * (self.p0[rows] + self.p1[rows] * ut) * self.reach))
+        return np.where(fits[:, None], u, np.nan)
+
+    def table(self) -> Array:
+        """(8, B) for the kernel: the five per-grasp rows, then radius, wrist, reach."""
+        B = self.foot0.size
+        out = np.zeros((8, max(B, 1)))
+        out[:5, :B] = np.stack([self.foot0, self.foot1, self.face_mm, self.p0, self.p1])
+        out[5:, 0] = self.radius_mm, self.wrist_mm, self.reach
+        return out
 
 
 def search_contacts(idx: IntArray, lo: Array, hi: Array, g: RegionArrays, obj: SceneObject,
-                    cfg: PlannerConfig, to_u: Mapping | None = None) -> tuple[Array, Array]:
+                    cfg: PlannerConfig, to_u: FacePlacement | None = None
+                    ) -> tuple[Array, Array]:
     """The point x in the boxes [lo, hi] (B, k) of largest epsilon that passes the robust test,
     for grasps on regions ``idx`` (B, n), rows of ``g``, and that epsilon (B,) (0: none).
 
@@ -141,6 +177,8 @@ def search_contacts(idx: IntArray, lo: Array, hi: Array, g: RegionArrays, obj: S
     """
     B = idx.shape[0]
     tab = _Tables(idx, g, obj, cfg)
+    if kernels.on():
+        return _compiled_search(tab, lo, hi, to_u)
     every = np.arange(B)
     span = hi - lo
     k_dims = lo.shape[1]
@@ -169,6 +207,27 @@ def search_contacts(idx: IntArray, lo: Array, hi: Array, g: RegionArrays, obj: S
                         ZOOM - 1, always=True)
     # a pattern search: a step along one axis, the step halved when no move is better
     return _descend(score, x, e, lo, hi, spacing / 2, _moves(k_dims), 2, always=False)
+
+
+def _compiled_search(tab: _Tables, lo: Array, hi: Array, to_u: FacePlacement | None
+                     ) -> tuple[Array, Array]:
+    """``search_contacts`` by ``refine_kernel.search``, on the same tables and grids."""
+    from graspd.planner import refine_kernel
+
+    k_dims = lo.shape[1]
+    n_bins = tab.g.normal_error_deg.shape[1]
+    face = np.zeros((8, 0)) if to_u is None else to_u.table()
+    if k_dims == 2:
+        offsets, shrink, always = (_grid(2, ZOOM) - 0.5) * 2.0, ZOOM - 1, True
+    else:
+        offsets, shrink, always = _moves(k_dims), 2, False
+    x, e = refine_kernel.search(
+        np.ascontiguousarray(tab.robust), np.ascontiguousarray(tab.nominal),
+        np.ascontiguousarray(tab.cone_flat), np.ascontiguousarray(tab.g.length[tab.idx]),
+        n_bins, tab.bins, face, np.ascontiguousarray(lo, dtype=float),
+        np.ascontiguousarray(hi, dtype=float), _grid(k_dims, GRID[k_dims]), offsets,
+        float(GRID[k_dims] - 1), float(shrink), always, STEP_TOL_MM, MAX_ROUNDS)
+    return np.asarray(x), np.asarray(e)
 
 
 def _descend(score: Callable[[IntArray, Array], Array], x: Array, e: Array, lo: Array,

@@ -8,8 +8,11 @@ import math
 
 import numpy as np
 import pytest
+from helpers.random_polygons import polygons
+from hypothesis import HealthCheck, given, settings
 from test_hand_search import _random_rows
 
+from graspd.calibration import Calibration
 from graspd.config import Config
 from graspd.errors import ConfigError
 from graspd.plan import Plan
@@ -18,6 +21,7 @@ from graspd.planner.hands import barrett
 from graspd.planner.hands.tripods import TripodEvaluator, orientation_runs, tripod_rows
 from graspd.planner.pipeline import plan_image
 from graspd.samples import SAMPLES, load_sample
+from graspd.vision.render import render_polygons
 
 pytest.importorskip("numba")
 
@@ -65,6 +69,30 @@ def test_every_sample_plans_the_same_with_and_without_kernels(cones: bool) -> No
         assert_same_plans(numpy_plan, compiled)
         compiled_searches += len(compiled.triplets)
     assert compiled_searches > 100  # the premise: the samples exercise the wrist search
+
+
+def test_random_polygons_plan_the_same_with_and_without_kernels() -> None:
+    cfg = dataclasses.replace(Config(), calibration=dataclasses.replace(Config().calibration,
+                                                                         mm_per_px=0.3))
+    seen = {"pairs": 0, "triplets": 0, "faces": 0}
+
+    @settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow],
+              database=None)
+    @given(polygons())
+    def each(poly: np.ndarray) -> None:
+        image = render_polygons([[poly]], Calibration.from_scale(0.3), 640, 480)
+        want = plan_image(image, with_kernels(cfg, "numpy"))
+        got = plan_image(image, with_kernels(cfg, "numba"))
+        assert_same_plans(want, got)
+        seen["pairs"] += len(got.pairs)
+        seen["triplets"] += len(got.triplets)
+        seen["faces"] += sum(1 for c in got.configurations  # F1, F2 apart: on one face
+                             if c.source.value == "pair" and c.thumb >= 0
+                             and len(set(map(tuple, np.round(c.contacts_mm, 9)))) == 3)
+
+    each()
+    # The premise: refinement ran on pairs, triplets and the face tripods.
+    assert min(seen["pairs"], seen["triplets"]) > 10 and seen["faces"] > 0, seen
 
 
 @pytest.mark.parametrize(("seed", "cones"), [(3, True), (4, False), (5, True)])

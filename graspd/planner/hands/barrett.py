@@ -83,7 +83,7 @@ from graspd.planner.optimize import (
     search,
 )
 from graspd.planner.quality import Array, criteria, normalised_sum, unit
-from graspd.planner.refine import scored, search_contacts
+from graspd.planner.refine import FacePlacement, scored, search_contacts
 
 _DIAGNOSE_STEPS = 3  # rejection reasons are looked for on a grid this many steps coarser
 _ISOSCELES_REL = 1e-9  # |c3c1| and |c3c2| equal to this relative precision: the isosceles case
@@ -420,17 +420,7 @@ class BarrettHand(HandModel):
             ok = np.nonzero(hi[:, 1] > lo[:, 1])[0]
             rejected[Reason.FACE] += len(mine) - ok.size
 
-            def to_u(rows: IntArray, x: Array, ok: IntArray = ok, foot0: Array = foot0,
-                     foot1: Array = foot1, lf: Array = lf, p0: Array = p0, p1: Array = p1
-                     ) -> Array:
-                q = ok[rows]
-                ut, sep = x[:, 0], x[:, 1]
-                f = foot0[q] + foot1[q] * ut
-                u = np.stack([f - sep / 2, f + sep / 2, ut], axis=1)
-                fits = ((u[:, 0] >= r) & (u[:, 1] <= lf[q] - r)
-                        & (sep <= w + 2 * (p0[q] + p1[q] * ut) * reach))
-                return np.where(fits[:, None], u, np.nan)
-
+            to_u = FacePlacement(foot0[ok], foot1[ok], lf[ok], p0[ok], p1[ok], r, w, reach)
             obj = scene.objects[obj_id]
             x, e = search_contacts(idx[ok], lo[ok], hi[ok], g, obj, cfg, to_u=to_u)
             found = np.nonzero(e > 0)[0]
