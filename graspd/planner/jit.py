@@ -3,10 +3,14 @@ and numpy's nan-propagating minimum and maximum for scalars."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 from numba import njit
 
 # Cached on disk; float division by zero gives inf and nan, as numpy's does; no GIL held.
-jit = njit(cache=True, error_model="numpy", nogil=True)
+# (Typed as returning Any: numba's Dispatcher types its calls by no kernel's signature.)
+jit: Callable[[Callable[..., Any]], Any] = njit(cache=True, error_model="numpy", nogil=True)
 
 
 @jit

@@ -36,7 +36,7 @@ from __future__ import annotations
 import itertools
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -74,11 +74,12 @@ def _moves(n: int) -> Array:
 class _Tables:
     """Per grasp, contact, error bin and cone edge: the edge's force and its torque
     tau0 + u * tau1 (over the closure scale) at arc length u, for the nominal cone (one bin)
-    and for the cone narrowed by that bin's normal-error bound."""
+    and for the cone narrowed by that bin's normal-error bound. (The compiled search makes
+    the edges itself from ``mu_robust`` and ``mu_nominal``: only the numpy path builds them.)"""
 
     def __init__(self, idx: IntArray, g: RegionArrays, obj: SceneObject,
                  cfg: PlannerConfig) -> None:
-        self.idx, self.g, self.n = idx, g, idx.shape[1]
+        self.idx, self.g, self.n, self.obj = idx, g, idx.shape[1], obj
         robust = np.clip(cfg.beta_deg - g.error_near(idx) - cfg.normal_tolerance_deg,
                          0.0, 89.0)  # (B, n, bins), as verified_epsilon narrows the cones
         # Where the contour strays from the region's line, a point on the line is not on the
@@ -87,16 +88,28 @@ class _Tables:
         self.cone = (robust > 0) & (g.offset_near(idx) <= MAX_OFFSET_MM)
         self.cone_flat = self.cone.reshape(-1)
         self.bins = robust.shape[2]
-        self.robust = self._edges(robust, obj).reshape(-1, 4, 2)  # (B n bins, 4, 2)
-        self.nominal = self._edges(np.full(idx.shape + (1,), cfg.beta_deg),
-                                   obj).reshape(-1, 4, 2)  # (B n, 4, 2)
+        self.robust_deg = robust
+        self.nominal_deg = np.full(idx.shape + (1,), cfg.beta_deg)
+
+    @cached_property
+    def robust(self) -> Array:
+        return self._edges(self.robust_deg, self.obj).reshape(-1, 4, 2)  # (B n bins, 4, 2)
+
+    @cached_property
+    def nominal(self) -> Array:
+        return self._edges(self.nominal_deg, self.obj).reshape(-1, 4, 2)  # (B n, 4, 2)
+
+    @staticmethod
+    def mu(half_angle_deg: Array) -> Array:
+        """The friction coefficient of each cone half-angle (as ``_edges`` computes it)."""
+        return np.asarray(np.tan(np.radians(half_angle_deg)))
 
     def _edges(self, half_angle_deg: Array, obj: SceneObject) -> Array:
         """(B, n, bins, 4, 2): fx, fy, tau0, tau1 of each cone edge (+, -) per bin."""
         g, idx = self.g, self.idx
         start, d, nrm = (x[:, :, None, :] for x in (g.start[idx], g.direction[idx],
                                                      g.normal[idx]))  # (B, n, 1, 2)
-        mu = np.tan(np.radians(half_angle_deg))[..., None]
+        mu = self.mu(half_angle_deg)[..., None]
         unit = 1.0 / np.sqrt(1.0 + mu * mu)
         t = np.stack([-nrm[..., 1], nrm[..., 0]], axis=-1)
         center, scale = closure_scale(obj)
@@ -221,9 +234,13 @@ def _compiled_search(tab: _Tables, lo: Array, hi: Array, to_u: FacePlacement | N
         offsets, shrink, always = (_grid(2, ZOOM) - 0.5) * 2.0, ZOOM - 1, True
     else:
         offsets, shrink, always = _moves(k_dims), 2, False
+    center, scale = closure_scale(tab.obj)
+    g, idx = tab.g, tab.idx
     x, e = refine_kernel.search(
-        np.ascontiguousarray(tab.robust), np.ascontiguousarray(tab.nominal),
-        np.ascontiguousarray(tab.cone_flat), np.ascontiguousarray(tab.g.length[tab.idx]),
+        *(np.ascontiguousarray(a, dtype=float) for a in (
+            g.start[idx], g.direction[idx], g.normal[idx], tab.mu(tab.robust_deg),
+            tab.mu(tab.nominal_deg)[..., 0], center)), float(scale),
+        np.ascontiguousarray(tab.cone_flat), np.ascontiguousarray(g.length[idx]),
         n_bins, tab.bins, face, np.ascontiguousarray(lo, dtype=float),
         np.ascontiguousarray(hi, dtype=float), _grid(k_dims, GRID[k_dims]), offsets,
         float(GRID[k_dims] - 1), float(shrink), always, STEP_TOL_MM, MAX_ROUNDS)

@@ -22,7 +22,23 @@ from graspd.planner.jit import jit
 
 
 @jit
-def _epsilon(robust, nominal, cone, lengths, n_bins, bins, r, u, w):  # type: ignore[no-untyped-def]
+def _edge(start, direction, normal, mu, center, scale, r, j, e, u, w, p):  # type: ignore[no-untyped-def]
+    """Point ``p`` of ``w``: cone edge ``e`` (0: n + mu t, 1: n - mu t) of contact j of
+    grasp r at arc length u, as ``refine._Tables._edges`` and ``epsilon`` compute it."""
+    nx, ny = normal[r, j, 0], normal[r, j, 1]
+    unit = 1.0 / np.sqrt(1.0 + mu * mu)
+    smu = mu if e == 0 else -mu
+    fx = (nx + smu * -ny) * unit
+    fy = (ny + smu * nx) * unit
+    rx, ry = start[r, j, 0] - center[0], start[r, j, 1] - center[1]
+    tau0 = (rx * fy - ry * fx) / scale
+    tau1 = (direction[r, j, 0] * fy - direction[r, j, 1] * fx) / scale
+    w[0, p], w[1, p], w[2, p] = fx, fy, tau0 + u * tau1
+
+
+@jit
+def _epsilon(start, direction, normal, mu_robust, mu_nominal, center, scale, cone, lengths,  # type: ignore[no-untyped-def]
+             n_bins, bins, r, u, w):
     """``_Tables.epsilon`` of grasp ``r`` with contacts at arc lengths ``u`` (n,): the
     nominal epsilon where the narrowed cones are in force closure, else 0 (``w``: a (3, 2n)
     buffer)."""
@@ -33,32 +49,28 @@ def _epsilon(robust, nominal, cone, lengths, n_bins, bins, r, u, w):  # type: ig
         if n_bins > 0:
             at = u[j] / max(lengths[r, j], 1e-12) * n_bins
             b = min(max(int(at), 0), n_bins - 1)
-        flat = (r * n + j) * bins + b
-        ok = ok and cone[flat]
+        ok = ok and cone[(r * n + j) * bins + b]
         for e in range(2):
-            w[0, e * n + j] = robust[flat, 0, e]
-            w[1, e * n + j] = robust[flat, 1, e]
-            w[2, e * n + j] = robust[flat, 2, e] + u[j] * robust[flat, 3, e]
+            _edge(start, direction, normal, mu_robust[r, j, b], center, scale, r, j, e, u[j],
+                  w, e * n + j)
     if not ok or not hull_epsilon(w) > MIN_EPSILON:
         return 0.0
     for j in range(n):
-        at = r * n + j
         for e in range(2):
-            w[0, e * n + j] = nominal[at, 0, e]
-            w[1, e * n + j] = nominal[at, 1, e]
-            w[2, e * n + j] = nominal[at, 2, e] + u[j] * nominal[at, 3, e]
+            _edge(start, direction, normal, mu_nominal[r, j], center, scale, r, j, e, u[j], w,
+                  e * n + j)
     return hull_epsilon(w)
 
 
 @jit
-def _score(robust, nominal, cone, lengths, n_bins, bins, face, r, x, u, w):  # type: ignore[no-untyped-def]
+def _score(tables, n_bins, bins, face, r, x, u, w):  # type: ignore[no-untyped-def]
     """The search's objective at ``x``: its contacts' epsilon; with ``face`` (rows foot0,
     foot1, face length, p0, p1 per grasp, then fingertip radius, wrist width, reach) x is
     (thumb arc length, separation), 0 where that places no face tripod."""
     if face.shape[1] == 0:
         for j in range(x.size):
             u[j] = x[j]
-        return _epsilon(robust, nominal, cone, lengths, n_bins, bins, r, u, w)
+        return _epsilon(*tables, n_bins, bins, r, u, w)
     ut, sep = x[0], x[1]
     f = face[0, r] + face[1, r] * ut
     u[0], u[1], u[2] = f - sep / 2, f + sep / 2, ut
@@ -67,16 +79,18 @@ def _score(robust, nominal, cone, lengths, n_bins, bins, face, r, x, u, w):  # t
             and (sep <= wrist + 2 * (face[3, r] + face[4, r] * ut) * reach))
     if not fits:
         return 0.0
-    return _epsilon(robust, nominal, cone, lengths, n_bins, bins, r, u, w)
+    return _epsilon(*tables, n_bins, bins, r, u, w)
 
 
 @jit
-def search(robust, nominal, cone, lengths, n_bins, bins, face, lo, hi, frac, offsets,  # type: ignore[no-untyped-def]
-           spacing_div, shrink, always, step_tol, max_rounds):
+def search(start, direction, normal, mu_robust, mu_nominal, center, scale, cone, lengths,  # type: ignore[no-untyped-def]
+           n_bins, bins, face, lo, hi, frac, offsets, spacing_div, shrink, always, step_tol,
+           max_rounds):
     """The best point x (B, k) and its epsilon (B,) per grasp: the coarse grid ``frac``,
     then rounds of ``offsets`` around the best (``refine._descend``)."""
     B, k = lo.shape
     n = lengths.shape[1]
+    tables = (start, direction, normal, mu_robust, mu_nominal, center, scale, cone, lengths)
     x_out, e_out = np.zeros((B, k)), np.zeros(B)
     w = np.empty((3, 2 * n))
     u = np.empty(n)
@@ -88,7 +102,7 @@ def search(robust, nominal, cone, lengths, n_bins, bins, face, lo, hi, frac, off
         for g in range(frac.shape[0]):
             for d in range(k):
                 xg[d] = lo[r, d] + frac[g, d] * (hi[r, d] - lo[r, d])
-            eg = _score(robust, nominal, cone, lengths, n_bins, bins, face, r, xg, u, w)
+            eg = _score(tables, n_bins, bins, face, r, xg, u, w)
             if eg > best_e:
                 best_e = eg
                 x_out[r] = xg
@@ -105,7 +119,7 @@ def search(robust, nominal, cone, lengths, n_bins, bins, face, lo, hi, frac, off
                 for d in range(k):
                     cand[d] = min(max(x_out[r, d] + offsets[o, d] * step[d], lo[r, d]),
                                   hi[r, d])
-                ec = _score(robust, nominal, cone, lengths, n_bins, bins, face, r, cand, u, w)
+                ec = _score(tables, n_bins, bins, face, r, cand, u, w)
                 if ec > best_c:
                     best_c, best_o = ec, o
             better = best_c > e_out[r]
@@ -122,9 +136,9 @@ def search(robust, nominal, cone, lengths, n_bins, bins, face, lo, hi, frac, off
 
 def warm_up() -> None:
     """Compile, or read from numba's cache, the kernel (calls on empty inputs)."""
-    z3 = np.zeros((0, 4, 2))
     for k, n in ((2, 2), (3, 3), (2, 3)):
+        z = np.zeros((0, n, 2))
         face = np.zeros((8, 1 if k < n else 0))
-        search(z3, z3, np.zeros(0, dtype=np.bool_), np.zeros((0, n)), 0, 1, face,
-               np.zeros((0, k)), np.zeros((0, k)), np.zeros((1, k)), np.zeros((1, k)), 1.0, 2.0,
-               True, 0.5, 12)
+        search(z, z, z, np.zeros((0, n, 1)), np.zeros((0, n)), np.zeros(2), 1.0,
+               np.zeros(0, dtype=np.bool_), np.zeros((0, n)), 0, 1, face, np.zeros((0, k)),
+               np.zeros((0, k)), np.zeros((1, k)), np.zeros((1, k)), 1.0, 2.0, True, 0.5, 12)

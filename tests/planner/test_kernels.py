@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -16,7 +17,7 @@ from graspd.calibration import Calibration
 from graspd.config import Config
 from graspd.errors import ConfigError
 from graspd.plan import Plan
-from graspd.planner import forceclosure, kernels, optimize
+from graspd.planner import forceclosure, kernels, optimize, refine
 from graspd.planner.hands import barrett
 from graspd.planner.hands.tripods import TripodEvaluator, orientation_runs, tripod_rows
 from graspd.planner.pipeline import plan_image
@@ -57,7 +58,16 @@ def assert_same_plans(a: Plan, b: Plan) -> None:
 
 
 @pytest.mark.parametrize("cones", [True, False])
-def test_every_sample_plans_the_same_with_and_without_kernels(cones: bool) -> None:
+def test_every_sample_plans_the_same_with_and_without_kernels(
+        cones: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+    searched: set[str] = set()  # which parametrisations the compiled contact search ran
+    compiled_search = refine._compiled_search
+
+    def spy(tab: Any, lo: np.ndarray, hi: np.ndarray, to_u: Any) -> Any:
+        searched.add(f"{lo.shape[1]} {'faces' if to_u is not None else 'contacts'}")
+        return compiled_search(tab, lo, hi, to_u)
+
+    monkeypatch.setattr(refine, "_compiled_search", spy)
     cfg = Config()
     cfg = dataclasses.replace(cfg, hand_model=dataclasses.replace(cfg.hand_model,
                                                                    forces_in_cones=cones))
@@ -68,13 +78,15 @@ def test_every_sample_plans_the_same_with_and_without_kernels(cones: bool) -> No
         compiled = plan_image(image, with_kernels(scfg, "numba"))
         assert_same_plans(numpy_plan, compiled)
         compiled_searches += len(compiled.triplets)
-    assert compiled_searches > 100  # the premise: the samples exercise the wrist search
+    # The premise: the samples exercise the wrist search and every contact search.
+    assert compiled_searches > 100
+    assert searched == {"2 contacts", "3 contacts", "2 faces"}
 
 
 def test_random_polygons_plan_the_same_with_and_without_kernels() -> None:
     cfg = dataclasses.replace(Config(), calibration=dataclasses.replace(Config().calibration,
                                                                          mm_per_px=0.3))
-    seen = {"pairs": 0, "triplets": 0, "faces": 0}
+    seen = {"pairs": 0, "triplets": 0}
 
     @settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow],
               database=None)
@@ -86,13 +98,9 @@ def test_random_polygons_plan_the_same_with_and_without_kernels() -> None:
         assert_same_plans(want, got)
         seen["pairs"] += len(got.pairs)
         seen["triplets"] += len(got.triplets)
-        seen["faces"] += sum(1 for c in got.configurations  # F1, F2 apart: on one face
-                             if c.source.value == "pair" and c.thumb >= 0
-                             and len(set(map(tuple, np.round(c.contacts_mm, 9)))) == 3)
 
     each()
-    # The premise: refinement ran on pairs, triplets and the face tripods.
-    assert min(seen["pairs"], seen["triplets"]) > 10 and seen["faces"] > 0, seen
+    assert min(seen["pairs"], seen["triplets"]) > 10, seen  # the premise: refinement ran
 
 
 @pytest.mark.parametrize(("seed", "cones"), [(3, True), (4, False), (5, True)])
