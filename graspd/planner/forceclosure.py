@@ -156,6 +156,16 @@ def _hull_epsilon_chunk(w: Array, triples: tuple[NDArray[np.intp], ...],
 def epsilon(contacts_mm: Array, normals: Array, mu: float | Array, center_mm: Array,
             scale_mm: float | Array) -> Array:
     """Ferrari–Canny epsilon of each grasp; <= 0 means not force closure. Shapes as above."""
+    if kernels.on():
+        from graspd.planner.hull_kernel import contact_epsilon
+
+        c = np.asarray(contacts_mm, dtype=float)
+        B, n = c.shape[:2]
+        return np.asarray(contact_epsilon(
+            np.ascontiguousarray(c), np.ascontiguousarray(normals, dtype=float),
+            np.ascontiguousarray(np.broadcast_to(np.asarray(mu, dtype=float), (B, n))),
+            np.ascontiguousarray(np.broadcast_to(np.asarray(center_mm, dtype=float), (B, 2))),
+            np.ascontiguousarray(np.broadcast_to(np.asarray(scale_mm, dtype=float), (B,)))))
     return hull_epsilon_columns(wrench_columns(contacts_mm, normals, mu, center_mm, scale_mm))
 
 

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from graspd.config import PlannerConfig
 from graspd.plan import Region, SceneObject
-from graspd.planner import forceclosure
+from graspd.planner import forceclosure, kernels
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -200,6 +200,17 @@ def verified_epsilon(contacts: Array, normals: Array, error_deg: Array, obj: Sce
     robust = (focus_closure(contacts, normals, focus, robust_deg) if focus is not None
               else np.zeros(len(contacts), dtype=bool))
     unsure = (~robust).nonzero()[0]
+    if kernels.on():  # one compiled call per question (the same wrenches and hull tests)
+        if len(unsure):
+            robust[unsure] = forceclosure.epsilon(
+                contacts.take(unsure, axis=0), normals.take(unsure, axis=0),
+                np.tan(np.radians(robust_deg.take(unsure, axis=0))), center,
+                scale) > forceclosure.MIN_EPSILON
+        keep = robust.nonzero()[0]
+        out = np.zeros(len(contacts))
+        out[keep] = forceclosure.epsilon(contacts.take(keep, axis=0),
+                                         normals.take(keep, axis=0), mu, center, scale)
+        return out
     # The wrenches of both questions at once: the uncertified grasps with the narrowed cones,
     # then every grasp with the nominal ones; the hull test takes each set it needs.
     wrenches = forceclosure.wrench_columns(

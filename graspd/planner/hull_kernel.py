@@ -1,4 +1,5 @@
-"""``forceclosure.hull_epsilon_columns`` compiled with numba (the ``fast`` extra).
+"""``forceclosure.hull_epsilon_columns`` and ``forceclosure.epsilon`` compiled with numba (the
+``fast`` extra).
 
 The same facet test, triple by triple, with the same operations in the same order, so the
 results are bit for bit the numpy version's; one loop per grasp instead of a few dozen array
@@ -77,3 +78,33 @@ def hull_epsilon(w):  # type: ignore[no-untyped-def]
 def warm_up() -> None:
     """Compile, or read from numba's cache, the kernel (a call on empty inputs)."""
     hull_epsilon_columns(np.zeros((3, 6, 0)))
+    z = np.zeros((0, 3, 2))
+    contact_epsilon(z, z, np.zeros((0, 3)), np.zeros((0, 2)), np.zeros(0))
+
+
+@jit
+def contact_epsilon(contacts, normals, mu, center, scale):  # type: ignore[no-untyped-def]
+    """``forceclosure.epsilon`` of each grasp: contacts, normals (B, n, 2), mu (B, n), center
+    (B, 2), scale (B,); the wrenches as ``wrench_columns`` makes them, operation for
+    operation."""
+    B, n = contacts.shape[0], contacts.shape[1]
+    out = np.zeros(B)
+    if 2 * n < 4:
+        return out
+    w = np.empty((3, 2 * n))
+    for b in range(B):
+        for j in range(n):
+            nx, ny = normals[b, j, 0], normals[b, j, 1]
+            length = np.sqrt(nx * nx + ny * ny)
+            nx, ny = nx / length, ny / length
+            m = mu[b, j]
+            unit = 1.0 / np.sqrt(1.0 + m * m)
+            mnx, mny = m * nx, m * ny
+            rx, ry = contacts[b, j, 0] - center[b, 0], contacts[b, j, 1] - center[b, 1]
+            for e in range(2):
+                ex, ey = (nx - mny, ny + mnx) if e == 0 else (nx + mny, ny - mnx)
+                fx, fy = ex * unit, ey * unit
+                w[0, e * n + j], w[1, e * n + j] = fx, fy
+                w[2, e * n + j] = (rx * fy - ry * fx) / scale[b]
+        out[b] = hull_epsilon(w)
+    return out

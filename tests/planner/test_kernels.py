@@ -131,6 +131,22 @@ def test_hull_kernel_is_bit_for_bit_the_numpy_hull() -> None:
         np.testing.assert_array_equal(hull_epsilon_columns(np.ascontiguousarray(w)), want)
 
 
+def test_epsilon_kernel_is_bit_for_bit_the_numpy_epsilon() -> None:
+    rng = np.random.default_rng(12)
+    for n_contacts in (2, 3):
+        B = 2000
+        c = rng.normal(0.0, 20.0, (B, n_contacts, 2))
+        n = rng.normal(0.0, 1.0, (B, n_contacts, 2))  # not unit: both normalise them
+        for mu, center, scale in ((0.3, np.zeros(2), 15.0),
+                                  (rng.uniform(0.0, 0.6, (B, n_contacts)),
+                                   rng.normal(0.0, 5.0, (B, 2)), rng.uniform(5.0, 30.0, B))):
+            want = forceclosure.epsilon(c, n, mu, center, scale)
+            assert 0.01 < np.mean(want > 0) < 0.9  # the premise: both verdicts occur
+            with kernels.scope("numba"):
+                got = forceclosure.epsilon(c, n, mu, center, scale)
+            np.testing.assert_array_equal(got, want)
+
+
 def test_hull_dispatch_follows_the_scope(monkeypatch: pytest.MonkeyPatch) -> None:
     calls: list[int] = []
     import graspd.planner.hull_kernel as hk
