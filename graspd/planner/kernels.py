@@ -9,14 +9,20 @@ faster: the Barrett Hand's wrist search (``hands.tripod_kernel``). ``planner.ker
   worker, ``graspd bench``), numpy elsewhere: a one-shot ``graspd plan`` would spend more on
   loading them (~0.5 s from numba's disk cache) than they save (a few ms).
 
-The first load on a machine compiles them (~15 s on the 2-core bench machine) into numba's
-cache: ``__pycache__`` beside the module when writable, else ``NUMBA_CACHE_DIR`` (the systemd
-unit points it at the service's cache directory).
+The first load on a machine compiles them (~15-20 s on the 2-core bench machine) into numba's
+disk cache, later loads read them from there (~0.4 s). numba keys a cached kernel by its own
+source file only, and ours call each other across files (the hull test, the shared helpers),
+so the cache lives in a directory named by a digest of every kernel source: an edit anywhere
+compiles all afresh. Its base is ``NUMBA_CACHE_DIR`` (the systemd unit points it at the
+service's cache directory), else ``$XDG_CACHE_HOME/graspd/numba`` (``~/.cache``).
 """
 
 from __future__ import annotations
 
+import hashlib
 import importlib.util
+import os
+import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -75,8 +81,30 @@ def load() -> KernelStatus:
 def compile_all() -> None:
     """Compile every kernel into numba's disk cache (or load it from there), without using
     them in this process (``load`` does both). Needs numba."""
+    use_versioned_cache()
     for name in MODULES:
         importlib.import_module(name).warm_up()
+
+
+def use_versioned_cache() -> str:
+    """Point numba's cache at the directory of this version of the kernels (before numba is
+    imported, which reads ``NUMBA_CACHE_DIR`` once); returns it."""
+    digest = hashlib.sha256()
+    for name in ("graspd.planner.jit", *MODULES):
+        spec = importlib.util.find_spec(name)
+        assert spec is not None and spec.origin is not None, name
+        with open(spec.origin, "rb") as f:
+            digest.update(f.read())
+    version = digest.hexdigest()[:16]
+    current = os.environ.get("NUMBA_CACHE_DIR", "")
+    if os.path.basename(current) == version:  # set already (an earlier call, a parent)
+        return current
+    if "numba" in sys.modules:  # too late to move it
+        return current
+    base = current or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "graspd", "numba")
+    os.environ["NUMBA_CACHE_DIR"] = os.path.join(base, version)
+    return os.environ["NUMBA_CACHE_DIR"]
 
 
 def status() -> KernelStatus:

@@ -226,3 +226,21 @@ def test_every_kernel_module_is_warmed_up_by_load() -> None:
     assert found == set(kernels.MODULES)
     for name in kernels.MODULES:
         assert callable(importlib.import_module(name).warm_up)
+
+
+def test_the_cache_directory_is_named_by_the_kernel_sources(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Any) -> None:
+    import sys
+
+    monkeypatch.delitem(sys.modules, "numba")  # as before numba's first import
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    first = kernels.use_versioned_cache()
+    assert first.startswith(str(tmp_path / "graspd" / "numba"))
+    assert kernels.use_versioned_cache() == first  # a child process inherits it as it is
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "base"))
+    again = kernels.use_versioned_cache()
+    assert again == str(tmp_path / "base" / first.rsplit("/", 1)[1])
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "base"))
+    monkeypatch.setattr(kernels, "MODULES", kernels.MODULES[:-1])  # other sources
+    assert kernels.use_versioned_cache() != again
