@@ -124,13 +124,15 @@ def baseline_figures(plan: Plan, cfg: Config, timings: Timings, runs: int,
         spacing_mm = cfg.planner.min_region_mm * BASELINE_SPACING
     results: list[BaselineResult] = []
     times = []
-    for _ in range(max(1, runs)):
-        t0 = time.perf_counter()
-        results = baseline_objects(plan.objects, cfg.planner, spacing_mm)
-        times.append((time.perf_counter() - t0) * 1e3)
-    # Untimed: the force-closure triplets again, kept, for the hand's share of them.
-    made = [hand_best(r, plan.objects, cfg) for r in baseline_objects(
-        plan.objects, cfg.planner, spacing_mm, keep_triplets=True)]
+    # With the pipeline's kernels: the baseline's force-closure tests compiled as well.
+    with kernels.scope(cfg.planner.kernels):
+        for _ in range(max(1, runs)):
+            t0 = time.perf_counter()
+            results = baseline_objects(plan.objects, cfg.planner, spacing_mm)
+            times.append((time.perf_counter() - t0) * 1e3)
+        # Untimed: the force-closure triplets again, kept, for the hand's share of them.
+        made = [hand_best(r, plan.objects, cfg) for r in baseline_objects(
+            plan.objects, cfg.planner, spacing_mm, keep_triplets=True)]
 
     def best(values: Sequence[float]) -> float:
         return max(values, default=0.0)
