@@ -43,15 +43,16 @@ def test_periodic_search_wraps_around() -> None:
     assert abs(math.remainder(res.t[0] - math.pi, 2 * math.pi)) < 1e-6
 
 
-def _random_rows(seed: int, n: int, cones: bool, focus_on: int | None = None
-                 ) -> tuple[BarrettHand, Scene, list[Triplet]]:
+def _random_rows(seed: int, n: int, cones: bool, focus_on: int | None = None,
+                 outline: np.ndarray | None = None) -> tuple[BarrettHand, Scene, list[Triplet]]:
+    """Triplets of contacts on three random faces of ``outline`` (a regular 9-gon)."""
     rng = np.random.default_rng(seed)
     hand = BarrettHand(Config().barrett)
-    obj = make_object(regular_polygon(9, 90.0))
+    obj = make_object(regular_polygon(9, 90.0) if outline is None else outline)
     regions = edge_regions(obj)
     trips = []
     for _ in range(n):
-        faces = sorted(int(f) for f in rng.choice(9, 3, replace=False))
+        faces = sorted(int(f) for f in rng.choice(len(regions), 3, replace=False))
         chosen = (regions[faces[0]], regions[faces[1]], regions[faces[2]])
         contacts = np.stack([r.start_mm + rng.uniform(0.1, 0.9) * (r.end_mm - r.start_mm)
                              for r in chosen])
