@@ -1,7 +1,9 @@
 """Whether the planner runs its compiled kernels (numba, the ``fast`` extra) or numpy.
 
 The kernels compute the same results as the numpy code (to the last bits of ``atan2``), only
-faster: the Barrett Hand's wrist search (``hands.tripod_kernel``). ``planner.kernels``:
+faster: the Barrett Hand's wrist search (``hands.tripod_kernel``), its sample runs
+(``hands.tripods_kernel``), the hull test (``hull_kernel``).
+``planner.kernels``:
 
 * ``"numpy"``: never;
 * ``"numba"``: always (loaded at first use; an error when numba is not installed);
@@ -9,7 +11,7 @@ faster: the Barrett Hand's wrist search (``hands.tripod_kernel``). ``planner.ker
   worker, ``graspd bench``), numpy elsewhere: a one-shot ``graspd plan`` would spend more on
   loading them (~0.5 s from numba's disk cache) than they save (a few ms).
 
-The first load on a machine compiles them (~15 s on the 2-core bench machine) into numba's
+The first load on a machine compiles them (~40 s on the 2-core bench machine) into numba's
 cache: ``__pycache__`` beside the module when writable, else ``NUMBA_CACHE_DIR`` (the systemd
 unit points it at the service's cache directory).
 """
@@ -27,7 +29,8 @@ from dataclasses import dataclass
 from graspd.errors import ConfigError
 
 # The kernel modules, each with a ``warm_up()`` that compiles (or loads) all of its kernels.
-MODULES = ("graspd.planner.hull_kernel", "graspd.planner.hands.tripod_kernel")
+MODULES = ("graspd.planner.hull_kernel", "graspd.planner.hands.tripod_kernel",
+           "graspd.planner.hands.tripods_kernel")
 _lock = threading.Lock()
 _on: ContextVar[bool] = ContextVar("graspd_kernels_on", default=False)
 

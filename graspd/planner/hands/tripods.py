@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspd.plan import Triplet
+from graspd.planner import kernels
 from graspd.planner.hands.base import Reason, Scene
 from graspd.planner.optimize import IntArray, Segments, full_segments, join_segments
 from graspd.planner.quality import Array, unit
@@ -361,8 +362,13 @@ def orientation_runs(rows: TripodRows, bounds: HandBounds, step: float
     of ``pole_samples``, at exactly the orientations a search of the whole circle would use;
     a run holds every such sample within 2 h of its window (so every cell that meets the
     window has its two outer neighbours too). Rows whose window is most of the circle get
-    the whole periodic grid. Returns the runs and the grid spacing h.
+    the whole periodic grid. Returns the runs and the grid spacing h. (Compiled, the same
+    bits, inside a kernels scope: ``tripods_kernel``.)
     """
+    if kernels.on():
+        from graspd.planner.hands.tripods_kernel import orientation_runs as compiled
+
+        return compiled(rows, bounds, step)
     N = max(3, math.ceil(TWO_PI / step))
     h = TWO_PI / N
     m = WINDOW_MARGIN_RAD
