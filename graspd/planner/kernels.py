@@ -1,8 +1,8 @@
 """Whether the planner runs its compiled kernels (numba, the ``fast`` extra) or numpy.
 
 The kernels compute the same results as the numpy code (to the last bits of ``atan2``), only
-faster: the Barrett Hand's wrist search (``hands.tripod_kernel``), its sample runs
-(``hands.tripods_kernel``), the hull test (``hull_kernel``).
+faster: the Barrett Hand's wrist search (``hands.tripod_kernel``), its sample runs and
+rejection reasons (``hands.tripods_kernel``), the hull test (``hull_kernel``).
 ``planner.kernels``:
 
 * ``"numpy"``: never;

@@ -531,8 +531,13 @@ def diagnose(ev: TripodEvaluator, ids: IntArray, step: float, where: bool = True
     reason; the orientation returned is the one that violates it least. Only the points where
     the earlier bounds hold are solved further. Without ``where`` only the reasons are
     computed (the cone slacks only place the closest orientation), the orientations are nan.
+    (Compiled, the same results, inside a kernels scope: ``tripods_kernel``.)
     """
     with np.errstate(divide="ignore", invalid="ignore"):
+        if kernels.on():
+            from graspd.planner.hands.tripods_kernel import diagnose as compiled
+
+            return compiled(ev, ids, step, where)
         return _diagnose(ev, ids, step, where)
 
 

@@ -1,13 +1,14 @@
 """The numpy code around the Barrett Hand's wrist search compiled with numba (optional): the
-sample runs (``tripods.orientation_runs``).
+sample runs (``tripods.orientation_runs``) and the rejection reasons (``tripods.diagnose``).
 
-It runs on every plan next to the compiled search (``tripod_kernel``), ~0.5 ms in numpy,
-bound by the calls. Same results, bit for bit: the same operations in the same order,
+Both run on every plan next to the compiled search (``tripod_kernel``), ~0.5 ms each in
+numpy, bound by the calls. Same results, bit for bit: the same operations in the same order,
 numpy's floored ``np.mod`` and half-to-even ``np.round``, a stable sort. The one thing not
 repeated here is numpy's ``arctan2`` and ``arccos``: its own vector routines differ from the C
 library's in the last bit in ~7% and ~10% of points, which moves the windows' ends and the pole
 samples by as much (on the bundled samples' rows, 387 of 3362 window ends and 1780 of 50546
-samples' t or t_eval, though no run gains or loses a sample). So those angles are numpy's,
+samples' t or t_eval, though no run gains or loses a sample; diagnose's reasons and
+orientations stay the same there with the C library's spreads). So those angles are numpy's,
 computed between two kernels.
 """
 
@@ -17,16 +18,36 @@ import math
 
 import numpy as np
 
+from graspd.planner.hands.base import Reason
+from graspd.planner.hands.tripod_kernel import (
+    HB_CONE_COS,
+    HB_CONE_ON,
+    HB_D_HI,
+    HB_D_LO,
+    HB_ETA,
+    HB_PHI_HI,
+    HB_PHI_LO,
+    HB_W,
+    bounds_array,
+)
 from graspd.planner.hands.tripods import (
     TWO_PI,
     WINDOW_MARGIN_RAD,
     HandBounds,
+    TripodEvaluator,
     TripodRows,
+    _finite,
     _pole_offsets,
 )
 from graspd.planner.jit import jit, nan_max, nan_min
-from graspd.planner.optimize import Segments
+from graspd.planner.optimize import IntArray, Segments
+from graspd.planner.quality import Array
 
+# The diagnosis's reason codes, in the order diagnose tries the bounds (1 + the reach slack's
+# row for the reach bounds).
+REASONS = (Reason.SAME_SIDE, Reason.SPREAD, Reason.EXTENSION_LOW, Reason.EXTENSION_HIGH,
+           Reason.CONE)
+BIG = float(np.finfo(float).max)
 # The angles orientation_runs takes from numpy: atan2 rows, then arccos rows (``_angle_args``).
 ANG_A, ANG_B, ANG_POLE, ANG_POLE_DZ, ANG_THUMB = range(5)
 ACOS_A, ACOS_B, ACOS_THUMB, ACOS_FINGERS = range(4)
@@ -55,6 +76,24 @@ def _npmod(a: float, b: float) -> float:
 def _clip1(x: float) -> float:
     """np.clip(x, -1, 1), nan kept."""
     return nan_min(nan_max(x, -1.0), 1.0)
+
+
+@jit
+def _fin(x: float) -> float:
+    """``tripods._finite`` of one value."""
+    return -math.inf if x != x else min(max(x, -BIG), BIG)
+
+
+@jit
+def _argmax(x) -> int:  # type: ignore[no-untyped-def]
+    """np.argmax: the first maximum, or the first nan."""
+    best = 0
+    for j in range(x.size):
+        if x[j] != x[j]:
+            return j
+        if x[j] > x[best]:
+            best = j
+    return best
 
 
 # -- orientation_runs ---------------------------------------------------------------------
@@ -390,11 +429,160 @@ def orientation_runs(rows: TripodRows, bounds: HandBounds, step: float
                     dead=f[10]), h
 
 
+# -- diagnose -------------------------------------------------------------------------------
+
+
+@jit
+def _offsets(rel, i, c, s):  # type: ignore[no-untyped-def]
+    """The finger contacts' offsets (c - c3) . v and positions (c - c3) . u."""
+    rax, ray, rbx, rby = rel[0, i], rel[1, i], rel[2, i], rel[3, i]
+    return ray * c - rax * s, rby * c - rbx * s, rax * c + ray * s, rbx * c + rby * s
+
+
+@jit
+def _sides(aa: float, ab: float) -> bool:
+    return nan_max(aa, ab) > 0 and nan_min(aa, ab) < 0
+
+
+@jit
+def _fingers(aa, ab, pa, pb):  # type: ignore[no-untyped-def]
+    """``TripodEvaluator.solved``'s finger assignment: f1, a1, a2, p1, h."""
+    if aa >= ab:
+        return True, aa, -ab, pa, pa - pb
+    return False, ab, -aa, pb, pb - pa
+
+
+@jit
+def _grid_cos_sin(N):  # type: ignore[no-untyped-def]
+    tg = _grid(N)
+    cs, sn = np.empty(N), np.empty(N)
+    for j in range(N):
+        cs[j], sn[j] = math.cos(tg[j]), math.sin(tg[j])
+    return cs, sn
+
+
+@jit
+def diagnose_spreads(rel, ids, N):  # type: ignore[no-untyped-def]
+    """The spread's sine and cosine at every (row, grid point) where the finger contacts lie
+    on opposite sides of the thumb axis, row-major (for numpy's atan2)."""
+    cs, sn = _grid_cos_sin(N)
+    sp, cp = np.empty(ids.size * N), np.empty(ids.size * N)
+    k = 0
+    for r in range(ids.size):
+        for j in range(N):
+            aa, ab, pa, pb = _offsets(rel, ids[r], cs[j], sn[j])
+            if _sides(aa, ab):
+                _, a1, a2, _, h = _fingers(aa, ab, pa, pb)
+                diff = a1 - a2
+                hyp = math.hypot(diff, h)
+                sp[k], cp[k] = abs(diff) / hyp, (h if diff >= 0 else -h) / hyp
+                k += 1
+    return sp[:k], cp[:k]
+
+
+@jit
+def diagnose_kernel(rel, alpha, hb, ids, N, sp, cp, phi, where):  # type: ignore[no-untyped-def]
+    """``tripods._diagnose`` from ``diagnose_spreads`` and the spreads ``phi`` (numpy's atan2):
+    per row the reason's code (into REASONS), the closest orientation (nan unless ``where``)
+    and, where the reach came closest at a point with no solve (every reach slack nan), that
+    grid point (-1 elsewhere: the reach's worst bound there is numpy's to find)."""
+    n = ids.size
+    tg = _grid(N)
+    cs, sn = _grid_cos_sin(N)
+    half, eta = hb[HB_W] / 2, hb[HB_ETA]
+    code = np.empty(n, dtype=np.int64)
+    near = np.full(n, np.nan)
+    fresh = np.full(n, -1, dtype=np.int64)
+    side_v, cone_v, reach_v = np.empty(N), np.empty(N), np.empty(N)
+    reach_at = np.empty((3, N))
+    side_ok = np.empty(N, dtype=np.bool_)
+    k = 0
+    for r in range(n):
+        i = ids[r]
+        any_side, any_reach = False, False
+        for j in range(N):
+            t, c, s = tg[j], cs[j], sn[j]
+            aa, ab, pa, pb = _offsets(rel, i, c, s)
+            if where:
+                side_v[j] = nan_min(nan_max(aa, ab), -nan_min(aa, ab)) / eta
+            reach_v[j], cone_v[j] = -math.inf, -math.inf
+            side_ok[j] = _sides(aa, ab)
+            if not side_ok[j]:
+                continue
+            any_side = True
+            f1, a1, a2, p1, _ = _fingers(aa, ab, pa, pb)
+            ph = phi[k]
+            d0 = (a1 - half) / sp[k]
+            d1 = (a2 - half) / sp[k]
+            d2 = p1 - d0 * cp[k]
+            k += 1
+            s0 = _fin(nan_min(ph - hb[HB_PHI_LO], hb[HB_PHI_HI] - ph))
+            s1 = _fin((nan_min(nan_min(d0, d1), d2) - hb[HB_D_LO]) / eta)
+            s2 = _fin((hb[HB_D_HI] - nan_max(nan_max(d0, d1), d2)) / eta)
+            reach_at[0, j], reach_at[1, j], reach_at[2, j] = s0, s1, s2
+            reach_v[j] = min(min(s0, s1), s2)
+            if reach_v[j] >= 0:
+                any_reach = True
+                if not where:
+                    continue
+                if hb[HB_CONE_ON] != 0.0:
+                    A0, A1 = (alpha[0, i], alpha[1, i]) if f1 else (alpha[1, i], alpha[0, i])
+                    x0 = -math.cos((t + ph) - A0)
+                    x1 = -math.cos((t - ph) - A1)
+                    x2 = math.cos(t - alpha[2, i])
+                    cone_v[j] = _fin(nan_min(nan_min(x0, x1), x2) - hb[HB_CONE_COS])
+                else:
+                    cone_v[j] = 1.0
+        b_reach = _argmax(reach_v)
+        if not any_side:
+            code[r] = 0
+        elif not any_reach:
+            if side_ok[b_reach]:  # the reach bound worst there (the first of equals)
+                w = 0
+                for q in range(1, 3):
+                    if reach_at[q, b_reach] < reach_at[w, b_reach]:
+                        w = q
+                code[r] = 1 + w
+            else:
+                code[r] = 1
+                fresh[r] = b_reach
+        else:
+            code[r] = 4
+        if where:
+            best = (_argmax(side_v) if not any_side else b_reach if not any_reach
+                    else _argmax(cone_v))
+            near[r] = tg[best]
+    return code, near, fresh
+
+
+def diagnose(ev: TripodEvaluator, ids: IntArray, step: float, where: bool
+             ) -> tuple[Array, list[str]]:
+    """``tripods._diagnose``, compiled (the spreads' atan2 by numpy). Call it with numpy's
+    divide and invalid warnings off."""
+    n = ids.size
+    if n == 0:
+        return np.zeros(0), []
+    N = max(3, math.ceil(TWO_PI / step))
+    sel = np.ascontiguousarray(ids, dtype=np.int64)
+    sp, cp = diagnose_spreads(ev.rows.rel, sel, N)
+    code, near, fresh = diagnose_kernel(ev.rows.rel, np.ascontiguousarray(ev.rows.alpha),
+                                        bounds_array(ev), sel, N, sp, cp, np.arctan2(sp, cp), where)
+    redo = np.nonzero(fresh >= 0)[0]
+    if redo.size:  # the numpy code's fresh solve where the reach came closest
+        theta = -math.pi + TWO_PI * fresh[redo] / N
+        at = _finite(ev.reach_slacks(ev.solution(ids[redo], theta)))
+        code[redo] = 1 + np.argmin(at, axis=0)
+    return near, [REASONS[c] for c in code.tolist()]
+
+
 def warm_up() -> None:
     """Compile, or read from numba's cache, every kernel (a call on empty inputs)."""
-    z = np.zeros(0)
+    z, zi = np.zeros(0), np.zeros(0, dtype=np.int64)
     rows = np.zeros((6, 0))
     pts = np.zeros((0, 2))
     _angle_args(rows[:4], pts, pts, pts, rows, 1.0, 0.9)
     runs_kernel(rows[:4], rows[:3], rows[:5], rows[:4], z, np.zeros(3), 1.0, 1.0, 0.9, True,
                 0.1, 63, 0.1)
+    hb = np.zeros(9)
+    sp, cp = diagnose_spreads(rows[:4], zi, 3)
+    diagnose_kernel(rows[:4], rows[:3], hb, zi, 3, sp, cp, np.arctan2(sp, cp), True)
