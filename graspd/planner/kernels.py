@@ -1,7 +1,7 @@
 """Whether the planner runs its compiled kernels (numba, the ``fast`` extra) or numpy.
 
-The kernels compute the same results as the numpy code (to the last bits of ``atan2``), only
-faster: the Barrett Hand's wrist search (``hands.tripod_kernel``). ``planner.kernels``:
+The kernels (``MODULES``; docs/kernels.md lists what each replaces) compute the same results
+as the numpy code (to the last bits of ``atan2``), only faster. ``planner.kernels``:
 
 * ``"numpy"``: never;
 * ``"numba"``: always (loaded at first use; an error when numba is not installed);
@@ -9,11 +9,11 @@ faster: the Barrett Hand's wrist search (``hands.tripod_kernel``). ``planner.ker
   worker, ``graspd bench``), numpy elsewhere: a one-shot ``graspd plan`` would spend more on
   loading them (~0.5 s from numba's disk cache) than they save (a few ms).
 
-The first load on a machine compiles them (~15-20 s on the 2-core bench machine) into numba's
-disk cache, later loads read them from there (~0.4 s). numba keys a cached kernel by its own
-source file only, and ours call each other across files (the hull test, the shared helpers),
-so the cache lives in a directory named by a digest of every kernel source: an edit anywhere
-compiles all afresh. Its base is ``NUMBA_CACHE_DIR`` (the systemd unit points it at the
+The first load on a machine compiles them all (~40 s on the 2-core bench machine) into
+numba's disk cache, later loads read them from there (~0.4-0.6 s). numba keys a cached kernel
+by its own source file only, and ours call each other across files (the hull test, the shared
+helpers), so the cache lives in a directory named by a digest of every kernel source: an edit
+anywhere compiles all afresh. Its base is ``NUMBA_CACHE_DIR`` (the systemd unit points it at the
 service's cache directory), else ``$XDG_CACHE_HOME/graspd/numba`` (``~/.cache``).
 """
 
@@ -34,7 +34,7 @@ from graspd.errors import ConfigError
 
 # The kernel modules, each with a ``warm_up()`` that compiles (or loads) all of its kernels.
 MODULES = ("graspd.planner.hull_kernel", "graspd.planner.refine_kernel",
-           "graspd.planner.hands.tripod_kernel")
+           "graspd.planner.hands.tripod_kernel", "graspd.planner.hands.tripods_kernel")
 _lock = threading.Lock()
 _on: ContextVar[bool] = ContextVar("graspd_kernels_on", default=False)
 
