@@ -19,7 +19,8 @@ other direction's bound are bisected (the tolerance is the minimum over directio
 same steps as if all were, so the values are the same. All checks of a round go to the checker
 as one batch. A force-closure failure strictly between two samples that recovers before the
 next one would be missed (the contacts slide slowly along flat regions with fixed normals, so
-that needs a very thin feature).
+that needs a very thin feature). With ``kernels.on()``, ``tolerance_kernel`` runs the same
+search compiled (bit for bit the same tolerances).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspd.plan import Region, SceneObject
+from graspd.planner import kernels
 from graspd.planner.forceclosure import MIN_EPSILON, epsilon
 from graspd.planner.geometry import cross2
 from graspd.planner.hands.base import Grasp, GraspSet, IntArray, RegionTable, by_fingers
@@ -67,6 +69,13 @@ def _tolerance(grasps: GraspSet, regions: RegionTable, objects: Mapping[int, Sce
     mu = math.tan(math.radians(beta_deg))
     ang = 2 * math.pi * np.arange(directions) / directions
     dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)  # (D, 2)
+    if kernels.on():
+        from graspd.planner.tolerance_kernel import tolerances
+
+        c = _contiguous
+        tol, _ = tolerances(c(contacts), c(closing), c(starts), c(ends), c(lengths), c(normals),
+                            c(centre), c(scale), mu, c(dirs), float(max_mm), float(resolution_mm))
+        return np.asarray(tol)
     B = contacts.shape[0]
     seg = ends - starts
     t = seg / np.where(lengths > 0, lengths, 1.0)[..., None]  # (B, F, 2) region directions
@@ -162,6 +171,10 @@ def _tolerance(grasps: GraspSet, regions: RegionTable, objects: Mapping[int, Sce
     lo[ab, ad] = a_lo
     per_dir = np.where(any_fail, np.where(first == 0, 0.0, lo), m_land)
     return np.asarray(np.min(per_dir, axis=1))
+
+
+def _contiguous(a: Array) -> Array:
+    return np.ascontiguousarray(a, dtype=float)
 
 
 def _certified(eps: Array, m: Array, speed: Array) -> Array:
