@@ -11,7 +11,7 @@ faster: the Barrett Hand's wrist search (``hands.tripod_kernel``), the hull test
   worker, ``graspd bench``), numpy elsewhere: a one-shot ``graspd plan`` would spend more on
   loading them (~0.5 s from numba's disk cache) than they save (a few ms).
 
-The first load on a machine compiles them (~15 s on the 2-core bench machine) into numba's
+The first load on a machine compiles them (~20 s on the 2-core bench machine) into numba's
 cache: ``__pycache__`` beside the module when writable, else ``NUMBA_CACHE_DIR`` (the systemd
 unit points it at the service's cache directory).
 """
