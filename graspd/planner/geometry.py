@@ -199,7 +199,9 @@ def verified_epsilon(contacts: Array, normals: Array, error_deg: Array, obj: Sce
         return out
     robust = (focus_closure(contacts, normals, focus, robust_deg) if focus is not None
               else np.zeros(len(contacts), dtype=bool))
-    unsure = (~robust).nonzero()[0]
+    # A contact whose normal may stray by beta - normal_tolerance_deg or more keeps no cone
+    # inside the true one (not even the force along the region normal): no certificate.
+    unsure = (~robust & np.all(robust_deg > 0, axis=1)).nonzero()[0]
     if kernels.on():  # one compiled call per question (the same wrenches and hull tests)
         if len(unsure):
             robust[unsure] = forceclosure.epsilon(

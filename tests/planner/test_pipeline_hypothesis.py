@@ -47,3 +47,35 @@ def test_every_grasp_is_force_closure_with_the_true_normals() -> None:
     # Polygons of 3 to 12 sides, 30 to 120 mm across: most have grasps (a triangle has its
     # triplet); a run where few do would check nothing and pass.
     assert sum(n > 0 for n in checked) >= len(checked) // 2, checked
+
+
+# Found by the property above (1 in ~750 random polygons): a region bent over a 20-degree
+# vertex bounds its normal error near the bend by 19 degrees, more than beta - the tolerance;
+# the narrowed cone there was clipped to zero width and the exact test took it as a
+# frictionless contact along the region normal, certifying a triplet that is not in force
+# closure with the true normal there (eps -0.014).
+BENT_REGION_POLYGON = np.array([
+    (108.4859, 80.3127),
+    (107.7605, 124.6491),
+    (78.5852, 99.783),
+    (70.025, 89.0433),
+    (63.7532, 74.9812),
+    (81.1447, 17.7545),
+    (109.161, 56.6263),
+    (148.0497, 47.9665),
+    (110.293, 76.5507)])
+
+
+def test_a_contact_whose_normal_error_exceeds_the_cone_certifies_nothing() -> None:
+    cfg = Config()
+    cfg = dataclasses.replace(cfg, calibration=dataclasses.replace(cfg.calibration,
+                                                                   mm_per_px=MM_PER_PX))
+    img = render_polygons([[BENT_REGION_POLYGON]], Calibration.from_scale(MM_PER_PX), 640, 480)
+    plan = plan_image(img, cfg)
+    mu = math.tan(math.radians(cfg.planner.beta_deg))
+    grasps: list[Pair | Triplet] = [*plan.pairs, *plan.triplets]
+    assert len(plan.triplets) >= 3  # the premise: the polygon still has grasps
+    for grasp in grasps:
+        normals = true_normals(BENT_REGION_POLYGON, grasp.contacts_mm)
+        eps = forceclosure.epsilon(grasp.contacts_mm[None], normals[None], mu, CENTER, 30.0)
+        assert eps[0] > forceclosure.MIN_EPSILON, grasp
