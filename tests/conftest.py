@@ -30,6 +30,16 @@ def _private_state_directory(tmp_path_factory: pytest.TempPathFactory) -> None:
     os.environ["XDG_STATE_HOME"] = str(tmp_path_factory.mktemp("state"))
 
 
+@pytest.fixture(autouse=True)
+def _kernels_as_the_test_found_them(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A test that plans with planner.kernels = "numba" loads the kernels for the process;
+    put the status back after it, so that "auto" keeps meaning numpy in the tests that follow
+    (the order of the tests does not choose their code path)."""
+    from graspd.planner import kernels
+
+    monkeypatch.setattr(kernels, "_status", kernels._status)
+
+
 def pytest_configure(config: pytest.Config) -> None:
     """Note each pty opened and each process started, for the running test."""
     _record(os, "openpty", "pty")

@@ -225,6 +225,7 @@ def test_mixed_finger_counts_and_the_numpy_path_outside_a_scope(
         calls.append(len(args[0]))
         return real(*args)
 
+    kernels.load()  # its warm-up calls the kernel too
     monkeypatch.setattr(tolerance_kernel, "tolerances", spy)
     want = tolerance.positioning_tolerance(grasps, regions, objects, 15.0, 16, 30.0, 0.01)
     assert calls == []

@@ -155,6 +155,7 @@ def test_hull_dispatch_follows_the_scope(monkeypatch: pytest.MonkeyPatch) -> Non
         calls.append(w.shape[2])
         return np.asarray(hull_epsilon_columns(w))
 
+    kernels.load()  # its warm-up calls the kernel too
     monkeypatch.setattr(hk, "hull_epsilon_columns", counted)
     w = forceclosure.wrench_columns(np.array([[[0.0, 10.0], [0.0, -10.0]]]),
                                     np.array([[[0.0, -1.0], [0.0, 1.0]]]), 0.3, np.zeros(2), 10.0)
