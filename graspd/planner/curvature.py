@@ -26,6 +26,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from graspd.planner import kernels
+
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
@@ -70,6 +72,11 @@ def resample_rings(contours: Sequence[Array], step_mm: float) -> tuple[Array, In
     ``MIN_SAMPLES``); each ring's first output point is its first input point. Returns the
     concatenated samples (N, 2), the sample count per ring and each ring's actual step.
     """
+    if kernels.on() and all(len(c) for c in contours):  # (a ring without points: numpy's error)
+        from graspd.planner.regions_kernel import resample, stacked
+
+        pts, size, step = resample(*stacked(contours), step_mm)
+        return pts, size, step
     rings = [np.asarray(c, dtype=float).reshape(-1, 2) for c in contours]
     xy = np.concatenate([x for r in rings for x in (r, r[:1])])  # each ring closed
     d = xy[1:] - xy[:-1]
@@ -93,6 +100,12 @@ def resample_rings(contours: Sequence[Array], step_mm: float) -> tuple[Array, In
 
 def curvature_rings(contours: Sequence[Array], k_mm: float, step_mm: float) -> Rings:
     """Resample every contour and compute the k-angular bending of all their samples."""
+    if kernels.on() and all(len(c) for c in contours):
+        from graspd.planner.regions_kernel import resample_bend, stacked
+
+        pts, size, _, start, k, cross, dot = resample_bend(*stacked(contours), step_mm, k_mm)
+        ring = np.arange(len(size), dtype=np.intp).repeat(size)
+        return Rings(pts, start, size, k, np.degrees(np.arctan2(cross, dot)), ring)
     pts, size, step = resample_rings(contours, step_mm)
     start = (size.cumsum() - size).astype(np.intp)
     k = np.maximum(1, (k_mm / np.where(step > 0, step, step_mm)).round()).astype(np.intp)

@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 
 from graspd.config import PlannerConfig
 from graspd.plan import Region, SceneObject
+from graspd.planner import kernels
 from graspd.planner.curvature import curvature_rings
 from graspd.planner.geometry import RegionArrays, dot2
 
@@ -58,13 +59,23 @@ class Segments:
     offset_mm: Array  # (R, ERROR_BINS): see Region.offset_mm
     ring: IntArray  # (R,) index of the contour (in the list given) each segment is on
 
+    @staticmethod
+    def empty() -> Segments:
+        z2, z1 = np.zeros((0, 2)), np.zeros(0)
+        return Segments(z2, z2, z2, z1, np.zeros((0, ERROR_BINS)), np.zeros((0, ERROR_BINS)),
+                        np.zeros(0, dtype=np.intp))
+
 
 def contour_segments(contours: Sequence[Array], cfg: PlannerConfig,
                      rejections: Counter[str] | None = None) -> Segments:
     """The grasp-region segments of closed contours (each (N, 2), mm)."""
     rej = rejections if rejections is not None else Counter()
     if not contours:
-        return _empty()
+        return Segments.empty()
+    if kernels.on() and all(len(c) for c in contours):  # (a ring without points: numpy's error)
+        from graspd.planner.regions_kernel import contour_segments as compiled
+
+        return compiled(contours, cfg, rej)
     rings = curvature_rings(contours, cfg.k_mm, cfg.resample_mm)
     flat = np.abs(rings.bending_deg) < cfg.alpha_deg
     n_flat = np.add.reduceat(flat.astype(np.intp), rings.start)
@@ -80,7 +91,7 @@ def contour_segments(contours: Sequence[Array], cfg: PlannerConfig,
     before[rings.start] = after[rings.start - 1] = False
     a = (flat > before).nonzero()[0]
     if len(a) == 0:
-        return _empty()
+        return Segments.empty()
     b = (flat > after).nonzero()[0] + 1
 
     # Tangent directions of all run samples at once: chords clipped to their run, except on
@@ -164,12 +175,6 @@ def stacked_regions(objects: Sequence[SceneObject], cfg: PlannerConfig, first_id
                                                   normal, length, error, offset)
         next_id += len(mine)
     return per_object
-
-
-def _empty() -> Segments:
-    z2, z1 = np.zeros((0, 2)), np.zeros(0)
-    return Segments(z2, z2, z2, z1, np.zeros((0, ERROR_BINS)), np.zeros((0, ERROR_BINS)),
-                    np.zeros(0, dtype=np.intp))
 
 
 def _ranges(a: IntArray, b: IntArray) -> tuple[IntArray, IntArray]:
