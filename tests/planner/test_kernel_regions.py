@@ -232,6 +232,7 @@ def test_numpys_sums_and_searches_are_reproduced() -> None:
     x = np.concatenate([rng.normal(0, 20, 2000), np.arange(-6, 7) * math.pi, [0.0, -0.0]])
     got_mod = [regions_kernel._mod(v, 2 * math.pi) for v in x]
     assert identical(np.array(got_mod), np.mod(x, 2 * math.pi))
+    assert identical(x * regions_kernel._DEG, np.degrees(x))
 
 
 def spy(monkeypatch: pytest.MonkeyPatch, name: str) -> list[int]:
