@@ -45,16 +45,18 @@ _SIMPLIFY_MM = 0.05  # contours are simplified this finely for the checks (<< co
 
 @dataclass(frozen=True)
 class Obstacles:
-    """All objects' contours as edges, grouped by object for the inside test."""
+    """All objects' contours as edges, object after object (for the inside test, which
+    counts crossings per object): object g's edges are rows ``starts[g]:starts[g + 1]``."""
 
     edges: Array  # (E, 2, 2)
     lo: Array  # (E, 2) edge bounding boxes
     hi: Array
-    groups: tuple[tuple[Array, Array, Array], ...]  # per object: bbox lo, bbox hi, edges
+    group_lo: Array  # (G, 2) per object: the bounding box of its edges
+    group_hi: Array
+    starts: NDArray[np.int64]  # (G + 1,)
 
     @classmethod
     def of(cls, objects: Sequence[SceneObject]) -> Obstacles:
-        groups = []
         all_edges = []
         for obj in objects:
             es = []
@@ -62,14 +64,16 @@ class Obstacles:
                 p = _simplified(np.asarray(c.points_mm, dtype=float))
                 if len(p) >= 2:
                     es.append(np.stack([p, np.roll(p, -1, axis=0)], axis=1))
-            if not es:
-                continue
-            e = np.concatenate(es).astype(float)
-            all_edges.append(e)
-            pts = e.reshape(-1, 2)
-            groups.append((pts.min(axis=0), pts.max(axis=0), e))
+            if es:
+                all_edges.append(np.concatenate(es).astype(float))
         edges = np.concatenate(all_edges) if all_edges else np.zeros((0, 2, 2))
-        return cls(edges=edges, lo=edges.min(axis=1), hi=edges.max(axis=1), groups=tuple(groups))
+        # np.minimum of the two ends: a reduction over an axis of 2 costs 4x as much.
+        lo, hi = np.minimum(edges[:, 0], edges[:, 1]), np.maximum(edges[:, 0], edges[:, 1])
+        starts = np.cumsum([0] + [len(e) for e in all_edges], dtype=np.int64)
+        if not all_edges:
+            return cls(edges, lo, hi, np.zeros((0, 2)), np.zeros((0, 2)), starts)
+        return cls(edges, lo, hi, np.minimum.reduceat(lo, starts[:-1], axis=0),
+                   np.maximum.reduceat(hi, starts[:-1], axis=0), starts)
 
 
 def _simplified(points: Array) -> Array:
@@ -84,7 +88,8 @@ def inside_material(points: Array, obs: Obstacles) -> NDArray[np.bool_]:
     """Whether each point (K, 2) lies inside some object's material (even-odd over contours)."""
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     inside = np.zeros(len(pts), dtype=bool)
-    for lo, hi, e in obs.groups:
+    for g in range(len(obs.group_lo)):
+        lo, hi, e = obs.group_lo[g], obs.group_hi[g], obs.edges[obs.starts[g]:obs.starts[g + 1]]
         sel = np.nonzero(np.all((pts >= lo) & (pts <= hi), axis=1))[0]
         if not sel.size:
             continue

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from helpers.shapes import edge_regions, make_object, pair_on
+from helpers.shapes import edge_regions, make_object, ngon, pair_on
 
 from graspd.config import Config, PlannerConfig, load_config
 from graspd.planner.configure import configure
@@ -84,3 +84,20 @@ def test_geometry_primitives() -> None:
     wide = sweep_clearance(np.array([[40.0, 50.0]]), np.array([[60.0, 50.0]]),
                            np.array([[0.0, 1.0]]), 15.0, 50.0, obs)
     np.testing.assert_allclose(wide, [5.0])
+
+
+def test_obstacles_keep_each_objects_edges_together() -> None:
+    tri = ngon(3, 5.0, (100.0, 50.0))
+    square = make_object(np.array([[0, 0], [10, 0], [10, 10], [0, 10]], float))
+    obs = Obstacles.of([square, make_object(tri, object_id=1, first_contour_id=1)])
+    assert obs.starts.tolist() == [0, 4, 7]  # the square's 4 edges, then the triangle's 3
+    np.testing.assert_allclose(obs.group_lo, [[0, 0], tri.min(axis=0)], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(obs.group_hi, [[10, 10], tri.max(axis=0)], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(obs.lo, obs.edges.min(axis=1))
+    np.testing.assert_array_equal(obs.hi, obs.edges.max(axis=1))
+    pts = np.array([[5.0, 5.0], [100.0, 50.0], [50.0, 30.0], [104.0, 54.0]])
+    assert inside_material(pts, obs).tolist() == [True, True, False, False]
+    none = Obstacles.of([])
+    assert none.edges.shape == (0, 2, 2) and none.group_lo.shape == (0, 2)
+    assert none.starts.tolist() == [0]
+    assert inside_material(pts, none).tolist() == [False] * 4
