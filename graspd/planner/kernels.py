@@ -1,7 +1,8 @@
 """Whether the planner runs its compiled kernels (numba, the ``fast`` extra) or numpy.
 
 The kernels compute the same results as the numpy code (to the last bits of ``atan2``), only
-faster: the Barrett Hand's wrist search (``hands.tripod_kernel``). ``planner.kernels``:
+faster: the hull test, the refined contacts' search, reachability and the Barrett Hand's wrist
+search (``MODULES``). ``planner.kernels``:
 
 * ``"numpy"``: never;
 * ``"numba"``: always (loaded at first use; an error when numba is not installed);
@@ -28,7 +29,7 @@ from graspd.errors import ConfigError
 
 # The kernel modules, each with a ``warm_up()`` that compiles (or loads) all of its kernels.
 MODULES = ("graspd.planner.hull_kernel", "graspd.planner.refine_kernel",
-           "graspd.planner.hands.tripod_kernel")
+           "graspd.planner.reachability_kernel", "graspd.planner.hands.tripod_kernel")
 _lock = threading.Lock()
 _on: ContextVar[bool] = ContextVar("graspd_kernels_on", default=False)
 

@@ -16,6 +16,9 @@ A finger whose contact lies in a concavity too narrow for it (paper figure 14c) 
 The touching position is exact for a tip on a flat region: a tip of radius r and half-width
 b pushing along p onto a surface of inward normal n touches when its centre is
 (r + b |p x n|) / (p . n) before the contact along its line.
+
+With the kernels on (``planner.kernels``), ``reachability_kernel`` makes the same checks grasp
+by grasp, with the same verdicts.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspd.plan import Region, SceneObject
+from graspd.planner import kernels
 from graspd.planner.geometry import cross2, segment_distance, segment_distance_xy
 from graspd.planner.hands.base import (
     Grasp,
@@ -187,8 +191,21 @@ def reachability(grasps: Sequence[Grasp], regions: Mapping[int, Region] | Region
     return out
 
 
+_REASONS = (None, Reason.PRESHAPE, Reason.CLOSING, Reason.TIPS)  # by reachability_kernel's codes
+
+
 def _reach(grasps: GraspSet, regions: RegionTable, tip: TipShape, clearance_mm: float,
            margin_mm: float, obs: Obstacles) -> list[str | None]:
+    if kernels.on():
+        from graspd.planner.reachability_kernel import reach
+
+        codes = reach(np.ascontiguousarray(grasps.contacts_mm, dtype=float),
+                      np.ascontiguousarray(grasps.closing, dtype=float),
+                      regions.normal[regions.rows(grasps.finger_regions)],
+                      float(tip.radius_mm), float(tip.half_width_mm), float(clearance_mm),
+                      float(margin_mm),
+                      obs.edges, obs.lo, obs.hi, obs.group_lo, obs.group_hi, obs.starts)
+        return [_REASONS[c] for c in codes.tolist()]
     fp = finger_paths(grasps, regions, tip, clearance_mm, margin_mm)
     B, F = grasps.extensions_mm.shape
     r, b = tip.radius_mm, tip.half_width_mm
