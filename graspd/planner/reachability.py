@@ -16,6 +16,9 @@ A finger whose contact lies in a concavity too narrow for it (paper figure 14c) 
 The touching position is exact for a tip on a flat region: a tip of radius r and half-width
 b pushing along p onto a surface of inward normal n touches when its centre is
 (r + b |p x n|) / (p . n) before the contact along its line.
+
+With the kernels on (``planner.kernels``), ``reachability_kernel`` makes the same checks grasp
+by grasp, with the same verdicts.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspd.plan import Region, SceneObject
+from graspd.planner import kernels
 from graspd.planner.geometry import cross2, segment_distance, segment_distance_xy
 from graspd.planner.hands.base import (
     Grasp,
@@ -45,16 +49,18 @@ _SIMPLIFY_MM = 0.05  # contours are simplified this finely for the checks (<< co
 
 @dataclass(frozen=True)
 class Obstacles:
-    """All objects' contours as edges, grouped by object for the inside test."""
+    """All objects' contours as edges, object after object (for the inside test, which
+    counts crossings per object): object g's edges are rows ``starts[g]:starts[g + 1]``."""
 
     edges: Array  # (E, 2, 2)
     lo: Array  # (E, 2) edge bounding boxes
     hi: Array
-    groups: tuple[tuple[Array, Array, Array], ...]  # per object: bbox lo, bbox hi, edges
+    group_lo: Array  # (G, 2) per object: the bounding box of its edges
+    group_hi: Array
+    starts: NDArray[np.int64]  # (G + 1,)
 
     @classmethod
     def of(cls, objects: Sequence[SceneObject]) -> Obstacles:
-        groups = []
         all_edges = []
         for obj in objects:
             es = []
@@ -62,14 +68,16 @@ class Obstacles:
                 p = _simplified(np.asarray(c.points_mm, dtype=float))
                 if len(p) >= 2:
                     es.append(np.stack([p, np.roll(p, -1, axis=0)], axis=1))
-            if not es:
-                continue
-            e = np.concatenate(es).astype(float)
-            all_edges.append(e)
-            pts = e.reshape(-1, 2)
-            groups.append((pts.min(axis=0), pts.max(axis=0), e))
+            if es:
+                all_edges.append(np.concatenate(es).astype(float))
         edges = np.concatenate(all_edges) if all_edges else np.zeros((0, 2, 2))
-        return cls(edges=edges, lo=edges.min(axis=1), hi=edges.max(axis=1), groups=tuple(groups))
+        # np.minimum of the two ends: a reduction over an axis of 2 costs 4x as much.
+        lo, hi = np.minimum(edges[:, 0], edges[:, 1]), np.maximum(edges[:, 0], edges[:, 1])
+        starts = np.cumsum([0] + [len(e) for e in all_edges], dtype=np.int64)
+        if not all_edges:
+            return cls(edges, lo, hi, np.zeros((0, 2)), np.zeros((0, 2)), starts)
+        return cls(edges, lo, hi, np.minimum.reduceat(lo, starts[:-1], axis=0),
+                   np.maximum.reduceat(hi, starts[:-1], axis=0), starts)
 
 
 def _simplified(points: Array) -> Array:
@@ -84,7 +92,8 @@ def inside_material(points: Array, obs: Obstacles) -> NDArray[np.bool_]:
     """Whether each point (K, 2) lies inside some object's material (even-odd over contours)."""
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     inside = np.zeros(len(pts), dtype=bool)
-    for lo, hi, e in obs.groups:
+    for g in range(len(obs.group_lo)):
+        lo, hi, e = obs.group_lo[g], obs.group_hi[g], obs.edges[obs.starts[g]:obs.starts[g + 1]]
         sel = np.nonzero(np.all((pts >= lo) & (pts <= hi), axis=1))[0]
         if not sel.size:
             continue
@@ -182,8 +191,21 @@ def reachability(grasps: Sequence[Grasp], regions: Mapping[int, Region] | Region
     return out
 
 
+_REASONS = (None, Reason.PRESHAPE, Reason.CLOSING, Reason.TIPS)  # by reachability_kernel's codes
+
+
 def _reach(grasps: GraspSet, regions: RegionTable, tip: TipShape, clearance_mm: float,
            margin_mm: float, obs: Obstacles) -> list[str | None]:
+    if kernels.on():
+        from graspd.planner.reachability_kernel import reach
+
+        codes = reach(np.ascontiguousarray(grasps.contacts_mm, dtype=float),
+                      np.ascontiguousarray(grasps.closing, dtype=float),
+                      regions.normal[regions.rows(grasps.finger_regions)],
+                      float(tip.radius_mm), float(tip.half_width_mm), float(clearance_mm),
+                      float(margin_mm),
+                      obs.edges, obs.lo, obs.hi, obs.group_lo, obs.group_hi, obs.starts)
+        return [_REASONS[c] for c in codes.tolist()]
     fp = finger_paths(grasps, regions, tip, clearance_mm, margin_mm)
     B, F = grasps.extensions_mm.shape
     r, b = tip.radius_mm, tip.half_width_mm

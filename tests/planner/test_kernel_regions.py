@@ -248,6 +248,7 @@ def spy(monkeypatch: pytest.MonkeyPatch, name: str) -> list[int]:
 
 
 def test_the_kernel_runs_only_inside_a_kernels_scope(monkeypatch: pytest.MonkeyPatch) -> None:
+    kernels.load()  # its warm-up calls the kernels too
     segments, bend = spy(monkeypatch, "contour_segments"), spy(monkeypatch, "resample_bend")
     resample = spy(monkeypatch, "resample")
     contours = [ngon(6, 30)]
