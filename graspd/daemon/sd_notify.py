@@ -2,7 +2,9 @@
 
 One datagram of ``KEY=value`` lines to ``$NOTIFY_SOCKET``. Outside systemd (no
 ``NOTIFY_SOCKET``) every call is a no-op that returns False, so the daemon runs the same way in a
-terminal. Errors sending are returned to the caller's log, never raised into the control loop.
+terminal. Errors sending are returned to the caller's log, never raised into the control loop,
+and a send never waits: a reader that has fallen behind (its queue full) loses the datagram
+instead of stalling the event loop that also serves the E-stop.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ def notify(*fields: str) -> bool:
     try:
         with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM | socket.SOCK_CLOEXEC) as s:
             s.connect(address)
-            s.sendall(payload)
+            s.send(payload, socket.MSG_DONTWAIT)
     except OSError:
         return False
     return True

@@ -294,3 +294,25 @@ def test_unit_gives_numba_a_writable_cache() -> None:
     assert directives["ProtectSystem"] == "strict"  # /opt (the __pycache__) is read-only
     assert directives["CacheDirectory"] == "graspd"
     assert "NUMBA_CACHE_DIR=/var/cache/graspd/numba" in directives["Environment"].split()
+
+
+def test_a_notify_reader_that_falls_behind_never_blocks_the_sender(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The daemon pings WATCHDOG=1 every few tenths of a second from its event loop: with a
+    reader that stopped reading, the socket's queue fills and a blocking send would stall the
+    loop (and the E-stop with it). A full queue loses the datagram instead."""
+    import threading
+
+    from graspd.daemon import sd_notify
+
+    with short_tmpdir() as d:
+        n = Notify(d / "n")  # never read below
+        monkeypatch.setenv("NOTIFY_SOCKET", str(n.path))
+        results: list[bool] = []
+        sender = threading.Thread(target=lambda: results.extend(
+            sd_notify.watchdog_ping() for _ in range(500)), daemon=True)
+        sender.start()
+        sender.join(10.0)
+        assert not sender.is_alive(), "a full notify queue blocked the sender"
+        assert results[0] and not all(results)  # the first got through, later ones were lost
+        assert n.sock.recv(100) == b"WATCHDOG=1"
