@@ -133,9 +133,9 @@ class PlannerConfig:
     refine_margin_mm: float = opt(
         2.0, "refined contacts stay this far inside their region's ends", 0, 100)
     kernels: Literal["auto", "numpy", "numba"] = opt(
-        "auto", "the wrist search compiled (numba, pip install 'graspd[fast]'; same results):"
-        " numba, numpy, or auto: numba in long-lived processes that load it at start (the"
-        " daemon's planner worker, graspd bench), numpy elsewhere")
+        "auto", "the planner's hot loops compiled (numba, pip install 'graspd[fast]'; the same"
+        " plans; docs/kernels.md): numba, numpy, or auto: numba in long-lived processes that"
+        " load it at start (the daemon's planner worker, graspd bench), numpy elsewhere")
 
 
 @dataclass(frozen=True)
