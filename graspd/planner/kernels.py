@@ -35,7 +35,8 @@ from graspd.errors import ConfigError
 # The kernel modules, each with a ``warm_up()`` that compiles (or loads) all of its kernels.
 MODULES = ("graspd.planner.hull_kernel", "graspd.planner.refine_kernel",
            "graspd.planner.reachability_kernel", "graspd.planner.regions_kernel",
-           "graspd.planner.tolerance_kernel", "graspd.planner.hands.tripod_kernel",
+           "graspd.planner.tolerance_kernel", "graspd.planner.triplets_kernel",
+           "graspd.planner.hands.tripod_kernel",
            "graspd.planner.hands.tripods_kernel")
 _lock = threading.Lock()
 _on: ContextVar[bool] = ContextVar("graspd_kernels_on", default=False)

@@ -25,6 +25,8 @@ clamped point still sees it within β of the normal. Survivors are verified by t
 force-closure test, as for pairs (``geometry.verified_epsilon``). With ``contacts =
 "refined"`` the contacts of the best ``refine.MAX_TRIPLETS`` then move within their regions to
 the largest ε that passes the same test (``refine``); the focus stays the polygon's centroid.
+With the kernels on (``kernels.on()``) the candidates up to the verification (steps 1-2, the
+foci and contacts) come from ``triplets_kernel``, bit for bit.
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ from numpy.typing import NDArray
 
 from graspd.config import PlannerConfig
 from graspd.plan import Region, SceneObject, Triplet
-from graspd.planner import forceclosure, halfplanes
+from graspd.planner import forceclosure, halfplanes, kernels
 from graspd.planner.geometry import RegionArrays, region_arrays, verified_epsilon
 from graspd.planner.refine import MAX_TRIPLETS, refine_best
 
@@ -82,6 +84,49 @@ def interior_projections(start: Array, end: Array, direction: Array, normal: Arr
     return a, np.add.reduce(a * through, axis=2)
 
 
+def _candidates(g: RegionArrays, origin: Array, cfg: PlannerConfig
+                ) -> tuple[IntArray, Array, Array, Array, int]:
+    """The triplets (in ``triplet_indices`` order) that span positively and whose interior
+    projections meet: their regions (T, 3), the contacts' arc lengths (T, 3), the contacts
+    (T, 3, 2), the foci (T, 2), and how many triplets span."""
+    start = g.start - origin  # local frame: well-conditioned areas
+    end = g.end - origin
+    floor = max(math.sin(math.radians(cfg.span_margin_deg)), 1e-12)
+    if kernels.on():
+        from graspd.planner.triplets_kernel import candidates
+
+        beta = math.radians(cfg.beta_deg)
+        return candidates(start, end, np.ascontiguousarray(g.direction, dtype=float),
+                          np.ascontiguousarray(g.normal, dtype=float),
+                          np.ascontiguousarray(g.length, dtype=float), origin,
+                          math.cos(beta), math.sin(beta), floor)
+    rows, pairs = _triplet_tables(len(start))
+
+    # 1. Positive spanning with the margin: w_i = n_j x n_k (sum_i w_i n_i = 0) all of one
+    # sign and at least sin(margin) in size.
+    nx, ny = g.normal[:, 0], g.normal[:, 1]
+    cross = np.multiply.outer(nx, ny) - np.multiply.outer(ny, nx)  # (R, R)
+    w = cross.take(pairs)  # (3, C): w0, w1, w2
+    spans = (w.min(axis=0) >= floor) | (w.max(axis=0) <= -floor)
+
+    # 2. Interior projections: pairwise pre-filter, then the nine half-planes of each triplet,
+    # all from one table of the 3R lines (``halfplanes.LineTable``).
+    a, b = interior_projections(start, end, g.direction, g.normal, cfg.beta_deg)
+    table = halfplanes.LineTable(a.reshape(-1, 2), b.reshape(-1), group_size=3)
+    meets = table.pair_meets().take(pairs)  # symmetric
+    pairwise = spans & meets[0] & meets[1] & meets[2]
+    idx = rows.compress(pairwise, axis=0)
+    area, focus = table.area_centroid(table.lines_of(idx), idx)
+    good = area > MIN_AREA_MM2
+    idx, focus = idx.compress(good, axis=0), focus.compress(good, axis=0)
+
+    # Contacts: the focus projected on each region, clamped to the segment.
+    sd, dd = start.take(idx, axis=0), g.direction.take(idx, axis=0)
+    rel = focus[:, None, :] - sd
+    u = np.minimum(np.maximum((rel * dd).sum(axis=2), 0.0), g.length.take(idx))
+    return idx, u, sd + u[..., None] * dd + origin, focus + origin, int(np.count_nonzero(spans))
+
+
 def find_triplets(regions: Sequence[Region], obj: SceneObject, cfg: PlannerConfig,
                   rejections: Counter[str] | None = None,
                   arrays: RegionArrays | None = None) -> list[Triplet]:
@@ -96,37 +141,9 @@ def find_triplets(regions: Sequence[Region], obj: SceneObject, cfg: PlannerConfi
         return []
     g = arrays if arrays is not None else region_arrays(regions)
     origin = np.asarray(obj.centroid_mm, dtype=float)
-    start = g.start - origin  # local frame: well-conditioned areas
-    rows, pairs = _triplet_tables(n_reg)
-
-    # 1. Positive spanning with the margin: w_i = n_j x n_k (sum_i w_i n_i = 0) all of one
-    # sign and at least sin(margin) in size.
-    nx, ny = g.normal[:, 0], g.normal[:, 1]
-    cross = np.multiply.outer(nx, ny) - np.multiply.outer(ny, nx)  # (R, R)
-    w = cross.take(pairs)  # (3, C): w0, w1, w2
-    floor = max(math.sin(math.radians(cfg.span_margin_deg)), 1e-12)
-    spans = (w.min(axis=0) >= floor) | (w.max(axis=0) <= -floor)
-
-    # 2. Interior projections: pairwise pre-filter, then the nine half-planes of each triplet,
-    # all from one table of the 3R lines (``halfplanes.LineTable``).
-    a, b = interior_projections(start, g.end - origin, g.direction, g.normal, cfg.beta_deg)
-    table = halfplanes.LineTable(a.reshape(-1, 2), b.reshape(-1), group_size=3)
-    meets = table.pair_meets().take(pairs)  # symmetric
-    pairwise = spans & meets[0] & meets[1] & meets[2]
-    idx = rows.compress(pairwise, axis=0)
-    area, focus = table.area_centroid(table.lines_of(idx), idx)
-    good = area > MIN_AREA_MM2
-    n_spans = int(np.count_nonzero(spans))
-    rej["not positively spanning"] += len(rows) - n_spans
-    rej["empty intersection"] += n_spans - int(np.count_nonzero(good))
-    idx, focus = idx.compress(good, axis=0), focus.compress(good, axis=0)
-
-    # Contacts: the focus projected on each region, clamped to the segment.
-    sd, dd = start.take(idx, axis=0), g.direction.take(idx, axis=0)
-    rel = focus[:, None, :] - sd
-    u = np.minimum(np.maximum((rel * dd).sum(axis=2), 0.0), g.length.take(idx))
-    contacts = sd + u[..., None] * dd + origin
-    focus = focus + origin
+    idx, u, contacts, focus, n_spans = _candidates(g, origin, cfg)
+    rej["not positively spanning"] += math.comb(n_reg, 3) - n_spans
+    rej["empty intersection"] += n_spans - len(idx)
     eps = verified_epsilon(contacts, g.normal.take(idx, axis=0), g.normal_error_at(idx, u),
                            obj, cfg, focus=focus)
     closed = eps > forceclosure.MIN_EPSILON
