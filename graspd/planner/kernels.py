@@ -36,7 +36,7 @@ from graspd.errors import ConfigError
 MODULES = ("graspd.planner.hull_kernel", "graspd.planner.refine_kernel",
            "graspd.planner.reachability_kernel", "graspd.planner.regions_kernel",
            "graspd.planner.tolerance_kernel", "graspd.planner.hands.tripod_kernel",
-           "graspd.planner.hands.tripods_kernel")
+           "graspd.planner.hands.tripods_kernel", "graspd.planner.hands.barrett_kernel")
 _lock = threading.Lock()
 _on: ContextVar[bool] = ContextVar("graspd_kernels_on", default=False)
 

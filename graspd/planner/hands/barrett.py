@@ -60,6 +60,7 @@ from graspd.planner import kernels
 from graspd.planner.forceclosure import MIN_EPSILON
 from graspd.planner.geometry import region_arrays
 from graspd.planner.hands.base import (
+    ROOM_TOL_MM,
     GraspSet,
     HandModel,
     Reason,
@@ -89,6 +90,9 @@ _DIAGNOSE_STEPS = 3  # rejection reasons are looked for on a grid this many step
 _ISOSCELES_REL = 1e-9  # |c3c1| and |c3c2| equal to this relative precision: the isosceles case
 _FACE_MIN_SPREAD_MM = 1.0  # two fingers on one face: at least w + this apart (w: phi = 0)
 _FACE_ZOOM = 9  # spreads per finer grid of the face tripods' spread search
+# barrett_kernel's reason codes (NONE, NO_ROOM, SPREAD, EXTENSION_LOW, EXTENSION_HIGH, CONE).
+_VF_REASONS: tuple[str | None, ...] = (None, Reason.NO_ROOM, Reason.SPREAD,
+                                       Reason.EXTENSION_LOW, Reason.EXTENSION_HIGH, Reason.CONE)
 
 
 def axes(theta_rad: Array) -> tuple[Array, Array]:
@@ -326,34 +330,16 @@ class BarrettHand(HandModel):
         n = np.repeat(np.arange(B), 2)
         thumb = np.tile(np.arange(2), B)
         other = 1 - thumb
-        ct, cv = c[n, thumb], c[n, other]
-        tab = scene.table
-        ro, rt = tab.rows(regs[n, other]), tab.rows(regs[n, thumb])
-        half = np.linalg.norm(cv - ct, axis=1) / 2
-        u = unit(cv - ct)
-        v = np.stack([-u[:, 1], u[:, 0]], axis=1)
-        wrist = (ct + cv) / 2
-        pivots = np.stack([wrist + self.w / 2 * v, wrist - self.w / 2 * v], axis=1)  # (R, 2, 2)
-        uu = np.stack([u, u], axis=1)
-        lam, mu = line_meets_region(pivots, uu, tab.start_mm[ro][:, None], tab.end_mm[ro][:, None])
-        has = np.all(np.isfinite(lam), axis=1)
+        if kernels.on():
+            has, reasons, u, wrist, d, contacts = self._virtual_compiled(c, regs, scene)
+        else:
+            has, reasons, u, wrist, d, contacts = self._virtual_numpy(c, regs, n, thumb, scene)
         if not has.all():
             rejected[Reason.NO_ROOM] += int(np.sum(~has))
-        d = np.stack([mu[:, 0], mu[:, 1], half], axis=1)
         closing = np.stack([u, u, -u], axis=1)
-        room = fits_on_region(lam, tab.length_mm[ro], self.cfg.fingertip_radius_mm)
-        check = self._check(d, np.zeros(d.shape[0]))
-        normals = np.stack([tab.normal[ro], tab.normal[ro], tab.normal[rt]], axis=1)
-        cone = scene.pushes_outside_cones(closing, normals)
-        reasons = [None if not h else Reason.NO_ROOM if not ok else ch if ch else
-                   Reason.CONE if co else None
-                   for h, ok, ch, co in zip(has.tolist(), room.tolist(), check, cone.tolist(),
-                                            strict=True)]
         rejected.update(r for r, h in zip(reasons, has.tolist(), strict=True) if h and r)
         feasible = has & np.array([r is None for r in reasons], dtype=bool)
         keep = np.nonzero(feasible if not infeasible else has)[0]
-        contacts = np.stack([pivots[:, 0] + mu[:, :1] * u, pivots[:, 1] + mu[:, 1:] * u, ct],
-                            axis=1)
         index = np.array([i for i, _ in sq], dtype=np.intp)[n]
         reg_o, reg_t = regs[n, other], regs[n, thumb]
         return GraspSet(
@@ -366,6 +352,63 @@ class BarrettHand(HandModel):
             finger_regions=np.stack([reg_o, reg_o, reg_t], axis=1)[keep],
             finger_source=np.stack([other, other, thumb], axis=1)[keep],
             feasible=feasible[keep], reason=tuple(reasons[k] for k in keep.tolist())), rejected
+
+    def _virtual_numpy(self, c: Array, regs: IntArray, n: IntArray, thumb: IntArray,
+                       scene: Scene) -> tuple[NDArray[np.bool_], list[str | None], Array,
+                                              Array, Array, Array]:
+        """Per grasp (pair ``n``, its contact ``thumb`` the thumb's): whether the finger lines
+        meet the other region, the reason (None where feasible or without that), u, the
+        wrist, the extensions and the contacts."""
+        other = 1 - thumb
+        ct, cv = c[n, thumb], c[n, other]
+        tab = scene.table
+        ro, rt = tab.rows(regs[n, other]), tab.rows(regs[n, thumb])
+        half = np.linalg.norm(cv - ct, axis=1) / 2
+        u = unit(cv - ct)
+        v = np.stack([-u[:, 1], u[:, 0]], axis=1)
+        wrist = (ct + cv) / 2
+        pivots = np.stack([wrist + self.w / 2 * v, wrist - self.w / 2 * v], axis=1)  # (R, 2, 2)
+        uu = np.stack([u, u], axis=1)
+        lam, mu = line_meets_region(pivots, uu, tab.start_mm[ro][:, None], tab.end_mm[ro][:, None])
+        has = np.all(np.isfinite(lam), axis=1)
+        d = np.stack([mu[:, 0], mu[:, 1], half], axis=1)
+        room = fits_on_region(lam, tab.length_mm[ro], self.cfg.fingertip_radius_mm)
+        check = self._check(d, np.zeros(d.shape[0]))
+        normals = np.stack([tab.normal[ro], tab.normal[ro], tab.normal[rt]], axis=1)
+        cone = scene.pushes_outside_cones(np.stack([u, u, -u], axis=1), normals)
+        reasons = [None if not h else Reason.NO_ROOM if not ok else ch if ch else
+                   Reason.CONE if co else None
+                   for h, ok, ch, co in zip(has.tolist(), room.tolist(), check, cone.tolist(),
+                                            strict=True)]
+        contacts = np.stack([pivots[:, 0] + mu[:, :1] * u, pivots[:, 1] + mu[:, 1:] * u, ct],
+                            axis=1)
+        return has, reasons, u, wrist, d, contacts
+
+    def _virtual_compiled(self, c: Array, regs: IntArray, scene: Scene
+                          ) -> tuple[NDArray[np.bool_], list[str | None], Array, Array, Array,
+                                     Array]:
+        """``_virtual_numpy`` by barrett_kernel (same results), the cone verdicts it leaves
+        unsure (a push within 1e-9 rad of the cone's edge) by numpy's."""
+        from graspd.planner.hands import barrett_kernel as bk
+
+        tab, cfg = scene.table, self.cfg
+        has, code, u, wrist, d, contacts = bk.virtual_finger(
+            np.ascontiguousarray(c), np.ascontiguousarray(regs), np.ascontiguousarray(tab.ids),
+            np.ascontiguousarray(tab.start_mm), np.ascontiguousarray(tab.end_mm),
+            np.ascontiguousarray(tab.normal), np.ascontiguousarray(tab.length_mm, dtype=float),
+            self.w, cfg.fingertip_radius_mm, ROOM_TOL_MM, self.phi_lo, self.phi_hi,
+            cfg.extension_min_mm, cfg.extension_max_mm, scene.forces_in_cones,
+            math.radians(scene.beta_deg))
+        unsure = np.nonzero(code == bk.UNSURE)[0]
+        if unsure.size:
+            b, th = unsure // 2, unsure % 2
+            ro, rt = tab.rows(regs[b, 1 - th]), tab.rows(regs[b, th])
+            uq = u[unsure]
+            normals = np.stack([tab.normal[ro], tab.normal[ro], tab.normal[rt]], axis=1)
+            out = scene.pushes_outside_cones(np.stack([uq, uq, -uq], axis=1), normals)
+            code[unsure] = np.where(out, bk.CONE, bk.NONE)
+        names = _VF_REASONS
+        return has, [names[k] for k in code.tolist()], u, wrist, d, contacts
 
     # -- pairs: two fingers on one face, a wrist width apart or more ------------------------
 

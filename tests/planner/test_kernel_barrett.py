@@ -1,0 +1,184 @@
+"""The Barrett Hand's compiled virtual finger (barrett_kernel) against the numpy one: the same
+grasps bit for bit, the same reasons in the same order and the same rejection counts, on the
+squeeze pairs every bundled sample reaches and on random pairs that reach every reason; and
+when it is used."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections import Counter
+from typing import Any
+
+import numpy as np
+import pytest
+from test_kernels import sample_config, with_kernels
+
+from graspd.config import BarrettConfig, Config
+from graspd.plan import Pair, PairKind, Region
+from graspd.planner import kernels
+from graspd.planner.hands import GraspSet, Reason
+from graspd.planner.hands.barrett import BarrettHand
+from graspd.planner.hands.base import Scene
+from graspd.planner.pipeline import plan_image
+from graspd.samples import SAMPLES
+
+pytest.importorskip("numba")
+
+from graspd.planner.hands import barrett_kernel
+
+VFArgs = tuple[list[tuple[int, Pair]], int, Scene, bool]
+
+
+def assert_same_grasps(a: GraspSet, b: GraspSet) -> None:
+    for f in dataclasses.fields(GraspSet):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(x, np.ndarray):
+            assert (x.dtype, x.shape) == (y.dtype, y.shape), f.name
+            assert x.tobytes() == y.tobytes(), f.name
+        else:
+            assert x == y, f.name
+
+
+def assert_same_virtual(hand: BarrettHand, args: VFArgs) -> Counter[str | None]:
+    """Kernel and numpy agree on ``_virtual_finger(*args)``, with and without the infeasible
+    grasps; returns the reasons of every grasp with a geometry."""
+    sq, n_pairs, scene, _ = args
+    reasons: Counter[str | None] = Counter()
+    for infeasible in (True, False):
+        want, rej_want = hand._virtual_finger(sq, n_pairs, scene, infeasible)
+        with kernels.scope("numba"):
+            got, rej_got = hand._virtual_finger(sq, n_pairs, scene, infeasible)
+        assert_same_grasps(got, want)
+        assert list(rej_got.items()) == list(rej_want.items())  # same counts, same order
+        if infeasible:
+            reasons.update(want.reason)
+    return reasons
+
+
+def test_every_samples_pairs_get_the_same_grasps(monkeypatch: pytest.MonkeyPatch) -> None:
+    caught: list[tuple[BarrettHand, VFArgs]] = []
+    real = BarrettHand._virtual_finger
+
+    def spy(self: BarrettHand, *args: Any) -> tuple[GraspSet, Counter[str]]:
+        caught.append((self, args))
+        return real(self, *args)
+
+    monkeypatch.setattr(BarrettHand, "_virtual_finger", spy)
+    for name in SAMPLES:
+        image, cfg = sample_config(name, Config())
+        plan_image(image, with_kernels(cfg, "numpy"))
+    monkeypatch.setattr(BarrettHand, "_virtual_finger", real)
+    assert len(caught) == len(SAMPLES)
+    pairs = sum(len(args[0]) for _, args in caught)
+    assert pairs >= 50  # the premise: the samples have squeeze pairs to compare
+    for hand, args in caught:
+        assert_same_virtual(hand, args)
+
+
+def _region(rid: int, mid: np.ndarray, direction: np.ndarray, length: float,
+            normal: np.ndarray) -> Region:
+    half = direction * length / 2
+    return Region(rid, 0, 0, mid - half, mid + half, normal, length)
+
+
+def _random_scene(rng: np.random.Generator, B: int, forces_in_cones: bool
+                  ) -> tuple[list[tuple[int, Pair]], Scene]:
+    """B squeeze pairs, each on two regions of its own through its contacts: random lengths
+    (some too short for a fingertip), directions (some exactly along the grasp line, which the
+    finger lines never meet) and normals (some beta off the push to 5e-10 rad: the cone's edge)."""
+    regions: dict[int, Region] = {}
+    pairs: list[tuple[int, Pair]] = []
+    beta = math.radians(15.0)
+    for b in range(B):
+        axis = rng.choice(4)
+        if axis == 0:  # along x: u exactly (1, 0), the normal exactly beta off -u
+            c0 = np.array([0.0, 0.0])
+            c1 = np.array([rng.uniform(20, 350), 0.0])
+        else:
+            c0 = rng.uniform(-200, 200, 2)
+            c1 = c0 + rng.uniform(-250, 250, 2)
+        u = (c1 - c0) / np.linalg.norm(c1 - c0)
+        rids = (2 * b + 7, 2 * b + 8)
+        for k, (c, toward) in enumerate(((c0, u), (c1, -u))):
+            kind = rng.choice(5)
+            if kind == 0:  # parallel to the grasp line
+                direction = u.copy()
+            else:
+                t = rng.normal(0, 0.3) + math.pi / 2
+                direction = np.array([u[0] * math.cos(t) - u[1] * math.sin(t),
+                                      u[0] * math.sin(t) + u[1] * math.cos(t)])
+            if axis == 0:
+                direction = np.array([0.0, 1.0])
+                # On the edge, just outside and just inside it (within the kernel's doubt).
+                a = rng.choice([beta, beta + 5e-10, beta - 5e-10]) * rng.choice([-1, 1])
+                normal = np.array([toward[0] * math.cos(a), math.sin(a)])
+            elif rng.random() < 0.6:
+                a = rng.normal(0, 0.3)
+                normal = np.array([toward[0] * math.cos(a) - toward[1] * math.sin(a),
+                                   toward[0] * math.sin(a) + toward[1] * math.cos(a)])
+            else:
+                a = rng.uniform(0, 2 * math.pi)
+                normal = np.array([math.cos(a), math.sin(a)])
+            length = rng.choice([rng.uniform(5, 40), rng.uniform(60, 200), 66.0])
+            regions[rids[k]] = _region(rids[k], c + rng.normal(0, 3, 2) * direction, direction,
+                                       float(length), normal)
+        pairs.append((b, Pair(0, rids, np.stack([c0, c1]), PairKind.SQUEEZE, 0.1)))
+    return pairs, Scene(regions, {}, 15.0, forces_in_cones=forces_in_cones)
+
+
+@pytest.mark.parametrize("spread_min_deg", [0.0, 5.0])
+def test_random_pairs_reach_every_reason_the_same(spread_min_deg: float) -> None:
+    kernels.load()
+    rng = np.random.default_rng(5)
+    hand = BarrettHand(BarrettConfig(extension_min_mm=30.0, extension_max_mm=140.0,
+                                     spread_min_deg=spread_min_deg))
+    seen: Counter[str | None] = Counter()
+    unsure: Counter[str | None] = Counter()
+    for trial in range(60):
+        pairs, scene = _random_scene(rng, int(rng.integers(1, 12)), trial % 3 != 0)
+        seen.update(assert_same_virtual(hand, (pairs, len(pairs) + trial % 2, scene, True)))
+        unsure.update(_unsure_grasps(hand, pairs, scene))
+    if spread_min_deg:
+        assert set(seen) == {Reason.NO_ROOM, Reason.SPREAD}  # the premise
+    else:
+        assert set(seen) == {None, Reason.NO_ROOM, Reason.EXTENSION_LOW,
+                             Reason.EXTENSION_HIGH, Reason.CONE}  # the premise
+        # Some verdicts were numpy's (a push on the cone's edge), both ways.
+        assert set(unsure) == {None, Reason.CONE}
+
+
+def _unsure_grasps(hand: BarrettHand, pairs: list[tuple[int, Pair]], scene: Scene
+                   ) -> Counter[str | None]:
+    """The (numpy's) reasons of the grasps whose cone verdict the kernel leaves to numpy."""
+    c = np.array([p.contacts_mm for _, p in pairs], dtype=float).reshape(-1, 2, 2)
+    regs = np.array([p.regions for _, p in pairs], dtype=np.intp).reshape(-1, 2)
+    tab, cfg = scene.table, hand.cfg
+    _, code, *_ = barrett_kernel.virtual_finger(
+        c, regs, tab.ids, tab.start_mm, tab.end_mm, tab.normal, tab.length_mm, hand.w,
+        cfg.fingertip_radius_mm, 1e-9, hand.phi_lo, hand.phi_hi, cfg.extension_min_mm,
+        cfg.extension_max_mm, scene.forces_in_cones, math.radians(scene.beta_deg))
+    grasps, _ = hand._virtual_finger(pairs, len(pairs), scene, True)
+    reason = dict(zip(zip(grasps.source_index.tolist(), grasps.thumb.tolist(), strict=True),
+                      grasps.reason, strict=True))
+    return Counter(reason[(r // 2, r % 2)]
+                   for r in np.nonzero(code == barrett_kernel.UNSURE)[0].tolist())
+
+
+def test_numpy_outside_a_kernels_scope(monkeypatch: pytest.MonkeyPatch) -> None:
+    kernels.load()  # before the spy: the warm-up calls the kernel
+    calls: list[int] = []
+    real = barrett_kernel.virtual_finger
+
+    def spy(*args: Any) -> Any:
+        calls.append(1)
+        return real(*args)
+
+    monkeypatch.setattr(barrett_kernel, "virtual_finger", spy)
+    pairs, scene = _random_scene(np.random.default_rng(1), 4, True)
+    hand = BarrettHand(BarrettConfig())
+    hand._virtual_finger(pairs, len(pairs), scene, True)
+    assert calls == []
+    with kernels.scope("numba"):
+        hand._virtual_finger(pairs, len(pairs), scene, True)
+    assert calls == [1]
