@@ -1,7 +1,9 @@
-"""The Barrett Hand's compiled virtual finger (barrett_kernel) against the numpy one: the same
-grasps bit for bit, the same reasons in the same order and the same rejection counts, on the
-squeeze pairs every bundled sample reaches and on random pairs that reach every reason; and
-when it is used."""
+"""The Barrett Hand's compiled pair path (barrett_kernel) against the numpy one: the virtual
+finger's grasps bit for bit, the same reasons in the same order and the same rejection counts,
+on the squeeze pairs every bundled sample reaches and on random pairs that reach every reason;
+the face tripods' spread search bit for bit (spreads, Q, the reach verdicts and the worst
+bound, so the same reasons), on every sample's grids and on random grids that reach every
+reason; and when they are used."""
 
 from __future__ import annotations
 
@@ -20,6 +22,7 @@ from graspd.planner import kernels
 from graspd.planner.hands import GraspSet, Reason
 from graspd.planner.hands.barrett import BarrettHand
 from graspd.planner.hands.base import Scene
+from graspd.planner.hands.tripods import TripodRows
 from graspd.planner.pipeline import plan_image
 from graspd.samples import SAMPLES
 
@@ -166,19 +169,128 @@ def _unsure_grasps(hand: BarrettHand, pairs: list[tuple[int, Pair]], scene: Scen
 
 
 def test_numpy_outside_a_kernels_scope(monkeypatch: pytest.MonkeyPatch) -> None:
-    kernels.load()  # before the spy: the warm-up calls the kernel
-    calls: list[int] = []
-    real = barrett_kernel.virtual_finger
+    kernels.load()  # before the spies: the warm-up calls the kernels
+    calls: list[str] = []
 
-    def spy(*args: Any) -> Any:
-        calls.append(1)
-        return real(*args)
+    def spying(name: str) -> None:
+        real = getattr(barrett_kernel, name)
 
-    monkeypatch.setattr(barrett_kernel, "virtual_finger", spy)
-    pairs, scene = _random_scene(np.random.default_rng(1), 4, True)
+        def spy(*args: Any) -> Any:
+            calls.append(name)
+            return real(*args)
+
+        monkeypatch.setattr(barrett_kernel, name, spy)
+
+    for name in ("virtual_finger", "face_geometry", "face_choose"):
+        spying(name)
+    rng = np.random.default_rng(1)
+    pairs, scene = _random_scene(rng, 4, True)
+    rows = _random_rows(rng, 3, True)
+    grid = np.tile(np.linspace(0.1, 3.0, 9), (3, 1))
     hand = BarrettHand(BarrettConfig())
     hand._virtual_finger(pairs, len(pairs), scene, True)
+    hand._face_grid(rows, np.zeros(3), grid)
     assert calls == []
     with kernels.scope("numba"):
         hand._virtual_finger(pairs, len(pairs), scene, True)
-    assert calls == [1]
+        hand._face_grid(rows, np.zeros(3), grid)
+    assert calls == ["virtual_finger", "face_geometry", "face_choose"]
+
+
+# -- the face tripods' spread search (_face_grid) ---------------------------------------------
+
+GridArgs = tuple[TripodRows, np.ndarray, np.ndarray]
+
+
+def assert_same_grid(hand: BarrettHand, args: GridArgs) -> tuple[Any, ...]:
+    """Kernel and numpy agree bit for bit on ``_face_grid(*args)``; returns numpy's result."""
+    want = hand._face_grid(*args)
+    with kernels.scope("numba"):
+        got = hand._face_grid(*args)
+    for x, y in zip(got, want, strict=True):
+        assert (x.dtype, x.shape) == (y.dtype, y.shape)
+        assert x.tobytes() == y.tobytes()
+    return want
+
+
+def test_every_samples_face_tripods_get_the_same_spreads(monkeypatch: pytest.MonkeyPatch
+                                                         ) -> None:
+    caught: list[tuple[BarrettHand, GridArgs]] = []
+    faces: list[tuple[BarrettHand, tuple[Any, ...]]] = []
+    real, real_faces = BarrettHand._face_grid, BarrettHand._faces
+
+    def spy(self: BarrettHand, *args: Any) -> Any:
+        caught.append((self, args))
+        return real(self, *args)
+
+    def spy_faces(self: BarrettHand, *args: Any) -> Any:
+        faces.append((self, args))
+        return real_faces(self, *args)
+
+    monkeypatch.setattr(BarrettHand, "_face_grid", spy)
+    monkeypatch.setattr(BarrettHand, "_faces", spy_faces)
+    for name in SAMPLES:
+        image, cfg = sample_config(name, Config())
+        plan_image(image, with_kernels(cfg, "numpy"))
+    monkeypatch.setattr(BarrettHand, "_face_grid", real)
+    monkeypatch.setattr(BarrettHand, "_faces", real_faces)
+    assert len(caught) == 3 * len(faces) >= 9  # the premise: face tripods, 3 grids each
+    for hand, args in caught:
+        assert_same_grid(hand, args)
+    for hand, fargs in faces:
+        want, rej_want = hand._faces(*fargs)
+        with kernels.scope("numba"):
+            got, rej_got = hand._faces(*fargs)
+        assert_same_grasps(got, want)
+        assert list(rej_got.items()) == list(rej_want.items())
+
+
+def _random_rows(rng: np.random.Generator, P: int, cones: bool) -> TripodRows:
+    """Random isosceles-ish face tripods: only the columns ``_face_grid`` reads are real."""
+    c3 = rng.uniform(-100, 100, (P, 2))
+    half = rng.uniform(20, 120, P)[:, None] * _units(rng, P)
+    foot = c3 + rng.uniform(10, 200, P)[:, None] * _units(rng, P)
+    contacts = np.stack([foot + half, foot - half, c3], axis=1)
+    desired = _units(rng, 3 * P).reshape(P, 3, 2)
+    desired[rng.random(P) < 0.1, 0] = 0.0  # a zero desired push
+    z = np.zeros(P)
+    return TripodRows(
+        triplet=np.arange(P), thumb=np.full(P, 2), ia=np.zeros(P, dtype=np.intp),
+        ib=np.ones(P, dtype=np.intp), c3=c3, ca=contacts[:, 0], cb=contacts[:, 1],
+        contacts=contacts, desired=desired, normals=_units(rng, 3 * P).reshape(P, 3, 2),
+        centroid=c3 + rng.normal(0, 40, (P, 2)), n_fl=rng.uniform(0.5, 3, P),
+        n_cd=rng.uniform(20, 100, P), cone_cos=math.cos(math.radians(15.0)) if cones else None,
+        rel=np.zeros((4, P)), g8=np.zeros((8, P)), nrm=np.zeros((6, P)), alpha=np.zeros((3, P)),
+        delta=np.zeros((3, P)), delta_on=np.ones((3, P)), focus_rel=np.stack([z, z]))
+
+
+def _units(rng: np.random.Generator, n: int) -> np.ndarray:
+    a = rng.uniform(0, 2 * math.pi, n)
+    return np.stack([np.cos(a), np.sin(a)], axis=1)
+
+
+def test_random_face_grids_reach_every_reason_the_same() -> None:
+    kernels.load()
+    rng = np.random.default_rng(11)
+    hand = BarrettHand(BarrettConfig(extension_min_mm=30.0, extension_max_mm=140.0,
+                                     spread_min_deg=10.0, spread_max_deg=170.0))
+    names = (Reason.SPREAD, Reason.EXTENSION_LOW, Reason.EXTENSION_HIGH)
+    seen: Counter[str | None] = Counter()
+    for trial in range(40):
+        P = int(rng.integers(1, 9))
+        rows = _random_rows(rng, P, trial % 4 != 0)
+        mid = (rows.ca + rows.cb) / 2 - rows.c3
+        theta = np.arctan2(mid[:, 1], mid[:, 0])
+        if trial % 3 == 0:  # a random wrist orientation, not the symmetry axis
+            theta = rng.uniform(-math.pi, math.pi, P)
+        m = int(rng.choice([1, 9, 91]))
+        lo, hi = (hand.phi_lo, hand.phi_hi) if trial % 2 else (0.0, math.pi)
+        phi = np.sort(rng.uniform(lo, hi, (P, m)), axis=1)
+        if trial % 5 == 0:
+            phi[:, 0] = 0.0  # sin 0: infinite extensions
+        _, best_q, lack, worst = assert_same_grid(hand, (rows, theta, phi))
+        seen.update(None if np.isfinite(q) else names[k] if no else Reason.CONE
+                    for q, no, k in zip(best_q.tolist(), lack.tolist(), worst.tolist(),
+                                        strict=True))
+    assert set(seen) == {None, Reason.SPREAD, Reason.EXTENSION_LOW, Reason.EXTENSION_HIGH,
+                         Reason.CONE}  # the premise

@@ -624,6 +624,8 @@ class BarrettHand(HandModel):
         the reach bounds (spread, extensions) and the worst of them where they came closest."""
         P, m = phi.shape
         ids = np.repeat(np.arange(P), m)
+        if kernels.on():
+            return self._face_grid_compiled(rows, theta[ids], phi)
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             tp = solve_isosceles(rows.c3[ids], rows.ca[ids], rows.cb[ids], theta[ids],
                                  phi.ravel(), self.w)
@@ -642,3 +644,27 @@ class BarrettHand(HandModel):
         best_q = q[every, k]
         best_phi = phi[every, np.where(np.isfinite(best_q), k, fallback)]
         return best_phi, best_q, lack, np.argmin(reach[every, j], axis=1)
+
+    def _face_grid_compiled(self, rows: TripodRows, theta: Array, phi: Array
+                            ) -> tuple[Array, Array, NDArray[np.bool_], IntArray]:
+        """``_face_grid`` by barrett_kernel (same results), the wrist orientations at each
+        spread ``theta`` (P * m,): the trigonometry (arctan2 above all) stays numpy's, between
+        the kernel's two halves."""
+        from graspd.planner.hands import barrett_kernel as bk
+
+        c = np.ascontiguousarray
+        flat = phi.ravel()
+        sin_p, cos_p = np.sin(flat), np.cos(flat)
+        cone_cos = math.nan if rows.cone_cos is None else rows.cone_cos
+        d, focus, side, cone, cross, dot = bk.face_geometry(
+            c(rows.c3), c(rows.ca), c(rows.cb), c(rows.ia), c(rows.ib), c(rows.thumb),
+            c(rows.normals), c(rows.desired), np.cos(theta), np.sin(theta), sin_p, cos_p,
+            phi.shape[1], self.w, cone_cos)
+        with np.errstate(invalid="ignore"):
+            phi_a, ang = np.arctan2(sin_p, cos_p), np.arctan2(np.abs(cross), dot)
+        cfg = self.cfg
+        best_phi, best_q, lack, worst = bk.face_choose(
+            d, focus, side, cone, phi_a, ang, c(phi), c(rows.centroid), c(rows.n_fl),
+            c(rows.n_cd), cfg.eta_mm, cfg.eta_mm**2, self.phi_lo, self.phi_hi,
+            cfg.extension_min_mm, cfg.extension_max_mm)
+        return best_phi, best_q, lack, worst

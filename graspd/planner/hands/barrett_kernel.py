@@ -1,14 +1,23 @@
-"""The Barrett Hand's virtual finger (``BarrettHand._virtual_finger``) compiled with numba
-(optional): ~0.2 ms of numpy calls on every plan for a handful of squeeze pairs.
+"""The Barrett Hand's pair path compiled with numba (optional): the virtual finger
+(``BarrettHand._virtual_finger``, ~0.2 ms of numpy calls on every plan) and the face tripods'
+spread search (``BarrettHand._face_grid``, three grids per plan with face tripods, ~0.25 ms
+each).
 
 Same results, bit for bit: the same operations in the same order (``np.linalg.norm`` of a
-2-vector is sqrt(x*x + y*y), not hypot; ``line_meets_region``, ``fits_on_region`` and
-``_check`` as written). The one thing not repeated here is numpy's ``arctan2`` (its own vector
-routine differs from the C library's in the last bit): the wrist orientations stay numpy's
-(the caller takes them from ``u``), and a finger's cone verdict (angle > beta) is decided here
-only where the C library's angle is farther than ``CONE_UNSURE_RAD`` from beta, far beyond
-any last-bit difference; a grasp whose verdict hangs on such a finger comes back as
-``UNSURE`` and the caller decides it with numpy's ``pushes_outside_cones``.
+2-vector is sqrt(x*x + y*y), not hypot; a sum over 3 is sequential, numpy's sum of the 3 x 3
+extension differences is its pairwise sum: 8 in a tree, then the 9th; argmin and argmax take
+the first index). The one thing not repeated here is numpy's ``arctan2`` (its own vector
+routine differs from the C library's in the last bit), and with it numpy's sin and cos:
+
+* the virtual finger: the wrist orientations stay numpy's (the caller takes them from ``u``),
+  and a finger's cone verdict (angle > beta) is decided here only where the C library's angle
+  is farther than ``CONE_UNSURE_RAD`` from beta, far beyond any last-bit difference; a grasp
+  whose verdict hangs on such a finger comes back as ``UNSURE`` and the caller decides it
+  with numpy's ``pushes_outside_cones``;
+* the spread search runs in two halves, ``face_geometry`` (the isosceles solutions, the cone
+  slack, each push against its desired direction) and ``face_choose`` (the slacks, Q, the
+  choices), with numpy's sin, cos and arctan2 of the spreads and arctan2 of the pushes'
+  angles between them.
 """
 
 from __future__ import annotations
@@ -17,7 +26,7 @@ import math
 
 import numpy as np
 
-from graspd.planner.jit import jit
+from graspd.planner.jit import jit, nan_min
 
 # Reason codes, in the numpy path's order of precedence (NONE: feasible, or no geometry).
 NONE, NO_ROOM, SPREAD, EXTENSION_LOW, EXTENSION_HIGH, CONE, UNSURE = range(7)
@@ -130,9 +139,147 @@ def virtual_finger(c, regs, ids, start, end, normal, length, w, tip_r_mm, room_t
     return has, code, u, wrist, d, contacts
 
 
+@jit
+def face_geometry(c3, ca, cb, ia, ib, thumb, normals, desired, cos_t, sin_t, sin_p, cos_p,  # type: ignore[no-untyped-def]
+                  m, w, cone_cos):
+    """``solve_isosceles`` and the parts of ``_slack_matrix`` and ``_score`` before numpy's
+    arctan2, for the face tripods' rows (P) at m spreads each (grid row r: row r // m; wrist
+    orientation cos_t, sin_t, spread sin_p, cos_p (M,)): extensions (M, 3), focus (M, 2), the
+    side slack's a, the least push-normal cos minus ``cone_cos`` (nan: cones off, then 1),
+    and cross and dot (M, 3) of each push with its desired direction."""
+    M = cos_t.shape[0]
+    d = np.empty((M, 3))
+    focus = np.empty((M, 2))
+    side = np.empty(M)
+    cone = np.empty(M)
+    cross = np.empty((M, 3))
+    dot = np.empty((M, 3))
+    hw = w / 2
+    push = np.empty((3, 2))
+    for r in range(M):
+        i = r // m
+        ux, uy = cos_t[r], sin_t[r]
+        vx, vy = -sin_t[r], cos_t[r]
+        rax, ray = ca[i, 0] - c3[i, 0], ca[i, 1] - c3[i, 1]
+        aa = rax * vx + ray * vy
+        f1 = aa >= 0
+        a = abs(aa)
+        p = rax * ux + ray * uy
+        sp, cp = sin_p[r], cos_p[r]
+        d1 = (a - hw) / sp
+        d3 = p - d1 * cp
+        x = p - a * cp / sp
+        d[r, 0], d[r, 1], d[r, 2] = d1, d1, d3
+        focus[r, 0], focus[r, 1] = c3[i, 0] + x * ux, c3[i, 1] + x * uy
+        side[r] = a
+        cux, cuy, svx, svy = cp * ux, cp * uy, sp * vx, sp * vy
+        push[0, 0], push[0, 1] = -(cux + svx), -(cuy + svy)
+        push[1, 0], push[1, 1] = -(cux - svx), -(cuy - svy)
+        push[2, 0], push[2, 1] = ux, uy  # -(-u)
+        src0 = ia[i] if f1 else ib[i]
+        src1 = ib[i] if f1 else ia[i]
+        least = 0.0
+        for f in range(3):
+            s = src0 if f == 0 else src1 if f == 1 else thumb[i]
+            px, py = push[f, 0], push[f, 1]
+            c_n = px * normals[i, s, 0] + py * normals[i, s, 1]
+            least = c_n if f == 0 else nan_min(least, c_n)
+            bx, by = desired[i, s, 0], desired[i, s, 1]
+            cross[r, f] = px * by - py * bx
+            dot[r, f] = px * bx + py * by
+        cone[r] = 1.0 if cone_cos != cone_cos else least - cone_cos
+    return d, focus, side, cone, cross, dot
+
+
+@jit
+def _finite_or_neg_inf(x):  # type: ignore[no-untyped-def]
+    return x if np.isfinite(x) else -np.inf
+
+
+@jit
+def face_choose(d, focus, side, cone, phi_a, ang, phi, centroid, n_fl, n_cd, eta, n_fe,  # type: ignore[no-untyped-def]
+                phi_lo, phi_hi, d_lo, d_hi):
+    """The rest of ``BarrettHand._face_grid`` from ``face_geometry``'s columns, numpy's spreads
+    ``phi_a`` (arctan2 of sin, cos) and push angles ``ang`` (M, 3), at the spreads ``phi``
+    (P, m): per row the best spread, its Q, whether the reach bounds fail at every spread
+    and the worst reach bound where they came closest."""
+    P, m = phi.shape
+    best_phi = np.empty(P)
+    best_q = np.empty(P)
+    lack = np.empty(P, dtype=np.bool_)
+    worst = np.empty(P, dtype=np.int64)
+    S = np.empty((m, 5))
+    q = np.empty(m)
+    sq = np.empty(9)
+    for i in range(P):
+        for j in range(m):
+            r = i * m + j
+            lo = min_hi = 0.0
+            for f in range(3):
+                a_lo = d[r, f] - d_lo
+                a_hi = d_hi - d[r, f]
+                lo = a_lo if f == 0 else nan_min(lo, a_lo)
+                min_hi = a_hi if f == 0 else nan_min(min_hi, a_hi)
+            S[j, 0] = _finite_or_neg_inf(side[r] / eta)
+            S[j, 1] = _finite_or_neg_inf(nan_min(phi_a[r] - phi_lo, phi_hi - phi_a[r]))
+            S[j, 2] = _finite_or_neg_inf(lo / eta)
+            S[j, 3] = _finite_or_neg_inf(min_hi / eta)
+            S[j, 4] = _finite_or_neg_inf(cone[r])
+            ok = S[j, 0] > 0 and S[j, 1] > 0 and S[j, 2] > 0 and S[j, 3] > 0 and S[j, 4] > 0
+            fl = 0.0
+            for f in range(3):
+                fl += ang[r, f] ** 2
+            for a in range(3):  # numpy's pairwise sum of the 9 squares: 8, then the last
+                for b in range(3):
+                    e = d[r, a] - d[r, b]
+                    sq[3 * a + b] = e * e
+            fe = 0.5 * ((((sq[0] + sq[1]) + (sq[2] + sq[3])) + ((sq[4] + sq[5])
+                                                                + (sq[6] + sq[7]))) + sq[8])
+            dx, dy = focus[r, 0] - centroid[i, 0], focus[r, 1] - centroid[i, 1]
+            cd = math.sqrt(dx * dx + dy * dy)
+            qq = fl / n_fl[i] + fe / n_fe + cd / n_cd[i]
+            q[j] = qq if ok and np.isfinite(qq) else np.inf
+        k = 0
+        for j in range(1, m):
+            if q[j] < q[k]:
+                k = j
+        jb = 0
+        best_close = -np.inf
+        for j in range(m):
+            close = min(S[j, 1], min(S[j, 2], S[j, 3]))
+            if j == 0 or close > best_close:
+                jb, best_close = j, close
+        no_reach = best_close < 0
+        if no_reach:
+            fallback = jb
+        else:
+            fallback = 0
+            best_cone = -np.inf
+            for j in range(m):
+                close = min(S[j, 1], min(S[j, 2], S[j, 3]))
+                c = S[j, 4] if close >= 0 else -np.inf
+                if j == 0 or c > best_cone:
+                    fallback, best_cone = j, c
+        w = 0
+        for b in range(1, 3):
+            if S[jb, 1 + b] < S[jb, 1 + w]:
+                w = b
+        best_q[i] = q[k]
+        best_phi[i] = phi[i, k if np.isfinite(q[k]) else fallback]
+        lack[i] = no_reach
+        worst[i] = w
+    return best_phi, best_q, lack, worst
+
+
 def warm_up() -> None:
     """Compile, or read from numba's cache, every kernel (a call on empty inputs)."""
     pts = np.zeros((0, 2))
     virtual_finger(np.zeros((0, 2, 2)), np.zeros((0, 2), dtype=np.int64),
                    np.zeros(0, dtype=np.int64), pts, pts, pts, np.zeros(0), 1.0, 1.0, 1e-9,
                    0.0, 1.0, 0.0, 1.0, True, 0.5)
+    z, zi = np.zeros(0), np.zeros(0, dtype=np.int64)
+    rows = np.zeros((0, 3, 2))
+    d, focus, side, cone, cross, _ = face_geometry(
+        pts, pts, pts, zi, zi, zi, rows, rows, z, z, z, z, 1, 1.0, 0.9)
+    face_choose(d, focus, side, cone, z, cross, np.zeros((0, 1)), pts, z, z, 1.0, 1.0, 0.0,
+                1.0, 0.0, 1.0)
