@@ -49,7 +49,7 @@ def pytest_configure(config: pytest.Config) -> None:
 def pytest_sessionstart(session: pytest.Session) -> None:
     """Compile the planner's numba kernels (when installed) into numba's disk cache before any
     test starts a daemon, whose planner worker loads them at start ("auto") and would
-    otherwise compile them (~40 s) while the test waits for its first plan. This process
+    otherwise compile them (~50 s) while the test waits for its first plan. This process
     does not load them for itself, so "auto" keeps the numpy path in the tests' own plans."""
     if importlib.util.find_spec("numba") is not None:
         from graspd.planner import kernels

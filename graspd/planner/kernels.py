@@ -9,7 +9,7 @@ as the numpy code (to the last bits of ``atan2``), only faster. ``planner.kernel
   worker, ``graspd bench``), numpy elsewhere: a one-shot ``graspd plan`` would spend more on
   loading them (~0.5 s from numba's disk cache) than they save (a few ms).
 
-The first load on a machine compiles them all (~40 s on the 2-core bench machine) into
+The first load on a machine compiles them all (~50 s on the 2-core bench machine) into
 numba's disk cache, later loads read them from there (~0.4-0.6 s). numba keys a cached kernel
 by its own source file only, and ours call each other across files (the hull test, the shared
 helpers), so the cache lives in a directory named by a digest of every kernel source: an edit
@@ -140,3 +140,15 @@ def scope(choice: str) -> Iterator[None]:
         yield
     finally:
         _on.reset(token)
+
+
+def main() -> int:
+    """``python -m graspd.planner.kernels``: compile (or load) the kernels now - at install,
+    so that the daemon's first start need not - and say how long it took."""
+    got = load()
+    print(got.describe())
+    return 0 if got.loaded else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

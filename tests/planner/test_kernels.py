@@ -245,3 +245,14 @@ def test_the_cache_directory_is_named_by_the_kernel_sources(
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "base"))
     monkeypatch.setattr(kernels, "MODULES", kernels.MODULES[:-1])  # other sources
     assert kernels.use_versioned_cache() != again
+
+
+@pytest.mark.subprocess
+def test_python_m_kernels_compiles_them_and_says_so() -> None:
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "graspd.planner.kernels"], capture_output=True,
+                          text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("numba kernels loaded in")
