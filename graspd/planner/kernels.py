@@ -37,7 +37,7 @@ MODULES = ("graspd.planner.hull_kernel", "graspd.planner.refine_kernel",
            "graspd.planner.reachability_kernel", "graspd.planner.regions_kernel",
            "graspd.planner.tolerance_kernel", "graspd.planner.triplets_kernel",
            "graspd.planner.hands.barrett_kernel", "graspd.planner.hands.tripod_kernel",
-           "graspd.planner.hands.tripods_kernel")
+           "graspd.planner.hands.tripods_kernel", "graspd.planner.hands.rows_kernel")
 _lock = threading.Lock()
 _on: ContextVar[bool] = ContextVar("graspd_kernels_on", default=False)
 

@@ -91,9 +91,6 @@ def tripod_rows(triplets: Sequence[tuple[int, Triplet]], scene: Scene, eta_mm: f
     K = len(triplets)
     contacts = np.array([t.contacts_mm for _, t in triplets], dtype=float).reshape(K, 3, 2)
     focus = np.array([t.focus_mm for _, t in triplets], dtype=float).reshape(K, 2)
-    desired_focus = unit(focus[:, None, :] - contacts)  # a triplet's contacts push to its focus
-    desired = desired_focus if desired is None else np.where(np.isnan(desired), desired_focus,
-                                                             desired)
     tab = scene.table
     regions = np.array([t.regions for _, t in triplets], dtype=np.intp).reshape(K, 3)
     normals = tab.normal[tab.rows(regions)]
@@ -102,6 +99,14 @@ def tripod_rows(triplets: Sequence[tuple[int, Triplet]], scene: Scene, eta_mm: f
     norms = [scene.norms(int(o), eta_mm) for o in objects]
     cent = np.array([scene.objects[int(o)].centroid_mm for o in objects],
                     dtype=float).reshape(-1, 2)[which]
+    n_fl = np.array([m.fl_rad2 for m in norms], dtype=float)[which]
+    n_cd = np.array([m.cd_mm for m in norms], dtype=float)[which]
+    if kernels.on():
+        return _tripod_rows_compiled(contacts, focus, desired, normals, cent, n_fl, n_cd,
+                                     thumbs, scene.cone_cos())
+    desired_focus = unit(focus[:, None, :] - contacts)  # a triplet's contacts push to its focus
+    desired = desired_focus if desired is None else np.where(np.isnan(desired), desired_focus,
+                                                             desired)
     if thumbs is None:
         n = np.repeat(np.arange(K), 3)
         j = np.tile(np.arange(3), K)
@@ -117,9 +122,7 @@ def tripod_rows(triplets: Sequence[tuple[int, Triplet]], scene: Scene, eta_mm: f
     des = np.concatenate([desired[n, ia], desired[n, ib], desired[n, j]], axis=1).T
     return TripodRows(
         triplet=n, thumb=j, ia=ia, ib=ib, c3=c3, ca=ca, cb=cb, contacts=contacts,
-        desired=desired[n], normals=normals[n], centroid=cent[n],
-        n_fl=np.array([m.fl_rad2 for m in norms], dtype=float)[which][n],
-        n_cd=np.array([m.cd_mm for m in norms], dtype=float)[which][n],
+        desired=desired[n], normals=normals[n], centroid=cent[n], n_fl=n_fl[n], n_cd=n_cd[n],
         cone_cos=scene.cone_cos(), rel=np.ascontiguousarray(comps),
         g8=np.ascontiguousarray(np.stack([comps[1], comps[3], comps[0], comps[2], -comps[0],
                                           -comps[2], comps[1], comps[3]])),
@@ -127,6 +130,29 @@ def tripod_rows(triplets: Sequence[tuple[int, Triplet]], scene: Scene, eta_mm: f
         delta=np.arctan2(des[1::2], des[0::2]),
         delta_on=((des[0::2] != 0) | (des[1::2] != 0)).astype(float),
         focus_rel=np.ascontiguousarray((c3 - cent[n]).T))
+
+
+def _tripod_rows_compiled(contacts: Array, focus: Array, desired: Array | None,
+                          normals: Array, cent: Array, n_fl: Array, n_cd: Array,
+                          thumbs: IntArray | None, cone_cos: float | None) -> TripodRows:
+    """``tripod_rows``'s tables by ``rows_kernel`` (the same bits); the angles stay numpy's
+    np.arctan2, of arrays laid out as the numpy code's (transposes of (P, 6) arrays)."""
+    from graspd.planner.hands.rows_kernel import tripod_rows as compiled
+
+    c = np.ascontiguousarray
+    K = contacts.shape[0]
+    over = desired is not None
+    thumb_k = np.full(K, -1, dtype=np.int64) if thumbs is None else c(thumbs, dtype=np.int64)
+    (n, j, ia, ib, c3, ca, cb, des_p, nrm_p, cent_p, fl, cd, rel, g8, nrm, on, focus_rel,
+     nrm_t, des_t) = compiled(contacts, focus, c(desired if over else contacts, dtype=float),
+                              over, c(normals, dtype=float), c(cent), c(n_fl), c(n_cd),
+                              thumb_k)
+    nrm_f, des_f = nrm_t.T, des_t.T
+    return TripodRows(
+        triplet=n, thumb=j, ia=ia, ib=ib, c3=c3, ca=ca, cb=cb, contacts=contacts,
+        desired=des_p, normals=nrm_p, centroid=cent_p, n_fl=fl, n_cd=cd, cone_cos=cone_cos,
+        rel=rel, g8=g8, nrm=nrm, alpha=np.arctan2(nrm_f[1::2], nrm_f[0::2]),
+        delta=np.arctan2(des_f[1::2], des_f[0::2]), delta_on=on, focus_rel=focus_rel)
 
 
 class _Solution(NamedTuple):
@@ -164,6 +190,14 @@ class TripodEvaluator:
 
     def __init__(self, rows: TripodRows, bounds: HandBounds) -> None:
         self.rows, self.b = rows, bounds
+        if kernels.on():  # the same tables compiled (rows_kernel)
+            from graspd.planner.hands.rows_kernel import evaluator_rows
+
+            c = np.ascontiguousarray
+            self._slack_rows, self._q_rows, self._prune_rows = evaluator_rows(
+                c(rows.g8), c(rows.alpha), c(rows.delta), c(rows.delta_on), c(rows.focus_rel),
+                c(rows.n_fl), c(rows.n_cd), c(rows.rel), c(rows.nrm), float(bounds.eta))
+            return
         # The per-row values of the slacks and of Q, each set gathered in one take.
         self._slack_rows = np.concatenate([rows.g8, rows.alpha])
         self._q_rows = np.concatenate([rows.delta, rows.delta_on, rows.focus_rel,
