@@ -37,17 +37,17 @@ def _certified(eps: float, m: float, speed: float) -> float:
 @jit
 def _epsilon(b, d, m, lam0, rate, starts, t, fx, fy, centre, scale, w):  # type: ignore[no-untyped-def]
     """Epsilon of grasp ``b`` shifted by ``m`` along direction ``d`` (``eps_at``), with
-    ``w`` (3, 2F, 1) as scratch."""
+    ``w`` (3, 2F) as scratch."""
     F = lam0.shape[1]
     for f in range(F):
         lam = lam0[b, f] + m * rate[b, d, f]
         rx = (starts[b, f, 0] + lam * t[b, f, 0]) - centre[b, 0]
         ry = (starts[b, f, 1] + lam * t[b, f, 1]) - centre[b, 1]
         for p in (f, F + f):  # the contact's two friction-cone edges
-            w[0, p, 0] = fx[b, p]
-            w[1, p, 0] = fy[b, p]
-            w[2, p, 0] = (rx * fy[b, p] - ry * fx[b, p]) / scale[b]
-    return hull_epsilon(w[:, :, 0])
+            w[0, p] = fx[b, p]
+            w[1, p] = fy[b, p]
+            w[2, p] = (rx * fy[b, p] - ry * fx[b, p]) / scale[b]
+    return hull_epsilon(w)
 
 
 @jit
@@ -101,7 +101,7 @@ def tolerances(contacts, closing, starts, ends, lengths, normals, centre, scale,
             m_land[b, d] = nan_min(low, max_mm)
             speed[b, d] = fast / scale[b]
     frac = np.arange(S + 1) / S
-    w = np.empty((3, 2 * F, 1))
+    w = np.empty((3, 2 * F))
     # Each direction's first failing sample: sample 0 (the unshifted grasp) is shared; a
     # sample within an earlier check's certificate holds without a check.
     first = np.full((B, D), -1, dtype=np.int64)

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from test_kernels import sample_config, with_kernels
+from helpers.kernels import sample_config, spy_on, with_kernels
 
 from graspd.config import BarrettConfig, Config
 from graspd.plan import Pair, PairKind, Region
@@ -169,20 +169,9 @@ def _unsure_grasps(hand: BarrettHand, pairs: list[tuple[int, Pair]], scene: Scen
 
 
 def test_numpy_outside_a_kernels_scope(monkeypatch: pytest.MonkeyPatch) -> None:
-    kernels.load()  # before the spies: the warm-up calls the kernels
     calls: list[str] = []
-
-    def spying(name: str) -> None:
-        real = getattr(barrett_kernel, name)
-
-        def spy(*args: Any) -> Any:
-            calls.append(name)
-            return real(*args)
-
-        monkeypatch.setattr(barrett_kernel, name, spy)
-
     for name in ("virtual_finger", "face_geometry", "face_choose"):
-        spying(name)
+        spy_on(monkeypatch, barrett_kernel, name, calls, lambda args, name=name: name)
     rng = np.random.default_rng(1)
     pairs, scene = _random_scene(rng, 4, True)
     rows = _random_rows(rng, 3, True)

@@ -10,8 +10,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from helpers.kernels import sample_config, spy_on, with_kernels
 from helpers.shapes import make_object, ngon
-from test_kernels import sample_config, with_kernels
 
 from graspd.config import Config
 from graspd.plan import SceneObject
@@ -185,14 +185,7 @@ def test_random_grasps_among_random_obstacles_reach_the_same(seed: int, tip: Tip
 
 def test_the_kernel_runs_only_inside_a_kernels_scope(monkeypatch: pytest.MonkeyPatch) -> None:
     used: list[int] = []
-    real = reachability_kernel.reach
-
-    def spy(*args: Any) -> Any:
-        used.append(len(args[0]))
-        return real(*args)
-
-    kernels.load()  # its warm-up calls the kernel too
-    monkeypatch.setattr(reachability_kernel, "reach", spy)
+    spy_on(monkeypatch, reachability_kernel, "reach", used)
     rng = np.random.default_rng(5)
     objects = random_objects(rng)
     grasps, table = random_grasps(rng, objects, 20, 3)

@@ -9,11 +9,12 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections import Counter
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 import pytest
+from helpers.kernels import spy_on
 from helpers.random_polygons import polygons
 from helpers.shapes import dense, ngon, rectangle
 from hypothesis import HealthCheck, given, settings
@@ -237,18 +238,11 @@ def test_numpys_sums_and_searches_are_reproduced() -> None:
 
 def spy(monkeypatch: pytest.MonkeyPatch, name: str) -> list[int]:
     calls: list[int] = []
-    real: Callable[..., Any] = getattr(regions_kernel, name)
-
-    def counted(*args: Any) -> Any:
-        calls.append(1)
-        return real(*args)
-
-    monkeypatch.setattr(regions_kernel, name, counted)
+    spy_on(monkeypatch, regions_kernel, name, calls, lambda args: 1)
     return calls
 
 
 def test_the_kernel_runs_only_inside_a_kernels_scope(monkeypatch: pytest.MonkeyPatch) -> None:
-    kernels.load()  # its warm-up calls the kernels too
     segments, bend = spy(monkeypatch, "contour_segments"), spy(monkeypatch, "resample_bend")
     resample = spy(monkeypatch, "resample")
     contours = [ngon(6, 30)]

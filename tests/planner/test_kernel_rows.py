@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from helpers.kernels import sample_config, spy_on, with_kernels
 from test_hand_search import _random_rows
 
 from graspd.config import Config
@@ -64,10 +65,6 @@ def build_both(hand: barrett.BarrettHand, *args: Any) -> GraspSet:
         got = hand._build(*args)
     assert_same(got, want, GRASP_FIELDS)
     return want
-
-
-def with_kernels(cfg: Config, choice: str) -> Config:
-    return dataclasses.replace(cfg, planner=dataclasses.replace(cfg.planner, kernels=choice))
 
 
 def _sample_calls(cones: bool) -> list[tuple[str, tuple[Any, ...], dict[str, Any]]]:
@@ -178,20 +175,10 @@ def test_einsum_of_two_vectors_accumulates_from_zero() -> None:
 
 def test_planning_uses_the_kernels_only_inside_a_kernels_scope(
         monkeypatch: pytest.MonkeyPatch) -> None:
-    kernels.load()  # before the spies: the warm-up calls each kernel once
     used: list[str] = []
     for name in ("tripod_rows", "evaluator_rows", "built_tripods"):
-        real = getattr(rows_kernel, name)
-
-        def spy(*args: Any, _real: Any = real, _name: str = name) -> Any:
-            used.append(_name)
-            return _real(*args)
-
-        monkeypatch.setattr(rows_kernel, name, spy)
-    cfg = Config()
-    image, mm_per_px = load_sample("nut")
-    cfg = dataclasses.replace(cfg, calibration=dataclasses.replace(
-        cfg.calibration, mm_per_px=mm_per_px, homography=[]))
+        spy_on(monkeypatch, rows_kernel, name, used, lambda args, name=name: name)
+    image, cfg = sample_config("nut", Config())
     plan_image(image, with_kernels(cfg, "numpy"))
     assert used == []
     plan_image(image, with_kernels(cfg, "numba"))

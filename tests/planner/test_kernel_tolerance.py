@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from helpers.kernels import spy_on
 from helpers.shapes import edge_regions, make_object, regular_polygon
 
 from graspd.config import load_config
@@ -219,14 +220,7 @@ def test_mixed_finger_counts_and_the_numpy_path_outside_a_scope(
               *random_grasps(rng, objects, regions, 20, 3)]
     grasps = [grasps[int(i)] for i in rng.permutation(len(grasps))]
     calls: list[int] = []
-    real = tolerance_kernel.tolerances
-
-    def spy(*args: Any) -> Any:
-        calls.append(len(args[0]))
-        return real(*args)
-
-    kernels.load()  # its warm-up calls the kernel too
-    monkeypatch.setattr(tolerance_kernel, "tolerances", spy)
+    spy_on(monkeypatch, tolerance_kernel, "tolerances", calls)
     want = tolerance.positioning_tolerance(grasps, regions, objects, 15.0, 16, 30.0, 0.01)
     assert calls == []
     with kernels.scope("numba"):

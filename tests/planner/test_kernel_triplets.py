@@ -13,10 +13,10 @@ from typing import Any
 
 import numpy as np
 import pytest
+from helpers.kernels import sample_config, spy_on, with_kernels
 from helpers.random_polygons import polygons
 from helpers.shapes import make_object, ngon, rectangle
 from hypothesis import HealthCheck, given, settings
-from test_kernels import sample_config, with_kernels
 
 from graspd.config import Config, PlannerConfig
 from graspd.plan import Region, SceneObject
@@ -173,14 +173,7 @@ def test_random_region_sets_give_the_same_triplets(seed: int) -> None:
 
 def test_the_kernel_runs_only_inside_a_kernels_scope(monkeypatch: pytest.MonkeyPatch) -> None:
     used: list[int] = []
-    real = triplets_kernel.candidates
-
-    def spy(*args: Any) -> Any:
-        used.append(len(args[0]))
-        return real(*args)
-
-    kernels.load()  # its warm-up calls the kernel too
-    monkeypatch.setattr(triplets_kernel, "candidates", spy)
+    spy_on(monkeypatch, triplets_kernel, "candidates", used)
     cfg = PlannerConfig()
     obj = make_object(ngon(6, 40), step_mm=0.2)
     regions = find_regions(obj, cfg)

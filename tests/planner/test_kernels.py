@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from helpers.kernels import sample_config, spy_on, with_kernels
 from helpers.random_polygons import polygons
 from hypothesis import HealthCheck, given, settings
 from test_hand_search import _random_rows
@@ -21,23 +22,13 @@ from graspd.planner import forceclosure, kernels, optimize, refine
 from graspd.planner.hands import barrett
 from graspd.planner.hands.tripods import TripodEvaluator, orientation_runs, tripod_rows
 from graspd.planner.pipeline import plan_image
-from graspd.samples import SAMPLES, load_sample
+from graspd.samples import SAMPLES
 from graspd.vision.render import render_polygons
 
 pytest.importorskip("numba")
 
 from graspd.planner.hands import tripod_kernel
 from graspd.planner.hull_kernel import hull_epsilon_columns
-
-
-def with_kernels(cfg: Config, choice: str) -> Config:
-    return dataclasses.replace(cfg, planner=dataclasses.replace(cfg.planner, kernels=choice))
-
-
-def sample_config(name: str, cfg: Config) -> tuple[np.ndarray, Config]:
-    image, mm_per_px = load_sample(name)
-    cal = dataclasses.replace(cfg.calibration, mm_per_px=mm_per_px, homography=[])
-    return image, dataclasses.replace(cfg, calibration=cal)
 
 
 def assert_same_plans(a: Plan, b: Plan) -> None:
@@ -148,15 +139,10 @@ def test_epsilon_kernel_is_bit_for_bit_the_numpy_epsilon() -> None:
 
 
 def test_hull_dispatch_follows_the_scope(monkeypatch: pytest.MonkeyPatch) -> None:
-    calls: list[int] = []
     import graspd.planner.hull_kernel as hk
 
-    def counted(w: np.ndarray) -> np.ndarray:
-        calls.append(w.shape[2])
-        return np.asarray(hull_epsilon_columns(w))
-
-    kernels.load()  # its warm-up calls the kernel too
-    monkeypatch.setattr(hk, "hull_epsilon_columns", counted)
+    calls: list[int] = []
+    spy_on(monkeypatch, hk, "hull_epsilon_columns", calls, lambda args: args[0].shape[2])
     w = forceclosure.wrench_columns(np.array([[[0.0, 10.0], [0.0, -10.0]]]),
                                     np.array([[[0.0, -1.0], [0.0, 1.0]]]), 0.3, np.zeros(2), 10.0)
     forceclosure.hull_epsilon_columns(w)
@@ -201,13 +187,7 @@ def test_numba_asked_for_but_not_installed_is_a_config_error(
 def test_the_hand_uses_the_kernel_only_inside_a_kernels_scope(
         monkeypatch: pytest.MonkeyPatch) -> None:
     used: list[int] = []
-    real = tripod_kernel.search_rows
-
-    def spy(*args: object, **kw: object) -> optimize.SearchResult:
-        used.append(1)
-        return real(*args, **kw)  # type: ignore[arg-type]
-
-    monkeypatch.setattr(tripod_kernel, "search_rows", spy)
+    spy_on(monkeypatch, tripod_kernel, "search_rows", used, lambda args: 1)
     image, cfg = sample_config("triangle", Config())
     plan_image(image, with_kernels(cfg, "numpy"))
     assert used == []

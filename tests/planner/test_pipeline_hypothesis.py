@@ -13,12 +13,29 @@ from hypothesis import HealthCheck, given, settings
 
 from graspd.calibration import Calibration
 from graspd.config import Config
-from graspd.plan import Pair, Triplet
+from graspd.plan import Pair, Plan, Triplet
 from graspd.planner import forceclosure
 from graspd.planner.pipeline import plan_image
 from graspd.vision.render import render_polygons
 
 MM_PER_PX = 0.3
+
+
+def plan_checked(poly: np.ndarray) -> Plan:
+    """The plan of ``poly`` rendered, after checking that every pair and triplet in it is in
+    force closure with the polygon's true normals at its contacts."""
+    cfg = Config()
+    cfg = dataclasses.replace(cfg, calibration=dataclasses.replace(cfg.calibration,
+                                                                   mm_per_px=MM_PER_PX))
+    img = render_polygons([[poly]], Calibration.from_scale(MM_PER_PX), 640, 480)
+    plan = plan_image(img, cfg)
+    mu = math.tan(math.radians(cfg.planner.beta_deg))
+    grasps: list[Pair | Triplet] = [*plan.pairs, *plan.triplets]
+    for grasp in grasps:
+        normals = true_normals(poly, grasp.contacts_mm)
+        eps = forceclosure.epsilon(grasp.contacts_mm[None], normals[None], mu, CENTER, 30.0)
+        assert eps[0] > forceclosure.MIN_EPSILON, (grasp, poly.tolist())
+    return plan
 
 
 def test_every_grasp_is_force_closure_with_the_true_normals() -> None:
@@ -28,20 +45,10 @@ def test_every_grasp_is_force_closure_with_the_true_normals() -> None:
               database=None)
     @given(polygons())
     def each(poly: np.ndarray) -> None:
-        cfg = Config()
-        cfg = dataclasses.replace(cfg, calibration=dataclasses.replace(cfg.calibration,
-                                                                       mm_per_px=MM_PER_PX))
-        img = render_polygons([[poly]], Calibration.from_scale(MM_PER_PX), 640, 480)
-        plan = plan_image(img, cfg)
-        mu = math.tan(math.radians(cfg.planner.beta_deg))
-        grasps: list[Pair | Triplet] = [*plan.pairs, *plan.triplets]
-        for grasp in grasps:
-            normals = true_normals(poly, grasp.contacts_mm)
-            eps = forceclosure.epsilon(grasp.contacts_mm[None], normals[None], mu, CENTER, 30.0)
-            assert eps[0] > forceclosure.MIN_EPSILON, (grasp, poly.tolist())
+        plan = plan_checked(poly)
         ids = [r.id for r in plan.regions]
         assert len(ids) == len(set(ids))
-        checked.append(len(grasps))
+        checked.append(len(plan.pairs) + len(plan.triplets))
 
     each()
     # Polygons of 3 to 12 sides, 30 to 120 mm across: most have grasps (a triangle has its
@@ -67,15 +74,5 @@ BENT_REGION_POLYGON = np.array([
 
 
 def test_a_contact_whose_normal_error_exceeds_the_cone_certifies_nothing() -> None:
-    cfg = Config()
-    cfg = dataclasses.replace(cfg, calibration=dataclasses.replace(cfg.calibration,
-                                                                   mm_per_px=MM_PER_PX))
-    img = render_polygons([[BENT_REGION_POLYGON]], Calibration.from_scale(MM_PER_PX), 640, 480)
-    plan = plan_image(img, cfg)
-    mu = math.tan(math.radians(cfg.planner.beta_deg))
-    grasps: list[Pair | Triplet] = [*plan.pairs, *plan.triplets]
+    plan = plan_checked(BENT_REGION_POLYGON)
     assert len(plan.triplets) >= 3  # the premise: the polygon still has grasps
-    for grasp in grasps:
-        normals = true_normals(BENT_REGION_POLYGON, grasp.contacts_mm)
-        eps = forceclosure.epsilon(grasp.contacts_mm[None], normals[None], mu, CENTER, 30.0)
-        assert eps[0] > forceclosure.MIN_EPSILON, grasp
