@@ -322,18 +322,28 @@ def _normal_error(q: Array, idx: IntArray, a: IntArray, b: IntArray, start: Arra
     line, (R, ERROR_BINS) each; an empty bin takes the piece's maximum.
 
     ``idx``: the samples of the pieces [a, b), in order (the pieces are contiguous). The local
-    direction at a sample is the chord from k samples back to k ahead, clipped to the piece,
-    so it never looks across the corners that bound the region.
+    directions at a sample are its two one-sided chords, to k samples ahead and from k back,
+    clipped to the piece (so they never look across the corners that bound the region), and
+    the larger deviation counts: at a corner inside the piece one of them is the true edge's
+    direction, where a chord centred on the sample averages the two edges and understates
+    the deviation near it (a 17 degree corner read 5 degrees where the edge is 9 off). On a
+    smooth arc of radius R this reads about k / 2R more than the tangent: the price of
+    certifying nothing a corner could break.
     """
     count = b - a
     piece = np.arange(len(a), dtype=np.intp).repeat(count)
     kp = k.repeat(count)
-    chord = (q.take(np.minimum(idx + kp, (b - 1).repeat(count)), axis=0)
-             - q.take(np.maximum(idx - kp, a.repeat(count)), axis=0))
     dp = d.take(piece, axis=0)
-    dev = np.abs(np.degrees(np.arctan2(dp[:, 0] * chord[:, 1] - dp[:, 1] * chord[:, 0],
-                                       dot2(dp, chord))))
-    rel = q.take(idx, axis=0) - start.take(piece, axis=0)
+    here = q.take(idx, axis=0)
+    ahead = np.minimum(idx + kp, (b - 1).repeat(count))
+    back = np.maximum(idx - kp, a.repeat(count))
+    dev = np.zeros(len(idx))
+    for chord, moved in ((q.take(ahead, axis=0) - here, ahead > idx),
+                         (here - q.take(back, axis=0), back < idx)):
+        angle = np.abs(np.degrees(np.arctan2(dp[:, 0] * chord[:, 1] - dp[:, 1] * chord[:, 0],
+                                             dot2(dp, chord))))
+        np.maximum(dev, np.where(moved, angle, 0.0), out=dev)
+    rel = here - start.take(piece, axis=0)
     u = dot2(rel, dp)
     off = np.abs(dp[:, 0] * rel[:, 1] - dp[:, 1] * rel[:, 0])
     frac = u / np.maximum(length, 1e-12).take(piece)

@@ -571,15 +571,16 @@ def pieces(q, a, b, run_ring, th, max_turn_deg):  # type: ignore[no-untyped-def]
 def segments(q, pa, pb, ring, k, twice_theta, centre, c0):  # type: ignore[no-untyped-def]
     """The rest of ``regions._fit_segments`` from the pieces' 2 theta, and what
     ``regions._normal_error`` computes before its arctan2: (start, end, direction, length,
-    the (y, x) of each piece sample's chord against its direction, the offsets' bins, and
-    each sample's flat bin key)."""
+    the (y, x) of each piece sample's two one-sided chords against its direction, all those
+    ahead then all those back, 0 where the piece has no sample that way, the offsets' bins,
+    and each sample's flat bin key)."""
     P = pa.size
     start, end, d = np.empty((P, 2)), np.empty((P, 2)), np.empty((P, 2))
     length = np.empty(P)
     total = 0
     for p in range(P):
         total += pb[p] - pa[p]
-    dev_y, dev_x = np.empty(total), np.empty(total)
+    dev_y, dev_x = np.zeros(2 * total), np.zeros(2 * total)  # ahead, then back (0: none)
     key = np.empty(total, np.intp)
     offset = np.full((P, ERROR_BINS), -1.0)
     at = 0
@@ -603,9 +604,14 @@ def segments(q, pa, pb, ring, k, twice_theta, centre, c0):  # type: ignore[no-un
         kp = k[ring[p]]
         for i in range(s, e):
             ahead, back = min(i + kp, e - 1), max(i - kp, s)
-            ch0, ch1 = q[ahead, 0] - q[back, 0], q[ahead, 1] - q[back, 1]
-            dev_y[at] = d0 * ch1 - d1 * ch0
-            dev_x[at] = d0 * ch0 + d1 * ch1
+            if ahead > i:
+                ch0, ch1 = q[ahead, 0] - q[i, 0], q[ahead, 1] - q[i, 1]
+                dev_y[at] = d0 * ch1 - d1 * ch0
+                dev_x[at] = d0 * ch0 + d1 * ch1
+            if back < i:
+                ch0, ch1 = q[i, 0] - q[back, 0], q[i, 1] - q[back, 1]
+                dev_y[total + at] = d0 * ch1 - d1 * ch0
+                dev_x[total + at] = d0 * ch0 + d1 * ch1
             r0, r1 = q[i, 0] - sx, q[i, 1] - sy
             u = r0 * d0 + r1 * d1
             off = abs(d0 * r1 - d1 * r0)
@@ -635,14 +641,17 @@ def _fill_empty_bins(per_bin):  # type: ignore[no-untyped-def]
 @jit
 def normal_errors(start, end, d, length, offset, key, dev, pa, pb, ring, min_region_mm):  # type: ignore[no-untyped-def]
     """The normal error bins from the deviations' radians ``dev`` (the samples of the pieces
-    [pa, pb), in order), then the pieces at least ``min_region_mm`` long: (start, end,
-    normal, length, normal_error_deg, offset_mm, ring, how many were dropped)."""
+    [pa, pb), in order, those ahead then those back: the larger counts), then the pieces at
+    least ``min_region_mm`` long: (start, end, normal, length, normal_error_deg, offset_mm,
+    ring, how many were dropped)."""
     P = start.shape[0]
+    total = key.size
     error = np.full((P, ERROR_BINS), -1.0)
     at = 0
     for p in range(P):
         for _ in range(pa[p], pb[p]):
-            error[p, key[at]] = nan_max(abs(dev[at] * _DEG), error[p, key[at]])
+            v = nan_max(nan_max(0.0, abs(dev[at] * _DEG)), abs(dev[total + at] * _DEG))
+            error[p, key[at]] = nan_max(v, error[p, key[at]])
             at += 1
     _fill_empty_bins(error)
     kept = 0

@@ -1,4 +1,5 @@
-"""Random polygons for the planner's hypothesis tests, and the true normals at contacts."""
+"""Random polygons for the planner's hypothesis tests, the true normals at contacts and where
+planned contacts touch the polygon."""
 
 from __future__ import annotations
 
@@ -36,3 +37,30 @@ def true_normals(poly: np.ndarray, contacts: np.ndarray) -> np.ndarray:
     edge = np.argmin(np.linalg.norm(foot - contacts[:, None, :], axis=2), axis=1)
     u = d[edge] / np.linalg.norm(d[edge], axis=1, keepdims=True)
     return np.stack([-u[:, 1], u[:, 0]], axis=1)
+
+
+def touching(poly: np.ndarray, contacts: np.ndarray,
+             normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Where fingertips pressing along ``normals`` (the regions' inward normals) through the
+    planned ``contacts`` meet the polygon, and its inward unit normals there (material on
+    the left): the crossing of each contact's normal line with the polygon nearest to it.
+
+    A planned contact lies on its region's segment, which strays from the contour by up to
+    the region's ``offset_mm``; beside a concave corner the polygon edge nearest to it can
+    be the corner's other face, which the fingertip does not touch.
+    """
+    a, d = poly, np.roll(poly, -1, axis=0) - poly
+    points, out = np.empty_like(contacts, dtype=float), np.empty_like(contacts, dtype=float)
+    for i, (c, n) in enumerate(zip(contacts, normals, strict=True)):
+        # c + t n = a + s d for every edge: t along the normal, s along the edge.
+        det = n[1] * d[:, 0] - n[0] * d[:, 1]
+        rel = a - c
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (rel[:, 1] * d[:, 0] - rel[:, 0] * d[:, 1]) / det
+            s = (rel[:, 1] * n[0] - rel[:, 0] * n[1]) / det
+        t = np.where((np.abs(det) > 1e-12) & (s >= 0) & (s <= 1), t, np.inf)
+        e = int(np.argmin(np.abs(t)))
+        points[i] = c + t[e] * n
+        u = d[e] / np.linalg.norm(d[e])
+        out[i] = (-u[1], u[0])
+    return points, out

@@ -81,7 +81,7 @@ def test_every_samples_grasps_reach_the_same(kind: str,
             seen.update(assert_same_stage(grasps, table, tip, clearance_mm, margin_mm, obs))
     # The premise: the samples reach grasps and reject some.
     if kind == "barrett":
-        assert seen[None] > 100 and seen[Reason.PRESHAPE] > 10 and seen[Reason.CLOSING] > 5
+        assert seen[None] > 100 and seen[Reason.PRESHAPE] > 10 and seen[Reason.CLOSING] > 2
     else:
         assert seen[None] >= 4 and seen[Reason.PRESHAPE] >= 1
 

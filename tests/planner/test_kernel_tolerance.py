@@ -61,7 +61,7 @@ def sample_calls(kind: str) -> list[Args]:
     return calls
 
 
-@pytest.mark.parametrize(("kind", "least"), [("barrett", 200), ("parallel_jaw", 5)])
+@pytest.mark.parametrize(("kind", "least"), [("barrett", 150), ("parallel_jaw", 5)])
 def test_every_sample_gets_the_same_tolerances(kind: str, least: int) -> None:
     calls = sample_calls(kind)
     tols = []

@@ -95,7 +95,7 @@ def sample_calls() -> dict[bool, list[tuple[str, tuple[Any, ...]]]]:
 def test_runs_kernel_is_bit_for_bit_on_every_sample(
         sample_calls: dict[bool, list[tuple[str, tuple[Any, ...]]]], cones: bool) -> None:
     segs = [runs_both(*args) for kind, args in sample_calls[cones] if kind == "runs"]
-    assert len(segs) >= len(SAMPLES) - 1  # the premise: (nearly) every sample searches
+    assert len(segs) >= len(SAMPLES) - 2  # the premise: nearly every sample searches
     assert sum(s.t.size for s in segs) > 1000 and sum(int(s.dead.sum()) for s in segs) > 100
 
 

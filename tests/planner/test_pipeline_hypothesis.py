@@ -1,6 +1,6 @@
 """Random simple polygons, rendered and planned: never a crash, and every grasp reported is in
-force closure with the polygon's true normals at its contacts (found independently of the
-regions: the inward normal of the polygon edge nearest each contact)."""
+force closure on the true polygon: at the points where fingertips pressing along the regions'
+normals through its contacts meet the polygon, with the polygon's own edge normals there."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import dataclasses
 import math
 
 import numpy as np
-from helpers.random_polygons import CENTER, polygons, true_normals
+from helpers.random_polygons import CENTER, polygons, touching, true_normals
 from hypothesis import HealthCheck, given, settings
 
 from graspd.calibration import Calibration
@@ -23,17 +23,19 @@ MM_PER_PX = 0.3
 
 def plan_checked(poly: np.ndarray) -> Plan:
     """The plan of ``poly`` rendered, after checking that every pair and triplet in it is in
-    force closure with the polygon's true normals at its contacts."""
+    force closure where it touches the polygon (``touching``)."""
     cfg = Config()
     cfg = dataclasses.replace(cfg, calibration=dataclasses.replace(cfg.calibration,
                                                                    mm_per_px=MM_PER_PX))
     img = render_polygons([[poly]], Calibration.from_scale(MM_PER_PX), 640, 480)
     plan = plan_image(img, cfg)
     mu = math.tan(math.radians(cfg.planner.beta_deg))
+    regions = {r.id: r for r in plan.regions}
     grasps: list[Pair | Triplet] = [*plan.pairs, *plan.triplets]
     for grasp in grasps:
-        normals = true_normals(poly, grasp.contacts_mm)
-        eps = forceclosure.epsilon(grasp.contacts_mm[None], normals[None], mu, CENTER, 30.0)
+        points, normals = touching(poly, grasp.contacts_mm,
+                                   np.array([regions[r].normal for r in grasp.regions]))
+        eps = forceclosure.epsilon(points[None], normals[None], mu, CENTER, 30.0)
         assert eps[0] > forceclosure.MIN_EPSILON, (grasp, poly.tolist())
     return plan
 
@@ -76,3 +78,36 @@ BENT_REGION_POLYGON = np.array([
 def test_a_contact_whose_normal_error_exceeds_the_cone_certifies_nothing() -> None:
     plan = plan_checked(BENT_REGION_POLYGON)
     assert len(plan.triplets) >= 3  # the premise: the polygon still has grasps
+
+
+# Found by the property above (1 in ~3,000 random polygons): region 5 (6.9 mm) runs over a
+# 17-degree vertex; chords centred on its samples averaged the two edges and bounded the
+# normal error beside the vertex by 5 degrees where the edge is 9 off, and the refined pair
+# on regions 2 and 5 (contacts at 2.97 mm along region 5) did not close on the true edge.
+CORNER_IN_SHORT_REGION_POLYGON = np.array([
+    (106.5477, 61.3348),
+    (110.6902, 68.967),
+    (104.5464, 84.3272),
+    (88.197, 84.8106),
+    (84.9808, 82.1773),
+    (81.1877, 74.3657),
+    (81.0957, 70.3087),
+    (82.4019, 65.6683),
+    (89.3864, 58.5367),
+    (103.3029, 58.8978)])
+
+
+def test_a_corner_inside_a_short_region_is_in_its_normal_error() -> None:
+    plan = plan_checked(CORNER_IN_SHORT_REGION_POLYGON)
+    assert any(p.regions == (2, 5) for p in plan.pairs)  # the premise: that pair is planned
+
+
+def test_a_contact_off_the_contour_touches_the_face_it_presses() -> None:
+    # An L: the inner corner at (20, 20). A contact 1 mm into the air beside the vertical
+    # inner face, pressing along +x into it, is nearest to the horizontal inner face.
+    ell = np.array([(0.0, 0.0), (60.0, 0.0), (60.0, 20.0), (20.0, 20.0), (20.0, 60.0),
+                    (0.0, 60.0)])
+    contact, press = np.array([[21.0, 20.5]]), np.array([[-1.0, 0.0]])
+    points, normals = touching(ell, contact, press)
+    assert np.allclose(points, [[20.0, 20.5]]) and np.allclose(normals, [[-1.0, 0.0]])
+    assert np.allclose(true_normals(ell, contact), [[0.0, -1.0]])

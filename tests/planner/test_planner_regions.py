@@ -12,6 +12,7 @@ from helpers.shapes import make_object, ngon, rectangle, transform
 
 from graspd.config import PlannerConfig
 from graspd.plan import Region
+from graspd.planner.geometry import region_arrays
 from graspd.planner.regions import find_regions, find_regions_all
 
 CFG = PlannerConfig()
@@ -63,10 +64,11 @@ def test_disk_gives_many_short_regions() -> None:
     for r in regions:
         assert r.length_mm == pytest.approx(2 * r_mm * math.sin(math.pi / expected), rel=0.05)
         assert r.length_mm < arc
-        # The normal error grows toward the ends, up to half the region's turn.
+        # The normal error grows toward the ends, up to half the region's turn; in the
+        # middle it is the arc's turn over a bin plus the one-sided chords' k / 2R.
         e = r.normal_error_deg
         assert max(e[0], e[-1]) > 0.5 * (180 / expected)
-        assert min(e) < 2.0
+        assert min(e) < 2.0 + math.degrees(CFG.k_mm / (2 * r_mm))
 
 
 def test_a_lower_turn_limit_gives_more_regions() -> None:
@@ -148,3 +150,30 @@ def test_an_s_bend_is_cut_until_every_piece_is_straight_enough() -> None:
     for r in wavy:
         # Every piece stays within the turn limit (its normals within it of the segment's).
         assert max(r.normal_error_deg) <= CFG.max_turn_deg
+
+
+def test_the_normal_error_bounds_a_corner_inside_a_short_region() -> None:
+    # A square with one corner cut by a chamfer 11 mm long that bends by 12 degrees at its
+    # middle (below alpha_deg: one region across the bend). Near the bend a chord centred on
+    # a sample averages the two edges; the bound must still cover each edge's deviation.
+    bend_deg = 12.0
+    p, q = np.array([50.0, 42.0]), np.array([42.0, 50.0])
+    half = np.linalg.norm(q - p) / 2
+    out = np.array([1.0, 1.0]) / math.sqrt(2)
+    v = (p + q) / 2 + out * half * math.tan(math.radians(bend_deg / 2))
+    poly = CENTER - 25 + np.array([[0.0, 0.0], [50.0, 0.0], p, v, q, [0.0, 50.0]])
+    v = CENTER - 25 + v
+    regions = find_regions(make_object(poly, step_mm=0.1), CFG)
+    (r,) = [r for r in regions if np.linalg.norm((r.start_mm + r.end_mm) / 2 - v) < 3.0]
+    arrays = region_arrays([r])
+    d = (r.end_mm - r.start_mm) / r.length_mm
+    for a, b in ((poly[2], v), (v, poly[4])):
+        edge = (b - a) / np.linalg.norm(b - a)
+        true_deg = math.degrees(math.acos(min(1.0, abs(float(edge @ d)))))
+        assert true_deg > bend_deg / 2 - 1.0  # the premise: each edge is ~6 degrees off
+        points = a + np.linspace(0, 1, 200)[:, None] * (b - a)
+        u = (points - r.start_mm) @ d
+        u = u[(u >= 0) & (u <= r.length_mm)]
+        assert u.size > 50
+        bound = arrays.normal_error_at(np.zeros(u.size, dtype=np.intp), u)
+        assert bound.min() >= true_deg - 0.5

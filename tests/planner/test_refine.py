@@ -1,5 +1,5 @@
 """Refined contacts (planner.contacts = "refined"): never below the focus contacts' epsilon,
-always in force closure with the true normals, and as good as an exhaustive search over the
+always in force closure on the true polygon, and as good as an exhaustive search over the
 contour on exact polygons (2 mm spacing, exact normals), the hand's own contacts included."""
 
 from __future__ import annotations
@@ -9,14 +9,14 @@ import math
 
 import numpy as np
 import pytest
-from helpers.random_polygons import CENTER, polygons, true_normals
+from helpers.random_polygons import CENTER, polygons, touching, true_normals
 from helpers.shapes import ngon
 from hypothesis import HealthCheck, given, settings
 
 from graspd.bench.metrics import configuration_epsilons
 from graspd.calibration import Calibration
 from graspd.config import Config
-from graspd.plan import Plan
+from graspd.plan import Pair, Plan, Triplet
 from graspd.planner import forceclosure
 from graspd.planner.baseline import ContactSamples, brute_force
 from graspd.planner.geometry import closure_scale, region_arrays, verified_epsilon
@@ -45,6 +45,13 @@ def closes(contacts: np.ndarray, normals: np.ndarray) -> bool:
                 > forceclosure.MIN_EPSILON)
 
 
+def touches_closed(poly: np.ndarray, plan: Plan, grasp: Pair | Triplet) -> bool:
+    """Whether ``grasp`` is in force closure where it touches ``poly`` (``touching``)."""
+    regions = {r.id: r for r in plan.regions}
+    return closes(*touching(poly, grasp.contacts_mm,
+                            np.array([regions[r].normal for r in grasp.regions])))
+
+
 def test_refinement_never_lowers_epsilon_and_stays_force_closure() -> None:
     moved: list[int] = []  # grasps whose contacts refinement moved, per example
 
@@ -60,7 +67,7 @@ def test_refinement_never_lowers_epsilon_and_stays_force_closure() -> None:
         for a, b in zip(focus.pairs + focus.triplets, refined.pairs + refined.triplets,
                         strict=True):
             assert b.epsilon >= a.epsilon
-            assert closes(b.contacts_mm, true_normals(poly, b.contacts_mm)), (b, poly.tolist())
+            assert touches_closed(poly, refined, b), (b, poly.tolist())
             n += not np.allclose(a.contacts_mm, b.contacts_mm)
         # And every usable configuration's own contacts (two fingers on one face included).
         for c in refined.configurations:
