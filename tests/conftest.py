@@ -38,6 +38,7 @@ def _kernels_as_the_test_found_them(monkeypatch: pytest.MonkeyPatch) -> None:
     from graspd.planner import kernels
 
     monkeypatch.setattr(kernels, "_status", kernels._status)
+    monkeypatch.setattr(kernels, "_loader", kernels._loader)
 
 
 def pytest_configure(config: pytest.Config) -> None:

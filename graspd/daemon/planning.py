@@ -36,6 +36,8 @@ from graspd.daemon.wire import PlanSummary
 from graspd.drivers.camera import Frame, FrameSource
 from graspd.errors import CameraError, GraspdError
 from graspd.plan import Plan
+from graspd.planner.kernels import KernelStatus
+from graspd.planner.kernels import status as kernel_status
 
 log = logs.get("planner")
 
@@ -191,16 +193,23 @@ def _plan_and_json(fn: PlanFunction, image: np.ndarray, cfg: Config
     return plan, plan.to_json()
 
 
-def _warm_up(kernels: str = "numpy") -> str:
+KERNELS_WAIT_S = 5.0  # how long a worker's warm-up waits for the kernels ("auto"): a load
+# from numba's disk cache takes ~0.5 s; a first compile (~50 s) goes on while it plans on numpy
+KERNELS_POLL_S = 2.0  # how often the daemon asks a worker whose kernels are still loading
+
+
+def _warm_up(kernels: str = "numpy") -> KernelStatus:
     """Imports, and the compiled kernels unless ``planner.kernels`` is numpy: done in the
-    worker before its first plan. Says which the planner will run."""
+    worker before its first plan. Says which the planner will run ("auto": numpy while a
+    first compile is still going on, the kernels from the next plan after it)."""
     import graspd.planner.pipeline  # noqa: F401
+    from graspd.planner import kernels as compiled  # (numba itself only where loaded)
 
     if kernels == "numpy":
-        return "numpy (planner.kernels)"
-    from graspd.planner import kernels as compiled
-
-    return compiled.load().describe()
+        return compiled.KernelStatus(False, why_not="planner.kernels")
+    if kernels == "numba":  # always: the plans wait for them
+        return compiled.load()
+    return compiled.load_in_background(KERNELS_WAIT_S)
 
 
 class PlannerWorker:
@@ -214,6 +223,7 @@ class PlannerWorker:
         self.fn = fn
         self.kernels = kernels  # planner.kernels: whether the warm-up loads them
         self._pool: concurrent.futures.Executor | None = None
+        self._watch: asyncio.Task[None] | None = None  # _kernels_loaded, while it waits
 
     def start(self) -> None:
         self._pool = self._new_pool()
@@ -234,15 +244,36 @@ class PlannerWorker:
         asyncio.wrap_future(warm, loop=loop).add_done_callback(lambda f: self._warmed(pool, f))
         return pool
 
-    def _warmed(self, pool: concurrent.futures.Executor, done: asyncio.Future[str]) -> None:
+    def _warmed(self, pool: concurrent.futures.Executor,
+                done: asyncio.Future[KernelStatus]) -> None:
         """Log what the worker runs (in the loop's thread; not for a worker already gone)."""
         if pool is not self._pool or done.cancelled():
             return
         err = done.exception()
         if err is not None:
             log.error("planner_warm_up_failed", error=str(err))
-        else:
-            log.info("planner_ready", kernels=done.result())
+            return
+        got = done.result()
+        log.info("planner_ready", kernels=got.describe())
+        if got.loading:
+            self._watch = asyncio.get_running_loop().create_task(self._kernels_loaded(pool))
+
+    async def _kernels_loaded(self, pool: concurrent.futures.Executor) -> None:
+        """Log once the kernels that ``pool``'s worker loads in the background are in (or
+        could not be): from its next plan on it runs them."""
+        loop = asyncio.get_running_loop()
+        while True:
+            await asyncio.sleep(KERNELS_POLL_S)
+            if pool is not self._pool:
+                return
+            try:
+                got = await loop.run_in_executor(pool, kernel_status)
+            except (BrokenProcessPool, RuntimeError):  # the worker died or was shut down
+                return
+            if not got.loading:
+                (log.info if got.loaded else log.warning)("planner_kernels",
+                                                          kernels=got.describe())
+                return
 
     async def plan(self, image: np.ndarray, cfg: Config) -> tuple[Plan, dict[str, Any]]:
         """The plan of ``image`` and its JSON form."""
@@ -261,6 +292,9 @@ class PlannerWorker:
     def close(self) -> None:
         """Drop queued work and end the worker now (a plan in progress is abandoned)."""
         pool, self._pool = self._pool, None
+        if self._watch is not None:
+            self._watch.cancel()
+            self._watch = None
         if pool is None:
             return
         pool.shutdown(wait=False, cancel_futures=True)

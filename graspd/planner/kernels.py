@@ -5,9 +5,10 @@ as the numpy code (to the last bits of ``atan2``), only faster. ``planner.kernel
 
 * ``"numpy"``: never;
 * ``"numba"``: always (loaded at first use; an error when numba is not installed);
-* ``"auto"``: in processes that loaded them at start with ``load`` (the daemon's planner
-  worker, ``graspd bench``), numpy elsewhere: a one-shot ``graspd plan`` would spend more on
-  loading them (~0.5 s from numba's disk cache) than they save (a few ms).
+* ``"auto"``: in processes that loaded them at start with ``load`` (``graspd bench``) or
+  ``load_in_background`` (the daemon's planner worker, which plans on numpy until they are
+  in), numpy elsewhere: a one-shot ``graspd plan`` would spend more on loading them (~0.5 s
+  from numba's disk cache) than they save (a few ms).
 
 The first load on a machine compiles them all (~50 s on the 2-core bench machine) into
 numba's disk cache, later loads read them from there (~0.4-0.6 s). numba keys a cached kernel
@@ -39,6 +40,7 @@ MODULES = ("graspd.planner.hull_kernel", "graspd.planner.refine_kernel",
            "graspd.planner.hands.barrett_kernel", "graspd.planner.hands.tripod_kernel",
            "graspd.planner.hands.tripods_kernel", "graspd.planner.hands.rows_kernel")
 _lock = threading.Lock()
+_loader_lock = threading.Lock()
 _on: ContextVar[bool] = ContextVar("graspd_kernels_on", default=False)
 
 
@@ -50,6 +52,7 @@ class KernelStatus:
     loaded: bool
     seconds: float = 0.0
     why_not: str = ""
+    loading: bool = False  # on load_in_background's thread, still
 
     def describe(self) -> str:
         if self.loaded:
@@ -58,6 +61,7 @@ class KernelStatus:
 
 
 _status: KernelStatus | None = None
+_loader: threading.Thread | None = None  # load_in_background's thread
 
 
 def available() -> bool:
@@ -79,6 +83,32 @@ def load() -> KernelStatus:
                 compile_all()
                 _status = KernelStatus(True, time.perf_counter() - t0)
         return _status
+
+
+def load_in_background(wait_s: float) -> KernelStatus:
+    """Load the kernels on a thread of their own and wait up to ``wait_s`` for them: a load
+    from the cache (~0.5 s) ends within it, a first compile (~50 s) goes on while this
+    process plans on numpy ("auto" uses them once they are in). Returns the status then."""
+    global _loader
+    with _loader_lock:  # not _lock, which the loading thread holds throughout
+        if _status is None and _loader is None and available():
+            _loader = threading.Thread(target=_load_or_say_why, name="kernels-load",
+                                       daemon=True)
+            _loader.start()
+        loader = _loader
+    if loader is not None:
+        loader.join(wait_s)
+    return load() if loader is None else status()
+
+
+def _load_or_say_why() -> None:
+    """``load``, where a failure becomes the status (the thread has nobody to raise to)."""
+    global _status
+    try:
+        load()
+    except Exception as err:  # any failure: numpy, and the status says why
+        with _lock:
+            _status = KernelStatus(False, why_not=f"loading the numba kernels failed: {err}")
 
 
 def compile_all() -> None:
@@ -112,7 +142,12 @@ def use_versioned_cache() -> str:
 
 def status() -> KernelStatus:
     """The status of this process's kernels (not loaded unless ``load`` ran)."""
-    return _status or KernelStatus(False, why_not="not loaded in this process")
+    if _status is not None:
+        return _status
+    if _loader is not None and _loader.is_alive():
+        return KernelStatus(False, why_not="the numba kernels are loading in the background",
+                            loading=True)
+    return KernelStatus(False, why_not="not loaded in this process")
 
 
 def use(choice: str) -> bool:
