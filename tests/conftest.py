@@ -1,7 +1,12 @@
 """A check that the tests which open a pty or start a process carry the marker that says so;
 the skip of the ``ros`` tests where rclpy is not installed; and a private state directory
 (where the execution log goes by default) for the whole run; the planner's numba kernels
-compiled before the first test.
+compiled before the first test; hypothesis's profiles.
+
+The property tests draw the same examples on every run (profile ``deterministic``, the
+default), so a run's result does not depend on its seed: a rare counterexample fails every
+run or none. ``pytest --hypothesis-profile=explore`` draws new ones each run (to hunt; a
+counterexample found becomes a regression test with its example written out).
 
 The markers ``pty``, ``subprocess`` and ``slow`` are registered (with ``--strict-markers``)
 in pyproject.toml's ``[tool.pytest.ini_options]``. So ``pytest -m "not pty and not
@@ -18,6 +23,11 @@ from collections.abc import Callable, Generator
 from typing import Any
 
 import pytest
+from hypothesis import settings
+
+settings.register_profile("deterministic", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile("deterministic")
 
 _used: set[str] = set()
 
