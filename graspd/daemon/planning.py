@@ -268,7 +268,7 @@ class PlannerWorker:
                 return
             try:
                 got = await loop.run_in_executor(pool, kernel_status)
-            except (BrokenProcessPool, RuntimeError):  # the worker died or was shut down
+            except RuntimeError:  # BrokenProcessPool (died) or shut down (replaced, closed)
                 return
             if not got.loading:
                 (log.info if got.loaded else log.warning)("planner_kernels",

@@ -6,7 +6,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from numba import njit
+from graspd.planner.kernels import use_versioned_cache
+
+use_versioned_cache()  # before numba is imported: a kernel imported directly caches there too
+
+from numba import njit  # noqa: E402
 
 # Cached on disk; float division by zero gives inf and nan, as numpy's does; no GIL held.
 # (Typed as returning Any: numba's Dispatcher types its calls by no kernel's signature.)

@@ -142,9 +142,10 @@ def use_versioned_cache() -> str:
 
 def status() -> KernelStatus:
     """The status of this process's kernels (not loaded unless ``load`` ran)."""
-    if _status is not None:
+    loading = _loader is not None and _loader.is_alive()  # first: the loader sets _status
+    if _status is not None:  # before it ends, so a loader seen ending has set it
         return _status
-    if _loader is not None and _loader.is_alive():
+    if loading:
         return KernelStatus(False, why_not="the numba kernels are loading in the background",
                             loading=True)
     return KernelStatus(False, why_not="not loaded in this process")

@@ -327,8 +327,9 @@ def _normal_error(q: Array, idx: IntArray, a: IntArray, b: IntArray, start: Arra
     the larger deviation counts: at a corner inside the piece one of them is the true edge's
     direction, where a chord centred on the sample averages the two edges and understates
     the deviation near it (a 17 degree corner read 5 degrees where the edge is 9 off). On a
-    smooth arc of radius R this reads about k / 2R more than the tangent: the price of
-    certifying nothing a corner could break.
+    smooth arc of radius R this reads about k_mm / 2R (radians) more than the tangent. The
+    contour is resolved to k_mm: a facet shorter than that between two corners is averaged
+    by both chords (0.8 mm at 14 degrees reads 7).
     """
     count = b - a
     piece = np.arange(len(a), dtype=np.intp).repeat(count)

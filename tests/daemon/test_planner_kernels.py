@@ -65,8 +65,12 @@ async def test_a_first_compile_does_not_hold_up_the_plans(
         finally:
             go.set()
             worker.close()
-    ready = next(e for e in logs if e["event"] == "planner_ready")
+            if kernels._loader is not None:  # no loader outlives the test
+                kernels._loader.join(30)
+    ready = next((e for e in logs if e["event"] == "planner_ready"), None)
+    assert ready is not None, logs
     assert ready["kernels"] == "numpy (the numba kernels are loading in the background)"
-    done = next(e for e in logs if e["event"] == "planner_kernels")
+    done = next((e for e in logs if e["event"] == "planner_kernels"), None)
+    assert done is not None, logs
     assert done["kernels"].startswith("numba kernels loaded in") and done["log_level"] == "info"
     assert kernels.use("auto")

@@ -6,6 +6,8 @@ from __future__ import annotations
 import dataclasses
 import math
 import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -185,9 +187,11 @@ def test_numba_asked_for_but_not_installed_is_a_config_error(
     assert not kernels.use("auto")
 
 
-def held_compile(monkeypatch: pytest.MonkeyPatch, fail: bool = False) -> threading.Event:
-    """Kernels not loaded yet, and a compile that runs until the returned event is set (then
-    raises when ``fail``)."""
+@contextmanager
+def held_compile(monkeypatch: pytest.MonkeyPatch, fail: bool = False) -> Iterator[threading.Event]:
+    """Kernels not loaded yet, and a compile that runs until the yielded event is set (then
+    raises when ``fail``); on the way out the compile is released and its thread joined, so
+    that no loader outlives the test (and writes the status of the tests after it)."""
     monkeypatch.setattr(kernels, "_status", None)
     monkeypatch.setattr(kernels, "_loader", None)
     go = threading.Event()
@@ -198,45 +202,50 @@ def held_compile(monkeypatch: pytest.MonkeyPatch, fail: bool = False) -> threadi
             raise RuntimeError("LLVM ran out of memory")
 
     monkeypatch.setattr(kernels, "compile_all", compile_all)
-    return go
+    try:
+        yield go
+    finally:
+        go.set()
+        if kernels._loader is not None:
+            kernels._loader.join(30)
 
 
 def test_a_first_compile_goes_on_in_the_background_on_numpy(
         monkeypatch: pytest.MonkeyPatch) -> None:
-    go = held_compile(monkeypatch)
-    got = kernels.load_in_background(0.05)
-    assert got.loading and not got.loaded
-    assert got.describe() == "numpy (the numba kernels are loading in the background)"
-    assert not kernels.use("auto")  # plans meanwhile: numpy
-    assert kernels.load_in_background(0.0).loading  # one loader, however often asked
-    go.set()
-    assert kernels._loader is not None
-    kernels._loader.join(30)
-    assert kernels.status().loaded and not kernels.status().loading
-    assert kernels.use("auto")  # the next plan runs them
-    assert kernels.load_in_background(0.0).loaded
+    with held_compile(monkeypatch) as go:
+        got = kernels.load_in_background(0.05)
+        assert got.loading and not got.loaded
+        assert got.describe() == "numpy (the numba kernels are loading in the background)"
+        assert not kernels.use("auto")  # plans meanwhile: numpy
+        assert kernels.load_in_background(0.0).loading  # one loader, however often asked
+        go.set()
+        assert kernels._loader is not None
+        kernels._loader.join(30)
+        assert kernels.status().loaded and not kernels.status().loading
+        assert kernels.use("auto")  # the next plan runs them
+        assert kernels.load_in_background(0.0).loaded
 
 
 def test_a_load_within_the_wait_is_done_when_it_returns(
         monkeypatch: pytest.MonkeyPatch) -> None:
-    go = held_compile(monkeypatch)
-    go.set()
-    assert kernels.load_in_background(30.0).loaded
+    with held_compile(monkeypatch) as go:
+        go.set()
+        assert kernels.load_in_background(30.0).loaded
 
 
 def test_a_background_compile_that_fails_says_why_and_stays_numpy(
         monkeypatch: pytest.MonkeyPatch) -> None:
-    go = held_compile(monkeypatch, fail=True)
-    kernels.load_in_background(0.0)
-    go.set()
-    assert kernels._loader is not None
-    kernels._loader.join(30)
-    got = kernels.status()
-    assert not got.loaded and not got.loading
-    assert got.why_not == "loading the numba kernels failed: LLVM ran out of memory"
-    assert not kernels.use("auto")
-    with pytest.raises(ConfigError, match="LLVM ran out of memory"):
-        kernels.use("numba")
+    with held_compile(monkeypatch, fail=True) as go:
+        kernels.load_in_background(0.0)
+        go.set()
+        assert kernels._loader is not None
+        kernels._loader.join(30)
+        got = kernels.status()
+        assert not got.loaded and not got.loading
+        assert got.why_not == "loading the numba kernels failed: LLVM ran out of memory"
+        assert not kernels.use("auto")
+        with pytest.raises(ConfigError, match="LLVM ran out of memory"):
+            kernels.use("numba")
 
 
 def test_the_hand_uses_the_kernel_only_inside_a_kernels_scope(

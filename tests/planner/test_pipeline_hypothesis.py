@@ -8,12 +8,13 @@ import dataclasses
 import math
 
 import numpy as np
+import pytest
 from helpers.random_polygons import CENTER, polygons, touching, true_normals
 from hypothesis import HealthCheck, given, settings
 
 from graspd.calibration import Calibration
 from graspd.config import Config
-from graspd.plan import Pair, Plan, Triplet
+from graspd.plan import Pair, Plan, Region, Triplet
 from graspd.planner import forceclosure
 from graspd.planner.pipeline import plan_image
 from graspd.vision.render import render_polygons
@@ -33,8 +34,7 @@ def plan_checked(poly: np.ndarray) -> Plan:
     regions = {r.id: r for r in plan.regions}
     grasps: list[Pair | Triplet] = [*plan.pairs, *plan.triplets]
     for grasp in grasps:
-        points, normals = touching(poly, grasp.contacts_mm,
-                                   np.array([regions[r].normal for r in grasp.regions]))
+        points, normals = touching(poly, grasp.contacts_mm, [regions[r] for r in grasp.regions])
         eps = forceclosure.epsilon(points[None], normals[None], mu, CENTER, 30.0)
         assert eps[0] > forceclosure.MIN_EPSILON, (grasp, poly.tolist())
     return plan
@@ -104,10 +104,40 @@ def test_a_corner_inside_a_short_region_is_in_its_normal_error() -> None:
 
 def test_a_contact_off_the_contour_touches_the_face_it_presses() -> None:
     # An L: the inner corner at (20, 20). A contact 1 mm into the air beside the vertical
-    # inner face, pressing along +x into it, is nearest to the horizontal inner face.
+    # inner face, pressing along -x into it, is nearest to the horizontal inner face.
     ell = np.array([(0.0, 0.0), (60.0, 0.0), (60.0, 20.0), (20.0, 20.0), (20.0, 60.0),
                     (0.0, 60.0)])
-    contact, press = np.array([[21.0, 20.5]]), np.array([[-1.0, 0.0]])
-    points, normals = touching(ell, contact, press)
+    contact = np.array([[21.0, 20.5]])
+    face = Region(id=0, object=0, contour=0, start_mm=np.array([20.0, 20.0]),
+                  end_mm=np.array([20.0, 60.0]), normal=np.array([-1.0, 0.0]), length_mm=40.0,
+                  offset_mm=(1.0,))
+    points, normals = touching(ell, contact, [face])
     assert np.allclose(points, [[20.0, 20.5]]) and np.allclose(normals, [[-1.0, 0.0]])
     assert np.allclose(true_normals(ell, contact), [[0.0, -1.0]])
+    # A contact farther from the polygon than its region strays is not taken as touching.
+    with pytest.raises(AssertionError, match=r"meets the polygon 3\.00 mm away"):
+        touching(ell, np.array([[23.0, 30.0]]), [face])
+
+
+# Found by --hypothesis-profile=explore (1 in ~12,000 random polygons), and not yet covered:
+# triplet (0, 4, 5)'s contact on region 0 is the focus projected on it and clamped to its end
+# (the paper's construction), where the region's line strays 0.7 mm from the contour; the
+# fingertip meets the corner's next edge there, 19 degrees off where the end bin says 13.
+END_CLAMPED_POLYGON = np.array([
+    (86.4745, 43.4586),
+    (99.5048, 21.1821),
+    (109.1794, 35.6381),
+    (116.4989, 50.9176),
+    (119.8951, 69.7588),
+    (118.5988, 87.3843),
+    (111.3034, 101.7527),
+    (94.2804, 118.0942),
+    (54.8369, 103.1046),
+    (56.0298, 73.5445),
+    (75.3001, 43.2974)])
+
+
+@pytest.mark.xfail(strict=True, reason="the bins do not see the contour past a region's end "
+                   "(docs/contacts.md): a contact clamped there can touch the next edge")
+def test_a_contact_clamped_to_a_region_end_is_covered_by_its_bound() -> None:
+    plan_checked(END_CLAMPED_POLYGON)

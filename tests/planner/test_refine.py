@@ -48,8 +48,7 @@ def closes(contacts: np.ndarray, normals: np.ndarray) -> bool:
 def touches_closed(poly: np.ndarray, plan: Plan, grasp: Pair | Triplet) -> bool:
     """Whether ``grasp`` is in force closure where it touches ``poly`` (``touching``)."""
     regions = {r.id: r for r in plan.regions}
-    return closes(*touching(poly, grasp.contacts_mm,
-                            np.array([regions[r].normal for r in grasp.regions])))
+    return closes(*touching(poly, grasp.contacts_mm, [regions[r] for r in grasp.regions]))
 
 
 def test_refinement_never_lowers_epsilon_and_stays_force_closure() -> None:
