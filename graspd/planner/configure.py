@@ -22,6 +22,7 @@ from graspd.config import Config
 from graspd.errors import InputError
 from graspd.plan import Configuration, Pair, PairKind, Region, SceneObject, Source, Triplet
 from graspd.planner.hands import GraspSet, HandModel, Scene, make_hand
+from graspd.planner.hands.base import unique_inverse
 from graspd.planner.quality import Array, criteria, normalised_sum, unit
 from graspd.planner.ranking import discarded_key, usable_key
 from graspd.planner.reachability import Obstacles, reachability
@@ -63,7 +64,8 @@ def configure(objects: Sequence[SceneObject], regions: Sequence[Region], pairs: 
     feasible = np.nonzero(grasps.feasible)[0]
     reach: list[str | None] = list(grasps.reason)  # infeasible: not tried
     found = reachability(grasps.take(feasible), scene.table, hand.tip,
-                         hand.preshape_clearance_mm, hm.contact_margin_mm, Obstacles.of(objects))
+                         hand.preshape_clearance_mm, hm.contact_margin_mm,
+                         Obstacles.of(objects)) if feasible.size else []
     for i, why in zip(feasible.tolist(), found, strict=True):
         reach[i] = why
         if why is not None:
@@ -71,13 +73,16 @@ def configure(objects: Sequence[SceneObject], regions: Sequence[Region], pairs: 
     t2 = time.perf_counter()
     usable = np.array([i for i in feasible.tolist() if reach[i] is None], dtype=np.intp)
     tol = np.zeros(len(grasps))
-    tol[usable] = positioning_tolerance(
-        grasps.take(usable), scene.table, scene.objects, cfg.planner.beta_deg,
-        hm.tolerance_directions, hm.tolerance_max_mm, hm.tolerance_resolution_mm)
+    usable_set = grasps.take(usable)
+    if usable.size:
+        tol[usable] = positioning_tolerance(
+            usable_set, scene.table, scene.objects, cfg.planner.beta_deg,
+            hm.tolerance_directions, hm.tolerance_max_mm, hm.tolerance_resolution_mm)
     t3 = time.perf_counter()
     built = np.arange(len(grasps)) if keep_all else usable
-    ranked = _configurations(grasps.take(built), [reach[i] for i in built.tolist()], tol[built],
-                             hand, scene, pairs, triplets)
+    ranked = _configurations(grasps if keep_all else usable_set,
+                             [reach[i] for i in built.tolist()], tol[built], hand, scene, pairs,
+                             triplets)
     counts.candidates = len(usable) + sum(rejected.values())  # each one ranked or counted
     counts.with_geometry = len(grasps)
     counts.feasible = len(feasible)
@@ -125,7 +130,7 @@ def _configurations(g: GraspSet, reach: list[str | None], tolerance_mm: Array,
         c = np.array([t.contacts_mm for t in ts], dtype=float)
         d = unit(np.array([t.focus_mm for t in ts], dtype=float)[:, None, :] - c)
         desired[rows] = d[at[:, None], g.finger_source[rows]]
-    obj, which = np.unique(g.object, return_inverse=True)
+    obj, which = unique_inverse(g.object)
     norms = [scene.norms(int(o), hand.eta_mm) for o in obj]
     centroid = np.array([scene.objects[int(o)].centroid_mm for o in obj],
                         dtype=float).reshape(-1, 2)[which]

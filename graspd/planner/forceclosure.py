@@ -159,14 +159,22 @@ def epsilon(contacts_mm: Array, normals: Array, mu: float | Array, center_mm: Ar
     if kernels.on():
         from graspd.planner.hull_kernel import contact_epsilon
 
-        c = np.asarray(contacts_mm, dtype=float)
+        c = np.ascontiguousarray(contacts_mm, dtype=float)
         B, n = c.shape[:2]
+        if B == 0:
+            return np.zeros(0)
         return np.asarray(contact_epsilon(
-            np.ascontiguousarray(c), np.ascontiguousarray(normals, dtype=float),
-            np.ascontiguousarray(np.broadcast_to(np.asarray(mu, dtype=float), (B, n))),
-            np.ascontiguousarray(np.broadcast_to(np.asarray(center_mm, dtype=float), (B, 2))),
-            np.ascontiguousarray(np.broadcast_to(np.asarray(scale_mm, dtype=float), (B,)))))
+            c, np.ascontiguousarray(normals, dtype=float), _filled(mu, (B, n)),
+            _filled(center_mm, (B, 2)), _filled(scale_mm, (B,))))
     return hull_epsilon_columns(wrench_columns(contacts_mm, normals, mu, center_mm, scale_mm))
+
+
+def _filled(x: float | Array, shape: tuple[int, ...]) -> Array:
+    """``x`` broadcast to a new contiguous float array of ``shape`` (one assignment: cheaper
+    than np.broadcast_to and a copy)."""
+    out = np.empty(shape)
+    out[...] = x
+    return out
 
 
 def is_force_closure(contacts_mm: Array, normals: Array, mu: float | Array, center_mm: Array,

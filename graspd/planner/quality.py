@@ -38,10 +38,16 @@ class Norms:
     def of(cls, beta_deg: float, eta_mm: float, obj: SceneObject) -> Norms:
         beta = math.radians(beta_deg)
         return cls(fl_rad2=3.0 * (beta / 2.0) ** 2, fe_mm2=eta_mm**2,
-                   cd_mm=max(float(np.mean(obj.semi_axes_mm)), 1e-9))
+                   cd_mm=max(mean_semi_axis_mm(obj), 1e-9))
 
     def q(self, fl: Array, fe: Array, cd: Array) -> Array:
         return normalised_sum(fl, fe, cd, self.fl_rad2, self.fe_mm2, self.cd_mm)
+
+
+def mean_semi_axis_mm(obj: SceneObject) -> float:
+    """The mean of the object's principal semi-axes (np.mean's bits, without its call)."""
+    major, minor = obj.semi_axes_mm
+    return float((major + minor) / 2)
 
 
 def normalised_sum(fl: Array, fe: Array, cd: Array, n_fl: float | Array, n_fe: float | Array,

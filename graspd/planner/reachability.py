@@ -67,9 +67,11 @@ class Obstacles:
             for c in obj.contours:
                 p = _simplified(np.asarray(c.points_mm, dtype=float))
                 if len(p) >= 2:
-                    es.append(np.stack([p, np.roll(p, -1, axis=0)], axis=1))
+                    e = np.empty((len(p), 2, 2))  # each vertex and the next (np.roll's)
+                    e[:, 0], e[:-1, 1], e[-1, 1] = p, p[1:], p[0]
+                    es.append(e)
             if es:
-                all_edges.append(np.concatenate(es).astype(float))
+                all_edges.append(np.concatenate(es) if len(es) > 1 else es[0])
         edges = np.concatenate(all_edges) if all_edges else np.zeros((0, 2, 2))
         # np.minimum of the two ends: a reduction over an axis of 2 costs 4x as much.
         lo, hi = np.minimum(edges[:, 0], edges[:, 1]), np.maximum(edges[:, 0], edges[:, 1])

@@ -35,8 +35,15 @@ from graspd.plan import Region, SceneObject
 from graspd.planner import kernels
 from graspd.planner.forceclosure import MIN_EPSILON, epsilon
 from graspd.planner.geometry import cross2
-from graspd.planner.hands.base import Grasp, GraspSet, IntArray, RegionTable, by_fingers
-from graspd.planner.quality import Array
+from graspd.planner.hands.base import (
+    Grasp,
+    GraspSet,
+    IntArray,
+    RegionTable,
+    by_fingers,
+    unique_inverse,
+)
+from graspd.planner.quality import Array, mean_semi_axis_mm
 
 _FC_SAMPLES = 6  # force-closure samples per direction, up to the landing limit
 _CERT_MARGIN = 1e-6  # epsilon kept in hand when certifying shifts (the checker's round-off)
@@ -62,9 +69,9 @@ def _tolerance(grasps: GraspSet, regions: RegionTable, objects: Mapping[int, Sce
     rows = regions.rows(grasps.finger_regions)
     starts, ends = regions.start_mm[rows], regions.end_mm[rows]
     lengths, normals = regions.length_mm[rows], regions.normal[rows]
-    obj, which = np.unique(grasps.object, return_inverse=True)
+    obj, which = unique_inverse(grasps.object)
     centre = np.array([objects[int(o)].centroid_mm for o in obj], dtype=float).reshape(-1, 2)
-    scale = np.array([max(float(np.mean(objects[int(o)].semi_axes_mm)), 1e-9) for o in obj])
+    scale = np.array([max(mean_semi_axis_mm(objects[int(o)]), 1e-9) for o in obj])
     centre, scale = centre[which], scale[which]
     mu = math.tan(math.radians(beta_deg))
     ang = 2 * math.pi * np.arange(directions) / directions

@@ -75,10 +75,11 @@ def test_every_samples_grasps_reach_the_same(kind: str,
         image, scfg = sample_config(name, cfg)
         caught.clear()
         plan_image(image, with_kernels(scfg, "numpy"))
+        if not caught:  # no feasible grasp: the stage is skipped
+            continue
         (grasps, table, tip, clearance_mm, margin_mm, obs), = caught
         assert tip.half_width_mm == (0 if kind == "barrett" else 10.0)
-        if len(grasps):
-            seen.update(assert_same_stage(grasps, table, tip, clearance_mm, margin_mm, obs))
+        seen.update(assert_same_stage(grasps, table, tip, clearance_mm, margin_mm, obs))
     # The premise: the samples reach grasps and reject some.
     if kind == "barrett":
         assert seen[None] > 100 and seen[Reason.PRESHAPE] > 10 and seen[Reason.CLOSING] > 5

@@ -50,6 +50,7 @@ import math
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -93,6 +94,14 @@ _FACE_ZOOM = 9  # spreads per finer grid of the face tripods' spread search
 # barrett_kernel's reason codes (NONE, NO_ROOM, SPREAD, EXTENSION_LOW, EXTENSION_HIGH, CONE).
 _VF_REASONS: tuple[str | None, ...] = (None, Reason.NO_ROOM, Reason.SPREAD,
                                        Reason.EXTENSION_LOW, Reason.EXTENSION_HIGH, Reason.CONE)
+
+
+@lru_cache(maxsize=16)
+def _spaced(lo: float, hi: float, n: int) -> Array:
+    """np.linspace(lo, hi, n), made once per hand (read-only)."""
+    out = np.linspace(lo, hi, n)
+    out.flags.writeable = False
+    return out
 
 
 def axes(theta_rad: Array) -> tuple[Array, Array]:
@@ -442,7 +451,8 @@ class BarrettHand(HandModel):
         row_of = {rid: k for k, rid in enumerate(ids)}
         reach = math.tan(0.9 * math.radians(scene.beta_deg))
         tripods: list[tuple[int, Triplet]] = []
-        desired, source = [], []
+        desired: list[Array] = []
+        source: list[tuple[int, int]] = []
         for obj_id in sorted({p.object for _, p, _ in cand}):
             mine = [(i, p, th) for i, p, th in cand if p.object == obj_id]
             face = np.array([row_of[p.regions[1 - th]] for _, p, th in mine], dtype=np.intp)
@@ -462,24 +472,27 @@ class BarrettHand(HandModel):
             hi = np.stack([lt - m, s_hi], axis=1)
             ok = np.nonzero(hi[:, 1] > lo[:, 1])[0]
             rejected[Reason.FACE] += len(mine) - ok.size
-
+            if not ok.size:
+                continue
             to_u = FacePlacement(foot0[ok], foot1[ok], lf[ok], p0[ok], p1[ok], r, w, reach)
             obj = scene.objects[obj_id]
             x, e = search_contacts(idx[ok], lo[ok], hi[ok], g, obj, cfg, to_u=to_u)
             found = np.nonzero(e > 0)[0]
             u = to_u(found, x[found])
             contacts, eps = scored(idx[ok[found]], u, g, obj, cfg)
-            rejected[Reason.FACE] += ok.size - found.size + int(np.sum(eps <= MIN_EPSILON))
-            for k, c, ep in zip(ok[found].tolist(), contacts, eps.tolist(), strict=True):
-                if ep <= MIN_EPSILON:
-                    continue
-                i, p, th = mine[k]
-                toward = unit(np.asarray(p.contacts_mm[th] - p.contacts_mm[1 - th], dtype=float))
+            good = np.nonzero(eps > MIN_EPSILON)[0]
+            rejected[Reason.FACE] += ok.size - good.size
+            if not good.size:
+                continue
+            kept = [mine[k] for k in ok[found[good]].tolist()]
+            toward = unit(np.array([p.contacts_mm[th] - p.contacts_mm[1 - th]
+                                    for _, p, th in kept], dtype=float))
+            desired.append(np.stack([toward, toward, -toward], axis=1))  # the pair's pushes
+            for (i, p, th), c, ep in zip(kept, contacts[good], eps[good].tolist(), strict=True):
                 o, t = p.regions[1 - th], p.regions[th]
                 tripods.append((len(tripods), Triplet(p.object, (o, o, t), c, c[2], ep)))
-                desired.append(np.stack([toward, toward, -toward]))  # the pair's pushes
                 source.append((i, th))
-        return (tripods, np.array(desired, dtype=float).reshape(-1, 3, 2),
+        return (tripods, np.concatenate(desired) if desired else np.zeros((0, 3, 2)),
                 np.array(source, dtype=np.intp).reshape(-1, 2))
 
     # -- triplets: thumb choice and 1-D wrist search ---------------------------------------
@@ -630,10 +643,10 @@ class BarrettHand(HandModel):
         theta = np.arctan2(mid[:, 1], mid[:, 0])
         step = math.radians(self.cfg.theta_step_deg)
         n = max(2, math.ceil((self.phi_hi - self.phi_lo) / step) + 1)
-        grid = np.broadcast_to(np.linspace(self.phi_lo, self.phi_hi, n), (P, n))
+        grid = np.broadcast_to(_spaced(self.phi_lo, self.phi_hi, n), (P, n))
         best_phi, best_q, lack, worst = self._face_grid(rows, theta, grid)
         for h in (step, step / 4):  # finer grids around the best feasible spread
-            fine = np.clip(best_phi[:, None] + np.linspace(-h, h, _FACE_ZOOM)[None, :],
+            fine = np.clip(best_phi[:, None] + _spaced(-h, h, _FACE_ZOOM)[None, :],
                            self.phi_lo, self.phi_hi)
             fphi, fq, _, _ = self._face_grid(rows, theta, fine)
             better = fq < best_q

@@ -54,6 +54,14 @@ class Reason:
     FACE = "two fingers on one face: no robust force closure a wrist width apart"
 
 
+def unique_inverse(a: IntArray) -> tuple[IntArray, IntArray]:
+    """``np.unique(a, return_inverse=True)`` of a 1-D array; a single value (one object,
+    the usual case) without numpy's sort."""
+    if a.size and a.min() == a.max():
+        return a[:1].copy(), np.zeros(a.size, dtype=np.intp)
+    return np.unique(a, return_inverse=True)
+
+
 def line_meets_region(points: Array, dirs: Array, starts: Array, ends: Array
                       ) -> tuple[Array, Array]:
     """Where lines ``points + mu * dirs`` meet the lines of region segments.
@@ -176,6 +184,8 @@ class GraspSet(Sequence[Grasp]):
     def take(self, rows: IntArray) -> GraspSet:
         """The grasps of ``rows``, in that order."""
         r = np.asarray(rows, dtype=np.intp)
+        if r.size == len(self) and (r.size == 0 or (r[0] == 0 and bool(np.all(np.diff(r) == 1)))):
+            return self  # every row in order: the set itself (its columns are not written to)
         reasons = self.reason
         return GraspSet(
             object=self.object[r], pair=self.pair[r], source_index=self.source_index[r],

@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 
 from graspd.plan import Triplet
 from graspd.planner import kernels
-from graspd.planner.hands.base import Reason, Scene
+from graspd.planner.hands.base import Reason, Scene, unique_inverse
 from graspd.planner.optimize import IntArray, Segments, full_segments, join_segments
 from graspd.planner.quality import Array, unit
 
@@ -94,8 +94,7 @@ def tripod_rows(triplets: Sequence[tuple[int, Triplet]], scene: Scene, eta_mm: f
     tab = scene.table
     regions = np.array([t.regions for _, t in triplets], dtype=np.intp).reshape(K, 3)
     normals = tab.normal[tab.rows(regions)]
-    objects, which = np.unique(np.array([t.object for _, t in triplets], dtype=np.intp),
-                               return_inverse=True)
+    objects, which = unique_inverse(np.array([t.object for _, t in triplets], dtype=np.intp))
     norms = [scene.norms(int(o), eta_mm) for o in objects]
     cent = np.array([scene.objects[int(o)].centroid_mm for o in objects],
                     dtype=float).reshape(-1, 2)[which]
