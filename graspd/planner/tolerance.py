@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -74,8 +75,7 @@ def _tolerance(grasps: GraspSet, regions: RegionTable, objects: Mapping[int, Sce
     scale = np.array([max(mean_semi_axis_mm(objects[int(o)]), 1e-9) for o in obj])
     centre, scale = centre[which], scale[which]
     mu = math.tan(math.radians(beta_deg))
-    ang = 2 * math.pi * np.arange(directions) / directions
-    dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)  # (D, 2)
+    dirs = _directions(directions)
     if kernels.on():
         from graspd.planner.tolerance_kernel import tolerances
 
@@ -178,6 +178,14 @@ def _tolerance(grasps: GraspSet, regions: RegionTable, objects: Mapping[int, Sce
     lo[ab, ad] = a_lo
     per_dir = np.where(any_fail, np.where(first == 0, 0.0, lo), m_land)
     return np.asarray(np.min(per_dir, axis=1))
+
+
+@lru_cache(maxsize=4)
+def _directions(directions: int) -> Array:
+    """The (D, 2) unit shifts, evenly spaced from +x (made once; not to be written to, and
+    left writeable: a read-only array is another numba specialization)."""
+    ang = 2 * math.pi * np.arange(directions) / directions
+    return np.stack([np.cos(ang), np.sin(ang)], axis=1)
 
 
 def _contiguous(a: Array) -> Array:

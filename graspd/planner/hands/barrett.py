@@ -67,6 +67,7 @@ from graspd.planner.hands.base import (
     Reason,
     Scene,
     TipShape,
+    columns,
     fits_on_region,
     line_meets_region,
 )
@@ -345,7 +346,7 @@ class BarrettHand(HandModel):
             has, reasons, u, wrist, d, contacts = self._virtual_numpy(c, regs, n, thumb, scene)
         if not has.all():
             rejected[Reason.NO_ROOM] += int(np.sum(~has))
-        closing = np.stack([u, u, -u], axis=1)
+        closing = columns(u, u, -u)
         rejected.update(r for r, h in zip(reasons, has.tolist(), strict=True) if h and r)
         feasible = has & np.array([r is None for r in reasons], dtype=bool)
         keep = np.nonzero(feasible if not infeasible else has)[0]
@@ -358,8 +359,8 @@ class BarrettHand(HandModel):
             theta_deg=np.degrees(np.arctan2(u[keep, 1], u[keep, 0])), extensions_mm=d[keep],
             wrist_mm=wrist[keep], contacts_mm=contacts[keep], closing=closing[keep],
             focus_mm=wrist[keep],
-            finger_regions=np.stack([reg_o, reg_o, reg_t], axis=1)[keep],
-            finger_source=np.stack([other, other, thumb], axis=1)[keep],
+            finger_regions=columns(reg_o, reg_o, reg_t)[keep],
+            finger_source=columns(other, other, thumb)[keep],
             feasible=feasible[keep], reason=tuple(reasons[k] for k in keep.tolist())), rejected
 
     def _virtual_numpy(self, c: Array, regs: IntArray, n: IntArray, thumb: IntArray,
@@ -457,7 +458,7 @@ class BarrettHand(HandModel):
             mine = [(i, p, th) for i, p, th in cand if p.object == obj_id]
             face = np.array([row_of[p.regions[1 - th]] for _, p, th in mine], dtype=np.intp)
             thumb = np.array([row_of[p.regions[th]] for _, p, th in mine], dtype=np.intp)
-            idx = np.stack([face, face, thumb], axis=1)
+            idx = columns(face, face, thumb)
             lf, lt = g.length[face], g.length[thumb]
             m = np.minimum(cfg.refine_margin_mm, lt / 2)
             # The thumb's foot on the face line and its distance from it, linear in u_t.
@@ -468,8 +469,8 @@ class BarrettHand(HandModel):
                 "bk,bk->b", g.direction[thumb], g.normal[face])
             p_max = np.maximum(p0 + p1 * m, p0 + p1 * (lt - m))
             s_hi = np.minimum(w + 2 * p_max * reach, lf - 2 * r)
-            lo = np.stack([m, np.full(len(mine), w + _FACE_MIN_SPREAD_MM)], axis=1)
-            hi = np.stack([lt - m, s_hi], axis=1)
+            lo = columns(m, np.full(len(mine), w + _FACE_MIN_SPREAD_MM))
+            hi = columns(lt - m, s_hi)
             ok = np.nonzero(hi[:, 1] > lo[:, 1])[0]
             rejected[Reason.FACE] += len(mine) - ok.size
             if not ok.size:
@@ -487,7 +488,7 @@ class BarrettHand(HandModel):
             kept = [mine[k] for k in ok[found[good]].tolist()]
             toward = unit(np.array([p.contacts_mm[th] - p.contacts_mm[1 - th]
                                     for _, p, th in kept], dtype=float))
-            desired.append(np.stack([toward, toward, -toward], axis=1))  # the pair's pushes
+            desired.append(columns(toward, toward, -toward))  # the pair's pushes
             for (i, p, th), c, ep in zip(kept, contacts[good], eps[good].tolist(), strict=True):
                 o, t = p.regions[1 - th], p.regions[th]
                 tripods.append((len(tripods), Triplet(p.object, (o, o, t), c, c[2], ep)))
@@ -643,7 +644,8 @@ class BarrettHand(HandModel):
         theta = np.arctan2(mid[:, 1], mid[:, 0])
         step = math.radians(self.cfg.theta_step_deg)
         n = max(2, math.ceil((self.phi_hi - self.phi_lo) / step) + 1)
-        grid = np.broadcast_to(_spaced(self.phi_lo, self.phi_hi, n), (P, n))
+        grid = np.empty((P, n))
+        grid[:] = _spaced(self.phi_lo, self.phi_hi, n)
         best_phi, best_q, lack, worst = self._face_grid(rows, theta, grid)
         for h in (step, step / 4):  # finer grids around the best feasible spread
             fine = np.clip(best_phi[:, None] + _spaced(-h, h, _FACE_ZOOM)[None, :],

@@ -54,6 +54,16 @@ class Reason:
     FACE = "two fingers on one face: no robust force closure a wrist width apart"
 
 
+def columns(*cols: NDArray[Any]) -> NDArray[Any]:
+    """``np.stack(cols, axis=1)`` in one allocation and a copy per column (for small batches
+    np.stack's own Python costs more than the copies)."""
+    first = cols[0]
+    out = np.empty((first.shape[0], len(cols), *first.shape[1:]), dtype=np.result_type(*cols))
+    for k, c in enumerate(cols):
+        out[:, k] = c
+    return out
+
+
 def unique_inverse(a: IntArray) -> tuple[IntArray, IntArray]:
     """``np.unique(a, return_inverse=True)`` of a 1-D array; a single value (one object,
     the usual case) without numpy's sort."""
