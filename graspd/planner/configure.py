@@ -15,6 +15,7 @@ import time
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -150,14 +151,24 @@ def _configurations(g: GraspSet, reach: list[str | None], tolerance_mm: Array,
     order = sorted(range(B), key=keys.__getitem__)
     ext, fls, fes, cds = g.extensions_mm.tolist(), fl.tolist(), fe.tolist(), cd.tolist()
     spread, theta, wrist = g.spread_deg.tolist(), g.theta_deg.tolist(), g.wrist_mm.tolist()
+    is_pair = g.pair.tolist()
     out = []
     for r, i in enumerate(order):
-        out.append(Configuration(
-            object=objs[i], source=Source.PAIR if g.pair[i] else Source.TRIPLET, index=index[i],
+        out.append(_configuration(
+            object=objs[i], source=Source.PAIR if is_pair[i] else Source.TRIPLET, index=index[i],
             thumb=thumb[i], spread_deg=spread[i], extensions_mm=tuple(ext[i]),
             wrist_x_mm=wrist[i][0], wrist_y_mm=wrist[i][1], theta_deg=theta[i],
             contacts_mm=g.contacts_mm[i], focus_mm=g.focus_mm[i], FL=fls[i], FE=fes[i],
             CD=cds[i], Q=qs[i], feasible=feasible[i], reachable=usable[i],
             tolerance_mm=tols[i], rank=r + 1 if usable[i] else 0, hand=hand.name,
-            reason=g.reason[i] if not feasible[i] else reach[i]))
+            reason=g.reason[i] if not feasible[i] else reach[i], predicted_success=None))
     return out
+
+
+def _configuration(**values: Any) -> Configuration:
+    """A Configuration of ``values`` (every field) without the frozen dataclass's __init__,
+    whose object.__setattr__ per field costs ~3 us a configuration: most of
+    ``_configurations`` on a plan of dozens. The same object as ``Configuration(**values)``."""
+    c: Configuration = object.__new__(Configuration)
+    c.__dict__.update(values)
+    return c

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
+from helpers.kernels import sample_config
 from helpers.shapes import (
     centre_of,
     edge_regions,
@@ -16,11 +18,13 @@ from helpers.shapes import (
 )
 
 from graspd.config import Config, PlannerConfig, load_config
-from graspd.plan import Triplet
+from graspd.plan import Configuration, Triplet
 from graspd.planner.configure import configure
 from graspd.planner.hands import BarrettHand, Reason, Scene, make_hand
 from graspd.planner.hands.barrett import configuration_focus, forward, solve_tripod
+from graspd.planner.pipeline import plan_image
 from graspd.planner.quality import criteria, desired_directions
+from graspd.samples import SAMPLES
 
 W = 50.0
 
@@ -274,3 +278,18 @@ def test_friction_cone_bound_discards_spread_out_pushes() -> None:
     strict = load_config(overrides={"barrett.extension_min_mm": 55.0})
     confs, rejected = configure([hexagon], regions, [], [trip], strict)
     assert confs == [] and sum(rejected.values()) == 3
+
+
+def test_configurations_are_the_dataclass_ones() -> None:
+    """configure builds Configurations without their __init__: each holds exactly the
+    fields the dataclass constructor sets (none left to a class default), on every sample,
+    discarded configurations too."""
+    names = [f.name for f in dataclasses.fields(Configuration)]
+    seen = 0
+    for sample in SAMPLES:
+        image, cfg = sample_config(sample, Config())
+        for c in plan_image(image, cfg, keep_all=True).configurations:
+            ref = Configuration(**{n: getattr(c, n) for n in names})
+            assert list(vars(c)) == list(vars(ref)) == names
+            seen += 1
+    assert seen > 100
