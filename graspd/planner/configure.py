@@ -95,6 +95,10 @@ def configure(objects: Sequence[SceneObject], regions: Sequence[Region], pairs: 
 
 
 def _check_references(pairs: Sequence[Pair], triplets: Sequence[Triplet], scene: Scene) -> None:
+    both: list[Pair | Triplet] = [*pairs, *triplets]
+    if ({s.object for s in both} <= scene.objects.keys()
+            and {r for s in both for r in s.regions} <= scene.regions.keys()):
+        return  # every reference known (the usual case): no need to find the first bad one
     sources: list[tuple[str, int, Pair | Triplet]] = [("pair", i, p) for i, p in enumerate(pairs)]
     sources += [("triplet", i, t) for i, t in enumerate(triplets)]
     for kind, i, s in sources:

@@ -58,7 +58,7 @@ def normalised_sum(fl: Array, fe: Array, cd: Array, n_fl: float | Array, n_fe: f
 
 def unit(v: Array) -> Array:
     """Unit vectors along the last axis (zero vectors stay zero)."""
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    n = np.sqrt(np.add.reduce(v * v, axis=-1, keepdims=True))  # np.linalg.norm's own steps
     return np.asarray(v / np.where(n > 0, n, 1.0))
 
 

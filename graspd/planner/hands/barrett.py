@@ -216,6 +216,16 @@ class _Slacks:
     cone: Array
 
 
+def _triplet_columns(triplets: Sequence[tuple[int, Triplet]], tri: IntArray
+                     ) -> tuple[IntArray, IntArray, IntArray]:
+    """The object, index and regions (K, 3) of the triplets at positions ``tri`` (only
+    those: most triplets build no solution)."""
+    picked = [triplets[k] for k in tri.tolist()]
+    return (np.array([t.object for _, t in picked], dtype=np.intp),
+            np.array([i for i, _ in picked], dtype=np.intp),
+            np.array([t.regions for _, t in picked], dtype=np.intp).reshape(-1, 3))
+
+
 def _sources(rows: TripodRows, ids: IntArray, tp: Tripod) -> IntArray:
     """(M, 3): which source contact F1, F2 and F3 take in each solution."""
     return np.stack([np.where(tp.a_is_f1, rows.ia[ids], rows.ib[ids]),
@@ -569,12 +579,8 @@ class BarrettHand(HandModel):
         feasible = np.array([r is None for r in reasons], dtype=bool)
         # The chosen solution of every problem built, in two batch calls.
         built = np.arange(P) if infeasible else np.nonzero(feasible)[0]
-        t_index = np.array([i for i, _ in triplets], dtype=np.intp)
-        t_regions = np.array([t.regions for _, t in triplets], dtype=np.intp).reshape(-1, 3)
-        t_object = np.array([t.object for _, t in triplets], dtype=np.intp)
         if kernels.on():
-            return self._build_compiled(rows, theta, spread, reasons, feasible, built, t_index,
-                                        t_regions, t_object)
+            return self._build_compiled(triplets, rows, theta, spread, reasons, feasible, built)
         is_iso = np.isfinite(spread[built])
         by_theta, by_iso = built[~is_iso], built[is_iso]
         parts = [solve_tripod(rows.c3[by_theta], rows.ca[by_theta], rows.cb[by_theta],
@@ -595,19 +601,21 @@ class BarrettHand(HandModel):
                        np.stack([rows.ia[kept], rows.ib[kept], rows.thumb[kept]], 1),
                        np.stack([rows.ib[kept], rows.ia[kept], rows.thumb[kept]], 1))
         tri = rows.triplet[kept]
+        t_object, t_index, t_regions = _triplet_columns(triplets, tri)
         return GraspSet(
-            object=t_object[tri], pair=np.zeros(kept.size, dtype=bool),
-            source_index=t_index[tri], thumb=rows.thumb[kept],
+            object=t_object, pair=np.zeros(kept.size, dtype=bool),
+            source_index=t_index, thumb=rows.thumb[kept],
             spread_deg=np.degrees(col("phi")[ok]),
             theta_deg=np.degrees(np.arctan2(u[ok, 1], u[ok, 0])), extensions_mm=d[ok],
             wrist_mm=col("wrist")[ok], contacts_mm=rows.contacts[tri[:, None], src],
-            closing=closing[ok], focus_mm=focus[ok], finger_regions=t_regions[tri[:, None], src],
+            closing=closing[ok], focus_mm=focus[ok],
+            finger_regions=np.take_along_axis(t_regions, src, axis=1),
             finger_source=src, feasible=feasible[kept],
             reason=tuple(reasons[p] for p in kept.tolist()))
 
-    def _build_compiled(self, rows: TripodRows, theta: Array, spread: Array,
-                        reasons: list[str | None], feasible: NDArray[np.bool_], built: IntArray,
-                        t_index: IntArray, t_regions: IntArray, t_object: IntArray) -> GraspSet:
+    def _build_compiled(self, triplets: Sequence[tuple[int, Triplet]], rows: TripodRows,
+                        theta: Array, spread: Array, reasons: list[str | None],
+                        feasible: NDArray[np.bool_], built: IntArray) -> GraspSet:
         """``_build``'s solutions and columns by ``rows_kernel`` (the same bits): numpy's cos
         and sin of the orientations and spreads go in, numpy's arctan2 and degrees of the
         spreads and orientations are taken of what comes out."""
@@ -621,14 +629,14 @@ class BarrettHand(HandModel):
             built_tripods(c(rows.c3), c(rows.ca), c(rows.cb), c(rows.ia), c(rows.ib),
                           c(rows.thumb), c(rows.triplet), c(rows.contacts), c(built),
                           np.cos(tb), np.sin(tb), sin_p, cos_p, c(pb), float(self.w)))
-        tri = rows.triplet[kept]
+        t_object, t_index, t_regions = _triplet_columns(triplets, rows.triplet[kept])
         return GraspSet(
-            object=t_object[tri], pair=np.zeros(kept.size, dtype=bool),
-            source_index=t_index[tri], thumb=rows.thumb[kept],
+            object=t_object, pair=np.zeros(kept.size, dtype=bool),
+            source_index=t_index, thumb=rows.thumb[kept],
             spread_deg=np.degrees(np.arctan2(sin_phi, cos_phi)),
             theta_deg=np.degrees(np.arctan2(uy, ux)), extensions_mm=d, wrist_mm=wrist,
             contacts_mm=contacts, closing=closing, focus_mm=focus,
-            finger_regions=t_regions[tri[:, None], src], finger_source=src,
+            finger_regions=np.take_along_axis(t_regions, src, axis=1), finger_source=src,
             feasible=feasible[kept], reason=tuple(reasons[p] for p in kept.tolist()))
 
     def _faces(self, faces: Sequence[tuple[int, Triplet]], rows: TripodRows, infeasible: bool

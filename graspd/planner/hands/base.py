@@ -194,7 +194,9 @@ class GraspSet(Sequence[Grasp]):
     def take(self, rows: IntArray) -> GraspSet:
         """The grasps of ``rows``, in that order."""
         r = np.asarray(rows, dtype=np.intp)
-        if r.size == len(self) and (r.size == 0 or (r[0] == 0 and bool(np.all(np.diff(r) == 1)))):
+        n = len(self)
+        if r.size == n and (n == 0 or (r[0] == 0 and r[-1] == n - 1
+                                       and bool((r[1:] > r[:-1]).all()))):
             return self  # every row in order: the set itself (its columns are not written to)
         reasons = self.reason
         return GraspSet(

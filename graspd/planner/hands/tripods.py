@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
@@ -366,7 +367,10 @@ def pole_samples(rows: TripodRows, step: float) -> Array:
     return np.asarray(shifted.reshape(len(pole), -1))
 
 
+@lru_cache(maxsize=8)
 def _pole_offsets(step: float) -> Array:
+    """The offsets of ``pole_samples`` (made once per step; not to be written to, left
+    writeable for the kernels' one specialization)."""
     k = math.ceil(math.log(step / POLE_MIN_RAD) / math.log(POLE_RATIO))
     offsets = step * POLE_RATIO ** -np.arange(1, k + 1)
     return np.concatenate([offsets, -offsets, [0.0]])
