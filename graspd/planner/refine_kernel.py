@@ -5,7 +5,9 @@ steps) over all grasps at once, each round a dozen array calls around one hull t
 grasp runs its own rounds (they never interact) with the same candidates in the same order,
 and the robust and nominal hull tests of a candidate are ``hull_kernel.hull_epsilon``. The
 wrenches come from the same per-grasp tables (``refine._Tables``), so every epsilon is the
-numpy one bit for bit. Both parametrisations are here: the contacts' own arc lengths (pairs,
+numpy one bit for bit: each grasp's cone edges (force and the two torque terms, per contact,
+error bin and edge) are computed once, before its search; a candidate only adds u times the
+torque's slope. Both parametrisations are here: the contacts' own arc lengths (pairs,
 triplets), and the Barrett Hand's face tripods (the thumb's arc length and the fingers'
 separation, ``BarrettHand._face_tripods``).
 """
@@ -22,26 +24,40 @@ from graspd.planner.jit import jit
 
 
 @jit
-def _edge(start, direction, normal, mu, center, scale, r, j, e, u, w, p):  # type: ignore[no-untyped-def]
-    """Point ``p`` of ``w``: cone edge ``e`` (0: n + mu t, 1: n - mu t) of contact j of
-    grasp r at arc length u, as ``refine._Tables._edges`` and ``epsilon`` compute it."""
+def _edge(start, direction, normal, mu, center, scale, r, j, e, out):  # type: ignore[no-untyped-def]
+    """Cone edge ``e`` (0: n + mu t, 1: n - mu t) of contact j of grasp r, as
+    ``refine._Tables._edges`` computes it: ``out`` = fx, fy, tau0, tau1 (its torque at arc
+    length u is tau0 + u tau1)."""
     nx, ny = normal[r, j, 0], normal[r, j, 1]
     unit = 1.0 / np.sqrt(1.0 + mu * mu)
     smu = mu if e == 0 else -mu
     fx = (nx + smu * -ny) * unit
     fy = (ny + smu * nx) * unit
     rx, ry = start[r, j, 0] - center[0], start[r, j, 1] - center[1]
-    tau0 = (rx * fy - ry * fx) / scale
-    tau1 = (direction[r, j, 0] * fy - direction[r, j, 1] * fx) / scale
-    w[0, p], w[1, p], w[2, p] = fx, fy, tau0 + u * tau1
+    out[0], out[1] = fx, fy
+    out[2] = (rx * fy - ry * fx) / scale
+    out[3] = (direction[r, j, 0] * fy - direction[r, j, 1] * fx) / scale
 
 
 @jit
-def _epsilon(start, direction, normal, mu_robust, mu_nominal, center, scale, cone, lengths,  # type: ignore[no-untyped-def]
-             n_bins, bins, r, u, w):
-    """``_Tables.epsilon`` of grasp ``r`` with contacts at arc lengths ``u`` (n,): the
-    nominal epsilon where the narrowed cones are in force closure, else 0 (``w``: a (3, 2n)
-    buffer)."""
+def _grasp_edges(start, direction, normal, mu_robust, mu_nominal, center, scale, r, robust,  # type: ignore[no-untyped-def]
+                 nominal):
+    """Every cone edge of grasp r, once per grasp (they do not depend on the arc lengths):
+    ``robust`` (n, bins, 2, 4) per contact, error bin and edge, ``nominal`` (n, 2, 4)."""
+    for j in range(robust.shape[0]):
+        for e in range(2):
+            for b in range(robust.shape[1]):
+                _edge(start, direction, normal, mu_robust[r, j, b], center, scale, r, j, e,
+                      robust[j, b, e])
+            _edge(start, direction, normal, mu_nominal[r, j], center, scale, r, j, e,
+                  nominal[j, e])
+
+
+@jit
+def _epsilon(robust, nominal, cone, lengths, n_bins, bins, r, u, w):  # type: ignore[no-untyped-def]
+    """``_Tables.epsilon`` of grasp ``r`` (its edges ``robust``, ``nominal``) with contacts
+    at arc lengths ``u`` (n,): the nominal epsilon where the narrowed cones are in force
+    closure, else 0 (``w``: a (3, 2n) buffer)."""
     n = u.size
     ok = True
     for j in range(n):
@@ -51,26 +67,28 @@ def _epsilon(start, direction, normal, mu_robust, mu_nominal, center, scale, con
             b = min(max(int(at), 0), n_bins - 1)
         ok = ok and cone[(r * n + j) * bins + b]
         for e in range(2):
-            _edge(start, direction, normal, mu_robust[r, j, b], center, scale, r, j, e, u[j],
-                  w, e * n + j)
+            t = robust[j, b, e]
+            p = e * n + j
+            w[0, p], w[1, p], w[2, p] = t[0], t[1], t[2] + u[j] * t[3]
     if not ok or not hull_epsilon(w) > MIN_EPSILON:
         return 0.0
     for j in range(n):
         for e in range(2):
-            _edge(start, direction, normal, mu_nominal[r, j], center, scale, r, j, e, u[j], w,
-                  e * n + j)
+            t = nominal[j, e]
+            p = e * n + j
+            w[0, p], w[1, p], w[2, p] = t[0], t[1], t[2] + u[j] * t[3]
     return hull_epsilon(w)
 
 
 @jit
-def _score(tables, n_bins, bins, face, r, x, u, w):  # type: ignore[no-untyped-def]
+def _score(robust, nominal, cone, lengths, n_bins, bins, face, r, x, u, w):  # type: ignore[no-untyped-def]
     """The search's objective at ``x``: its contacts' epsilon; with ``face`` (rows foot0,
     foot1, face length, p0, p1 per grasp, then fingertip radius, wrist width, reach) x is
     (thumb arc length, separation), 0 where that places no face tripod."""
     if face.shape[1] == 0:
         for j in range(x.size):
             u[j] = x[j]
-        return _epsilon(*tables, n_bins, bins, r, u, w)
+        return _epsilon(robust, nominal, cone, lengths, n_bins, bins, r, u, w)
     ut, sep = x[0], x[1]
     f = face[0, r] + face[1, r] * ut
     u[0], u[1], u[2] = f - sep / 2, f + sep / 2, ut
@@ -79,7 +97,7 @@ def _score(tables, n_bins, bins, face, r, x, u, w):  # type: ignore[no-untyped-d
             and (sep <= wrist + 2 * (face[3, r] + face[4, r] * ut) * reach))
     if not fits:
         return 0.0
-    return _epsilon(*tables, n_bins, bins, r, u, w)
+    return _epsilon(robust, nominal, cone, lengths, n_bins, bins, r, u, w)
 
 
 @jit
@@ -90,7 +108,8 @@ def search(start, direction, normal, mu_robust, mu_nominal, center, scale, cone,
     then rounds of ``offsets`` around the best (``refine._descend``)."""
     B, k = lo.shape
     n = lengths.shape[1]
-    tables = (start, direction, normal, mu_robust, mu_nominal, center, scale, cone, lengths)
+    robust = np.empty((n, mu_robust.shape[2], 2, 4))
+    nominal = np.empty((n, 2, 4))
     x_out, e_out = np.zeros((B, k)), np.zeros(B)
     w = np.empty((3, 2 * n))
     u = np.empty(n)
@@ -98,11 +117,13 @@ def search(start, direction, normal, mu_robust, mu_nominal, center, scale, cone,
     cand = np.empty(k)
     step = np.empty(k)
     for r in range(B):
+        _grasp_edges(start, direction, normal, mu_robust, mu_nominal, center, scale, r, robust,
+                     nominal)
         best_e = -math.inf
         for g in range(frac.shape[0]):
             for d in range(k):
                 xg[d] = lo[r, d] + frac[g, d] * (hi[r, d] - lo[r, d])
-            eg = _score(tables, n_bins, bins, face, r, xg, u, w)
+            eg = _score(robust, nominal, cone, lengths, n_bins, bins, face, r, xg, u, w)
             if eg > best_e:
                 best_e = eg
                 x_out[r] = xg
@@ -119,7 +140,7 @@ def search(start, direction, normal, mu_robust, mu_nominal, center, scale, cone,
                 for d in range(k):
                     cand[d] = min(max(x_out[r, d] + offsets[o, d] * step[d], lo[r, d]),
                                   hi[r, d])
-                ec = _score(tables, n_bins, bins, face, r, cand, u, w)
+                ec = _score(robust, nominal, cone, lengths, n_bins, bins, face, r, cand, u, w)
                 if ec > best_c:
                     best_c, best_o = ec, o
             better = best_c > e_out[r]
