@@ -347,30 +347,30 @@ class BarrettHand(HandModel):
         B = len(sq)
         c = np.array([p.contacts_mm for _, p in sq], dtype=float).reshape(B, 2, 2)
         regs = np.array([p.regions for _, p in sq], dtype=np.intp).reshape(B, 2)
-        n = np.repeat(np.arange(B), 2)
-        thumb = np.tile(np.arange(2), B)
-        other = 1 - thumb
         if kernels.on():
             has, reasons, u, wrist, d, contacts = self._virtual_compiled(c, regs, scene)
-        else:
-            has, reasons, u, wrist, d, contacts = self._virtual_numpy(c, regs, n, thumb, scene)
+        else:  # grasp k: pair k // 2, its contact k % 2 the thumb's
+            k = np.arange(2 * B)
+            has, reasons, u, wrist, d, contacts = self._virtual_numpy(c, regs, k // 2, k % 2,
+                                                                      scene)
         if not has.all():
             rejected[Reason.NO_ROOM] += int(np.sum(~has))
-        closing = columns(u, u, -u)
         rejected.update(r for r, h in zip(reasons, has.tolist(), strict=True) if h and r)
         feasible = has & np.array([r is None for r in reasons], dtype=bool)
         keep = np.nonzero(feasible if not infeasible else has)[0]
-        index = np.array([i for i, _ in sq], dtype=np.intp)[n]
+        n, thumb = keep // 2, keep % 2  # of the grasps kept
+        other = 1 - thumb
+        uk = u[keep]
         reg_o, reg_t = regs[n, other], regs[n, thumb]
         return GraspSet(
-            object=np.array([p.object for _, p in sq], dtype=np.intp)[n][keep],
-            pair=np.ones(keep.size, dtype=bool), source_index=index[keep], thumb=thumb[keep],
+            object=np.array([p.object for _, p in sq], dtype=np.intp)[n],
+            pair=np.ones(keep.size, dtype=bool),
+            source_index=np.array([i for i, _ in sq], dtype=np.intp)[n], thumb=thumb,
             spread_deg=np.zeros(keep.size),
             theta_deg=np.degrees(np.arctan2(u[keep, 1], u[keep, 0])), extensions_mm=d[keep],
-            wrist_mm=wrist[keep], contacts_mm=contacts[keep], closing=closing[keep],
-            focus_mm=wrist[keep],
-            finger_regions=columns(reg_o, reg_o, reg_t)[keep],
-            finger_source=columns(other, other, thumb)[keep],
+            wrist_mm=wrist[keep], contacts_mm=contacts[keep], closing=columns(uk, uk, -uk),
+            focus_mm=wrist[keep], finger_regions=columns(reg_o, reg_o, reg_t),
+            finger_source=columns(other, other, thumb),
             feasible=feasible[keep], reason=tuple(reasons[k] for k in keep.tolist())), rejected
 
     def _virtual_numpy(self, c: Array, regs: IntArray, n: IntArray, thumb: IntArray,
