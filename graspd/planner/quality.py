@@ -56,9 +56,17 @@ def normalised_sum(fl: Array, fe: Array, cd: Array, n_fl: float | Array, n_fe: f
     return np.asarray(fl / n_fl + fe / n_fe + cd / n_cd)
 
 
+def norm(v: Array, keepdims: bool = False) -> Array:
+    """Lengths of real vectors along the last axis: ``np.linalg.norm(v, axis=-1)``'s own
+    steps (the same bits) without its Python."""
+    sq = v * v
+    return np.asarray(np.sqrt(np.add.reduce(sq, axis=-1, keepdims=True) if keepdims
+                              else np.add.reduce(sq, axis=-1)))
+
+
 def unit(v: Array) -> Array:
     """Unit vectors along the last axis (zero vectors stay zero)."""
-    n = np.sqrt(np.add.reduce(v * v, axis=-1, keepdims=True))  # np.linalg.norm's own steps
+    n = norm(v, keepdims=True)
     return np.asarray(v / np.where(n > 0, n, 1.0))
 
 
@@ -94,5 +102,5 @@ def criteria(push: Array, desired: Array, extensions_mm: Array, focus_mm: Array,
     d = np.asarray(extensions_mm, dtype=float)
     diff = d[..., :, None] - d[..., None, :]
     fe = 0.5 * np.sum(diff**2, axis=(-2, -1))  # every unordered pair once
-    cd = np.linalg.norm(np.asarray(focus_mm) - np.asarray(centroid_mm), axis=-1)
+    cd = norm(np.asarray(focus_mm, dtype=float) - np.asarray(centroid_mm, dtype=float))
     return np.asarray(fl), np.asarray(fe), np.asarray(cd)

@@ -85,7 +85,7 @@ from graspd.planner.optimize import (
     minimise_feasible,
     search,
 )
-from graspd.planner.quality import Array, criteria, normalised_sum, unit
+from graspd.planner.quality import Array, criteria, norm, normalised_sum, unit
 from graspd.planner.refine import FacePlacement, scored, search_contacts
 
 _DIAGNOSE_STEPS = 3  # rejection reasons are looked for on a grid this many steps coarser
@@ -539,7 +539,7 @@ class BarrettHand(HandModel):
 
         # The isosceles case: both directions of the symmetry axis, the spread free.
         ra, rb = rows.ca - rows.c3, rows.cb - rows.c3
-        la, lb = np.linalg.norm(ra, axis=1), np.linalg.norm(rb, axis=1)
+        la, lb = norm(ra), norm(rb)
         iso = np.nonzero(np.abs(la - lb) <= _ISOSCELES_REL * np.maximum(la, lb))[0]
         if iso.size:
             mid = (ra + rb)[iso] / 2

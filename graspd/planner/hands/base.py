@@ -287,8 +287,9 @@ class RegionTable:
 
     @staticmethod
     def of(regions: Mapping[int, Region]) -> RegionTable:
-        ids = np.array(sorted(regions), dtype=np.intp)
-        rs = [regions[int(i)] for i in ids]
+        keys = sorted(regions)
+        ids = np.array(keys, dtype=np.intp)
+        rs = [regions[k] for k in keys]
         return RegionTable(
             ids=ids, start_mm=np.array([r.start_mm for r in rs], dtype=float).reshape(-1, 2),
             end_mm=np.array([r.end_mm for r in rs], dtype=float).reshape(-1, 2),
