@@ -609,7 +609,7 @@ class BarrettHand(HandModel):
             theta_deg=np.degrees(np.arctan2(u[ok, 1], u[ok, 0])), extensions_mm=d[ok],
             wrist_mm=col("wrist")[ok], contacts_mm=rows.contacts[tri[:, None], src],
             closing=closing[ok], focus_mm=focus[ok],
-            finger_regions=np.take_along_axis(t_regions, src, axis=1),
+            finger_regions=t_regions[np.arange(src.shape[0])[:, None], src],
             finger_source=src, feasible=feasible[kept],
             reason=tuple(reasons[p] for p in kept.tolist()))
 
@@ -636,7 +636,7 @@ class BarrettHand(HandModel):
             spread_deg=np.degrees(np.arctan2(sin_phi, cos_phi)),
             theta_deg=np.degrees(np.arctan2(uy, ux)), extensions_mm=d, wrist_mm=wrist,
             contacts_mm=contacts, closing=closing, focus_mm=focus,
-            finger_regions=np.take_along_axis(t_regions, src, axis=1), finger_source=src,
+            finger_regions=t_regions[np.arange(src.shape[0])[:, None], src], finger_source=src,
             feasible=feasible[kept], reason=tuple(reasons[p] for p in kept.tolist()))
 
     def _faces(self, faces: Sequence[tuple[int, Triplet]], rows: TripodRows, infeasible: bool
