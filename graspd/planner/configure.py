@@ -15,6 +15,7 @@ import time
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -22,6 +23,7 @@ from graspd.config import Config
 from graspd.errors import InputError
 from graspd.plan import Configuration, Pair, PairKind, Region, SceneObject, Source, Triplet
 from graspd.planner.hands import GraspSet, HandModel, Scene, make_hand
+from graspd.planner.hands.base import unique_inverse
 from graspd.planner.quality import Array, criteria, normalised_sum, unit
 from graspd.planner.ranking import discarded_key, usable_key
 from graspd.planner.reachability import Obstacles, reachability
@@ -63,7 +65,8 @@ def configure(objects: Sequence[SceneObject], regions: Sequence[Region], pairs: 
     feasible = np.nonzero(grasps.feasible)[0]
     reach: list[str | None] = list(grasps.reason)  # infeasible: not tried
     found = reachability(grasps.take(feasible), scene.table, hand.tip,
-                         hand.preshape_clearance_mm, hm.contact_margin_mm, Obstacles.of(objects))
+                         hand.preshape_clearance_mm, hm.contact_margin_mm,
+                         Obstacles.of(objects)) if feasible.size else []
     for i, why in zip(feasible.tolist(), found, strict=True):
         reach[i] = why
         if why is not None:
@@ -71,13 +74,16 @@ def configure(objects: Sequence[SceneObject], regions: Sequence[Region], pairs: 
     t2 = time.perf_counter()
     usable = np.array([i for i in feasible.tolist() if reach[i] is None], dtype=np.intp)
     tol = np.zeros(len(grasps))
-    tol[usable] = positioning_tolerance(
-        grasps.take(usable), scene.table, scene.objects, cfg.planner.beta_deg,
-        hm.tolerance_directions, hm.tolerance_max_mm, hm.tolerance_resolution_mm)
+    usable_set = grasps.take(usable)
+    if usable.size:
+        tol[usable] = positioning_tolerance(
+            usable_set, scene.table, scene.objects, cfg.planner.beta_deg,
+            hm.tolerance_directions, hm.tolerance_max_mm, hm.tolerance_resolution_mm)
     t3 = time.perf_counter()
     built = np.arange(len(grasps)) if keep_all else usable
-    ranked = _configurations(grasps.take(built), [reach[i] for i in built.tolist()], tol[built],
-                             hand, scene, pairs, triplets)
+    ranked = _configurations(grasps if keep_all else usable_set,
+                             [reach[i] for i in built.tolist()], tol[built], hand, scene, pairs,
+                             triplets)
     counts.candidates = len(usable) + sum(rejected.values())  # each one ranked or counted
     counts.with_geometry = len(grasps)
     counts.feasible = len(feasible)
@@ -89,6 +95,10 @@ def configure(objects: Sequence[SceneObject], regions: Sequence[Region], pairs: 
 
 
 def _check_references(pairs: Sequence[Pair], triplets: Sequence[Triplet], scene: Scene) -> None:
+    both: list[Pair | Triplet] = [*pairs, *triplets]
+    if ({s.object for s in both} <= scene.objects.keys()
+            and {r for s in both for r in s.regions} <= scene.regions.keys()):
+        return  # every reference known (the usual case): no need to find the first bad one
     sources: list[tuple[str, int, Pair | Triplet]] = [("pair", i, p) for i, p in enumerate(pairs)]
     sources += [("triplet", i, t) for i, t in enumerate(triplets)]
     for kind, i, s in sources:
@@ -125,7 +135,7 @@ def _configurations(g: GraspSet, reach: list[str | None], tolerance_mm: Array,
         c = np.array([t.contacts_mm for t in ts], dtype=float)
         d = unit(np.array([t.focus_mm for t in ts], dtype=float)[:, None, :] - c)
         desired[rows] = d[at[:, None], g.finger_source[rows]]
-    obj, which = np.unique(g.object, return_inverse=True)
+    obj, which = unique_inverse(g.object)
     norms = [scene.norms(int(o), hand.eta_mm) for o in obj]
     centroid = np.array([scene.objects[int(o)].centroid_mm for o in obj],
                         dtype=float).reshape(-1, 2)[which]
@@ -145,14 +155,24 @@ def _configurations(g: GraspSet, reach: list[str | None], tolerance_mm: Array,
     order = sorted(range(B), key=keys.__getitem__)
     ext, fls, fes, cds = g.extensions_mm.tolist(), fl.tolist(), fe.tolist(), cd.tolist()
     spread, theta, wrist = g.spread_deg.tolist(), g.theta_deg.tolist(), g.wrist_mm.tolist()
+    is_pair = g.pair.tolist()
     out = []
     for r, i in enumerate(order):
-        out.append(Configuration(
-            object=objs[i], source=Source.PAIR if g.pair[i] else Source.TRIPLET, index=index[i],
+        out.append(_configuration(
+            object=objs[i], source=Source.PAIR if is_pair[i] else Source.TRIPLET, index=index[i],
             thumb=thumb[i], spread_deg=spread[i], extensions_mm=tuple(ext[i]),
             wrist_x_mm=wrist[i][0], wrist_y_mm=wrist[i][1], theta_deg=theta[i],
             contacts_mm=g.contacts_mm[i], focus_mm=g.focus_mm[i], FL=fls[i], FE=fes[i],
             CD=cds[i], Q=qs[i], feasible=feasible[i], reachable=usable[i],
             tolerance_mm=tols[i], rank=r + 1 if usable[i] else 0, hand=hand.name,
-            reason=g.reason[i] if not feasible[i] else reach[i]))
+            reason=g.reason[i] if not feasible[i] else reach[i], predicted_success=None))
     return out
+
+
+def _configuration(**values: Any) -> Configuration:
+    """A Configuration of ``values`` (every field) without the frozen dataclass's __init__,
+    whose object.__setattr__ per field costs ~3 us a configuration: most of
+    ``_configurations`` on a plan of dozens. The same object as ``Configuration(**values)``."""
+    c: Configuration = object.__new__(Configuration)
+    c.__dict__.update(values)
+    return c

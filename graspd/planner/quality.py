@@ -38,10 +38,16 @@ class Norms:
     def of(cls, beta_deg: float, eta_mm: float, obj: SceneObject) -> Norms:
         beta = math.radians(beta_deg)
         return cls(fl_rad2=3.0 * (beta / 2.0) ** 2, fe_mm2=eta_mm**2,
-                   cd_mm=max(float(np.mean(obj.semi_axes_mm)), 1e-9))
+                   cd_mm=max(mean_semi_axis_mm(obj), 1e-9))
 
     def q(self, fl: Array, fe: Array, cd: Array) -> Array:
         return normalised_sum(fl, fe, cd, self.fl_rad2, self.fe_mm2, self.cd_mm)
+
+
+def mean_semi_axis_mm(obj: SceneObject) -> float:
+    """The mean of the object's principal semi-axes (np.mean's bits, without its call)."""
+    major, minor = obj.semi_axes_mm
+    return float((major + minor) / 2)
 
 
 def normalised_sum(fl: Array, fe: Array, cd: Array, n_fl: float | Array, n_fe: float | Array,
@@ -50,9 +56,17 @@ def normalised_sum(fl: Array, fe: Array, cd: Array, n_fl: float | Array, n_fe: f
     return np.asarray(fl / n_fl + fe / n_fe + cd / n_cd)
 
 
+def norm(v: Array, keepdims: bool = False) -> Array:
+    """Lengths of real vectors along the last axis: ``np.linalg.norm(v, axis=-1)``'s own
+    steps (the same bits) without its Python."""
+    sq = v * v
+    return np.asarray(np.sqrt(np.add.reduce(sq, axis=-1, keepdims=True) if keepdims
+                              else np.add.reduce(sq, axis=-1)))
+
+
 def unit(v: Array) -> Array:
     """Unit vectors along the last axis (zero vectors stay zero)."""
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    n = norm(v, keepdims=True)
     return np.asarray(v / np.where(n > 0, n, 1.0))
 
 
@@ -88,5 +102,5 @@ def criteria(push: Array, desired: Array, extensions_mm: Array, focus_mm: Array,
     d = np.asarray(extensions_mm, dtype=float)
     diff = d[..., :, None] - d[..., None, :]
     fe = 0.5 * np.sum(diff**2, axis=(-2, -1))  # every unordered pair once
-    cd = np.linalg.norm(np.asarray(focus_mm) - np.asarray(centroid_mm), axis=-1)
+    cd = norm(np.asarray(focus_mm, dtype=float) - np.asarray(centroid_mm, dtype=float))
     return np.asarray(fl), np.asarray(fe), np.asarray(cd)

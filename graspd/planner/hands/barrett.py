@@ -50,6 +50,7 @@ import math
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -66,6 +67,7 @@ from graspd.planner.hands.base import (
     Reason,
     Scene,
     TipShape,
+    columns,
     fits_on_region,
     line_meets_region,
 )
@@ -83,7 +85,7 @@ from graspd.planner.optimize import (
     minimise_feasible,
     search,
 )
-from graspd.planner.quality import Array, criteria, normalised_sum, unit
+from graspd.planner.quality import Array, criteria, norm, normalised_sum, unit
 from graspd.planner.refine import FacePlacement, scored, search_contacts
 
 _DIAGNOSE_STEPS = 3  # rejection reasons are looked for on a grid this many steps coarser
@@ -93,6 +95,14 @@ _FACE_ZOOM = 9  # spreads per finer grid of the face tripods' spread search
 # barrett_kernel's reason codes (NONE, NO_ROOM, SPREAD, EXTENSION_LOW, EXTENSION_HIGH, CONE).
 _VF_REASONS: tuple[str | None, ...] = (None, Reason.NO_ROOM, Reason.SPREAD,
                                        Reason.EXTENSION_LOW, Reason.EXTENSION_HIGH, Reason.CONE)
+
+
+@lru_cache(maxsize=16)
+def _spaced(lo: float, hi: float, n: int) -> Array:
+    """np.linspace(lo, hi, n), made once per hand (read-only)."""
+    out = np.linspace(lo, hi, n)
+    out.flags.writeable = False
+    return out
 
 
 def axes(theta_rad: Array) -> tuple[Array, Array]:
@@ -204,6 +214,16 @@ class _Slacks:
     low: Array
     high: Array
     cone: Array
+
+
+def _triplet_columns(triplets: Sequence[tuple[int, Triplet]], tri: IntArray
+                     ) -> tuple[IntArray, IntArray, IntArray]:
+    """The object, index and regions (K, 3) of the triplets at positions ``tri`` (only
+    those: most triplets build no solution)."""
+    picked = [triplets[k] for k in tri.tolist()]
+    return (np.array([t.object for _, t in picked], dtype=np.intp),
+            np.array([i for i, _ in picked], dtype=np.intp),
+            np.array([t.regions for _, t in picked], dtype=np.intp).reshape(-1, 3))
 
 
 def _sources(rows: TripodRows, ids: IntArray, tp: Tripod) -> IntArray:
@@ -327,30 +347,30 @@ class BarrettHand(HandModel):
         B = len(sq)
         c = np.array([p.contacts_mm for _, p in sq], dtype=float).reshape(B, 2, 2)
         regs = np.array([p.regions for _, p in sq], dtype=np.intp).reshape(B, 2)
-        n = np.repeat(np.arange(B), 2)
-        thumb = np.tile(np.arange(2), B)
-        other = 1 - thumb
         if kernels.on():
             has, reasons, u, wrist, d, contacts = self._virtual_compiled(c, regs, scene)
-        else:
-            has, reasons, u, wrist, d, contacts = self._virtual_numpy(c, regs, n, thumb, scene)
+        else:  # grasp k: pair k // 2, its contact k % 2 the thumb's
+            k = np.arange(2 * B)
+            has, reasons, u, wrist, d, contacts = self._virtual_numpy(c, regs, k // 2, k % 2,
+                                                                      scene)
         if not has.all():
             rejected[Reason.NO_ROOM] += int(np.sum(~has))
-        closing = np.stack([u, u, -u], axis=1)
         rejected.update(r for r, h in zip(reasons, has.tolist(), strict=True) if h and r)
         feasible = has & np.array([r is None for r in reasons], dtype=bool)
         keep = np.nonzero(feasible if not infeasible else has)[0]
-        index = np.array([i for i, _ in sq], dtype=np.intp)[n]
+        n, thumb = keep // 2, keep % 2  # of the grasps kept
+        other = 1 - thumb
+        uk = u[keep]
         reg_o, reg_t = regs[n, other], regs[n, thumb]
         return GraspSet(
-            object=np.array([p.object for _, p in sq], dtype=np.intp)[n][keep],
-            pair=np.ones(keep.size, dtype=bool), source_index=index[keep], thumb=thumb[keep],
+            object=np.array([p.object for _, p in sq], dtype=np.intp)[n],
+            pair=np.ones(keep.size, dtype=bool),
+            source_index=np.array([i for i, _ in sq], dtype=np.intp)[n], thumb=thumb,
             spread_deg=np.zeros(keep.size),
             theta_deg=np.degrees(np.arctan2(u[keep, 1], u[keep, 0])), extensions_mm=d[keep],
-            wrist_mm=wrist[keep], contacts_mm=contacts[keep], closing=closing[keep],
-            focus_mm=wrist[keep],
-            finger_regions=np.stack([reg_o, reg_o, reg_t], axis=1)[keep],
-            finger_source=np.stack([other, other, thumb], axis=1)[keep],
+            wrist_mm=wrist[keep], contacts_mm=contacts[keep], closing=columns(uk, uk, -uk),
+            focus_mm=wrist[keep], finger_regions=columns(reg_o, reg_o, reg_t),
+            finger_source=columns(other, other, thumb),
             feasible=feasible[keep], reason=tuple(reasons[k] for k in keep.tolist())), rejected
 
     def _virtual_numpy(self, c: Array, regs: IntArray, n: IntArray, thumb: IntArray,
@@ -442,12 +462,13 @@ class BarrettHand(HandModel):
         row_of = {rid: k for k, rid in enumerate(ids)}
         reach = math.tan(0.9 * math.radians(scene.beta_deg))
         tripods: list[tuple[int, Triplet]] = []
-        desired, source = [], []
+        desired: list[Array] = []
+        source: list[tuple[int, int]] = []
         for obj_id in sorted({p.object for _, p, _ in cand}):
             mine = [(i, p, th) for i, p, th in cand if p.object == obj_id]
             face = np.array([row_of[p.regions[1 - th]] for _, p, th in mine], dtype=np.intp)
             thumb = np.array([row_of[p.regions[th]] for _, p, th in mine], dtype=np.intp)
-            idx = np.stack([face, face, thumb], axis=1)
+            idx = columns(face, face, thumb)
             lf, lt = g.length[face], g.length[thumb]
             m = np.minimum(cfg.refine_margin_mm, lt / 2)
             # The thumb's foot on the face line and its distance from it, linear in u_t.
@@ -458,28 +479,31 @@ class BarrettHand(HandModel):
                 "bk,bk->b", g.direction[thumb], g.normal[face])
             p_max = np.maximum(p0 + p1 * m, p0 + p1 * (lt - m))
             s_hi = np.minimum(w + 2 * p_max * reach, lf - 2 * r)
-            lo = np.stack([m, np.full(len(mine), w + _FACE_MIN_SPREAD_MM)], axis=1)
-            hi = np.stack([lt - m, s_hi], axis=1)
+            lo = columns(m, np.full(len(mine), w + _FACE_MIN_SPREAD_MM))
+            hi = columns(lt - m, s_hi)
             ok = np.nonzero(hi[:, 1] > lo[:, 1])[0]
             rejected[Reason.FACE] += len(mine) - ok.size
-
+            if not ok.size:
+                continue
             to_u = FacePlacement(foot0[ok], foot1[ok], lf[ok], p0[ok], p1[ok], r, w, reach)
             obj = scene.objects[obj_id]
             x, e = search_contacts(idx[ok], lo[ok], hi[ok], g, obj, cfg, to_u=to_u)
             found = np.nonzero(e > 0)[0]
             u = to_u(found, x[found])
             contacts, eps = scored(idx[ok[found]], u, g, obj, cfg)
-            rejected[Reason.FACE] += ok.size - found.size + int(np.sum(eps <= MIN_EPSILON))
-            for k, c, ep in zip(ok[found].tolist(), contacts, eps.tolist(), strict=True):
-                if ep <= MIN_EPSILON:
-                    continue
-                i, p, th = mine[k]
-                toward = unit(np.asarray(p.contacts_mm[th] - p.contacts_mm[1 - th], dtype=float))
+            good = np.nonzero(eps > MIN_EPSILON)[0]
+            rejected[Reason.FACE] += ok.size - good.size
+            if not good.size:
+                continue
+            kept = [mine[k] for k in ok[found[good]].tolist()]
+            toward = unit(np.array([p.contacts_mm[th] - p.contacts_mm[1 - th]
+                                    for _, p, th in kept], dtype=float))
+            desired.append(columns(toward, toward, -toward))  # the pair's pushes
+            for (i, p, th), c, ep in zip(kept, contacts[good], eps[good].tolist(), strict=True):
                 o, t = p.regions[1 - th], p.regions[th]
                 tripods.append((len(tripods), Triplet(p.object, (o, o, t), c, c[2], ep)))
-                desired.append(np.stack([toward, toward, -toward]))  # the pair's pushes
                 source.append((i, th))
-        return (tripods, np.array(desired, dtype=float).reshape(-1, 3, 2),
+        return (tripods, np.concatenate(desired) if desired else np.zeros((0, 3, 2)),
                 np.array(source, dtype=np.intp).reshape(-1, 2))
 
     # -- triplets: thumb choice and 1-D wrist search ---------------------------------------
@@ -515,7 +539,7 @@ class BarrettHand(HandModel):
 
         # The isosceles case: both directions of the symmetry axis, the spread free.
         ra, rb = rows.ca - rows.c3, rows.cb - rows.c3
-        la, lb = np.linalg.norm(ra, axis=1), np.linalg.norm(rb, axis=1)
+        la, lb = norm(ra), norm(rb)
         iso = np.nonzero(np.abs(la - lb) <= _ISOSCELES_REL * np.maximum(la, lb))[0]
         if iso.size:
             mid = (ra + rb)[iso] / 2
@@ -555,12 +579,8 @@ class BarrettHand(HandModel):
         feasible = np.array([r is None for r in reasons], dtype=bool)
         # The chosen solution of every problem built, in two batch calls.
         built = np.arange(P) if infeasible else np.nonzero(feasible)[0]
-        t_index = np.array([i for i, _ in triplets], dtype=np.intp)
-        t_regions = np.array([t.regions for _, t in triplets], dtype=np.intp).reshape(-1, 3)
-        t_object = np.array([t.object for _, t in triplets], dtype=np.intp)
         if kernels.on():
-            return self._build_compiled(rows, theta, spread, reasons, feasible, built, t_index,
-                                        t_regions, t_object)
+            return self._build_compiled(triplets, rows, theta, spread, reasons, feasible, built)
         is_iso = np.isfinite(spread[built])
         by_theta, by_iso = built[~is_iso], built[is_iso]
         parts = [solve_tripod(rows.c3[by_theta], rows.ca[by_theta], rows.cb[by_theta],
@@ -581,19 +601,21 @@ class BarrettHand(HandModel):
                        np.stack([rows.ia[kept], rows.ib[kept], rows.thumb[kept]], 1),
                        np.stack([rows.ib[kept], rows.ia[kept], rows.thumb[kept]], 1))
         tri = rows.triplet[kept]
+        t_object, t_index, t_regions = _triplet_columns(triplets, tri)
         return GraspSet(
-            object=t_object[tri], pair=np.zeros(kept.size, dtype=bool),
-            source_index=t_index[tri], thumb=rows.thumb[kept],
+            object=t_object, pair=np.zeros(kept.size, dtype=bool),
+            source_index=t_index, thumb=rows.thumb[kept],
             spread_deg=np.degrees(col("phi")[ok]),
             theta_deg=np.degrees(np.arctan2(u[ok, 1], u[ok, 0])), extensions_mm=d[ok],
             wrist_mm=col("wrist")[ok], contacts_mm=rows.contacts[tri[:, None], src],
-            closing=closing[ok], focus_mm=focus[ok], finger_regions=t_regions[tri[:, None], src],
+            closing=closing[ok], focus_mm=focus[ok],
+            finger_regions=t_regions[np.arange(src.shape[0])[:, None], src],
             finger_source=src, feasible=feasible[kept],
             reason=tuple(reasons[p] for p in kept.tolist()))
 
-    def _build_compiled(self, rows: TripodRows, theta: Array, spread: Array,
-                        reasons: list[str | None], feasible: NDArray[np.bool_], built: IntArray,
-                        t_index: IntArray, t_regions: IntArray, t_object: IntArray) -> GraspSet:
+    def _build_compiled(self, triplets: Sequence[tuple[int, Triplet]], rows: TripodRows,
+                        theta: Array, spread: Array, reasons: list[str | None],
+                        feasible: NDArray[np.bool_], built: IntArray) -> GraspSet:
         """``_build``'s solutions and columns by ``rows_kernel`` (the same bits): numpy's cos
         and sin of the orientations and spreads go in, numpy's arctan2 and degrees of the
         spreads and orientations are taken of what comes out."""
@@ -607,14 +629,14 @@ class BarrettHand(HandModel):
             built_tripods(c(rows.c3), c(rows.ca), c(rows.cb), c(rows.ia), c(rows.ib),
                           c(rows.thumb), c(rows.triplet), c(rows.contacts), c(built),
                           np.cos(tb), np.sin(tb), sin_p, cos_p, c(pb), float(self.w)))
-        tri = rows.triplet[kept]
+        t_object, t_index, t_regions = _triplet_columns(triplets, rows.triplet[kept])
         return GraspSet(
-            object=t_object[tri], pair=np.zeros(kept.size, dtype=bool),
-            source_index=t_index[tri], thumb=rows.thumb[kept],
+            object=t_object, pair=np.zeros(kept.size, dtype=bool),
+            source_index=t_index, thumb=rows.thumb[kept],
             spread_deg=np.degrees(np.arctan2(sin_phi, cos_phi)),
             theta_deg=np.degrees(np.arctan2(uy, ux)), extensions_mm=d, wrist_mm=wrist,
             contacts_mm=contacts, closing=closing, focus_mm=focus,
-            finger_regions=t_regions[tri[:, None], src], finger_source=src,
+            finger_regions=t_regions[np.arange(src.shape[0])[:, None], src], finger_source=src,
             feasible=feasible[kept], reason=tuple(reasons[p] for p in kept.tolist()))
 
     def _faces(self, faces: Sequence[tuple[int, Triplet]], rows: TripodRows, infeasible: bool
@@ -630,10 +652,11 @@ class BarrettHand(HandModel):
         theta = np.arctan2(mid[:, 1], mid[:, 0])
         step = math.radians(self.cfg.theta_step_deg)
         n = max(2, math.ceil((self.phi_hi - self.phi_lo) / step) + 1)
-        grid = np.broadcast_to(np.linspace(self.phi_lo, self.phi_hi, n), (P, n))
+        grid = np.empty((P, n))
+        grid[:] = _spaced(self.phi_lo, self.phi_hi, n)
         best_phi, best_q, lack, worst = self._face_grid(rows, theta, grid)
         for h in (step, step / 4):  # finer grids around the best feasible spread
-            fine = np.clip(best_phi[:, None] + np.linspace(-h, h, _FACE_ZOOM)[None, :],
+            fine = np.clip(best_phi[:, None] + _spaced(-h, h, _FACE_ZOOM)[None, :],
                            self.phi_lo, self.phi_hi)
             fphi, fq, _, _ = self._face_grid(rows, theta, fine)
             better = fq < best_q

@@ -54,6 +54,24 @@ class Reason:
     FACE = "two fingers on one face: no robust force closure a wrist width apart"
 
 
+def columns(*cols: NDArray[Any]) -> NDArray[Any]:
+    """``np.stack(cols, axis=1)`` in one allocation and a copy per column (for small batches
+    np.stack's own Python costs more than the copies)."""
+    first = cols[0]
+    out = np.empty((first.shape[0], len(cols), *first.shape[1:]), dtype=np.result_type(*cols))
+    for k, c in enumerate(cols):
+        out[:, k] = c
+    return out
+
+
+def unique_inverse(a: IntArray) -> tuple[IntArray, IntArray]:
+    """``np.unique(a, return_inverse=True)`` of a 1-D array; a single value (one object,
+    the usual case) without numpy's sort."""
+    if a.size and a.min() == a.max():
+        return a[:1].copy(), np.zeros(a.size, dtype=np.intp)
+    return np.unique(a, return_inverse=True)
+
+
 def line_meets_region(points: Array, dirs: Array, starts: Array, ends: Array
                       ) -> tuple[Array, Array]:
     """Where lines ``points + mu * dirs`` meet the lines of region segments.
@@ -176,6 +194,10 @@ class GraspSet(Sequence[Grasp]):
     def take(self, rows: IntArray) -> GraspSet:
         """The grasps of ``rows``, in that order."""
         r = np.asarray(rows, dtype=np.intp)
+        n = len(self)
+        if r.size == n and (n == 0 or (r[0] == 0 and r[-1] == n - 1
+                                       and bool((r[1:] > r[:-1]).all()))):
+            return self  # every row in order: the set itself (its columns are not written to)
         reasons = self.reason
         return GraspSet(
             object=self.object[r], pair=self.pair[r], source_index=self.source_index[r],
@@ -265,8 +287,9 @@ class RegionTable:
 
     @staticmethod
     def of(regions: Mapping[int, Region]) -> RegionTable:
-        ids = np.array(sorted(regions), dtype=np.intp)
-        rs = [regions[int(i)] for i in ids]
+        keys = sorted(regions)
+        ids = np.array(keys, dtype=np.intp)
+        rs = [regions[k] for k in keys]
         return RegionTable(
             ids=ids, start_mm=np.array([r.start_mm for r in rs], dtype=float).reshape(-1, 2),
             end_mm=np.array([r.end_mm for r in rs], dtype=float).reshape(-1, 2),

@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
@@ -30,7 +31,7 @@ from numpy.typing import NDArray
 
 from graspd.plan import Triplet
 from graspd.planner import kernels
-from graspd.planner.hands.base import Reason, Scene
+from graspd.planner.hands.base import Reason, Scene, unique_inverse
 from graspd.planner.optimize import IntArray, Segments, full_segments, join_segments
 from graspd.planner.quality import Array, unit
 
@@ -94,8 +95,7 @@ def tripod_rows(triplets: Sequence[tuple[int, Triplet]], scene: Scene, eta_mm: f
     tab = scene.table
     regions = np.array([t.regions for _, t in triplets], dtype=np.intp).reshape(K, 3)
     normals = tab.normal[tab.rows(regions)]
-    objects, which = np.unique(np.array([t.object for _, t in triplets], dtype=np.intp),
-                               return_inverse=True)
+    objects, which = unique_inverse(np.array([t.object for _, t in triplets], dtype=np.intp))
     norms = [scene.norms(int(o), eta_mm) for o in objects]
     cent = np.array([scene.objects[int(o)].centroid_mm for o in objects],
                     dtype=float).reshape(-1, 2)[which]
@@ -367,7 +367,10 @@ def pole_samples(rows: TripodRows, step: float) -> Array:
     return np.asarray(shifted.reshape(len(pole), -1))
 
 
+@lru_cache(maxsize=8)
 def _pole_offsets(step: float) -> Array:
+    """The offsets of ``pole_samples`` (made once per step; not to be written to, left
+    writeable for the kernels' one specialization)."""
     k = math.ceil(math.log(step / POLE_MIN_RAD) / math.log(POLE_RATIO))
     offsets = step * POLE_RATIO ** -np.arange(1, k + 1)
     return np.concatenate([offsets, -offsets, [0.0]])
