@@ -191,6 +191,16 @@ def verified_epsilon(contacts: Array, normals: Array, error_deg: Array, obj: Sce
     robust_deg = np.minimum(np.maximum(
         cfg.beta_deg - error_deg - cfg.normal_tolerance_deg, 0.0), 89.0)
     mu = math.tan(math.radians(cfg.beta_deg))
+    if kernels.on():  # one compiled call: both tests, both epsilons (numpy's cos and tan)
+        from graspd.planner.hull_kernel import verified
+
+        rad = np.radians(robust_deg)
+        return np.asarray(verified(
+            np.ascontiguousarray(contacts, dtype=float), np.ascontiguousarray(normals,
+                                                                                dtype=float),
+            robust_deg, np.cos(rad), np.tan(rad), mu, float(center[0]), float(center[1]),
+            float(scale), np.zeros((0, 2)) if focus is None else np.ascontiguousarray(
+                focus, dtype=float), focus is not None))
     if contacts.shape[1] == 2:
         robust = pair_closure(contacts, normals, robust_deg)
         out = np.zeros(len(contacts))
@@ -202,17 +212,6 @@ def verified_epsilon(contacts: Array, normals: Array, error_deg: Array, obj: Sce
     # A contact whose normal may stray by beta - normal_tolerance_deg or more keeps no cone
     # inside the true one (not even the force along the region normal): no certificate.
     unsure = (~robust & np.all(robust_deg > 0, axis=1)).nonzero()[0]
-    if kernels.on():  # one compiled call per question (the same wrenches and hull tests)
-        if len(unsure):
-            robust[unsure] = forceclosure.epsilon(
-                contacts.take(unsure, axis=0), normals.take(unsure, axis=0),
-                np.tan(np.radians(robust_deg.take(unsure, axis=0))), center,
-                scale) > forceclosure.MIN_EPSILON
-        keep = robust.nonzero()[0]
-        out = np.zeros(len(contacts))
-        out[keep] = forceclosure.epsilon(contacts.take(keep, axis=0),
-                                         normals.take(keep, axis=0), mu, center, scale)
-        return out
     # The wrenches of both questions at once: the uncertified grasps with the narrowed cones,
     # then every grasp with the nominal ones; the hull test takes each set it needs.
     wrenches = forceclosure.wrench_columns(

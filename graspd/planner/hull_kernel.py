@@ -4,7 +4,8 @@
 The same facet test, triple by triple, with the same operations in the same order, so the
 results are bit for bit the numpy version's; one loop per grasp instead of a few dozen array
 calls per chunk (the refinement and the tolerance search call it hundreds of times per plan,
-mostly on small batches). ``graspd.planner.kernels`` decides when it is used.
+mostly on small batches), and ``geometry.verified_epsilon`` whole: the robust test and the
+nominal epsilon of every grasp in one call. ``graspd.planner.kernels`` decides when it is used.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import math
 
 import numpy as np
 
-from graspd.planner.forceclosure import REL_TOL
+from graspd.planner.forceclosure import MIN_EPSILON, REL_TOL
 from graspd.planner.jit import jit, nan_max, nan_min
 
 _SIDE_TOL = REL_TOL * 10  # as forceclosure's (REL_TOL * 10)
@@ -80,6 +81,9 @@ def warm_up() -> None:
     hull_epsilon_columns(np.zeros((3, 6, 0)))
     z = np.zeros((0, 3, 2))
     contact_epsilon(z, z, np.zeros((0, 3)), np.zeros((0, 2)), np.zeros(0))
+    for n in (2, 3):
+        z, h = np.zeros((0, n, 2)), np.zeros((0, n))
+        verified(z, z, h, h, h, 0.3, 0.0, 0.0, 1.0, np.zeros((0, 2)), True)
 
 
 @jit
@@ -93,18 +97,84 @@ def contact_epsilon(contacts, normals, mu, center, scale):  # type: ignore[no-un
         return out
     w = np.empty((3, 2 * n))
     for b in range(B):
-        for j in range(n):
-            nx, ny = normals[b, j, 0], normals[b, j, 1]
-            length = np.sqrt(nx * nx + ny * ny)
-            nx, ny = nx / length, ny / length
-            m = mu[b, j]
-            unit = 1.0 / np.sqrt(1.0 + m * m)
-            mnx, mny = m * nx, m * ny
-            rx, ry = contacts[b, j, 0] - center[b, 0], contacts[b, j, 1] - center[b, 1]
-            for e in range(2):
-                ex, ey = (nx - mny, ny + mnx) if e == 0 else (nx + mny, ny - mnx)
-                fx, fy = ex * unit, ey * unit
-                w[0, e * n + j], w[1, e * n + j] = fx, fy
-                w[2, e * n + j] = (rx * fy - ry * fx) / scale[b]
-        out[b] = hull_epsilon(w)
+        out[b] = _epsilon(contacts[b], normals[b], mu[b], center[b, 0], center[b, 1],
+                          scale[b], w)
     return out
+
+
+@jit
+def _epsilon(c, normals, mu, cx, cy, scale, w):  # type: ignore[no-untyped-def]
+    """One grasp's epsilon (contacts, normals (n, 2), mu (n,)), its wrenches written to
+    ``w`` (3, 2n)."""
+    n = c.shape[0]
+    for j in range(n):
+        nx, ny = normals[j, 0], normals[j, 1]
+        length = np.sqrt(nx * nx + ny * ny)
+        nx, ny = nx / length, ny / length
+        m = mu[j]
+        unit = 1.0 / np.sqrt(1.0 + m * m)
+        mnx, mny = m * nx, m * ny
+        rx, ry = c[j, 0] - cx, c[j, 1] - cy
+        for e in range(2):
+            ex, ey = (nx - mny, ny + mnx) if e == 0 else (nx + mny, ny - mnx)
+            fx, fy = ex * unit, ey * unit
+            w[0, e * n + j], w[1, e * n + j] = fx, fy
+            w[2, e * n + j] = (rx * fy - ry * fx) / scale
+    return hull_epsilon(w)
+
+
+@jit
+def verified(contacts, normals, robust_deg, cos_robust, tan_robust, mu, cx, cy, scale,  # type: ignore[no-untyped-def]
+             focus, use_focus):
+    """``geometry.verified_epsilon`` of each grasp (B, n = 2 or 3): the robust test with the
+    narrowed cones (half-angles ``robust_deg``, their cosines and tangents from numpy) -
+    Nguyen's for a pair; for a triplet ``focus_closure`` when ``use_focus``, else the exact
+    test - then the nominal epsilon (friction ``mu``) of those that pass, 0 for the others."""
+    B, n = contacts.shape[0], contacts.shape[1]
+    out = np.zeros(B)
+    w = np.empty((3, 2 * n))
+    mu_row = np.full(n, mu)
+    for b in range(B):
+        c, nrm, half, lim = contacts[b], normals[b], robust_deg[b], cos_robust[b]
+        if n == 2:
+            robust = _pair_closure(c, nrm, half, lim)
+        else:
+            robust = use_focus and _focus_closure(c, nrm, focus[b], half, lim)
+            if not robust:
+                sure = True  # every cone keeps a width: the exact test may certify it
+                for j in range(n):
+                    sure = sure and half[j] > 0
+                robust = sure and _epsilon(c, nrm, tan_robust[b], cx, cy, scale, w) > MIN_EPSILON
+        if robust:
+            out[b] = _epsilon(c, nrm, mu_row, cx, cy, scale, w)
+    return out
+
+
+@jit
+def _pair_closure(c, nrm, half, lim):  # type: ignore[no-untyped-def]
+    """``geometry.pair_closure`` of one pair."""
+    lx, ly = c[1, 0] - c[0, 0], c[1, 1] - c[0, 1]
+    length = np.sqrt(lx * lx + ly * ly)
+    safe = length if length > 0 else 1.0
+    cos0 = (lx * nrm[0, 0] + ly * nrm[0, 1]) / safe
+    cos1 = -(lx * nrm[1, 0] + ly * nrm[1, 1]) / safe
+    ok = length > 0 and half[0] > 0 and half[1] > 0
+    squeeze = cos0 > lim[0] and cos1 > lim[1]
+    expand = -cos0 > lim[0] and -cos1 > lim[1]
+    return ok and (squeeze or expand)
+
+
+@jit
+def _focus_closure(c, nrm, focus, half, lim):  # type: ignore[no-untyped-def]
+    """``geometry.focus_closure`` of one triplet."""
+    s = np.empty(3)
+    for j in range(3):
+        dx, dy = focus[0] - c[j, 0], focus[1] - c[j, 1]
+        length = np.sqrt(dx * dx + dy * dy)
+        cos = (dx * nrm[j, 0] + dy * nrm[j, 1]) / (length if length > 0 else 1.0)
+        if not (length > 0 and half[j] > 0 and cos > lim[j]):
+            return False
+        k = (j + 1) % 3
+        ex, ey = c[k, 0] - c[j, 0], c[k, 1] - c[j, 1]
+        s[j] = ex * dy - ey * dx
+    return (s[0] > 0 and s[1] > 0 and s[2] > 0) or (s[0] < 0 and s[1] < 0 and s[2] < 0)

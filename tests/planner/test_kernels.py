@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from helpers.kernels import sample_config, spy_on, with_kernels
 from helpers.random_polygons import polygons
+from helpers.shapes import make_object, ngon
 from hypothesis import HealthCheck, given, settings
 from test_hand_search import _random_rows
 
@@ -21,7 +22,7 @@ from graspd.calibration import Calibration
 from graspd.config import Config
 from graspd.errors import ConfigError
 from graspd.plan import Plan
-from graspd.planner import forceclosure, kernels, optimize, refine
+from graspd.planner import forceclosure, geometry, kernels, optimize, refine
 from graspd.planner.hands import barrett
 from graspd.planner.hands.tripods import TripodEvaluator, orientation_runs, tripod_rows
 from graspd.planner.pipeline import plan_image
@@ -139,6 +140,30 @@ def test_epsilon_kernel_is_bit_for_bit_the_numpy_epsilon() -> None:
             with kernels.scope("numba"):
                 got = forceclosure.epsilon(c, n, mu, center, scale)
             np.testing.assert_array_equal(got, want)
+
+
+def test_verification_kernel_is_bit_for_bit_the_numpy_verification() -> None:
+    rng = np.random.default_rng(13)
+    obj = make_object(ngon(6, 40.0), step_mm=0.5)
+    cfg = Config().planner
+    B = 1500
+    for n_contacts, with_focus in ((2, False), (3, True), (3, False)):
+        angle = rng.uniform(0, 2 * np.pi, (B, 1)) + np.arange(n_contacts) * 2 * np.pi / n_contacts
+        ring = np.stack([np.cos(angle), np.sin(angle)], axis=2)
+        c = np.array([100.0, 100.0]) + 30.0 * ring + rng.normal(0.0, 4.0, (B, n_contacts, 2))
+        normals = -ring + rng.normal(0.0, 0.25, (B, n_contacts, 2))  # roughly inward
+        normals /= np.linalg.norm(normals, axis=2, keepdims=True)
+        error = rng.uniform(0.0, 18.0, (B, n_contacts))  # some beyond beta: no certificate
+        focus = (c.mean(axis=1) + rng.normal(0.0, 6.0, (B, 2))) if with_focus else None
+        want = geometry.verified_epsilon(c, normals, error, obj, cfg, focus)
+        assert 0.05 < np.mean(want > 0) < 0.95  # the premise: both verdicts occur
+        if with_focus:  # and, with a focus, both of its certificates
+            robust_deg = np.clip(cfg.beta_deg - error - cfg.normal_tolerance_deg, 0.0, 89.0)
+            by_focus = geometry.focus_closure(c, normals, focus, robust_deg)
+            assert by_focus.any() and (~by_focus & (want > 0)).any()
+        with kernels.scope("numba"):
+            got = geometry.verified_epsilon(c, normals, error, obj, cfg, focus)
+        np.testing.assert_array_equal(got, want)
 
 
 def test_hull_dispatch_follows_the_scope(monkeypatch: pytest.MonkeyPatch) -> None:
