@@ -31,7 +31,7 @@ import math
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from functools import cached_property, lru_cache
+from functools import cache, cached_property, lru_cache
 from typing import Any
 
 import cv2
@@ -54,7 +54,13 @@ from graspd.vision.colour import L8_PER_L, chroma8, delta_e8, is_grey, lab, lab8
 from graspd.vision.io import Grey, border_pixels, to_grey
 from graspd.vision.necks import has_neck, split
 from graspd.vision.shadows import shadow_mask
-from graspd.vision.workspace import Workspace, find_workspace, small_copy
+from graspd.vision.workspace import (
+    Workspace,
+    block_index,
+    block_mean,
+    find_workspace,
+    small_copy,
+)
 from graspd.vision.workspace import configured as configured_workspace
 
 
@@ -296,12 +302,14 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
     notes: list[str] = []
     ref, frame = _reference(vcfg, frame_of(image), notes)
     h, w = frame.shape[:2]
-    small, factor = small_copy(frame)
     poly = configured_workspace(vcfg, cal)
     key = (frame.shape, vcfg.workspace, vcfg.background_degree,
            None if poly is None else poly.tobytes())
-    table = None if ref is not None else _TABLES.get(key, small)
+    # The small copy only when the kept estimate is not (its check reads a few pixels).
+    copy = cache(lambda: small_copy(frame))
+    table = None if ref is not None else _TABLES.get(key, frame, lambda: copy()[0])
     if table is None:
+        small, factor = copy()
         if poly is not None:
             ws = Workspace(poly, None, "configured")
         elif vcfg.workspace == "off":
@@ -315,7 +323,7 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
                                                 interpolation=cv2.INTER_NEAREST), np.uint8)
         grid = None if ref is not None else estimate(small, table_small, vcfg.background_degree)
         if grid is not None:
-            table = _TABLES.put(key, small, ws_mask, table_small, grid)
+            table = _TABLES.put(key, small, ws_mask, table_small, grid, frame.shape)
     else:
         ws_mask, table_small, grid = table.ws_mask, table.table_small, table.grid
     half_px = 2 if min(w, h) >= 64 else 1
@@ -580,6 +588,8 @@ class _Table:
     reused: bool = False  # a later frame kept this estimate
     sized_masks: dict[tuple[int, int], tuple[Grey | None, Grey | None]] = field(
         default_factory=dict)
+    # workspace.block_index of the check and rest samples (None: the frame is reduced whole)
+    blocks: tuple[NDArray[np.intp] | None, NDArray[np.intp] | None] = (None, None)
 
     def masks(self, w2: int, h2: int) -> tuple[Grey | None, Grey | None]:
         """:func:`_workspace_masks` of the kept workspace, made once per size."""
@@ -635,19 +645,27 @@ class _TableCache:
     def _samples(small: NDArray[Any], idx: NDArray[np.intp]) -> NDArray[np.float32]:
         return np.asarray(small.reshape(small.shape[0] * small.shape[1], -1)[idx], np.float32)
 
-    def get(self, key: Any, small: NDArray[Any]) -> _Table | None:
+    def get(self, key: Any, frame: NDArray[Any], small: Callable[[], NDArray[Any]]
+            ) -> _Table | None:
+        """The kept estimate if ``frame`` (whose small copy ``small`` makes) still fits it."""
         with self._lock:
             entry = self._entry
         if entry is None or entry[0] != key:
             return None
         table = entry[1]
+
+        def samples(idx: NDArray[np.intp], blocks: NDArray[np.intp] | None
+                    ) -> NDArray[np.float32]:
+            return (self._samples(small(), idx) if blocks is None
+                    else block_mean(frame, blocks))
+
         idx, values, base = table.check
-        diff = np.abs(self._samples(small, idx) - values).max(axis=1)
+        diff = np.abs(samples(idx, table.blocks[0]) - values).max(axis=1)
         if float(np.median(diff)) > base + TABLE_DRIFT_GREY:
             return None
         ridx, rvalues = table.rest
         if len(ridx):
-            moved = np.abs(self._samples(small, ridx) - rvalues).max(axis=1)
+            moved = np.abs(samples(ridx, table.blocks[1]) - rvalues).max(axis=1)
             if float(np.median(moved)) > TABLE_DRIFT_GREY:
                 return None
         self.hits += 1
@@ -655,7 +673,9 @@ class _TableCache:
         return table
 
     def put(self, key: Any, small: NDArray[Any], ws_mask: Grey | None,
-            table_small: Grey | None, grid: NDArray[np.float32]) -> _Table:
+            table_small: Grey | None, grid: NDArray[np.float32], shape: tuple[int, ...]
+            ) -> _Table:
+        """Keep the estimate made on a frame of ``shape`` whose small copy is ``small``."""
         flat = (np.flatnonzero(table_small.ravel()) if table_small is not None
                 else np.arange(small.shape[0] * small.shape[1]))
         idx = flat[::max(1, len(flat) // TABLE_CHECK_SAMPLES)]
@@ -665,7 +685,8 @@ class _TableCache:
                  else np.zeros(0, np.intp))
         ridx = other[::max(1, len(other) // TABLE_CHECK_SAMPLES)]
         table = _Table(ws_mask, table_small, grid, (idx, values, base),
-                       (ridx, self._samples(small, ridx)), {})
+                       (ridx, self._samples(small, ridx)), {},
+                       blocks=(block_index(shape, idx), block_index(shape, ridx)))
         with self._lock:
             self._entry = (key, table)
         return table

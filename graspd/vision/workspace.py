@@ -62,6 +62,37 @@ def small_copy(frame: NDArray[Any]) -> tuple[NDArray[Any], float]:
     return cv2.resize(frame, (sw, sh), interpolation=cv2.INTER_AREA), w / sw
 
 
+def block_index(shape: tuple[int, ...], idx: NDArray[np.intp]) -> NDArray[np.intp] | None:
+    """For pixels of :func:`small_copy` at flat indices ``idx``, the flat indices of the frame
+    pixels each one averages, (n, 16), when that copy is exactly a quarter of the frame each
+    way (as 640 x 480 is); else None. :func:`block_mean` then reads those pixels alone, so a
+    frame whose table estimate is kept is never reduced as a whole."""
+    h, w = shape[:2]
+    f = max(1.0, max(w, h) / SMALL_PX)
+    sw, sh = max(2, round(w / f)), max(2, round(h / f))
+    if (4 * sw, 4 * sh) != (w, h):
+        return None
+    sy, sx = np.divmod(np.asarray(idx, np.intp), sw)
+    block = (np.arange(4)[:, None] * w + np.arange(4)[None, :]).ravel()
+    return np.asarray((4 * sy * w + 4 * sx)[:, None] + block[None, :], np.intp)
+
+
+def block_mean(frame: NDArray[Any], blocks: NDArray[np.intp]) -> NDArray[np.float32]:
+    """:func:`small_copy`'s pixels over ``blocks`` (:func:`block_index`), (n, channels)
+    float32: the mean of each 4 x 4 block rounded half to even, which is OpenCV's area
+    reduction by a whole factor (the sum times 1/16, exact, rounded with cvRound). The sums
+    are whole numbers below 2**24, so float32 holds them exactly in any order of adding."""
+    c = frame.shape[2] if frame.ndim == 3 else 1
+    pixels = frame.reshape(-1, c).take(blocks, axis=0).reshape(len(blocks), 16 * c)
+    sums = pixels.astype(np.float32) @ _BLOCK_SUM[c - 1]  # (n, c)
+    return np.asarray(np.rint(sums * np.float32(0.0625)), np.float32)
+
+
+# Per channel count c: (16 c, c), summing the 16 pixels of a block channel by channel.
+_BLOCK_SUM = [np.kron(np.ones((16, 1), np.float32), np.eye(c, dtype=np.float32))
+              for c in (1, 2, 3, 4)]
+
+
 def configured(vcfg: VisionConfig, cal: Calibration) -> NDArray[np.float64] | None:
     """The configured workspace polygon in pixels, or None."""
     if vcfg.workspace_px:

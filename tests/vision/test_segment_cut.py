@@ -5,6 +5,9 @@
   the ends of the grey range, and on pixels placed at the level itself.
 * The opening within the material's box (segment._open) is OpenCV's opening of the whole
   frame: material anywhere, at the frame's edges too.
+* The small copy's pixels read block by block (workspace.block_mean) are OpenCV's area
+  reduction of the whole frame, at every rounding tie, grey and colour; other sizes are
+  read from the whole copy.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import numpy as np
 import pytest
 
 from graspd.vision.segment import _grey_cut, _open
+from graspd.vision.workspace import block_index, block_mean, small_copy
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -68,3 +72,25 @@ def test_the_boxed_opening_is_the_whole_frame_opening(r: int) -> None:
         got = mask.copy()
         _open(got, r)
         assert np.array_equal(got, want), (r, trial)
+
+
+@pytest.mark.parametrize("channels", [1, 3])
+def test_block_means_are_the_small_copy(channels: int) -> None:
+    rng = np.random.default_rng(channels)
+    shape = (480, 640) if channels == 1 else (480, 640, 3)
+    # Every block sum 0..4080 (each tie of the rounding), then random and two-level frames.
+    k = np.arange(120 * 160 * channels).reshape(-1, channels) % 4081
+    q, r = k // 16, k % 16
+    blocks = q[:, None, :] + (np.arange(16)[None, :, None] < r[:, None, :])  # (n, 16, c)
+    ties = blocks.reshape(120, 160, 4, 4, channels).transpose(0, 2, 1, 3, 4).reshape(shape)
+    frames = [ties.astype(np.uint8), rng.integers(0, 256, shape, dtype=np.uint8),
+              rng.choice(np.array([0, 1, 254, 255], np.uint8), shape)]
+    idx = np.concatenate([np.arange(0, 19200, 7), [19199]])
+    at = block_index(shape, idx)
+    assert at is not None
+    for frame in frames:
+        small = small_copy(frame)[0].reshape(19200, channels).astype(np.float32)
+        got = block_mean(frame, at)
+        assert got.dtype == np.float32 and np.array_equal(got, small[idx])
+    for other in ((600, 800), (240, 320), (960, 1280), (100, 100)):
+        assert block_index(other, idx[:5]) is None  # not a quarter each way: the whole copy
