@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 from collections import Counter
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Any
 
 import cv2
@@ -62,6 +63,7 @@ class _Ring:
     obj: int
     hole: bool
     chain: NDArray[Any]  # (N, 2) int32 traced boundary pixels (column, row)
+    turn: float  # the sign of its traced area (+1: material on its left; 0: no area)
 
 
 def find_objects(image: NDArray[np.generic], vcfg: VisionConfig, cal: Calibration) -> VisionResult:
@@ -77,7 +79,12 @@ def find_objects(image: NDArray[np.generic], vcfg: VisionConfig, cal: Calibratio
     if seg.blank:
         return result
     h, w = seg.mask.shape
-    traced, hierarchy = cv2.findContours(seg.mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
+    # Traced within the window outside which the mask is 0 (OpenCV pads the image with 0s,
+    # so the window's edge acts as the frame's): the same boundaries, in the same order.
+    ys, xs = (seg.box if isinstance(seg, Segmentation) and seg.box is not None
+              else (slice(0, h), slice(0, w)))
+    traced, hierarchy = cv2.findContours(seg.mask[ys, xs], cv2.RETR_CCOMP,
+                                         cv2.CHAIN_APPROX_NONE, offset=(xs.start, ys.start))
     if hierarchy is None:
         return result
     links = hierarchy[0]
@@ -87,16 +94,18 @@ def find_objects(image: NDArray[np.generic], vcfg: VisionConfig, cal: Calibratio
     rings: list[_Ring] = []
     n_obj = 0
     for i in np.flatnonzero(links[:, 3] < 0):
-        if _area_bound_px(traced[int(i)]) < min_obj_px:
+        area, bound = _area_bound_px(traced[int(i)])
+        if bound < min_obj_px:
             result.rejections["small blob"] += 1
             continue
-        rings.append(_Ring(n_obj, False, traced[int(i)].reshape(-1, 2)))
+        rings.append(_Ring(n_obj, False, traced[int(i)].reshape(-1, 2), _sign(area)))
         child = links[i, 2]
         while child >= 0:
-            if _area_bound_px(traced[child]) < min_hole_px:
+            area, bound = _area_bound_px(traced[child])
+            if bound < min_hole_px:
                 result.rejections["small hole"] += 1
             else:
-                rings.append(_Ring(n_obj, True, traced[child].reshape(-1, 2)))
+                rings.append(_Ring(n_obj, True, traced[child].reshape(-1, 2), _sign(area)))
             child = links[child, 0]
         n_obj += 1
     if not rings:
@@ -120,13 +129,27 @@ def find_objects(image: NDArray[np.generic], vcfg: VisionConfig, cal: Calibratio
     return result
 
 
-def _area_bound_px(chain: NDArray[Any]) -> float:
-    """An upper bound of the area inside a traced boundary (its pixels count half)."""
-    return float(cv2.contourArea(chain)) + 0.5 * float(cv2.arcLength(chain, True)) + 1.0
+def _area_bound_px(chain: NDArray[Any]) -> tuple[float, float]:
+    """The signed area of a traced boundary (its pixel centres' polygon: exact, whole pixels
+    and halves) and an upper bound of the area inside it (its pixels count half)."""
+    area = float(cv2.contourArea(chain, True))
+    return area, abs(area) + 0.5 * float(cv2.arcLength(chain, True)) + 1.0
+
+
+def _sign(v: float) -> float:
+    """np.sign of one number."""
+    return 1.0 if v > 0 else -1.0 if v < 0 else 0.0
 
 
 def _max_scale(cal: Calibration, w: int, h: int) -> float:
     """The largest local mm-per-pixel over the image corners and centre."""
+    return _max_scale_of(np.asarray(cal.H, np.float64).tobytes(), w, h)
+
+
+@lru_cache(maxsize=16)
+def _max_scale_of(homography: bytes, w: int, h: int) -> float:
+    """:func:`_max_scale` for a calibration's homography (its bytes): once per camera."""
+    cal = Calibration(np.frombuffer(homography, np.float64).reshape(3, 3), 1.0)
     base = np.array([[0, 0], [w, 0], [0, h], [w, h], [w / 2, h / 2]], dtype=float)
     p, px, py = cal.px_to_mm(np.concatenate([base, base + (1, 0), base + (0, 1)])).reshape(3, 5, 2)
     jx, jy = px - p, py - p
@@ -219,9 +242,8 @@ def _build_objects(rings: list[_Ring], frame: NDArray[np.generic],
     lengths = np.array([len(r.chain) for r in rings], dtype=np.intp)
     starts, nxt, prv = cyclic(lengths)
     if vcfg.subpixel and w >= 2 and h >= 2:
-        traced_area = ring_sums(chain.astype(float), nxt, starts)[:, 0]
-        want = np.array([-1.0 if r.hole else 1.0 for r in rings])
-        inward = np.repeat(np.sign(traced_area) * want, lengths)
+        want = np.array([r.turn * (-1.0 if r.hole else 1.0) for r in rings])
+        inward = np.repeat(want, lengths)
         px = refine_edges(frame, level, chain, nxt, prv, inward, inverted)
         # Drop points that refinement made coincide with their predecessor.
         step = px - px.take(prv, axis=0)

@@ -249,16 +249,18 @@ class Segmentation:
     notes: tuple[str, ...] = ()
     small_blobs: int = 0  # regions too small to be objects, dropped before tracing
     label_px: int = 1  # frame pixels per pixel of ``labels``
+    box: tuple[slice, slice] | None = None  # the mask is 0 outside it (None: not known)
 
     @property
     def blank(self) -> bool:
-        return not bool(self.mask.any())
+        return not bool(self.mask[self.box or ...].any())
 
     @property
     def level(self) -> float:
         """The median object level (for reports)."""
-        used = self.levels[1:][np.isfinite(self.levels[1:])]
-        return float(np.median(used)) if used.size else 0.0
+        used = sorted(v for v in self.levels[1:].tolist() if math.isfinite(v))
+        n = len(used)  # np.median of a few values, without its overhead (the same number)
+        return 0.0 if not n else used[n // 2] if n % 2 else (used[n // 2 - 1] + used[n // 2]) / 2
 
     def region_at(self, chain: NDArray[Any]) -> NDArray[np.intp]:
         """The detection region of each (column, row) pixel; a full-size edge pixel may lie
@@ -419,6 +421,7 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
     small_blobs = 0
     darker = total = 0.0
     pad = int(np.ceil(3 * vcfg.blur_px)) + 2
+    by0, bx0, by1, bx1 = h, w, 0, 0  # the union of the windows cut into the mask
     for i in tops:
         outline = outlines[int(i)]
         x, y, bw, bh = cv2.boundingRect(outline)
@@ -496,6 +499,7 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
                              "not split")
         mine = mask[win]
         cv2.bitwise_or(mine, cut, dst=mine)
+        by0, bx0, by1, bx1 = min(by0, y0), min(bx0, x0), max(by1, y1), max(bx1, x1)
         if sparse:
             ry, rx = np.nonzero(reach)
             sig = signal[win]
@@ -503,9 +507,10 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
                                                             mean_win[ry, rx][None])[0])
         elif colour:
             signal[win] = cv2.max(signal[win], _distance(frame[win], mean_win))
+    box = (slice(by0, max(by0, by1)), slice(bx0, max(bx0, bx1)))
     if vcfg.open_px > 0:
-        _open(mask, vcfg.open_px)
-    if not mask.any():
+        _open(mask, vcfg.open_px, box)
+    if not mask[box].any():
         notes.append(f"vision: blank frame (nothing differs from the table by more than "
                      f"{least:.1f} delta E)")
     share = darker / total if total else 1.0
@@ -521,16 +526,19 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
 
     return Segmentation(np.asarray(mask, np.uint8), signal, labels_half, levels,
                         dark_region, object_grey, table_at, edge, polarity, tuple(notes),
-                        small_blobs, half_px)
+                        small_blobs, half_px, box)
 
 
-def _open(mask: Grey, r: int) -> None:
+def _open(mask: Grey, r: int, within: tuple[slice, slice] | None = None) -> None:
     """Open ``mask`` in place with the disc of radius ``r`` (speckle goes), within the
     bounding box of its material grown by 2 r: the same as opening the whole frame (nothing
-    outside the box, and the box's empty margin makes its edge act as the frame's)."""
-    x, y, bw, bh = cv2.boundingRect(mask)
+    outside the box, and the box's empty margin makes its edge act as the frame's).
+    ``within``: a window outside which ``mask`` is 0, where the box is looked for."""
+    x, y, bw, bh = cv2.boundingRect(mask if within is None else mask[within])
     if bw == 0:
         return
+    if within is not None:
+        x, y = x + within[1].start, y + within[0].start
     h, w = mask.shape
     m = 2 * r
     box = mask[max(0, y - m):min(h, y + bh + m), max(0, x - m):min(w, x + bw + m)]

@@ -4,7 +4,10 @@
   (table + object grey) / 2 in float32 does: on random windows, on steep and flat tables, at
   the ends of the grey range, and on pixels placed at the level itself.
 * The opening within the material's box (segment._open) is OpenCV's opening of the whole
-  frame: material anywhere, at the frame's edges too.
+  frame: material anywhere, at the frame's edges too, and so is it within a window known to
+  hold all the material.
+* Tracing the window outside which the mask is 0 (contours.find_objects) traces the frame,
+  and OpenCV's signed area of a traced ring is its Green's-theorem sum.
 * The small copy's pixels read block by block (workspace.block_mean) are OpenCV's area
   reduction of the whole frame, at every rounding tie, grey and colour; other sizes are
   read from the whole copy.
@@ -16,6 +19,8 @@ import cv2
 import numpy as np
 import pytest
 
+from graspd.vision.contours import _area_bound_px
+from graspd.vision.moments import cyclic, ring_sums
 from graspd.vision.segment import _grey_cut, _open
 from graspd.vision.workspace import block_index, block_mean, small_copy
 
@@ -72,6 +77,48 @@ def test_the_boxed_opening_is_the_whole_frame_opening(r: int) -> None:
         got = mask.copy()
         _open(got, r)
         assert np.array_equal(got, want), (r, trial)
+        # Told a window outside which the mask is 0 (the patch's, grown by up to 3 px).
+        g = [int(v) for v in rng.integers(0, 4, 4)]
+        within = (slice(max(0, y - g[0]), min(h, y + bh + g[1])),
+                  slice(max(0, x - g[2]), min(w, x + bw + g[3])))
+        got = mask.copy()
+        _open(got, r, within)
+        assert np.array_equal(got, want), (r, trial, within)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_tracing_a_window_is_tracing_the_frame(seed: int) -> None:
+    """find_objects traces only the window outside which the mask is 0 (with its offset):
+    the same boundaries and hierarchy in the same order, blobs at the frame's edges too."""
+    rng = np.random.default_rng(seed)
+    for trial in range(200):
+        h, w = (int(v) for v in rng.integers(1, 60, 2))
+        mask = np.zeros((h, w), np.uint8)
+        for _ in range(int(rng.integers(1, 4))):
+            bh, bw = (int(v) for v in rng.integers(1, 25, 2))
+            y, x = int(rng.integers(0, h)), int(rng.integers(0, w))
+            patch = rng.random(mask[y:y + bh, x:x + bw].shape) < 0.6
+            mask[y:y + bh, x:x + bw] |= np.where(patch, 255, 0).astype(np.uint8)
+        if trial % 2:
+            mask = np.asarray(cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((3, 3))), np.uint8)
+        want, want_links = cv2.findContours(mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
+        x, y, bw, bh = cv2.boundingRect(mask)
+        g = [int(v) for v in rng.integers(0, 3, 4)]
+        ys = slice(max(0, y - g[0]), min(h, y + bh + g[1]))
+        xs = slice(max(0, x - g[2]), min(w, x + bw + g[3]))
+        got, got_links = cv2.findContours(mask[ys, xs], cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE,
+                                          offset=(xs.start, ys.start))
+        assert len(got) == len(want), (seed, trial)
+        assert all(np.array_equal(a, b) for a, b in zip(got, want, strict=True)), (seed, trial)
+        assert (got_links is None) == (want_links is None)
+        assert got_links is None or np.array_equal(got_links, want_links), (seed, trial)
+        # The traced rings' signed area, from which refinement takes their turn: OpenCV's is
+        # the Green's-theorem sum of graspd.vision.moments, exactly (degenerate rings: 0).
+        for c in got:
+            chain = c.reshape(-1, 2)
+            starts, nxt, _ = cyclic(np.array([len(chain)], np.intp))
+            green = ring_sums(chain.astype(float), nxt, starts)[0, 0]
+            assert _area_bound_px(c)[0] == green, (seed, trial)
 
 
 @pytest.mark.parametrize("channels", [1, 3])
