@@ -161,29 +161,54 @@ def _max_scale_of(homography: bytes, w: int, h: int) -> float:
 _OFFSETS = np.arange(-SEARCH_PX, SEARCH_PX + STEP_PX / 2, STEP_PX)[:, None]
 
 
-def _sample(flat: NDArray[Any], at: Index, inverted: bool | NDArray[np.bool_]
-            ) -> NDArray[np.float32]:
+def _sample(flat: NDArray[Any], at: Index, inverted: bool | NDArray[np.bool_],
+            dtype: type[np.floating[Any]] = np.float32) -> NDArray[Any]:
     """Values of the raveled frame at flat indices, as float32 (the signal's grey levels);
     ``inverted``: of the inverted frame (255 - v for uint8), for all points or per point
-    (the last axis of ``at``)."""
+    (the last axis of ``at``). ``dtype`` float64 only for a uint8 frame, whose whole
+    numbers either type holds exactly."""
     v = flat.take(at)
     if isinstance(inverted, np.ndarray):
-        return np.asarray(np.where(inverted, np.float32(255.0) - v, v), dtype=np.float32)
-    return np.asarray(np.bitwise_not(v) if inverted else v, dtype=np.float32)
+        return np.asarray(np.where(inverted, np.float32(255.0) - v, v), dtype=dtype)
+    return np.asarray(np.bitwise_not(v) if inverted else v, dtype=dtype)
 
 
 def _bilinear(flat: NDArray[Any], w: int, h: int, qx: Array, qy: Array,
               inverted: bool | NDArray[np.bool_] = False) -> Array:
-    """Bilinear samples of a raveled (h, w) image at array coordinates (centres at integers)."""
-    qx = np.clip(qx, 0.0, w - 1.0)
-    qy = np.clip(qy, 0.0, h - 1.0)
-    x0 = np.minimum(qx.astype(np.intp), w - 2)
-    y0 = np.minimum(qy.astype(np.intp), h - 2)
-    fx, fy = qx - x0, qy - y0
-    i = y0 * w + x0
-    v00, v01 = _sample(flat, i, inverted), _sample(flat, i + 1, inverted)
-    v10, v11 = _sample(flat, i + w, inverted), _sample(flat, i + (w + 1), inverted)
-    return np.asarray((v00 + (v01 - v00) * fx) * (1.0 - fy) + (v10 + (v11 - v10) * fx) * fy)
+    """Bilinear samples of a raveled (h, w) image at array coordinates (centres at integers).
+
+    A uint8 image is sampled straight to float64: its corner values and their differences
+    are whole numbers, the same in float32, so all that follows is float64 as it was, without
+    mixed-type passes. ``qx`` and ``qy`` are overwritten (scratch)."""
+    np.clip(qx, 0.0, w - 1.0, out=qx)
+    np.clip(qy, 0.0, h - 1.0, out=qy)
+    x0 = qx.astype(np.intp)
+    np.minimum(x0, w - 2, out=x0)
+    i = qy.astype(np.intp)
+    np.minimum(i, h - 2, out=i)  # y0
+    fx, fy = np.subtract(qx, x0, out=qx), np.subtract(qy, i, out=qy)
+    i *= w
+    i += x0
+    dtype = np.float64 if flat.dtype == np.uint8 else np.float32
+    v00 = _sample(flat, i, inverted, dtype)
+    i += 1
+    v01 = _sample(flat, i, inverted, dtype)
+    i += w - 1
+    v10 = _sample(flat, i, inverted, dtype)
+    i += 1
+    v11 = _sample(flat, i, inverted, dtype)
+    # (v00 + (v01 - v00) * fx) * (1 - fy) + (v10 + (v11 - v10) * fx) * fy, operation by
+    # operation as written (float32 differences of a float32 image, then float64), in place.
+    v01 -= v00
+    top = np.multiply(v01, fx, out=v01 if dtype == np.float64 else None)
+    top += v00
+    v11 -= v10
+    bottom = np.multiply(v11, fx, out=v11 if dtype == np.float64 else None)
+    bottom += v10
+    bottom *= fy
+    top *= np.subtract(1.0, fy, out=fy)
+    top += bottom
+    return top
 
 
 def refine_edges(signal: NDArray[np.generic], level: float | Array, chain: Index, nxt: Index,
@@ -196,7 +221,8 @@ def refine_edges(signal: NDArray[np.generic], level: float | Array, chain: Index
     material is left of the traced direction) used where the grey gradient is unusable.
     ``inverted``: the signal is ``signal`` inverted (dark objects on a uint8 frame), which is
     sampled where needed instead of inverting the whole frame. Returns points in the image
-    frame (origin at the top-left pixel *corner*).
+    frame (origin at the top-left pixel *corner*). Vectors are kept as contiguous x and y
+    arrays (strided columns and mixed types cost numpy passes several times dearer).
     """
     h, w = signal.shape
     flat = np.asarray(signal).ravel()
@@ -210,26 +236,45 @@ def refine_edges(signal: NDArray[np.generic], level: float | Array, chain: Index
     ur, r, dr, ul, lf, dl, d_, u_ = _sample(flat, np.stack(
         [up + right, c + right, down + right, up + left, c + left, down + left, down, up]),
         inverted)
-    gx = ur + 2 * r + dr - ul - 2 * lf - dl
-    gy = dl + 2 * d_ + dr - ul - 2 * u_ - ur
-    tan = (chain.take(nxt, axis=0) - chain.take(prv, axis=0)).astype(float)
-    geo = inward[:, None] * np.stack([-tan[:, 1], tan[:, 0]], axis=1)
-    geo /= np.maximum(np.hypot(geo[:, 0], geo[:, 1]), 1e-12)[:, None]
-    g = np.stack([gx, gy], axis=1).astype(float)
-    gn = np.hypot(g[:, 0], g[:, 1])
-    use_grad = (gn > 1e-9) & (np.einsum("ij,ij->i", g, geo) > 0)
-    n = np.where(use_grad[:, None], g / np.maximum(gn, 1e-12)[:, None], geo)
-    qx = x + _OFFSETS * n[:, 0]  # (S, N)
-    qy = y + _OFFSETS * n[:, 1]
-    d = _bilinear(flat, w, h, qx, qy, inverted) - level
+    gx = (ur + 2 * r + dr - ul - 2 * lf - dl).astype(float)
+    gy = (dl + 2 * d_ + dr - ul - 2 * u_ - ur).astype(float)
+    tan = chain.take(nxt, axis=0) - chain.take(prv, axis=0)
+    geo_x = inward * -tan[:, 1].astype(float)
+    geo_y = inward * tan[:, 0].astype(float)
+    norm = np.maximum(np.hypot(geo_x, geo_y), 1e-12)
+    geo_x /= norm
+    geo_y /= norm
+    gn = np.hypot(gx, gy)
+    # gx geo_x + gy geo_y: what einsum("ij,ij->i") of the stacked vectors sums, bit for bit.
+    use_grad = (gn > 1e-9) & (gx * geo_x + gy * geo_y > 0)
+    gn = np.maximum(gn, 1e-12)
+    nx = np.where(use_grad, gx / gn, geo_x)
+    ny = np.where(use_grad, gy / gn, geo_y)
+    xf, yf = x.astype(float), y.astype(float)
+    qx = _OFFSETS * nx  # (S, N)
+    qx += xf
+    qy = _OFFSETS * ny
+    qy += yf
+    d = _bilinear(flat, w, h, qx, qy, inverted)
+    d -= level
     a, b = d[:-1], d[1:]
     rising = (a <= 0) & (b > 0)
     with np.errstate(divide="ignore", invalid="ignore"):
-        tc = _OFFSETS[:-1] + STEP_PX * (a / (a - b))
-    cost = np.where(rising, np.abs(tc - EXPECTED_PX), np.inf)
+        tc = a - b
+        np.divide(a, tc, out=tc)
+    tc *= STEP_PX
+    tc += _OFFSETS[:-1]
+    off = tc - EXPECTED_PX
+    cost = np.where(rising, np.abs(off, out=off), np.inf)
     best = np.argmin(cost, axis=0) * len(chain) + np.arange(len(chain))
     t = np.where(np.isfinite(cost.take(best)), tc.take(best), 0.0)
-    return np.asarray(chain + t[:, None] * n + 0.5)
+    px = t * nx
+    px += xf
+    px += 0.5
+    py = t * ny
+    py += yf
+    py += 0.5
+    return np.stack([px, py], axis=1)
 
 
 def _build_objects(rings: list[_Ring], frame: NDArray[np.generic],
