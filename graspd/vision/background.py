@@ -79,6 +79,19 @@ class Background:
         return cache[(width, height)]
 
 
+def median(values: NDArray[Any]) -> float:
+    """``float(np.median(values))`` of a 1-d array without NaNs, without np.median's checks
+    and dispatch (a few of these run per frame on a few hundred values): the same partition
+    and the same mean of the middle one or two, in the values' own type."""
+    n = values.size
+    if n == 0:
+        return float("nan")
+    k = n // 2
+    if n % 2:
+        return float(np.partition(values, k)[k:k + 1].mean())
+    return float(np.partition(values, (k - 1, k))[k - 1:k + 1].mean())
+
+
 @lru_cache(maxsize=8)
 def _bases(sh: int, sw: int, degree: int) -> tuple[int, F64, F64]:
     """For a small copy's size: the sample step, the design matrix of the thinned grid
@@ -109,7 +122,7 @@ def estimate(small: NDArray[Any], table_small: NDArray[np.uint8] | None, degree:
         d_in = design[inliers]
         coef = polysurface.lstsq(d_in, values[inliers])
         res = np.sqrt(((values - design @ coef) ** 2).sum(axis=1))
-        med = float(np.median(res[inliers]))
+        med = median(res[inliers])
         inliers = res < max(3.0 * 1.4826 * med, 1.5)
     grid = np.clip(full @ coef, 0.0, 255.0).reshape(sh, sw, -1)
     return np.asarray(grid[:, :, 0] if grid.shape[2] == 1 else grid, np.float32)
@@ -213,4 +226,4 @@ def exposure_gain(frame: NDArray[Any], model: Background,
         ok &= np.repeat(mask[::4, ::4].reshape(-1) > 0, f.size // mask[::4, ::4].size)
     if ok.sum() < 16:
         return 1.0
-    return float(np.median(f[ok] / m[ok]))
+    return median(f[ok] / m[ok])

@@ -47,6 +47,7 @@ from graspd.vision.background import (
     exposure_gain,
     from_frame,
     load_reference,
+    median,
     surface,
     with_gain,
 )
@@ -360,8 +361,9 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
         material = np.asarray(de > limit * np.float32(unit), np.uint8) * np.uint8(255)
         least = float(limit.min())
     else:
+        assert table is not None  # the model is the frame estimate
         least = max(vcfg.min_delta_e,
-                    vcfg.noise_factor * _median_table_de(de, table_small) / unit)
+                    vcfg.noise_factor * _median_table_de(de, table) / unit)
         # The level as float32 (what a float32 delta E is compared with); on a uint8 one
         # (grey) OpenCV takes its floor, which decides whole numbers alike.
         level = float(np.float32(least * unit))
@@ -598,6 +600,19 @@ class _Table:
         default_factory=dict)
     # workspace.block_index of the check and rest samples (None: the frame is reduced whole)
     blocks: tuple[NDArray[np.intp] | None, NDArray[np.intp] | None] = (None, None)
+    sized_pixels: dict[tuple[int, int], NDArray[np.bool_] | None] = field(default_factory=dict)
+
+    def pixels_at(self, width: int, height: int) -> NDArray[np.bool_] | None:
+        """The table pixels of the small copy at another size (nearest), made once per size;
+        None when there are fewer than 16 (or no table mask): then every pixel counts."""
+        if (width, height) not in self.sized_pixels:
+            t = None
+            if self.table_small is not None:
+                t = cv2.resize(self.table_small, (width, height),
+                               interpolation=cv2.INTER_NEAREST) > 0
+                t = t if t.sum() >= 16 else None
+            self.sized_pixels[(width, height)] = t
+        return self.sized_pixels[(width, height)]
 
     def masks(self, w2: int, h2: int) -> tuple[Grey | None, Grey | None]:
         """:func:`_workspace_masks` of the kept workspace, made once per size."""
@@ -669,12 +684,12 @@ class _TableCache:
 
         idx, values, base = table.check
         diff = np.abs(samples(idx, table.blocks[0]) - values).max(axis=1)
-        if float(np.median(diff)) > base + TABLE_DRIFT_GREY:
+        if median(diff) > base + TABLE_DRIFT_GREY:
             return None
         ridx, rvalues = table.rest
         if len(ridx):
             moved = np.abs(samples(ridx, table.blocks[1]) - rvalues).max(axis=1)
-            if float(np.median(moved)) > TABLE_DRIFT_GREY:
+            if median(moved) > TABLE_DRIFT_GREY:
                 return None
         self.hits += 1
         table.reused = True
@@ -688,7 +703,7 @@ class _TableCache:
                 else np.arange(small.shape[0] * small.shape[1]))
         idx = flat[::max(1, len(flat) // TABLE_CHECK_SAMPLES)]
         values = self._samples(grid, idx)
-        base = float(np.median(np.abs(self._samples(small, idx) - values).max(axis=1)))
+        base = median(np.abs(self._samples(small, idx) - values).max(axis=1))
         other = (np.flatnonzero(table_small.ravel() == 0) if table_small is not None
                  else np.zeros(0, np.intp))
         ridx = other[::max(1, len(other) // TABLE_CHECK_SAMPLES)]
@@ -722,11 +737,12 @@ def _shadows(frame: NDArray[np.uint8], frame8: NDArray[np.uint8], model: Backgro
     none, and then that is all it costs."""
     sub = (slice(None, None, 2), slice(None, None, 2))
     table8 = model.lab8
-    if _candidate_core(frame8[sub], table8[sub], material[sub], vcfg, 3) is None:
+    if _candidate_core(frame8[sub], table8[sub], _light_bounds(model, vcfg, 2),
+                       material[sub], vcfg, 3) is None:
         return None
     # Thick bodies only (5 px here, 10 at full size): thin features of sharp objects (rims,
     # spikes) blend to shadow-like greys at half size.
-    core = _candidate_core(frame8, table8, material, vcfg, 5)
+    core = _candidate_core(frame8, table8, _light_bounds(model, vcfg, 1), material, vcfg, 5)
     if core is None:
         return None
     x, y, bw, bh = cv2.boundingRect(core)  # core is not empty (_candidate_core)
@@ -742,15 +758,30 @@ def _shadows(frame: NDArray[np.uint8], frame8: NDArray[np.uint8], model: Backgro
     return out
 
 
-def _candidate_core(f8: NDArray[np.uint8], b8: NDArray[np.uint8], material: NDArray[Any],
-                    vcfg: VisionConfig, size_px: int) -> Grey | None:
+def _light_bounds(model: Background, vcfg: VisionConfig, step: int) -> tuple[Grey, Grey]:
+    """Per pixel of the model's 8-bit L* (every ``step``-th row and column), the least and
+    most 8-bit L* of a shadow on it (:func:`_ratio_tables`); made once per model (a kept
+    table is one model frame after frame)."""
+    cache = model.__dict__.setdefault("_light_bounds", {})
+    key = (vcfg.shadow_min_ratio, step)
+    if key not in cache:
+        b8 = model.lab8[::step, ::step]
+        l8b = np.ascontiguousarray(b8 if b8.ndim == 2 else b8[:, :, 0])
+        lo, hi = _ratio_tables(vcfg.shadow_min_ratio)
+        cache[key] = (np.asarray(cv2.LUT(l8b, lo), np.uint8),
+                      np.asarray(cv2.LUT(l8b, hi), np.uint8))
+    bounds: tuple[Grey, Grey] = cache[key]
+    return bounds
+
+
+def _candidate_core(f8: NDArray[np.uint8], b8: NDArray[np.uint8], bounds: tuple[Grey, Grey],
+                    material: NDArray[Any], vcfg: VisionConfig, size_px: int) -> Grey | None:
     """Material whose light ratio to the table could be a shadow's, eroded by ``size_px``;
-    ``f8``, ``b8``: the 8-bit Lab (:func:`lab8`) of the frame and of the table."""
+    ``f8``, ``b8``: the 8-bit Lab (:func:`lab8`) of the frame and of the table; ``bounds``:
+    :func:`_light_bounds` of the table at their size."""
     l8f = f8 if f8.ndim == 2 else np.ascontiguousarray(f8[:, :, 0])
-    l8b = b8 if b8.ndim == 2 else np.ascontiguousarray(b8[:, :, 0])
-    lo, hi = _ratio_tables(vcfg.shadow_min_ratio)
-    cand = cv2.bitwise_and(cv2.compare(l8f, cv2.LUT(l8b, lo), cv2.CMP_GE),
-                           cv2.compare(l8f, cv2.LUT(l8b, hi), cv2.CMP_LE))
+    lo, hi = bounds
+    cand = cv2.bitwise_and(cv2.compare(l8f, lo, cv2.CMP_GE), cv2.compare(l8f, hi, cv2.CMP_LE))
     cand = cv2.bitwise_and(cand, np.ascontiguousarray(material))
     if f8.ndim == 3:  # and the table's chromaticity, on the candidates only
         ys, xs = np.nonzero(cand)
@@ -804,14 +835,11 @@ def _reference(vcfg: VisionConfig, frame: NDArray[np.uint8], notes: list[str]
     return model, frame
 
 
-def _median_table_de(de: NDArray[Any], table_small: Grey | None) -> float:
+def _median_table_de(de: NDArray[Any], table: _Table) -> float:
     """Median delta E of the table pixels (every few pixels): the frame's noise and texture."""
     sub = de[::4, ::4]
-    if table_small is not None:
-        t = cv2.resize(table_small, sub.shape[::-1], interpolation=cv2.INTER_NEAREST) > 0
-        if t.sum() >= 16:
-            return float(np.median(sub[t]))
-    return float(np.median(sub))
+    t = table.pixels_at(sub.shape[1], sub.shape[0])
+    return median(sub.ravel() if t is None else sub[t])
 
 
 def _distance(frame: NDArray[np.uint8], mean: NDArray[np.float32]) -> NDArray[np.float32]:

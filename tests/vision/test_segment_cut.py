@@ -11,6 +11,7 @@
 * The small copy's pixels read block by block (workspace.block_mean) are OpenCV's area
   reduction of the whole frame, at every rounding tie, grey and colour; other sizes are
   read from the whole copy.
+* background.median is np.median, to the bit, in every type segmentation takes it of.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import cv2
 import numpy as np
 import pytest
 
+from graspd.vision.background import median
 from graspd.vision.contours import _area_bound_px
 from graspd.vision.moments import cyclic, ring_sums
 from graspd.vision.segment import _grey_cut, _open
@@ -141,3 +143,18 @@ def test_block_means_are_the_small_copy(channels: int) -> None:
         assert got.dtype == np.float32 and np.array_equal(got, small[idx])
     for other in ((600, 800), (240, 320), (960, 1280), (100, 100)):
         assert block_index(other, idx[:5]) is None  # not a quarter each way: the whole copy
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.float32, np.float64])
+def test_the_median_is_numpys(dtype: type[np.generic]) -> None:
+    rng = np.random.default_rng(7)
+    for trial in range(400):
+        n = int(rng.integers(1, 700))
+        if trial % 3 == 0:  # many ties
+            v = rng.integers(0, 4, n).astype(dtype)
+        elif dtype == np.uint8:
+            v = rng.integers(0, 256, n).astype(dtype)
+        else:  # odd magnitudes: the middle pair's mean rounds in the values' type
+            v = (rng.random(n) * 10.0 ** float(rng.integers(-3, 4))).astype(dtype)
+        got, want = median(v), float(np.median(v))
+        assert type(got) is float and got == want, (dtype, trial)
