@@ -29,18 +29,20 @@ def cyclic(lengths: Index) -> tuple[Index, Index, Index]:
 
 
 def ring_sums(p: Array, nxt: Index, starts: Index) -> Array:
-    """Per ring (R, 6): area and the integrals of x, y, x², y², xy over it (Green's theorem)."""
-    x, y = p[:, 0], p[:, 1]
-    xj, yj = x[nxt], y[nxt]
+    """Per ring (R, 6): area and the integrals of x, y, x², y², xy over it (Green's theorem).
+
+    Each term is written into its column of one (N, 6) array from contiguous x and y copies
+    (the same operations as the formulas read; no stacking pass), then summed per ring."""
+    x, y = np.ascontiguousarray(p[:, 0]), np.ascontiguousarray(p[:, 1])
+    xj, yj = x.take(nxt), y.take(nxt)
     cr = x * yj - xj * y
-    terms = np.stack([
-        cr / 2.0,
-        (x + xj) * cr / 6.0,
-        (y + yj) * cr / 6.0,
-        (x * x + x * xj + xj * xj) * cr / 12.0,
-        (y * y + y * yj + yj * yj) * cr / 12.0,
-        (x * yj + 2 * x * y + 2 * xj * yj + xj * y) * cr / 24.0,
-    ], axis=1)
+    terms = np.empty((len(x), 6))
+    np.divide(cr, 2.0, out=terms[:, 0])
+    np.divide((x + xj) * cr, 6.0, out=terms[:, 1])
+    np.divide((y + yj) * cr, 6.0, out=terms[:, 2])
+    np.divide((x * x + x * xj + xj * xj) * cr, 12.0, out=terms[:, 3])
+    np.divide((y * y + y * yj + yj * yj) * cr, 12.0, out=terms[:, 4])
+    np.divide((x * yj + 2 * x * y + 2 * xj * yj + xj * y) * cr, 24.0, out=terms[:, 5])
     return np.asarray(np.add.reduceat(terms, starts, axis=0))
 
 

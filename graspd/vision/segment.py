@@ -326,7 +326,7 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
                                                 interpolation=cv2.INTER_NEAREST), np.uint8)
         grid = None if ref is not None else estimate(small, table_small, vcfg.background_degree)
         if grid is not None:
-            table = _TABLES.put(key, small, ws_mask, table_small, grid, frame.shape)
+            table = _TABLES.put(key, small, ws_mask, table_small, grid)
     else:
         ws_mask, table_small, grid = table.ws_mask, table.table_small, table.grid
     half_px = 2 if min(w, h) >= 64 else 1
@@ -598,8 +598,9 @@ class _Table:
     reused: bool = False  # a later frame kept this estimate
     sized_masks: dict[tuple[int, int], tuple[Grey | None, Grey | None]] = field(
         default_factory=dict)
-    # workspace.block_index of the check and rest samples (None: the frame is reduced whole)
-    blocks: tuple[NDArray[np.intp] | None, NDArray[np.intp] | None] = (None, None)
+    # workspace.block_index of the check and rest samples (None: the frame is reduced whole),
+    # made when a frame first asks whether the estimate still fits
+    blocks: tuple[NDArray[np.intp] | None, NDArray[np.intp] | None] | None = None
     sized_pixels: dict[tuple[int, int], NDArray[np.bool_] | None] = field(default_factory=dict)
 
     def pixels_at(self, width: int, height: int) -> NDArray[np.bool_] | None:
@@ -683,10 +684,12 @@ class _TableCache:
                     else block_mean(frame, blocks))
 
         idx, values, base = table.check
+        ridx, rvalues = table.rest
+        if table.blocks is None:
+            table.blocks = (block_index(frame.shape, idx), block_index(frame.shape, ridx))
         diff = np.abs(samples(idx, table.blocks[0]) - values).max(axis=1)
         if median(diff) > base + TABLE_DRIFT_GREY:
             return None
-        ridx, rvalues = table.rest
         if len(ridx):
             moved = np.abs(samples(ridx, table.blocks[1]) - rvalues).max(axis=1)
             if median(moved) > TABLE_DRIFT_GREY:
@@ -696,9 +699,8 @@ class _TableCache:
         return table
 
     def put(self, key: Any, small: NDArray[Any], ws_mask: Grey | None,
-            table_small: Grey | None, grid: NDArray[np.float32], shape: tuple[int, ...]
-            ) -> _Table:
-        """Keep the estimate made on a frame of ``shape`` whose small copy is ``small``."""
+            table_small: Grey | None, grid: NDArray[np.float32]) -> _Table:
+        """Keep the estimate made on a frame whose small copy is ``small``."""
         flat = (np.flatnonzero(table_small.ravel()) if table_small is not None
                 else np.arange(small.shape[0] * small.shape[1]))
         idx = flat[::max(1, len(flat) // TABLE_CHECK_SAMPLES)]
@@ -708,8 +710,7 @@ class _TableCache:
                  else np.zeros(0, np.intp))
         ridx = other[::max(1, len(other) // TABLE_CHECK_SAMPLES)]
         table = _Table(ws_mask, table_small, grid, (idx, values, base),
-                       (ridx, self._samples(small, ridx)), {},
-                       blocks=(block_index(shape, idx), block_index(shape, ridx)))
+                       (ridx, self._samples(small, ridx)), {})
         with self._lock:
             self._entry = (key, table)
         return table

@@ -15,6 +15,7 @@ from which the background is estimated. A configured polygon (``vision.workspace
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
 import cv2
@@ -109,15 +110,14 @@ def find_workspace(small: NDArray[Any], factor: float) -> Workspace:
     regions = np.zeros((h + 2, w + 2), np.uint8)
     diff = (step,) * (1 if small.ndim == 2 else 3)
     label = 0
-    for y in np.linspace(0, h - 1, SEEDS[1] + 2)[1:-1].astype(int):
-        for x in np.linspace(0, w - 1, SEEDS[0] + 2)[1:-1].astype(int):
-            if regions[y + 1, x + 1] or label == 255:
-                continue
-            label += 1
-            cv2.floodFill(small, regions, (int(x), int(y)), 0, diff, diff,
-                          8 | cv2.FLOODFILL_MASK_ONLY | (label << 8))
+    for y, x in _seeds(w, h):
+        if regions[y + 1, x + 1] or label == 255:
+            continue
+        label += 1
+        cv2.floodFill(small, regions, (x, y), 0, diff, diff,
+                      8 | cv2.FLOODFILL_MASK_ONLY | (label << 8))
     inner = regions[1:-1, 1:-1]
-    counts = np.bincount(inner.ravel(), minlength=label + 1)
+    counts = _histogram(inner)[:label + 1]  # labels <= label
     counts[0] = 0
     best: tuple[float, Any, U8] | None = None
     order = np.argsort(counts)[::-1]
@@ -158,11 +158,24 @@ def find_workspace(small: NDArray[Any], factor: float) -> Workspace:
     return Workspace(poly.astype(float), region, "detected")
 
 
+def _histogram(a: NDArray[Any]) -> NDArray[np.int64]:
+    """np.bincount of a uint8 image (256 bins, int64), by OpenCV's faster count."""
+    return np.asarray(cv2.calcHist([a], [0], None, [256], [0, 256]).ravel(), np.int64)
+
+
+@lru_cache(maxsize=8)
+def _seeds(w: int, h: int) -> tuple[tuple[int, int], ...]:
+    """The flood-fill seeds of a ``w`` x ``h`` copy, (row, column) row by row; once per size."""
+    ys = np.linspace(0, h - 1, SEEDS[1] + 2)[1:-1].astype(int)
+    xs = np.linspace(0, w - 1, SEEDS[0] + 2)[1:-1].astype(int)
+    return tuple((int(y), int(x)) for y in ys for x in xs)
+
+
 def _flood_tolerance(small: NDArray[Any]) -> int:
     """Largest neighbour step a flood takes: above the copy's own texture, below an edge."""
     step = cv2.absdiff(small[:, 1:], small[:, :-1])
     if step.ndim == 3:
         step = step.max(axis=2)
-    counts = np.cumsum(np.bincount(step.ravel(), minlength=256))
+    counts = np.cumsum(_histogram(step))
     med = float(np.searchsorted(counts, counts[-1] / 2.0))
     return int(min(12, max(3, round(3.0 * med + 1.0))))
