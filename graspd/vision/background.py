@@ -81,15 +81,20 @@ class Background:
 
 def median(values: NDArray[Any]) -> float:
     """``float(np.median(values))`` of a 1-d array without NaNs, without np.median's checks
-    and dispatch (a few of these run per frame on a few hundred values): the same partition
-    and the same mean of the middle one or two, in the values' own type."""
+    and dispatch (a few of these run per frame on a few hundred values): the same partition,
+    and the mean of the middle one or two as numpy's reduction adds them (from 0, in the
+    values' float type, or float64 for integers), divided by their count."""
     n = values.size
     if n == 0:
         return float("nan")
     k = n // 2
+    if values.dtype.kind == "f" and values.dtype.itemsize < 4:
+        return float(np.median(values))  # float16: numpy accumulates in float32
+    kind = values.dtype.type if values.dtype.kind == "f" else np.float64
     if n % 2:
-        return float(np.partition(values, k)[k:k + 1].mean())
-    return float(np.partition(values, (k - 1, k))[k - 1:k + 1].mean())
+        return float(kind(0.0) + kind(np.partition(values, k)[k]))
+    part = np.partition(values, (k - 1, k))
+    return float((kind(0.0) + kind(part[k - 1]) + kind(part[k])) / 2)
 
 
 @lru_cache(maxsize=8)

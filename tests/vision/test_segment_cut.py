@@ -145,7 +145,7 @@ def test_block_means_are_the_small_copy(channels: int) -> None:
         assert block_index(other, idx[:5]) is None  # not a quarter each way: the whole copy
 
 
-@pytest.mark.parametrize("dtype", [np.uint8, np.float32, np.float64])
+@pytest.mark.parametrize("dtype", [np.uint8, np.int64, np.float16, np.float32, np.float64])
 def test_the_median_is_numpys(dtype: type[np.generic]) -> None:
     rng = np.random.default_rng(7)
     for trial in range(400):
@@ -156,5 +156,8 @@ def test_the_median_is_numpys(dtype: type[np.generic]) -> None:
             v = rng.integers(0, 256, n).astype(dtype)
         else:  # odd magnitudes: the middle pair's mean rounds in the values' type
             v = (rng.random(n) * 10.0 ** float(rng.integers(-3, 4))).astype(dtype)
+        if trial % 7 == 0 and dtype != np.uint8:  # signed zeros
+            v = rng.choice(np.array([0.0, -0.0, 1.0], dtype), n)
         got, want = median(v), float(np.median(v))
-        assert type(got) is float and got == want, (dtype, trial)
+        assert type(got) is float, (dtype, trial)
+        assert np.float64(got).tobytes() == np.float64(want).tobytes(), (dtype, trial)
