@@ -79,6 +79,24 @@ class Background:
         return cache[(width, height)]
 
 
+def median(values: NDArray[Any]) -> float:
+    """``float(np.median(values))`` of a 1-d array without NaNs, without np.median's checks
+    and dispatch (a few of these run per frame on a few hundred values): the same partition,
+    and the mean of the middle one or two as numpy's reduction adds them (from 0, in the
+    values' float type, or float64 for integers), divided by their count."""
+    n = values.size
+    if n == 0:
+        return float("nan")
+    k = n // 2
+    if values.dtype.kind == "f" and values.dtype.itemsize < 4:
+        return float(np.median(values))  # float16: numpy accumulates in float32
+    kind = values.dtype.type if values.dtype.kind == "f" else np.float64
+    if n % 2:
+        return float(kind(0.0) + kind(np.partition(values, k)[k]))
+    part = np.partition(values, (k - 1, k))
+    return float((kind(0.0) + kind(part[k - 1]) + kind(part[k])) / 2)
+
+
 @lru_cache(maxsize=8)
 def _bases(sh: int, sw: int, degree: int) -> tuple[int, F64, F64]:
     """For a small copy's size: the sample step, the design matrix of the thinned grid
@@ -109,7 +127,7 @@ def estimate(small: NDArray[Any], table_small: NDArray[np.uint8] | None, degree:
         d_in = design[inliers]
         coef = polysurface.lstsq(d_in, values[inliers])
         res = np.sqrt(((values - design @ coef) ** 2).sum(axis=1))
-        med = float(np.median(res[inliers]))
+        med = median(res[inliers])
         inliers = res < max(3.0 * 1.4826 * med, 1.5)
     grid = np.clip(full @ coef, 0.0, 255.0).reshape(sh, sw, -1)
     return np.asarray(grid[:, :, 0] if grid.shape[2] == 1 else grid, np.float32)
@@ -213,4 +231,4 @@ def exposure_gain(frame: NDArray[Any], model: Background,
         ok &= np.repeat(mask[::4, ::4].reshape(-1) > 0, f.size // mask[::4, ::4].size)
     if ok.sum() < 16:
         return 1.0
-    return float(np.median(f[ok] / m[ok]))
+    return median(f[ok] / m[ok])

@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 from collections import Counter
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Any
 
 import cv2
@@ -62,6 +63,7 @@ class _Ring:
     obj: int
     hole: bool
     chain: NDArray[Any]  # (N, 2) int32 traced boundary pixels (column, row)
+    turn: float  # the sign of its traced area (+1: material on its left; 0: no area)
 
 
 def find_objects(image: NDArray[np.generic], vcfg: VisionConfig, cal: Calibration) -> VisionResult:
@@ -77,7 +79,12 @@ def find_objects(image: NDArray[np.generic], vcfg: VisionConfig, cal: Calibratio
     if seg.blank:
         return result
     h, w = seg.mask.shape
-    traced, hierarchy = cv2.findContours(seg.mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
+    # Traced within the window outside which the mask is 0 (OpenCV pads the image with 0s,
+    # so the window's edge acts as the frame's): the same boundaries, in the same order.
+    ys, xs = (seg.box if isinstance(seg, Segmentation) and seg.box is not None
+              else (slice(0, h), slice(0, w)))
+    traced, hierarchy = cv2.findContours(seg.mask[ys, xs], cv2.RETR_CCOMP,
+                                         cv2.CHAIN_APPROX_NONE, offset=(xs.start, ys.start))
     if hierarchy is None:
         return result
     links = hierarchy[0]
@@ -87,16 +94,18 @@ def find_objects(image: NDArray[np.generic], vcfg: VisionConfig, cal: Calibratio
     rings: list[_Ring] = []
     n_obj = 0
     for i in np.flatnonzero(links[:, 3] < 0):
-        if _area_bound_px(traced[int(i)]) < min_obj_px:
+        area, bound = _area_bound_px(traced[int(i)])
+        if bound < min_obj_px:
             result.rejections["small blob"] += 1
             continue
-        rings.append(_Ring(n_obj, False, traced[int(i)].reshape(-1, 2)))
+        rings.append(_Ring(n_obj, False, traced[int(i)].reshape(-1, 2), _sign(area)))
         child = links[i, 2]
         while child >= 0:
-            if _area_bound_px(traced[child]) < min_hole_px:
+            area, bound = _area_bound_px(traced[child])
+            if bound < min_hole_px:
                 result.rejections["small hole"] += 1
             else:
-                rings.append(_Ring(n_obj, True, traced[child].reshape(-1, 2)))
+                rings.append(_Ring(n_obj, True, traced[child].reshape(-1, 2), _sign(area)))
             child = links[child, 0]
         n_obj += 1
     if not rings:
@@ -120,13 +129,27 @@ def find_objects(image: NDArray[np.generic], vcfg: VisionConfig, cal: Calibratio
     return result
 
 
-def _area_bound_px(chain: NDArray[Any]) -> float:
-    """An upper bound of the area inside a traced boundary (its pixels count half)."""
-    return float(cv2.contourArea(chain)) + 0.5 * float(cv2.arcLength(chain, True)) + 1.0
+def _area_bound_px(chain: NDArray[Any]) -> tuple[float, float]:
+    """The signed area of a traced boundary (its pixel centres' polygon: exact, whole pixels
+    and halves) and an upper bound of the area inside it (its pixels count half)."""
+    area = float(cv2.contourArea(chain, True))
+    return area, abs(area) + 0.5 * float(cv2.arcLength(chain, True)) + 1.0
+
+
+def _sign(v: float) -> float:
+    """np.sign of one number."""
+    return 1.0 if v > 0 else -1.0 if v < 0 else 0.0
 
 
 def _max_scale(cal: Calibration, w: int, h: int) -> float:
     """The largest local mm-per-pixel over the image corners and centre."""
+    return _max_scale_of(np.asarray(cal.H, np.float64).tobytes(), w, h)
+
+
+@lru_cache(maxsize=16)
+def _max_scale_of(homography: bytes, w: int, h: int) -> float:
+    """:func:`_max_scale` for a calibration's homography (its bytes): once per camera."""
+    cal = Calibration(np.frombuffer(homography, np.float64).reshape(3, 3), 1.0)
     base = np.array([[0, 0], [w, 0], [0, h], [w, h], [w / 2, h / 2]], dtype=float)
     p, px, py = cal.px_to_mm(np.concatenate([base, base + (1, 0), base + (0, 1)])).reshape(3, 5, 2)
     jx, jy = px - p, py - p
@@ -138,29 +161,54 @@ def _max_scale(cal: Calibration, w: int, h: int) -> float:
 _OFFSETS = np.arange(-SEARCH_PX, SEARCH_PX + STEP_PX / 2, STEP_PX)[:, None]
 
 
-def _sample(flat: NDArray[Any], at: Index, inverted: bool | NDArray[np.bool_]
-            ) -> NDArray[np.float32]:
+def _sample(flat: NDArray[Any], at: Index, inverted: bool | NDArray[np.bool_],
+            dtype: type[np.floating[Any]] = np.float32) -> NDArray[Any]:
     """Values of the raveled frame at flat indices, as float32 (the signal's grey levels);
     ``inverted``: of the inverted frame (255 - v for uint8), for all points or per point
-    (the last axis of ``at``)."""
+    (the last axis of ``at``). ``dtype`` float64 only for a uint8 frame, whose whole
+    numbers either type holds exactly."""
     v = flat.take(at)
     if isinstance(inverted, np.ndarray):
-        return np.asarray(np.where(inverted, np.float32(255.0) - v, v), dtype=np.float32)
-    return np.asarray(np.bitwise_not(v) if inverted else v, dtype=np.float32)
+        return np.asarray(np.where(inverted, np.float32(255.0) - v, v), dtype=dtype)
+    return np.asarray(np.bitwise_not(v) if inverted else v, dtype=dtype)
 
 
 def _bilinear(flat: NDArray[Any], w: int, h: int, qx: Array, qy: Array,
               inverted: bool | NDArray[np.bool_] = False) -> Array:
-    """Bilinear samples of a raveled (h, w) image at array coordinates (centres at integers)."""
-    qx = np.clip(qx, 0.0, w - 1.0)
-    qy = np.clip(qy, 0.0, h - 1.0)
-    x0 = np.minimum(qx.astype(np.intp), w - 2)
-    y0 = np.minimum(qy.astype(np.intp), h - 2)
-    fx, fy = qx - x0, qy - y0
-    i = y0 * w + x0
-    v00, v01 = _sample(flat, i, inverted), _sample(flat, i + 1, inverted)
-    v10, v11 = _sample(flat, i + w, inverted), _sample(flat, i + (w + 1), inverted)
-    return np.asarray((v00 + (v01 - v00) * fx) * (1.0 - fy) + (v10 + (v11 - v10) * fx) * fy)
+    """Bilinear samples of a raveled (h, w) image at array coordinates (centres at integers).
+
+    A uint8 image is sampled straight to float64: its corner values and their differences
+    are whole numbers, the same in float32, so all that follows is float64 as it was, without
+    mixed-type passes. ``qx`` and ``qy`` are overwritten (scratch)."""
+    np.clip(qx, 0.0, w - 1.0, out=qx)
+    np.clip(qy, 0.0, h - 1.0, out=qy)
+    x0 = qx.astype(np.intp)
+    np.minimum(x0, w - 2, out=x0)
+    i = qy.astype(np.intp)
+    np.minimum(i, h - 2, out=i)  # y0
+    fx, fy = np.subtract(qx, x0, out=qx), np.subtract(qy, i, out=qy)
+    i *= w
+    i += x0
+    dtype = np.float64 if flat.dtype == np.uint8 else np.float32
+    v00 = _sample(flat, i, inverted, dtype)
+    i += 1
+    v01 = _sample(flat, i, inverted, dtype)
+    i += w - 1
+    v10 = _sample(flat, i, inverted, dtype)
+    i += 1
+    v11 = _sample(flat, i, inverted, dtype)
+    # (v00 + (v01 - v00) * fx) * (1 - fy) + (v10 + (v11 - v10) * fx) * fy, operation by
+    # operation as written (float32 differences of a float32 image, then float64), in place.
+    v01 -= v00
+    top = np.multiply(v01, fx, out=v01 if dtype == np.float64 else None)
+    top += v00
+    v11 -= v10
+    bottom = np.multiply(v11, fx, out=v11 if dtype == np.float64 else None)
+    bottom += v10
+    bottom *= fy
+    top *= np.subtract(1.0, fy, out=fy)
+    top += bottom
+    return top
 
 
 def refine_edges(signal: NDArray[np.generic], level: float | Array, chain: Index, nxt: Index,
@@ -173,7 +221,8 @@ def refine_edges(signal: NDArray[np.generic], level: float | Array, chain: Index
     material is left of the traced direction) used where the grey gradient is unusable.
     ``inverted``: the signal is ``signal`` inverted (dark objects on a uint8 frame), which is
     sampled where needed instead of inverting the whole frame. Returns points in the image
-    frame (origin at the top-left pixel *corner*).
+    frame (origin at the top-left pixel *corner*). Vectors are kept as contiguous x and y
+    arrays (strided columns and mixed types cost numpy passes several times dearer).
     """
     h, w = signal.shape
     flat = np.asarray(signal).ravel()
@@ -187,26 +236,45 @@ def refine_edges(signal: NDArray[np.generic], level: float | Array, chain: Index
     ur, r, dr, ul, lf, dl, d_, u_ = _sample(flat, np.stack(
         [up + right, c + right, down + right, up + left, c + left, down + left, down, up]),
         inverted)
-    gx = ur + 2 * r + dr - ul - 2 * lf - dl
-    gy = dl + 2 * d_ + dr - ul - 2 * u_ - ur
-    tan = (chain.take(nxt, axis=0) - chain.take(prv, axis=0)).astype(float)
-    geo = inward[:, None] * np.stack([-tan[:, 1], tan[:, 0]], axis=1)
-    geo /= np.maximum(np.hypot(geo[:, 0], geo[:, 1]), 1e-12)[:, None]
-    g = np.stack([gx, gy], axis=1).astype(float)
-    gn = np.hypot(g[:, 0], g[:, 1])
-    use_grad = (gn > 1e-9) & (np.einsum("ij,ij->i", g, geo) > 0)
-    n = np.where(use_grad[:, None], g / np.maximum(gn, 1e-12)[:, None], geo)
-    qx = x + _OFFSETS * n[:, 0]  # (S, N)
-    qy = y + _OFFSETS * n[:, 1]
-    d = _bilinear(flat, w, h, qx, qy, inverted) - level
+    gx = (ur + 2 * r + dr - ul - 2 * lf - dl).astype(float)
+    gy = (dl + 2 * d_ + dr - ul - 2 * u_ - ur).astype(float)
+    tan = chain.take(nxt, axis=0) - chain.take(prv, axis=0)
+    geo_x = inward * -tan[:, 1].astype(float)
+    geo_y = inward * tan[:, 0].astype(float)
+    norm = np.maximum(np.hypot(geo_x, geo_y), 1e-12)
+    geo_x /= norm
+    geo_y /= norm
+    gn = np.hypot(gx, gy)
+    # gx geo_x + gy geo_y: what einsum("ij,ij->i") of the stacked vectors sums, bit for bit.
+    use_grad = (gn > 1e-9) & (gx * geo_x + gy * geo_y > 0)
+    gn = np.maximum(gn, 1e-12)
+    nx = np.where(use_grad, gx / gn, geo_x)
+    ny = np.where(use_grad, gy / gn, geo_y)
+    xf, yf = x.astype(float), y.astype(float)
+    qx = _OFFSETS * nx  # (S, N)
+    qx += xf
+    qy = _OFFSETS * ny
+    qy += yf
+    d = _bilinear(flat, w, h, qx, qy, inverted)
+    d -= level
     a, b = d[:-1], d[1:]
     rising = (a <= 0) & (b > 0)
     with np.errstate(divide="ignore", invalid="ignore"):
-        tc = _OFFSETS[:-1] + STEP_PX * (a / (a - b))
-    cost = np.where(rising, np.abs(tc - EXPECTED_PX), np.inf)
+        tc = a - b
+        np.divide(a, tc, out=tc)
+    tc *= STEP_PX
+    tc += _OFFSETS[:-1]
+    off = tc - EXPECTED_PX
+    cost = np.where(rising, np.abs(off, out=off), np.inf)
     best = np.argmin(cost, axis=0) * len(chain) + np.arange(len(chain))
     t = np.where(np.isfinite(cost.take(best)), tc.take(best), 0.0)
-    return np.asarray(chain + t[:, None] * n + 0.5)
+    px = t * nx
+    px += xf
+    px += 0.5
+    py = t * ny
+    py += yf
+    py += 0.5
+    return np.stack([px, py], axis=1)
 
 
 def _build_objects(rings: list[_Ring], frame: NDArray[np.generic],
@@ -219,9 +287,8 @@ def _build_objects(rings: list[_Ring], frame: NDArray[np.generic],
     lengths = np.array([len(r.chain) for r in rings], dtype=np.intp)
     starts, nxt, prv = cyclic(lengths)
     if vcfg.subpixel and w >= 2 and h >= 2:
-        traced_area = ring_sums(chain.astype(float), nxt, starts)[:, 0]
-        want = np.array([-1.0 if r.hole else 1.0 for r in rings])
-        inward = np.repeat(np.sign(traced_area) * want, lengths)
+        want = np.array([r.turn * (-1.0 if r.hole else 1.0) for r in rings])
+        inward = np.repeat(want, lengths)
         px = refine_edges(frame, level, chain, nxt, prv, inward, inverted)
         # Drop points that refinement made coincide with their predecessor.
         step = px - px.take(prv, axis=0)

@@ -31,7 +31,7 @@ import math
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from functools import cached_property, lru_cache
+from functools import cache, cached_property, lru_cache
 from typing import Any
 
 import cv2
@@ -47,6 +47,7 @@ from graspd.vision.background import (
     exposure_gain,
     from_frame,
     load_reference,
+    median,
     surface,
     with_gain,
 )
@@ -54,7 +55,13 @@ from graspd.vision.colour import L8_PER_L, chroma8, delta_e8, is_grey, lab, lab8
 from graspd.vision.io import Grey, border_pixels, to_grey
 from graspd.vision.necks import has_neck, split
 from graspd.vision.shadows import shadow_mask
-from graspd.vision.workspace import Workspace, find_workspace, small_copy
+from graspd.vision.workspace import (
+    Workspace,
+    block_index,
+    block_mean,
+    find_workspace,
+    small_copy,
+)
 from graspd.vision.workspace import configured as configured_workspace
 
 
@@ -243,16 +250,18 @@ class Segmentation:
     notes: tuple[str, ...] = ()
     small_blobs: int = 0  # regions too small to be objects, dropped before tracing
     label_px: int = 1  # frame pixels per pixel of ``labels``
+    box: tuple[slice, slice] | None = None  # the mask is 0 outside it (None: not known)
 
     @property
     def blank(self) -> bool:
-        return not bool(self.mask.any())
+        return not bool(self.mask[self.box or ...].any())
 
     @property
     def level(self) -> float:
         """The median object level (for reports)."""
-        used = self.levels[1:][np.isfinite(self.levels[1:])]
-        return float(np.median(used)) if used.size else 0.0
+        used = sorted(v for v in self.levels[1:].tolist() if math.isfinite(v))
+        n = len(used)  # np.median of a few values, without its overhead (the same number)
+        return 0.0 if not n else used[n // 2] if n % 2 else (used[n // 2 - 1] + used[n // 2]) / 2
 
     def region_at(self, chain: NDArray[Any]) -> NDArray[np.intp]:
         """The detection region of each (column, row) pixel; a full-size edge pixel may lie
@@ -296,12 +305,14 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
     notes: list[str] = []
     ref, frame = _reference(vcfg, frame_of(image), notes)
     h, w = frame.shape[:2]
-    small, factor = small_copy(frame)
     poly = configured_workspace(vcfg, cal)
     key = (frame.shape, vcfg.workspace, vcfg.background_degree,
            None if poly is None else poly.tobytes())
-    table = None if ref is not None else _TABLES.get(key, small)
+    # The small copy only when the kept estimate is not (its check reads a few pixels).
+    copy = cache(lambda: small_copy(frame))
+    table = None if ref is not None else _TABLES.get(key, frame, lambda: copy()[0])
     if table is None:
+        small, factor = copy()
         if poly is not None:
             ws = Workspace(poly, None, "configured")
         elif vcfg.workspace == "off":
@@ -350,8 +361,9 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
         material = np.asarray(de > limit * np.float32(unit), np.uint8) * np.uint8(255)
         least = float(limit.min())
     else:
+        assert table is not None  # the model is the frame estimate
         least = max(vcfg.min_delta_e,
-                    vcfg.noise_factor * _median_table_de(de, table_small) / unit)
+                    vcfg.noise_factor * _median_table_de(de, table) / unit)
         # The level as float32 (what a float32 delta E is compared with); on a uint8 one
         # (grey) OpenCV takes its floor, which decides whole numbers alike.
         level = float(np.float32(least * unit))
@@ -411,6 +423,7 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
     small_blobs = 0
     darker = total = 0.0
     pad = int(np.ceil(3 * vcfg.blur_px)) + 2
+    by0, bx0, by1, bx1 = h, w, 0, 0  # the union of the windows cut into the mask
     for i in tops:
         outline = outlines[int(i)]
         x, y, bw, bh = cv2.boundingRect(outline)
@@ -488,6 +501,7 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
                              "not split")
         mine = mask[win]
         cv2.bitwise_or(mine, cut, dst=mine)
+        by0, bx0, by1, bx1 = min(by0, y0), min(bx0, x0), max(by1, y1), max(bx1, x1)
         if sparse:
             ry, rx = np.nonzero(reach)
             sig = signal[win]
@@ -495,9 +509,10 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
                                                             mean_win[ry, rx][None])[0])
         elif colour:
             signal[win] = cv2.max(signal[win], _distance(frame[win], mean_win))
+    box = (slice(by0, max(by0, by1)), slice(bx0, max(bx0, bx1)))
     if vcfg.open_px > 0:
-        _open(mask, vcfg.open_px)
-    if not mask.any():
+        _open(mask, vcfg.open_px, box)
+    if not mask[box].any():
         notes.append(f"vision: blank frame (nothing differs from the table by more than "
                      f"{least:.1f} delta E)")
     share = darker / total if total else 1.0
@@ -513,16 +528,19 @@ def segment_background(image: NDArray[Any], vcfg: VisionConfig, cal: Calibration
 
     return Segmentation(np.asarray(mask, np.uint8), signal, labels_half, levels,
                         dark_region, object_grey, table_at, edge, polarity, tuple(notes),
-                        small_blobs, half_px)
+                        small_blobs, half_px, box)
 
 
-def _open(mask: Grey, r: int) -> None:
+def _open(mask: Grey, r: int, within: tuple[slice, slice] | None = None) -> None:
     """Open ``mask`` in place with the disc of radius ``r`` (speckle goes), within the
     bounding box of its material grown by 2 r: the same as opening the whole frame (nothing
-    outside the box, and the box's empty margin makes its edge act as the frame's)."""
-    x, y, bw, bh = cv2.boundingRect(mask)
+    outside the box, and the box's empty margin makes its edge act as the frame's).
+    ``within``: a window outside which ``mask`` is 0, where the box is looked for."""
+    x, y, bw, bh = cv2.boundingRect(mask if within is None else mask[within])
     if bw == 0:
         return
+    if within is not None:
+        x, y = x + within[1].start, y + within[0].start
     h, w = mask.shape
     m = 2 * r
     box = mask[max(0, y - m):min(h, y + bh + m), max(0, x - m):min(w, x + bw + m)]
@@ -580,6 +598,22 @@ class _Table:
     reused: bool = False  # a later frame kept this estimate
     sized_masks: dict[tuple[int, int], tuple[Grey | None, Grey | None]] = field(
         default_factory=dict)
+    # workspace.block_index of the check and rest samples (None: the frame is reduced whole),
+    # made when a frame first asks whether the estimate still fits
+    blocks: tuple[NDArray[np.intp] | None, NDArray[np.intp] | None] | None = None
+    sized_pixels: dict[tuple[int, int], NDArray[np.bool_] | None] = field(default_factory=dict)
+
+    def pixels_at(self, width: int, height: int) -> NDArray[np.bool_] | None:
+        """The table pixels of the small copy at another size (nearest), made once per size;
+        None when there are fewer than 16 (or no table mask): then every pixel counts."""
+        if (width, height) not in self.sized_pixels:
+            t = None
+            if self.table_small is not None:
+                t = cv2.resize(self.table_small, (width, height),
+                               interpolation=cv2.INTER_NEAREST) > 0
+                t = t if t.sum() >= 16 else None
+            self.sized_pixels[(width, height)] = t
+        return self.sized_pixels[(width, height)]
 
     def masks(self, w2: int, h2: int) -> tuple[Grey | None, Grey | None]:
         """:func:`_workspace_masks` of the kept workspace, made once per size."""
@@ -635,20 +669,30 @@ class _TableCache:
     def _samples(small: NDArray[Any], idx: NDArray[np.intp]) -> NDArray[np.float32]:
         return np.asarray(small.reshape(small.shape[0] * small.shape[1], -1)[idx], np.float32)
 
-    def get(self, key: Any, small: NDArray[Any]) -> _Table | None:
+    def get(self, key: Any, frame: NDArray[Any], small: Callable[[], NDArray[Any]]
+            ) -> _Table | None:
+        """The kept estimate if ``frame`` (whose small copy ``small`` makes) still fits it."""
         with self._lock:
             entry = self._entry
         if entry is None or entry[0] != key:
             return None
         table = entry[1]
+
+        def samples(idx: NDArray[np.intp], blocks: NDArray[np.intp] | None
+                    ) -> NDArray[np.float32]:
+            return (self._samples(small(), idx) if blocks is None
+                    else block_mean(frame, blocks))
+
         idx, values, base = table.check
-        diff = np.abs(self._samples(small, idx) - values).max(axis=1)
-        if float(np.median(diff)) > base + TABLE_DRIFT_GREY:
-            return None
         ridx, rvalues = table.rest
+        if table.blocks is None:
+            table.blocks = (block_index(frame.shape, idx), block_index(frame.shape, ridx))
+        diff = np.abs(samples(idx, table.blocks[0]) - values).max(axis=1)
+        if median(diff) > base + TABLE_DRIFT_GREY:
+            return None
         if len(ridx):
-            moved = np.abs(self._samples(small, ridx) - rvalues).max(axis=1)
-            if float(np.median(moved)) > TABLE_DRIFT_GREY:
+            moved = np.abs(samples(ridx, table.blocks[1]) - rvalues).max(axis=1)
+            if median(moved) > TABLE_DRIFT_GREY:
                 return None
         self.hits += 1
         table.reused = True
@@ -656,11 +700,12 @@ class _TableCache:
 
     def put(self, key: Any, small: NDArray[Any], ws_mask: Grey | None,
             table_small: Grey | None, grid: NDArray[np.float32]) -> _Table:
+        """Keep the estimate made on a frame whose small copy is ``small``."""
         flat = (np.flatnonzero(table_small.ravel()) if table_small is not None
                 else np.arange(small.shape[0] * small.shape[1]))
         idx = flat[::max(1, len(flat) // TABLE_CHECK_SAMPLES)]
         values = self._samples(grid, idx)
-        base = float(np.median(np.abs(self._samples(small, idx) - values).max(axis=1)))
+        base = median(np.abs(self._samples(small, idx) - values).max(axis=1))
         other = (np.flatnonzero(table_small.ravel() == 0) if table_small is not None
                  else np.zeros(0, np.intp))
         ridx = other[::max(1, len(other) // TABLE_CHECK_SAMPLES)]
@@ -693,11 +738,12 @@ def _shadows(frame: NDArray[np.uint8], frame8: NDArray[np.uint8], model: Backgro
     none, and then that is all it costs."""
     sub = (slice(None, None, 2), slice(None, None, 2))
     table8 = model.lab8
-    if _candidate_core(frame8[sub], table8[sub], material[sub], vcfg, 3) is None:
+    if _candidate_core(frame8[sub], table8[sub], _light_bounds(model, vcfg, 2),
+                       material[sub], vcfg, 3) is None:
         return None
     # Thick bodies only (5 px here, 10 at full size): thin features of sharp objects (rims,
     # spikes) blend to shadow-like greys at half size.
-    core = _candidate_core(frame8, table8, material, vcfg, 5)
+    core = _candidate_core(frame8, table8, _light_bounds(model, vcfg, 1), material, vcfg, 5)
     if core is None:
         return None
     x, y, bw, bh = cv2.boundingRect(core)  # core is not empty (_candidate_core)
@@ -713,15 +759,30 @@ def _shadows(frame: NDArray[np.uint8], frame8: NDArray[np.uint8], model: Backgro
     return out
 
 
-def _candidate_core(f8: NDArray[np.uint8], b8: NDArray[np.uint8], material: NDArray[Any],
-                    vcfg: VisionConfig, size_px: int) -> Grey | None:
+def _light_bounds(model: Background, vcfg: VisionConfig, step: int) -> tuple[Grey, Grey]:
+    """Per pixel of the model's 8-bit L* (every ``step``-th row and column), the least and
+    most 8-bit L* of a shadow on it (:func:`_ratio_tables`); made once per model (a kept
+    table is one model frame after frame)."""
+    cache = model.__dict__.setdefault("_light_bounds", {})
+    key = (vcfg.shadow_min_ratio, step)
+    if key not in cache:
+        b8 = model.lab8[::step, ::step]
+        l8b = np.ascontiguousarray(b8 if b8.ndim == 2 else b8[:, :, 0])
+        lo, hi = _ratio_tables(vcfg.shadow_min_ratio)
+        cache[key] = (np.asarray(cv2.LUT(l8b, lo), np.uint8),
+                      np.asarray(cv2.LUT(l8b, hi), np.uint8))
+    bounds: tuple[Grey, Grey] = cache[key]
+    return bounds
+
+
+def _candidate_core(f8: NDArray[np.uint8], b8: NDArray[np.uint8], bounds: tuple[Grey, Grey],
+                    material: NDArray[Any], vcfg: VisionConfig, size_px: int) -> Grey | None:
     """Material whose light ratio to the table could be a shadow's, eroded by ``size_px``;
-    ``f8``, ``b8``: the 8-bit Lab (:func:`lab8`) of the frame and of the table."""
+    ``f8``, ``b8``: the 8-bit Lab (:func:`lab8`) of the frame and of the table; ``bounds``:
+    :func:`_light_bounds` of the table at their size."""
     l8f = f8 if f8.ndim == 2 else np.ascontiguousarray(f8[:, :, 0])
-    l8b = b8 if b8.ndim == 2 else np.ascontiguousarray(b8[:, :, 0])
-    lo, hi = _ratio_tables(vcfg.shadow_min_ratio)
-    cand = cv2.bitwise_and(cv2.compare(l8f, cv2.LUT(l8b, lo), cv2.CMP_GE),
-                           cv2.compare(l8f, cv2.LUT(l8b, hi), cv2.CMP_LE))
+    lo, hi = bounds
+    cand = cv2.bitwise_and(cv2.compare(l8f, lo, cv2.CMP_GE), cv2.compare(l8f, hi, cv2.CMP_LE))
     cand = cv2.bitwise_and(cand, np.ascontiguousarray(material))
     if f8.ndim == 3:  # and the table's chromaticity, on the candidates only
         ys, xs = np.nonzero(cand)
@@ -775,14 +836,11 @@ def _reference(vcfg: VisionConfig, frame: NDArray[np.uint8], notes: list[str]
     return model, frame
 
 
-def _median_table_de(de: NDArray[Any], table_small: Grey | None) -> float:
+def _median_table_de(de: NDArray[Any], table: _Table) -> float:
     """Median delta E of the table pixels (every few pixels): the frame's noise and texture."""
     sub = de[::4, ::4]
-    if table_small is not None:
-        t = cv2.resize(table_small, sub.shape[::-1], interpolation=cv2.INTER_NEAREST) > 0
-        if t.sum() >= 16:
-            return float(np.median(sub[t]))
-    return float(np.median(sub))
+    t = table.pixels_at(sub.shape[1], sub.shape[0])
+    return median(sub.ravel() if t is None else sub[t])
 
 
 def _distance(frame: NDArray[np.uint8], mean: NDArray[np.float32]) -> NDArray[np.float32]:

@@ -15,6 +15,7 @@ from which the background is estimated. A configured polygon (``vision.workspace
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
 import cv2
@@ -62,6 +63,37 @@ def small_copy(frame: NDArray[Any]) -> tuple[NDArray[Any], float]:
     return cv2.resize(frame, (sw, sh), interpolation=cv2.INTER_AREA), w / sw
 
 
+def block_index(shape: tuple[int, ...], idx: NDArray[np.intp]) -> NDArray[np.intp] | None:
+    """For pixels of :func:`small_copy` at flat indices ``idx``, the flat indices of the frame
+    pixels each one averages, (n, 16), when that copy is exactly a quarter of the frame each
+    way (as 640 x 480 is); else None. :func:`block_mean` then reads those pixels alone, so a
+    frame whose table estimate is kept is never reduced as a whole."""
+    h, w = shape[:2]
+    f = max(1.0, max(w, h) / SMALL_PX)
+    sw, sh = max(2, round(w / f)), max(2, round(h / f))
+    if (4 * sw, 4 * sh) != (w, h):
+        return None
+    sy, sx = np.divmod(np.asarray(idx, np.intp), sw)
+    block = (np.arange(4)[:, None] * w + np.arange(4)[None, :]).ravel()
+    return np.asarray((4 * sy * w + 4 * sx)[:, None] + block[None, :], np.intp)
+
+
+def block_mean(frame: NDArray[Any], blocks: NDArray[np.intp]) -> NDArray[np.float32]:
+    """:func:`small_copy`'s pixels over ``blocks`` (:func:`block_index`), (n, channels)
+    float32: the mean of each 4 x 4 block rounded half to even, which is OpenCV's area
+    reduction by a whole factor (the sum times 1/16, exact, rounded with cvRound). The sums
+    are whole numbers below 2**24, so float32 holds them exactly in any order of adding."""
+    c = frame.shape[2] if frame.ndim == 3 else 1
+    pixels = frame.reshape(-1, c).take(blocks, axis=0).reshape(len(blocks), 16 * c)
+    sums = pixels.astype(np.float32) @ _BLOCK_SUM[c - 1]  # (n, c)
+    return np.asarray(np.rint(sums * np.float32(0.0625)), np.float32)
+
+
+# Per channel count c: (16 c, c), summing the 16 pixels of a block channel by channel.
+_BLOCK_SUM = [np.kron(np.ones((16, 1), np.float32), np.eye(c, dtype=np.float32))
+              for c in (1, 2, 3, 4)]
+
+
 def configured(vcfg: VisionConfig, cal: Calibration) -> NDArray[np.float64] | None:
     """The configured workspace polygon in pixels, or None."""
     if vcfg.workspace_px:
@@ -78,15 +110,14 @@ def find_workspace(small: NDArray[Any], factor: float) -> Workspace:
     regions = np.zeros((h + 2, w + 2), np.uint8)
     diff = (step,) * (1 if small.ndim == 2 else 3)
     label = 0
-    for y in np.linspace(0, h - 1, SEEDS[1] + 2)[1:-1].astype(int):
-        for x in np.linspace(0, w - 1, SEEDS[0] + 2)[1:-1].astype(int):
-            if regions[y + 1, x + 1] or label == 255:
-                continue
-            label += 1
-            cv2.floodFill(small, regions, (int(x), int(y)), 0, diff, diff,
-                          8 | cv2.FLOODFILL_MASK_ONLY | (label << 8))
+    for y, x in _seeds(w, h):
+        if regions[y + 1, x + 1] or label == 255:
+            continue
+        label += 1
+        cv2.floodFill(small, regions, (x, y), 0, diff, diff,
+                      8 | cv2.FLOODFILL_MASK_ONLY | (label << 8))
     inner = regions[1:-1, 1:-1]
-    counts = np.bincount(inner.ravel(), minlength=label + 1)
+    counts = _histogram(inner)[:label + 1]  # labels <= label
     counts[0] = 0
     best: tuple[float, Any, U8] | None = None
     order = np.argsort(counts)[::-1]
@@ -127,11 +158,24 @@ def find_workspace(small: NDArray[Any], factor: float) -> Workspace:
     return Workspace(poly.astype(float), region, "detected")
 
 
+def _histogram(a: NDArray[Any]) -> NDArray[np.int64]:
+    """np.bincount of a uint8 image (256 bins, int64), by OpenCV's faster count."""
+    return np.asarray(cv2.calcHist([a], [0], None, [256], [0, 256]).ravel(), np.int64)
+
+
+@lru_cache(maxsize=8)
+def _seeds(w: int, h: int) -> tuple[tuple[int, int], ...]:
+    """The flood-fill seeds of a ``w`` x ``h`` copy, (row, column) row by row; once per size."""
+    ys = np.linspace(0, h - 1, SEEDS[1] + 2)[1:-1].astype(int)
+    xs = np.linspace(0, w - 1, SEEDS[0] + 2)[1:-1].astype(int)
+    return tuple((int(y), int(x)) for y in ys for x in xs)
+
+
 def _flood_tolerance(small: NDArray[Any]) -> int:
     """Largest neighbour step a flood takes: above the copy's own texture, below an edge."""
     step = cv2.absdiff(small[:, 1:], small[:, :-1])
     if step.ndim == 3:
         step = step.max(axis=2)
-    counts = np.cumsum(np.bincount(step.ravel(), minlength=256))
+    counts = np.cumsum(_histogram(step))
     med = float(np.searchsorted(counts, counts[-1] / 2.0))
     return int(min(12, max(3, round(3.0 * med + 1.0))))
