@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from graspd.config import PlannerConfig
 from graspd.plan import Region, SceneObject
 from graspd.planner import forceclosure, kernels
+from graspd.planner.quality import mean_semi_axis_mm
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -165,8 +166,7 @@ def _bins(rows: Sequence[tuple[float, ...]]) -> Array:
 
 def closure_scale(obj: SceneObject) -> tuple[Array, float]:
     """Torque reference and length scale for ε: the centroid and the mean semi-axis."""
-    major, minor = obj.semi_axes_mm
-    scale = (major + minor) / 2
+    scale = mean_semi_axis_mm(obj)
     return np.asarray(obj.centroid_mm, dtype=float), scale if scale > 0 else 1.0
 
 

@@ -56,11 +56,19 @@ def small_copy(frame: NDArray[Any]) -> tuple[NDArray[Any], float]:
     """The frame area-averaged to at most ``SMALL_PX`` on its longest side, and the factor
     (full-frame pixels per small pixel)."""
     h, w = frame.shape[:2]
+    sw, sh = _small_size(w, h)
+    if (sw, sh) == (w, h):
+        return frame, 1.0
+    return cv2.resize(frame, (sw, sh), interpolation=cv2.INTER_AREA), w / sw
+
+
+def _small_size(w: int, h: int) -> tuple[int, int]:
+    """The size of :func:`small_copy` of a ``w`` x ``h`` frame (the frame's own when it is
+    no larger than ``SMALL_PX``)."""
     f = max(1.0, max(w, h) / SMALL_PX)
     if f == 1.0:
-        return frame, 1.0
-    sw, sh = max(2, round(w / f)), max(2, round(h / f))
-    return cv2.resize(frame, (sw, sh), interpolation=cv2.INTER_AREA), w / sw
+        return w, h
+    return max(2, round(w / f)), max(2, round(h / f))
 
 
 def block_index(shape: tuple[int, ...], idx: NDArray[np.intp]) -> NDArray[np.intp] | None:
@@ -69,8 +77,7 @@ def block_index(shape: tuple[int, ...], idx: NDArray[np.intp]) -> NDArray[np.int
     way (as 640 x 480 is); else None. :func:`block_mean` then reads those pixels alone, so a
     frame whose table estimate is kept is never reduced as a whole."""
     h, w = shape[:2]
-    f = max(1.0, max(w, h) / SMALL_PX)
-    sw, sh = max(2, round(w / f)), max(2, round(h / f))
+    sw, sh = _small_size(w, h)
     if (4 * sw, 4 * sh) != (w, h):
         return None
     sy, sx = np.divmod(np.asarray(idx, np.intp), sw)
