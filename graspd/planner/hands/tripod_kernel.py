@@ -46,7 +46,7 @@ def _finite_or(x: float, other: float) -> float:
 
 
 @jit
-def _slacks(g8, alpha, hb, i, t, S):  # type: ignore[no-untyped-def]
+def _slacks(g8, cs, hb, i, t, S):  # type: ignore[no-untyped-def]
     """The five slacks of row ``i`` at ``t`` into ``S`` (non-finite ones -inf); returns the
     solution's parts that Q needs."""
     c, s = math.cos(t), math.sin(t)
@@ -74,11 +74,7 @@ def _slacks(g8, alpha, hb, i, t, S):  # type: ignore[no-untyped-def]
     S[2] = (nan_min(nan_min(d0, d1), d2) - hb[HB_D_LO]) / eta
     S[3] = (hb[HB_D_HI] - nan_max(nan_max(d0, d1), d2)) / eta
     if hb[HB_CONE_ON] != 0.0:
-        A0, A1 = (alpha[0, i], alpha[1, i]) if f1 else (alpha[1, i], alpha[0, i])
-        x0 = -math.cos((t + phi) - A0)
-        x1 = -math.cos((t - phi) - A1)
-        x2 = math.cos(t - alpha[2, i])
-        S[4] = nan_min(nan_min(x0, x1), x2) - hb[HB_CONE_COS]
+        S[4] = cone_cos_min(cs, i, f1, c, s, cp, sp) - hb[HB_CONE_COS]
     else:
         S[4] = 1.0
     for k in range(C):
@@ -87,15 +83,34 @@ def _slacks(g8, alpha, hb, i, t, S):  # type: ignore[no-untyped-def]
 
 
 @jit
+def cone_cos_min(cs, i, f1, c, s, cp, sp):  # type: ignore[no-untyped-def]
+    """The least cos(push, normal) of row i's fingers at theta (cos c, sin s) and spread
+    (cos cp, sin sp), pushing along -k1, -k2 and u: each cos(angle - A) as cos(angle) cos(A) +
+    sin(angle) sin(A), with ``cs`` (``cos_sin``) holding cos A (rows 0-2) and sin A (3-5) of
+    the normals' directions (``TripodEvaluator.slacks``, operation for operation)."""
+    j0, j1 = (0, 1) if f1 else (1, 0)
+    x0 = -((c * cp - s * sp) * cs[j0, i] + (s * cp + c * sp) * cs[j0 + 3, i])  # theta + phi
+    x1 = -((c * cp + s * sp) * cs[j1, i] + (s * cp - c * sp) * cs[j1 + 3, i])  # theta - phi
+    x2 = c * cs[2, i] + s * cs[5, i]
+    return nan_min(nan_min(x0, x1), x2)
+
+
+def cos_sin(alpha: Array) -> Array:
+    """(6, P): cos and sin of the normals' directions ``alpha`` (3, P), by numpy (as
+    ``TripodEvaluator.slacks`` takes them)."""
+    return np.concatenate([np.cos(alpha), np.sin(alpha)])
+
+
+@jit
 def _wrap(x: float) -> float:
     return x - TWO_PI * np.rint(x / TWO_PI)
 
 
 @jit
-def _evaluate(g8, alpha, qr, hb, i, t, want_f, S):  # type: ignore[no-untyped-def]
+def _evaluate(g8, cs, qr, hb, i, t, want_f, S):  # type: ignore[no-untyped-def]
     """The slacks into ``S`` and, when ``want_f``, Q where every slack is > 0 (inf
     elsewhere; inf when not asked)."""
-    c, s, f1, a1, p1, sp, cp, phi, d0, d1, d2 = _slacks(g8, alpha, hb, i, t, S)
+    c, s, f1, a1, p1, sp, cp, phi, d0, d1, d2 = _slacks(g8, cs, hb, i, t, S)
     if not want_f:
         return math.inf
     g = S[0]
@@ -126,9 +141,9 @@ def _margin(S) -> float:  # type: ignore[no-untyped-def]
 
 
 @jit
-def _penalised(g8, alpha, qr, hb, i, x, base, S):  # type: ignore[no-untyped-def]
+def _penalised(g8, cs, qr, hb, i, x, base, S):  # type: ignore[no-untyped-def]
     """``optimize._refine``'s objective: Q where feasible, else above ``base``."""
-    fx = _evaluate(g8, alpha, qr, hb, i, x, True, S)
+    fx = _evaluate(g8, cs, qr, hb, i, x, True, S)
     g = _margin(S)
     if g > 0:
         return fx
@@ -162,7 +177,7 @@ def _prune_cell(pr, hb, i, t0, t1, width, S0, S1):  # type: ignore[no-untyped-de
 
 
 @jit
-def _root(g8, alpha, qr, hb, i, col, t_in, t_out, y_in, y_out, S):  # type: ignore[no-untyped-def]
+def _root(g8, cs, qr, hb, i, col, t_in, t_out, y_in, y_out, S):  # type: ignore[no-untyped-def]
     """``optimize._Roots`` for one row, to the end: the feasible side of the bracket."""
     tol = T_TOL
     a, b, fa, fb = t_in, t_out, y_in, y_out
@@ -180,7 +195,7 @@ def _root(g8, alpha, qr, hb, i, col, t_in, t_out, y_in, y_out, S):  # type: igno
             c = b + math.copysign(0.5 * tol, a - b)
         if math.isnan(fb):
             c = b
-        _evaluate(g8, alpha, qr, hb, i, c, False, S)
+        _evaluate(g8, cs, qr, hb, i, c, False, S)
         y = S[col] if col >= 0 else _margin(S)
         check = math.isnan(fb)
         inside = y > 0
@@ -206,7 +221,7 @@ def _root(g8, alpha, qr, hb, i, col, t_in, t_out, y_in, y_out, S):  # type: igno
 
 
 @jit
-def _rescue(g8, alpha, qr, pr, hb, use_prune, prob, lo, hi, S_lo, S_hi):  # type: ignore[no-untyped-def]
+def _rescue(g8, cs, qr, pr, hb, use_prune, prob, lo, hi, S_lo, S_hi):  # type: ignore[no-untyped-def]
     """``optimize._Rescue``, round by round: per row the feasible point found (nan if none)
     and the feasible ends of its bulge (the roots of g either side)."""
     n = prob.size
@@ -228,7 +243,7 @@ def _rescue(g8, alpha, qr, pr, hb, use_prune, prob, lo, hi, S_lo, S_hi):  # type
             i = prob[r]
             for j in range(k):
                 grid[j] = lo[r] + (hi[r] - lo[r]) * ((j + 1) / (k + 1))
-                _evaluate(g8, alpha, qr, hb, i, grid[j], False, S)
+                _evaluate(g8, cs, qr, hb, i, grid[j], False, S)
                 Sp[:, j + 1] = S
                 G[j] = _margin(S)
             jb = 0
@@ -252,13 +267,13 @@ def _rescue(g8, alpha, qr, pr, hb, use_prune, prob, lo, hi, S_lo, S_hi):  # type
                     t_out, y_out = grid[li], G[li]
                 else:
                     t_out, y_out = lo[r], _margin(S_lo[:, r])
-                ends[0, r] = _root(g8, alpha, qr, hb, i, -1, grid[li + 1], t_out, G[li + 1],
+                ends[0, r] = _root(g8, cs, qr, hb, i, -1, grid[li + 1], t_out, G[li + 1],
                                    y_out, S)
                 if hi_i < k:
                     t_out, y_out = grid[hi_i], G[hi_i]
                 else:
                     t_out, y_out = hi[r], _margin(S_hi[:, r])
-                ends[1, r] = _root(g8, alpha, qr, hb, i, -1, grid[hi_i - 1], t_out,
+                ends[1, r] = _root(g8, cs, qr, hb, i, -1, grid[hi_i - 1], t_out,
                                    G[hi_i - 1], y_out, S)
                 live[r] = False
             else:
@@ -282,7 +297,7 @@ def _rescue(g8, alpha, qr, pr, hb, use_prune, prob, lo, hi, S_lo, S_hi):  # type
 
 
 @jit
-def _brent(g8, alpha, qr, hb, i, base, a, b, x, w, v, fx, fw, fv, S):  # type: ignore[no-untyped-def]
+def _brent(g8, cs, qr, hb, i, base, a, b, x, w, v, fx, fw, fv, S):  # type: ignore[no-untyped-def]
     """``optimize._brent_min`` for one row: best point, value, bracket, converged."""
     tol, cgold = T_TOL, 1.0 - INV_PHI
     A, B, X, W, V, FX, FW, FV = a, b, x, w, v, fx, fw, fv
@@ -310,7 +325,7 @@ def _brent(g8, alpha, qr, hb, i, base, a, b, x, w, v, fx, fw, fv, S):  # type: i
         if not abs(step) >= T:
             step = math.copysign(T, step)
         U = X + step
-        FU = _penalised(g8, alpha, qr, hb, i, U, base, S)
+        FU = _penalised(g8, cs, qr, hb, i, U, base, S)
         better = FU <= FX
         up = U >= X
         if better:
@@ -337,7 +352,7 @@ def _brent(g8, alpha, qr, hb, i, base, a, b, x, w, v, fx, fw, fv, S):  # type: i
 
 
 @jit
-def _ksection(g8, alpha, qr, hb, ids, base, a, b, x, fx):  # type: ignore[no-untyped-def]
+def _ksection(g8, cs, qr, hb, ids, base, a, b, x, fx):  # type: ignore[no-untyped-def]
     """``optimize._ksection_min``, round by round, on rows (problem ``ids``, penalty
     ``base``)."""
     tol = T_TOL
@@ -355,7 +370,7 @@ def _ksection(g8, alpha, qr, hb, ids, base, a, b, x, fx):  # type: ignore[no-unt
             jb, fb = 0, math.inf
             for j in range(k):
                 grid[j] = a[r] + (b[r] - a[r]) * ((j + 1) / (k + 1))
-                fg = _penalised(g8, alpha, qr, hb, ids[r], grid[j], base[r], S)
+                fg = _penalised(g8, cs, qr, hb, ids[r], grid[j], base[r], S)
                 if j == 0 or fg < fb:
                     jb, fb = j, fg
             take = fb < fx[r]
@@ -377,7 +392,7 @@ def _ksection(g8, alpha, qr, hb, ids, base, a, b, x, fx):  # type: ignore[no-unt
 
 
 @jit
-def _refine(g8, alpha, qr, hb, ids, t, f, a, b):  # type: ignore[no-untyped-def]
+def _refine(g8, cs, qr, hb, ids, t, f, a, b):  # type: ignore[no-untyped-def]
     """``optimize._refine``: the least f on [a, t] and [t, b] around each best point."""
     n = ids.size
     S = np.empty(C)
@@ -395,9 +410,9 @@ def _refine(g8, alpha, qr, hb, ids, t, f, a, b):  # type: ignore[no-untyped-def]
         width = hi - lo
         near = t[m] - PROBE_REL * width if r < n else t[m] + PROBE_REL * width
         pts = (t[m], hi - INV_PHI * width, lo + INV_PHI * width, near)
-        vals = (f[m], _penalised(g8, alpha, qr, hb, i, pts[1], base, S),
-                _penalised(g8, alpha, qr, hb, i, pts[2], base, S),
-                _penalised(g8, alpha, qr, hb, i, pts[3], base, S))
+        vals = (f[m], _penalised(g8, cs, qr, hb, i, pts[1], base, S),
+                _penalised(g8, cs, qr, hb, i, pts[2], base, S),
+                _penalised(g8, cs, qr, hb, i, pts[3], base, S))
         order = [0, 1, 2, 3]  # a stable sort of the four by value
         for u in range(1, 4):
             v = u
@@ -414,13 +429,13 @@ def _refine(g8, alpha, qr, hb, ids, t, f, a, b):  # type: ignore[no-untyped-def]
     tail: list[int] = []
     for r in go:
         xs[r], fs[r], As[r], Bs[r], conv = _brent(
-            g8, alpha, qr, hb, ids[r % n], rows_base[r], lo_all[r], hi_all[r], P3[0, r],
+            g8, cs, qr, hb, ids[r % n], rows_base[r], lo_all[r], hi_all[r], P3[0, r],
             P3[1, r], P3[2, r], V3[0, r], V3[1, r], V3[2, r], S)
         if not conv:
             tail.append(r)
     if tail:
         tr = np.array(tail, dtype=np.int64)
-        kx, kf = _ksection(g8, alpha, qr, hb, ids[tr % n], rows_base[tr], As[tr], Bs[tr],
+        kx, kf = _ksection(g8, cs, qr, hb, ids[tr % n], rows_base[tr], As[tr], Bs[tr],
                            xs[tr], fs[tr])
         xs[tr], fs[tr] = kx, kf
     for r in go:
@@ -435,7 +450,7 @@ def _refine(g8, alpha, qr, hb, ids, t, f, a, b):  # type: ignore[no-untyped-def]
 
 
 @jit
-def search(g8, alpha, qr, pr, hb, use_prune, n_problems, problem, start, stop, periodic,  # type: ignore[no-untyped-def]
+def search(g8, cs, qr, pr, hb, use_prune, n_problems, problem, start, stop, periodic,  # type: ignore[no-untyped-def]
            win_lo, win_hi, clip_lo, clip_hi, t, t_eval, dead, h, span):
     """``optimize.search`` with the tripod evaluator: (found, t, f) per problem."""
     P = n_problems
@@ -469,7 +484,7 @@ def search(g8, alpha, qr, pr, hb, use_prune, n_problems, problem, start, stop, p
     f_grid = np.empty(K)
     g_grid = np.empty(K)
     for k in range(K):
-        f_grid[k] = _evaluate(g8, alpha, qr, hb, prob[k], t_eval[k], True, S[:, k])
+        f_grid[k] = _evaluate(g8, cs, qr, hb, prob[k], t_eval[k], True, S[:, k])
         g_grid[k] = _margin(S[:, k])
     cell_ok = np.empty(K, dtype=np.bool_)
     for k in range(K):
@@ -488,9 +503,9 @@ def search(g8, alpha, qr, pr, hb, use_prune, n_problems, problem, start, stop, p
             here, there = S[c, k], S[c, nxt[k]]
             if (here > 0) != (there > 0):
                 if here > 0:
-                    tr = _root(g8, alpha, qr, hb, prob[k], c, t[k], t_next[k], here, there, Sr)
+                    tr = _root(g8, cs, qr, hb, prob[k], c, t[k], t_next[k], here, there, Sr)
                 else:
-                    tr = _root(g8, alpha, qr, hb, prob[k], c, t_next[k], t[k], there, here, Sr)
+                    tr = _root(g8, cs, qr, hb, prob[k], c, t_next[k], t[k], there, here, Sr)
                 rk_l.append(k)
                 tr_l.append(tr)
     pk_l: list[int] = []
@@ -500,7 +515,7 @@ def search(g8, alpha, qr, pr, hb, use_prune, n_problems, problem, start, stop, p
                 and (cell_ok[k] or cell_ok[prv[k]])):
             pk_l.append(k)
     pk = np.array(pk_l, dtype=np.int64)
-    t_found, ends = _rescue(g8, alpha, qr, pr, hb, use_prune, prob[pk], t_prev[pk], t_next[pk],
+    t_found, ends = _rescue(g8, cs, qr, pr, hb, use_prune, prob[pk], t_prev[pk], t_next[pk],
                             S[:, prv[pk]], S[:, nxt[pk]])
     # Candidates, in the numpy version's order: feasible samples, roots, peaks, ends.
     cand_seg: list[int] = []
@@ -516,18 +531,18 @@ def search(g8, alpha, qr, pr, hb, use_prune, n_problems, problem, start, stop, p
         k = rk_l[q]
         cand_seg.append(sid[k])
         cand_t.append(tr_l[q])
-        cand_f.append(_evaluate(g8, alpha, qr, hb, prob[k], tr_l[q], True, Sr))
+        cand_f.append(_evaluate(g8, cs, qr, hb, prob[k], tr_l[q], True, Sr))
     for r in res:
         k = pk[r]
         cand_seg.append(sid[k])
         cand_t.append(t_found[r])
-        cand_f.append(_evaluate(g8, alpha, qr, hb, prob[k], t_found[r], True, Sr))
+        cand_f.append(_evaluate(g8, cs, qr, hb, prob[k], t_found[r], True, Sr))
     for side in range(2):
         for r in res:
             k = pk[r]
             cand_seg.append(sid[k])
             cand_t.append(ends[side, r])
-            cand_f.append(_evaluate(g8, alpha, qr, hb, prob[k], ends[side, r], True, Sr))
+            cand_f.append(_evaluate(g8, cs, qr, hb, prob[k], ends[side, r], True, Sr))
     best_seg = np.full(P, -1, dtype=np.int64)
     for q in range(len(cand_t)):  # the least f, ties to the earlier
         p = problem[cand_seg[q]]
@@ -562,7 +577,7 @@ def search(g8, alpha, qr, pr, hb, use_prune, n_problems, problem, start, stop, p
                     hi = extra_t[q]
         a[m] = max(max(lo, x - h), clip_lo[s])
         b[m] = min(min(hi, x + h), clip_hi[s])
-    ref_t, ref_f = _refine(g8, alpha, qr, hb, fid, best_t[fid], best_f[fid], a, b)
+    ref_t, ref_f = _refine(g8, cs, qr, hb, fid, best_t[fid], best_f[fid], a, b)
     for m in range(n):
         if ref_f[m] < best_f[fid[m]]:
             best_t[fid[m]], best_f[fid[m]] = ref_t[m], ref_f[m]
@@ -585,7 +600,7 @@ def search_rows(ev: TripodEvaluator, n_problems: int, seg: Segments, h: float, s
     compiled."""
     rows = ev.rows
     found, t, f = search(
-        np.ascontiguousarray(rows.g8), np.ascontiguousarray(rows.alpha),
+        np.ascontiguousarray(rows.g8), cos_sin(rows.alpha),
         np.ascontiguousarray(ev._q_rows), np.ascontiguousarray(ev._prune_rows),
         bounds_array(ev), prune, n_problems, seg.problem.astype(np.int64),
         seg.start.astype(np.int64), seg.stop.astype(np.int64), seg.periodic, seg.win_lo,
@@ -598,5 +613,5 @@ def warm_up() -> None:
     """Compile, or read from numba's cache, every kernel (a call on empty inputs)."""
     z, zi, zb = np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.bool_)
     rows = np.zeros((13, 0))
-    search(rows[:8], rows[:3], rows[:10], rows, np.zeros(9), True, 0, zi, zi, zi, zb, z, z, z,
+    search(rows[:8], rows[:6], rows[:10], rows, np.zeros(9), True, 0, zi, zi, zi, zb, z, z, z,
            z, z, z, zb, 0.1, TWO_PI)

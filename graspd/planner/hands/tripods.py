@@ -261,15 +261,18 @@ class TripodEvaluator:
         if cone_cos is None or not cone:
             S[4] = 1.0  # off: always inside (a cos difference is at most 1)
             return S
-        # cos(push, normal) - cos(beta) of each finger, pushing along -k1, -k2 and u.
+        # cos(push, normal) - cos(beta) of each finger, pushing along -k1, -k2 and u: each
+        # cos(angle - A) as cos(angle) cos(A) + sin(angle) sin(A), from theta's and phi's
+        # cos and sin (as ``tripod_kernel`` computes it, operation for operation).
         A = self.rows.alpha[:, ids] if alpha is None else alpha
-        f1 = sol.f1
+        cA, sA = np.cos(A), np.sin(A)
+        f1, c, s, cp, sp = sol.f1, sol.c, sol.s, sol.cp, sol.sp
         X = np.empty((3, ids.size))
-        np.subtract(sol.t + sol.phi, np.where(f1, A[0], A[1]), out=X[0])
-        np.subtract(sol.t - sol.phi, np.where(f1, A[1], A[0]), out=X[1])
-        np.subtract(sol.t, A[2], out=X[2])
-        np.cos(X, out=X)
-        X[:2] *= -1.0
+        X[0] = -((c * cp - s * sp) * np.where(f1, cA[0], cA[1])
+                 + (s * cp + c * sp) * np.where(f1, sA[0], sA[1]))  # theta + phi
+        X[1] = -((c * cp + s * sp) * np.where(f1, cA[1], cA[0])
+                 + (s * cp - c * sp) * np.where(f1, sA[1], sA[0]))  # theta - phi
+        X[2] = c * cA[2] + s * sA[2]
         np.subtract(X.min(axis=0), cone_cos, out=S[4])
         return S
 

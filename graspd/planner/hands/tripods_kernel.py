@@ -29,6 +29,8 @@ from graspd.planner.hands.tripod_kernel import (
     HB_PHI_LO,
     HB_W,
     bounds_array,
+    cone_cos_min,
+    cos_sin,
 )
 from graspd.planner.hands.tripods import (
     TWO_PI,
@@ -481,7 +483,7 @@ def diagnose_spreads(rel, ids, N):  # type: ignore[no-untyped-def]
 
 
 @jit
-def diagnose_kernel(rel, alpha, hb, ids, N, sp, cp, phi, where):  # type: ignore[no-untyped-def]
+def diagnose_kernel(rel, ncs, hb, ids, N, sp, cp, phi, where):  # type: ignore[no-untyped-def]
     """``tripods._diagnose`` from ``diagnose_spreads`` and the spreads ``phi`` (numpy's atan2):
     per row the reason's code (into REASONS), the closest orientation (nan unless ``where``)
     and, where the reach came closest at a point with no solve (every reach slack nan), that
@@ -501,7 +503,7 @@ def diagnose_kernel(rel, alpha, hb, ids, N, sp, cp, phi, where):  # type: ignore
         i = ids[r]
         any_side, any_reach = False, False
         for j in range(N):
-            t, c, s = tg[j], cs[j], sn[j]
+            c, s = cs[j], sn[j]
             aa, ab, pa, pb = _offsets(rel, i, c, s)
             if where:
                 side_v[j] = nan_min(nan_max(aa, ab), -nan_min(aa, ab)) / eta
@@ -526,11 +528,8 @@ def diagnose_kernel(rel, alpha, hb, ids, N, sp, cp, phi, where):  # type: ignore
                 if not where:
                     continue
                 if hb[HB_CONE_ON] != 0.0:
-                    A0, A1 = (alpha[0, i], alpha[1, i]) if f1 else (alpha[1, i], alpha[0, i])
-                    x0 = -math.cos((t + ph) - A0)
-                    x1 = -math.cos((t - ph) - A1)
-                    x2 = math.cos(t - alpha[2, i])
-                    cone_v[j] = _fin(nan_min(nan_min(x0, x1), x2) - hb[HB_CONE_COS])
+                    cone_v[j] = _fin(cone_cos_min(ncs, i, f1, c, s, cp[k - 1], sp[k - 1])
+                                     - hb[HB_CONE_COS])
                 else:
                     cone_v[j] = 1.0
         b_reach = _argmax(reach_v)
@@ -565,7 +564,7 @@ def diagnose(ev: TripodEvaluator, ids: IntArray, step: float, where: bool
     N = max(3, math.ceil(TWO_PI / step))
     sel = np.ascontiguousarray(ids, dtype=np.int64)
     sp, cp = diagnose_spreads(ev.rows.rel, sel, N)
-    code, near, fresh = diagnose_kernel(ev.rows.rel, np.ascontiguousarray(ev.rows.alpha),
+    code, near, fresh = diagnose_kernel(ev.rows.rel, cos_sin(ev.rows.alpha),
                                         bounds_array(ev), sel, N, sp, cp, np.arctan2(sp, cp), where)
     redo = np.nonzero(fresh >= 0)[0]
     if redo.size:  # the numpy code's fresh solve where the reach came closest
@@ -585,4 +584,4 @@ def warm_up() -> None:
                 0.1, 63, 0.1)
     hb = np.zeros(9)
     sp, cp = diagnose_spreads(rows[:4], zi, 3)
-    diagnose_kernel(rows[:4], rows[:3], hb, zi, 3, sp, cp, np.arctan2(sp, cp), True)
+    diagnose_kernel(rows[:4], rows[:6], hb, zi, 3, sp, cp, np.arctan2(sp, cp), True)
