@@ -15,7 +15,8 @@ import time
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import fields as dataclass_fields
+from itertools import repeat
 
 import numpy as np
 
@@ -25,7 +26,7 @@ from graspd.plan import Configuration, Pair, PairKind, Region, SceneObject, Sour
 from graspd.planner.hands import GraspSet, HandModel, Scene, make_hand
 from graspd.planner.hands.base import unique_inverse
 from graspd.planner.quality import Array, criteria, normalised_sum, unit
-from graspd.planner.ranking import discarded_key, usable_key
+from graspd.planner.ranking import ranked_order
 from graspd.planner.reachability import Obstacles, reachability
 from graspd.planner.tolerance import positioning_tolerance
 
@@ -117,62 +118,77 @@ def _configurations(g: GraspSet, reach: list[str | None], tolerance_mm: Array,
     B = len(g)
     if B == 0:
         return []
-    # The desired push at each finger's source contact (as quality.desired_directions):
-    # toward the other contact (a pair; away for an expansion), toward the focus (a triplet).
-    desired = np.zeros(g.contacts_mm.shape)
-    rows = np.nonzero(g.pair)[0]
-    if rows.size:
-        used, at = np.unique(g.source_index[rows], return_inverse=True)
-        ps = [pairs[i] for i in used.tolist()]
-        c = np.array([p.contacts_mm for p in ps], dtype=float)
-        sign = np.array([1.0 if p.kind == PairKind.SQUEEZE else -1.0 for p in ps])
-        d = unit(c[:, ::-1] - c) * sign[:, None, None]
-        desired[rows] = d[at[:, None], g.finger_source[rows]]
-    rows = np.nonzero(~g.pair)[0]
-    if rows.size:
-        used, at = np.unique(g.source_index[rows], return_inverse=True)
-        ts = [triplets[i] for i in used.tolist()]
-        c = np.array([t.contacts_mm for t in ts], dtype=float)
-        d = unit(np.array([t.focus_mm for t in ts], dtype=float)[:, None, :] - c)
-        desired[rows] = d[at[:, None], g.finger_source[rows]]
     obj, which = unique_inverse(g.object)
-    norms = [scene.norms(int(o), hand.eta_mm) for o in obj]
-    centroid = np.array([scene.objects[int(o)].centroid_mm for o in obj],
-                        dtype=float).reshape(-1, 2)[which]
+    if obj.size == 1:  # one object (the usual case): its normalisers and centroid broadcast
+        o = int(obj[0])
+        n = scene.norms(o, hand.eta_mm)
+        centroid = np.asarray(scene.objects[o].centroid_mm, dtype=float)
+        n_fl: float | Array = n.fl_rad2
+        n_fe: float | Array = n.fe_mm2
+        n_cd: float | Array = n.cd_mm
+    else:
+        norms = [scene.norms(int(o), hand.eta_mm) for o in obj]
+        centroid = np.array([scene.objects[int(o)].centroid_mm for o in obj],
+                            dtype=float).reshape(-1, 2)[which]
+        n_fl = np.array([n.fl_rad2 for n in norms])[which]
+        n_fe = np.array([n.fe_mm2 for n in norms])[which]
+        n_cd = np.array([n.cd_mm for n in norms])[which]
+    desired = _desired_pushes(g, pairs, triplets)
     fl, fe, cd = criteria(-g.closing, desired, g.extensions_mm, g.focus_mm, centroid)
-    q = normalised_sum(fl, fe, cd, np.array([n.fl_rad2 for n in norms])[which],
-                       np.array([n.fe_mm2 for n in norms])[which],
-                       np.array([n.cd_mm for n in norms])[which])
+    q = normalised_sum(fl, fe, cd, n_fl, n_fe, n_cd)
     feasible = g.feasible.tolist()
     usable = [f and why is None for f, why in zip(feasible, reach, strict=True)]
-    source = ["pair" if p else "triplet" for p in g.pair.tolist()]
+    source = [Source.PAIR if p else Source.TRIPLET for p in g.pair.tolist()]
     objs, index, thumb = g.object.tolist(), g.source_index.tolist(), g.thumb.tolist()
     qs, tols = q.tolist(), tolerance_mm.tolist()
-    keys = [(0,) + usable_key(qs[i], tols[i], objs[i], source[i], index[i], thumb[i])
-            if usable[i] else
-            (1,) + discarded_key(feasible[i], qs[i], objs[i], source[i], index[i], thumb[i])
-            for i in range(B)]
-    order = sorted(range(B), key=keys.__getitem__)
-    ext, fls, fes, cds = g.extensions_mm.tolist(), fl.tolist(), fe.tolist(), cd.tolist()
-    spread, theta, wrist = g.spread_deg.tolist(), g.theta_deg.tolist(), g.wrist_mm.tolist()
-    is_pair = g.pair.tolist()
+    order = ranked_order(usable, feasible, qs, tols, objs, source, index, thumb)
+    ranks = [0] * B  # the usable ones come first in ``order``, ranked 1..n
+    for r, i in enumerate(order[:sum(usable)]):
+        ranks[i] = r + 1
+    # Each configuration's fields, in _FIELDS order.
+    fields = list(zip(
+        objs, source, index, thumb, g.spread_deg.tolist(), map(tuple, g.extensions_mm.tolist()),
+        g.wrist_mm[:, 0].tolist(), g.wrist_mm[:, 1].tolist(), g.theta_deg.tolist(),
+        list(g.contacts_mm), list(g.focus_mm), fl.tolist(), fe.tolist(), cd.tolist(), qs,
+        feasible, usable, tols, ranks, repeat(hand.name),
+        [r if f else why for f, why, r in zip(feasible, g.reason, reach, strict=True)],
+        repeat(None)))
+    # Without the frozen dataclass's __init__, whose object.__setattr__ per field costs ~3 us
+    # a configuration: the same objects as Configuration(**values).
+    new = object.__new__
     out = []
-    for r, i in enumerate(order):
-        out.append(_configuration(
-            object=objs[i], source=Source.PAIR if is_pair[i] else Source.TRIPLET, index=index[i],
-            thumb=thumb[i], spread_deg=spread[i], extensions_mm=tuple(ext[i]),
-            wrist_x_mm=wrist[i][0], wrist_y_mm=wrist[i][1], theta_deg=theta[i],
-            contacts_mm=g.contacts_mm[i], focus_mm=g.focus_mm[i], FL=fls[i], FE=fes[i],
-            CD=cds[i], Q=qs[i], feasible=feasible[i], reachable=usable[i],
-            tolerance_mm=tols[i], rank=r + 1 if usable[i] else 0, hand=hand.name,
-            reason=g.reason[i] if not feasible[i] else reach[i], predicted_success=None))
+    for i in order:
+        c: Configuration = new(Configuration)
+        c.__dict__.update(zip(_FIELDS, fields[i], strict=True))
+        out.append(c)
     return out
 
 
-def _configuration(**values: Any) -> Configuration:
-    """A Configuration of ``values`` (every field) without the frozen dataclass's __init__,
-    whose object.__setattr__ per field costs ~3 us a configuration: most of
-    ``_configurations`` on a plan of dozens. The same object as ``Configuration(**values)``."""
-    c: Configuration = object.__new__(Configuration)
-    c.__dict__.update(values)
-    return c
+def _desired_pushes(g: GraspSet, pairs: Sequence[Pair], triplets: Sequence[Triplet]) -> Array:
+    """The desired push at each finger's source contact (as quality.desired_directions),
+    (B, F, 2): toward the other contact (a pair; away for an expansion), toward the focus (a
+    triplet); computed per grasp (the same bits as per source)."""
+    parts = []
+    for rows, is_pair in ((np.nonzero(g.pair)[0], True), (np.nonzero(~g.pair)[0], False)):
+        if not rows.size:
+            continue
+        idx = g.source_index[rows].tolist()
+        if is_pair:
+            ps = [pairs[i] for i in idx]
+            c = np.array([p.contacts_mm for p in ps], dtype=float)
+            sign = np.array([1.0 if p.kind == PairKind.SQUEEZE else -1.0 for p in ps])
+            d = unit(c[:, ::-1] - c) * sign[:, None, None]
+        else:
+            ts = [triplets[i] for i in idx]
+            c = np.array([t.contacts_mm for t in ts], dtype=float)
+            d = unit(np.array([t.focus_mm for t in ts], dtype=float)[:, None, :] - c)
+        parts.append((rows, d[np.arange(rows.size)[:, None], g.finger_source[rows]]))
+    if len(parts) == 1:
+        return parts[0][1]
+    desired = np.empty(g.contacts_mm.shape)
+    for rows, d in parts:
+        desired[rows] = d
+    return desired
+
+
+_FIELDS = tuple(f.name for f in dataclass_fields(Configuration))
