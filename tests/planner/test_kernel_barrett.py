@@ -170,7 +170,7 @@ def _unsure_grasps(hand: BarrettHand, pairs: list[tuple[int, Pair]], scene: Scen
 
 def test_numpy_outside_a_kernels_scope(monkeypatch: pytest.MonkeyPatch) -> None:
     calls: list[str] = []
-    for name in ("virtual_finger", "face_geometry", "face_choose"):
+    for name in ("virtual_finger", "virtual_grasps", "face_geometry", "face_choose"):
         spy_on(monkeypatch, barrett_kernel, name, calls, lambda args, name=name: name)
     rng = np.random.default_rng(1)
     pairs, scene = _random_scene(rng, 4, True)
@@ -183,7 +183,7 @@ def test_numpy_outside_a_kernels_scope(monkeypatch: pytest.MonkeyPatch) -> None:
     with kernels.scope("numba"):
         hand._virtual_finger(pairs, len(pairs), scene, True)
         hand._face_grid(rows, np.zeros(3), grid)
-    assert calls == ["virtual_finger", "face_geometry", "face_choose"]
+    assert calls == ["virtual_finger", "virtual_grasps", "face_geometry", "face_choose"]
 
 
 # -- the face tripods' spread search (_face_grid) ---------------------------------------------

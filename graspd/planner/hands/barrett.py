@@ -346,13 +346,13 @@ class BarrettHand(HandModel):
             return GraspSet.empty(3), rejected
         B = len(sq)
         c = np.array([p.contacts_mm for _, p in sq], dtype=float).reshape(B, 2, 2)
-        regs = np.array([p.regions for _, p in sq], dtype=np.intp).reshape(B, 2)
+        # Per pair: its region ids, object and index.
+        meta = np.array([(*p.regions, p.object, i) for i, p in sq], dtype=np.intp).reshape(B, 4)
         if kernels.on():
-            has, reasons, u, wrist, d, contacts = self._virtual_compiled(c, regs, scene)
-        else:  # grasp k: pair k // 2, its contact k % 2 the thumb's
-            k = np.arange(2 * B)
-            has, reasons, u, wrist, d, contacts = self._virtual_numpy(c, regs, k // 2, k % 2,
-                                                                      scene)
+            return self._virtual_compiled(c, meta, scene, infeasible, rejected), rejected
+        regs = meta[:, :2]
+        k = np.arange(2 * B)  # grasp k: pair k // 2, its contact k % 2 the thumb's
+        has, reasons, u, wrist, d, contacts = self._virtual_numpy(c, regs, k // 2, k % 2, scene)
         if not has.all():
             rejected[Reason.NO_ROOM] += int(np.sum(~has))
         rejected.update(r for r, h in zip(reasons, has.tolist(), strict=True) if h and r)
@@ -363,10 +363,8 @@ class BarrettHand(HandModel):
         uk = u[keep]
         reg_o, reg_t = regs[n, other], regs[n, thumb]
         return GraspSet(
-            object=np.array([p.object for _, p in sq], dtype=np.intp)[n],
-            pair=np.ones(keep.size, dtype=bool),
-            source_index=np.array([i for i, _ in sq], dtype=np.intp)[n], thumb=thumb,
-            spread_deg=np.zeros(keep.size),
+            object=meta[n, 2], pair=np.ones(keep.size, dtype=bool), source_index=meta[n, 3],
+            thumb=thumb, spread_deg=np.zeros(keep.size),
             theta_deg=np.degrees(np.arctan2(u[keep, 1], u[keep, 0])), extensions_mm=d[keep],
             wrist_mm=wrist[keep], contacts_mm=contacts[keep], closing=columns(uk, uk, -uk),
             focus_mm=wrist[keep], finger_regions=columns(reg_o, reg_o, reg_t),
@@ -404,16 +402,16 @@ class BarrettHand(HandModel):
                             axis=1)
         return has, reasons, u, wrist, d, contacts
 
-    def _virtual_compiled(self, c: Array, regs: IntArray, scene: Scene
-                          ) -> tuple[NDArray[np.bool_], list[str | None], Array, Array, Array,
-                                     Array]:
-        """``_virtual_numpy`` by barrett_kernel (same results), the cone verdicts it leaves
-        unsure (a push within 1e-9 rad of the cone's edge) by numpy's."""
+    def _virtual_compiled(self, c: Array, meta: IntArray, scene: Scene, infeasible: bool,
+                          rejected: Counter[str]) -> GraspSet:
+        """``_virtual_finger``'s grasps by barrett_kernel (same results; its rejections into
+        ``rejected``), the cone verdicts it leaves unsure (a push within 1e-9 rad of the
+        cone's edge) by numpy's, the wrist orientations by numpy's arctan2."""
         from graspd.planner.hands import barrett_kernel as bk
 
         tab, cfg = scene.table, self.cfg
         has, code, u, wrist, d, contacts = bk.virtual_finger(
-            np.ascontiguousarray(c), np.ascontiguousarray(regs), np.ascontiguousarray(tab.ids),
+            np.ascontiguousarray(c), meta, np.ascontiguousarray(tab.ids),
             np.ascontiguousarray(tab.start_mm), np.ascontiguousarray(tab.end_mm),
             np.ascontiguousarray(tab.normal), np.ascontiguousarray(tab.length_mm, dtype=float),
             self.w, cfg.fingertip_radius_mm, ROOM_TOL_MM, self.phi_lo, self.phi_hi,
@@ -422,13 +420,24 @@ class BarrettHand(HandModel):
         unsure = np.nonzero(code == bk.UNSURE)[0]
         if unsure.size:
             b, th = unsure // 2, unsure % 2
-            ro, rt = tab.rows(regs[b, 1 - th]), tab.rows(regs[b, th])
+            ro, rt = tab.rows(meta[b, 1 - th]), tab.rows(meta[b, th])
             uq = u[unsure]
             normals = np.stack([tab.normal[ro], tab.normal[ro], tab.normal[rt]], axis=1)
             out = scene.pushes_outside_cones(np.stack([uq, uq, -uq], axis=1), normals)
             code[unsure] = np.where(out, bk.CONE, bk.NONE)
+        (n_none, why, kept_code, obj, index, thumb, ux, uy, ext, wrist_k, focus, con, closing,
+         regions, source, feasible) = bk.virtual_grasps(has, code, u, wrist, d, contacts, meta,
+                                                        infeasible)
         names = _VF_REASONS
-        return has, [names[k] for k in code.tolist()], u, wrist, d, contacts
+        if n_none:
+            rejected[Reason.NO_ROOM] += n_none
+        rejected.update([names[k] for k in why.tolist()])
+        return GraspSet(
+            object=obj, pair=np.ones(obj.size, dtype=bool), source_index=index, thumb=thumb,
+            spread_deg=np.zeros(obj.size), theta_deg=np.degrees(np.arctan2(uy, ux)),
+            extensions_mm=ext, wrist_mm=wrist_k, contacts_mm=con, closing=closing,
+            focus_mm=focus, finger_regions=regions, finger_source=source, feasible=feasible,
+            reason=tuple(names[k] for k in kept_code.tolist()))
 
     # -- pairs: two fingers on one face, a wrist width apart or more ------------------------
 

@@ -140,6 +140,71 @@ def virtual_finger(c, regs, ids, start, end, normal, length, w, tip_r_mm, room_t
 
 
 @jit
+def virtual_grasps(has, code, u, wrist, d, contacts, meta, infeasible):  # type: ignore[no-untyped-def]
+    """The grasps ``_virtual_finger`` returns, from ``virtual_finger``'s (its UNSURE codes
+    decided): those with a geometry (``infeasible``) or only the feasible ones, as the
+    GraspSet's columns (``meta`` (B, 4): each pair's region ids, object and index); and the
+    rejection counts' parts: how many grasps have no geometry, and the codes of those with
+    a geometry and a reason, in grasp order. u's components come back for numpy's arctan2."""
+    R = has.size
+    K = 0
+    n_none = 0
+    n_why = 0
+    for r in range(R):
+        if not has[r]:
+            n_none += 1
+            continue
+        if code[r] != NONE:
+            n_why += 1
+        if infeasible or code[r] == NONE:
+            K += 1
+    why = np.empty(n_why, dtype=np.int64)
+    kept_code = np.empty(K, dtype=np.int64)
+    obj = np.empty(K, dtype=np.int64)
+    index = np.empty(K, dtype=np.int64)
+    thumb = np.empty(K, dtype=np.int64)
+    ux = np.empty(K)
+    uy = np.empty(K)
+    ext = np.empty((K, 3))
+    wrist_k = np.empty((K, 2))
+    focus = np.empty((K, 2))
+    con = np.empty((K, 3, 2))
+    closing = np.empty((K, 3, 2))
+    regions = np.empty((K, 3), dtype=np.int64)
+    source = np.empty((K, 3), dtype=np.int64)
+    feasible = np.empty(K, dtype=np.bool_)
+    k = 0
+    j = 0
+    for r in range(R):
+        if not has[r]:
+            continue
+        if code[r] != NONE:
+            why[j] = code[r]
+            j += 1
+        if not (infeasible or code[r] == NONE):
+            continue
+        b, th = r // 2, r % 2
+        ot = 1 - th
+        kept_code[k] = code[r]
+        obj[k], index[k], thumb[k] = meta[b, 2], meta[b, 3], th
+        ux[k], uy[k] = u[r, 0], u[r, 1]
+        for f in range(3):
+            ext[k, f] = d[r, f]
+            con[k, f, 0], con[k, f, 1] = contacts[r, f, 0], contacts[r, f, 1]
+        for f in range(2):
+            closing[k, f, 0], closing[k, f, 1] = u[r, 0], u[r, 1]
+            regions[k, f], source[k, f] = meta[b, ot], ot
+        closing[k, 2, 0], closing[k, 2, 1] = -u[r, 0], -u[r, 1]
+        regions[k, 2], source[k, 2] = meta[b, th], th
+        wrist_k[k, 0], wrist_k[k, 1] = wrist[r, 0], wrist[r, 1]
+        focus[k, 0], focus[k, 1] = wrist[r, 0], wrist[r, 1]
+        feasible[k] = code[r] == NONE
+        k += 1
+    return (n_none, why, kept_code, obj, index, thumb, ux, uy, ext, wrist_k, focus, con,
+            closing, regions, source, feasible)
+
+
+@jit
 def face_geometry(c3, ca, cb, ia, ib, thumb, normals, desired, cos_t, sin_t, sin_p, cos_p,  # type: ignore[no-untyped-def]
                   m, w, cone_cos):
     """``solve_isosceles`` and the parts of ``_slack_matrix`` and ``_score`` before numpy's
@@ -277,6 +342,8 @@ def warm_up() -> None:
     virtual_finger(np.zeros((0, 2, 2)), np.zeros((0, 2), dtype=np.int64),
                    np.zeros(0, dtype=np.int64), pts, pts, pts, np.zeros(0), 1.0, 1.0, 1e-9,
                    0.0, 1.0, 0.0, 1.0, True, 0.5)
+    virtual_grasps(np.zeros(0, dtype=np.bool_), np.zeros(0, dtype=np.int64), pts, pts,
+                   np.zeros((0, 3)), np.zeros((0, 3, 2)), np.zeros((0, 4), dtype=np.int64), True)
     z, zi = np.zeros(0), np.zeros(0, dtype=np.int64)
     rows = np.zeros((0, 3, 2))
     d, focus, side, cone, cross, _ = face_geometry(
