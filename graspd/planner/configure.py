@@ -133,7 +133,7 @@ def _configurations(g: GraspSet, reach: list[str | None], tolerance_mm: Array,
         n_fl = np.array([n.fl_rad2 for n in norms])[which]
         n_fe = np.array([n.fe_mm2 for n in norms])[which]
         n_cd = np.array([n.cd_mm for n in norms])[which]
-    desired = _desired_pushes(g, pairs, triplets)
+    desired = g.desired if g.desired is not None else _desired_pushes(g, pairs, triplets)
     fl, fe, cd = criteria(-g.closing, desired, g.extensions_mm, g.focus_mm, centroid)
     q = normalised_sum(fl, fe, cd, n_fl, n_fe, n_cd)
     feasible = g.feasible.tolist()

@@ -19,7 +19,7 @@ from helpers.kernels import sample_config, spy_on, with_kernels
 from graspd.config import BarrettConfig, Config
 from graspd.plan import Pair, PairKind, Region
 from graspd.planner import kernels
-from graspd.planner.hands import GraspSet, Reason
+from graspd.planner.hands import GraspSet, Reason, barrett
 from graspd.planner.hands.barrett import BarrettHand
 from graspd.planner.hands.base import Scene
 from graspd.planner.hands.tripods import TripodRows
@@ -283,3 +283,37 @@ def test_random_face_grids_reach_every_reason_the_same() -> None:
                                         strict=True))
     assert set(seen) == {None, Reason.SPREAD, Reason.EXTENSION_LOW, Reason.EXTENSION_HIGH,
                          Reason.CONE}  # the premise
+
+
+def test_isosceles_rows_the_same(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The isosceles test of the wrist search (|c3 ca| = |c3 cb| to 1e-9 relative), by the
+    kernel (only inside a kernels scope) and by numpy: on contacts rotated about the thumb
+    contact (equal up to rounding), ones scaled 5e-10 (inside) and 2e-9 (outside) off that,
+    random and nan rows."""
+    calls: list[int] = []
+    spy_on(monkeypatch, barrett_kernel, "isosceles", calls, lambda args: args[0].shape[1])
+    rng = np.random.default_rng(5)
+    P = 400
+    c3 = rng.uniform(-100, 100, (P, 2))
+    ra = rng.uniform(-150, 150, (P, 2))
+    a = rng.uniform(0, 2 * math.pi, P)
+    turned = np.stack([ra[:, 0] * np.cos(a) - ra[:, 1] * np.sin(a),
+                       ra[:, 0] * np.sin(a) + ra[:, 1] * np.cos(a)], axis=1)
+    kind = rng.integers(0, 4, P)
+    scale = np.choose(kind, [1.0, 1 + 5e-10, 1 + 2e-9, 1.0])[:, None]
+    rb = np.where(kind[:, None] == 3, rng.uniform(-150, 150, (P, 2)), turned * scale)
+    rb[:3] = np.nan
+    ca, cb = c3 + ra, c3 + rb
+    rows = dataclasses.replace(_random_rows(rng, P, True), c3=c3, ca=ca, cb=cb,
+                               rel=np.concatenate([ca - c3, cb - c3], axis=1).T.copy())
+    want = barrett._isosceles(rows)
+    assert calls == []
+    with kernels.scope("numba"):
+        got = barrett._isosceles(rows)
+    assert calls == [P]
+    assert (got.dtype, got.tolist()) == (want.dtype, want.tolist())
+    inside = np.zeros(P, dtype=bool)
+    inside[want] = True
+    for k in range(4):  # the premise: both verdicts, where expected
+        assert inside[3:][kind[3:] == k].all() if k < 2 else not inside[3:][kind[3:] == k].any()
+    assert not inside[:3].any()

@@ -154,11 +154,14 @@ def test_builds_are_bit_for_bit_on_random_rows(infeasible: bool) -> None:
     reasons: list[str | None] = [None if rng.random() < 0.5 else Reason.CONE
                                  for _ in range(P)]
     reasons[:8] = [None] * 8
-    g = build_both(hand, triplets, rows, theta, spread, reasons, infeasible)
+    feasible = np.array([r is None for r in reasons])
+    # The reasons are only read for the infeasible solutions (None: every one built feasible).
+    g = build_both(hand, triplets, rows, theta, spread, feasible,
+                   reasons if infeasible else None, infeasible)
     assert 0 < len(g) < (P if infeasible else reasons.count(None))  # the premise: some dropped
     assert (~g.feasible).any() == infeasible and (g.spread_deg == 0).sum() == 0
     assert build_both(hand, [], tripod_rows([], scene, hand.eta_mm), np.zeros(0), np.zeros(0),
-                      [], infeasible).object.size == 0
+                      np.zeros(0, dtype=bool), [], infeasible).object.size == 0
 
 
 def test_einsum_of_two_vectors_accumulates_from_zero() -> None:

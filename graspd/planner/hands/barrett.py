@@ -216,14 +216,32 @@ class _Slacks:
     cone: Array
 
 
-def _triplet_columns(triplets: Sequence[tuple[int, Triplet]], tri: IntArray
+def _triplet_columns(triplets: Sequence[tuple[int, Triplet]], tri: IntArray, src: IntArray
                      ) -> tuple[IntArray, IntArray, IntArray]:
-    """The object, index and regions (K, 3) of the triplets at positions ``tri`` (only
-    those: most triplets build no solution)."""
-    picked = [triplets[k] for k in tri.tolist()]
-    return (np.array([t.object for _, t in picked], dtype=np.intp),
-            np.array([i for i, _ in picked], dtype=np.intp),
-            np.array([t.regions for _, t in picked], dtype=np.intp).reshape(-1, 3))
+    """The object, index and finger regions (the regions of the source contacts ``src``
+    (K, 3)) of the triplets at positions ``tri`` (only those: most triplets build no
+    solution), from one array (5, K)."""
+    cols = np.array([(t.object, i, *t.regions) for i, t in (triplets[k] for k in tri.tolist())],
+                    dtype=np.intp).reshape(-1, 5).T.copy()
+    return cols[0], cols[1], cols[2 + src, np.arange(tri.size)[:, None]]
+
+
+def _isosceles(rows: TripodRows) -> IntArray:
+    """The rows whose finger contacts are equally far from the thumb contact (to
+    _ISOSCELES_REL): the isosceles case."""
+    if kernels.on():
+        from graspd.planner.hands.barrett_kernel import isosceles
+
+        return np.asarray(isosceles(np.ascontiguousarray(rows.rel), _ISOSCELES_REL))
+    la, lb = norm(rows.ca - rows.c3), norm(rows.cb - rows.c3)
+    return np.nonzero(np.abs(la - lb) <= _ISOSCELES_REL * np.maximum(la, lb))[0]
+
+
+def _reasons(reasons: list[str | None] | None, kept: IntArray) -> tuple[str | None, ...]:
+    """The reasons of the solutions ``kept`` (all feasible where ``reasons`` is None)."""
+    if reasons is None:
+        return (None,) * kept.size
+    return tuple(reasons[p] for p in kept.tolist())
 
 
 def _sources(rows: TripodRows, ids: IntArray, tp: Tripod) -> IntArray:
@@ -368,8 +386,9 @@ class BarrettHand(HandModel):
             theta_deg=np.degrees(np.arctan2(u[keep, 1], u[keep, 0])), extensions_mm=d[keep],
             wrist_mm=wrist[keep], contacts_mm=contacts[keep], closing=columns(uk, uk, -uk),
             focus_mm=wrist[keep], finger_regions=columns(reg_o, reg_o, reg_t),
-            finger_source=columns(other, other, thumb),
-            feasible=feasible[keep], reason=tuple(reasons[k] for k in keep.tolist())), rejected
+            finger_source=columns(other, other, thumb), feasible=feasible[keep],
+            reason=tuple(reasons[k] for k in keep.tolist()), desired=columns(-uk, -uk, uk)
+        ), rejected
 
     def _virtual_numpy(self, c: Array, regs: IntArray, n: IntArray, thumb: IntArray,
                        scene: Scene) -> tuple[NDArray[np.bool_], list[str | None], Array,
@@ -426,8 +445,8 @@ class BarrettHand(HandModel):
             out = scene.pushes_outside_cones(np.stack([uq, uq, -uq], axis=1), normals)
             code[unsure] = np.where(out, bk.CONE, bk.NONE)
         (n_none, why, kept_code, obj, index, thumb, ux, uy, ext, wrist_k, focus, con, closing,
-         regions, source, feasible) = bk.virtual_grasps(has, code, u, wrist, d, contacts, meta,
-                                                        infeasible)
+         desired, regions, source, feasible) = bk.virtual_grasps(has, code, u, wrist, d,
+                                                                 contacts, meta, infeasible)
         names = _VF_REASONS
         if n_none:
             rejected[Reason.NO_ROOM] += n_none
@@ -437,7 +456,7 @@ class BarrettHand(HandModel):
             spread_deg=np.zeros(obj.size), theta_deg=np.degrees(np.arctan2(uy, ux)),
             extensions_mm=ext, wrist_mm=wrist_k, contacts_mm=con, closing=closing,
             focus_mm=focus, finger_regions=regions, finger_source=source, feasible=feasible,
-            reason=tuple(names[k] for k in kept_code.tolist()))
+            reason=tuple(names[k] for k in kept_code.tolist()), desired=desired)
 
     # -- pairs: two fingers on one face, a wrist width apart or more ------------------------
 
@@ -547,11 +566,9 @@ class BarrettHand(HandModel):
         spread = np.full(P, np.nan)  # the isosceles family's spread, where it won
 
         # The isosceles case: both directions of the symmetry axis, the spread free.
-        ra, rb = rows.ca - rows.c3, rows.cb - rows.c3
-        la, lb = norm(ra), norm(rb)
-        iso = np.nonzero(np.abs(la - lb) <= _ISOSCELES_REL * np.maximum(la, lb))[0]
+        iso = _isosceles(rows)
         if iso.size:
-            mid = (ra + rb)[iso] / 2
+            mid = ((rows.ca - rows.c3) + (rows.cb - rows.c3))[iso] / 2
             axis = np.arctan2(mid[:, 1], mid[:, 0])
             fam = np.concatenate([iso, iso])
             fam_theta = np.concatenate([axis, axis + math.pi])
@@ -571,21 +588,25 @@ class BarrettHand(HandModel):
                     best_q[p] = fres.f[k]
                     theta[p], spread[p] = fam_theta[k], fres.t[k]
 
-        failed = np.nonzero(~np.isfinite(best_q))[0]
+        feasible = np.isfinite(best_q)
+        failed = np.nonzero(~feasible)[0]
         near, why = diagnose(ev, failed, _DIAGNOSE_STEPS * step, where=infeasible)
         theta[failed], spread[failed] = near, np.nan
-        reasons: list[str | None] = [None] * P
-        for q, r in zip(failed.tolist(), why, strict=True):
-            reasons[q] = r
-        return self._build(triplets, rows, theta, spread, reasons, infeasible), Counter(why)
+        reasons: list[str | None] | None = None  # of every row, when infeasible ones are built
+        if infeasible:
+            reasons = [None] * P
+            for q, r in zip(failed.tolist(), why, strict=True):
+                reasons[q] = r
+        return (self._build(triplets, rows, theta, spread, feasible, reasons, infeasible),
+                Counter(why))
 
     def _build(self, triplets: Sequence[tuple[int, Triplet]], rows: TripodRows, theta: Array,
-               spread: Array, reasons: list[str | None], infeasible: bool) -> GraspSet:
+               spread: Array, feasible: NDArray[np.bool_], reasons: list[str | None] | None,
+               infeasible: bool) -> GraspSet:
         """The solutions of ``rows`` at ``theta`` (isosceles ones at their ``spread``, the
-        others where it is nan): the feasible ones (reason None) and, with ``infeasible``,
-        the others too."""
+        others where it is nan): the ``feasible`` ones and, with ``infeasible``, the others
+        too, with their ``reasons`` (of every row, None where feasible; needed only then)."""
         P, w = rows.size, self.w
-        feasible = np.array([r is None for r in reasons], dtype=bool)
         # The chosen solution of every problem built, in two batch calls.
         built = np.arange(P) if infeasible else np.nonzero(feasible)[0]
         if kernels.on():
@@ -610,7 +631,7 @@ class BarrettHand(HandModel):
                        np.stack([rows.ia[kept], rows.ib[kept], rows.thumb[kept]], 1),
                        np.stack([rows.ib[kept], rows.ia[kept], rows.thumb[kept]], 1))
         tri = rows.triplet[kept]
-        t_object, t_index, t_regions = _triplet_columns(triplets, tri)
+        t_object, t_index, finger_regions = _triplet_columns(triplets, tri, src)
         return GraspSet(
             object=t_object, pair=np.zeros(kept.size, dtype=bool),
             source_index=t_index, thumb=rows.thumb[kept],
@@ -618,12 +639,11 @@ class BarrettHand(HandModel):
             theta_deg=np.degrees(np.arctan2(u[ok, 1], u[ok, 0])), extensions_mm=d[ok],
             wrist_mm=col("wrist")[ok], contacts_mm=rows.contacts[tri[:, None], src],
             closing=closing[ok], focus_mm=focus[ok],
-            finger_regions=t_regions[np.arange(src.shape[0])[:, None], src],
-            finger_source=src, feasible=feasible[kept],
-            reason=tuple(reasons[p] for p in kept.tolist()))
+            finger_regions=finger_regions, finger_source=src, feasible=feasible[kept],
+            reason=_reasons(reasons, kept), desired=rows.desired[kept[:, None], src])
 
     def _build_compiled(self, triplets: Sequence[tuple[int, Triplet]], rows: TripodRows,
-                        theta: Array, spread: Array, reasons: list[str | None],
+                        theta: Array, spread: Array, reasons: list[str | None] | None,
                         feasible: NDArray[np.bool_], built: IntArray) -> GraspSet:
         """``_build``'s solutions and columns by ``rows_kernel`` (the same bits): numpy's cos
         and sin of the orientations and spreads go in, numpy's arctan2 and degrees of the
@@ -638,15 +658,15 @@ class BarrettHand(HandModel):
             built_tripods(c(rows.c3), c(rows.ca), c(rows.cb), c(rows.ia), c(rows.ib),
                           c(rows.thumb), c(rows.triplet), c(rows.contacts), c(built),
                           np.cos(tb), np.sin(tb), sin_p, cos_p, c(pb), float(self.w)))
-        t_object, t_index, t_regions = _triplet_columns(triplets, rows.triplet[kept])
+        t_object, t_index, finger_regions = _triplet_columns(triplets, rows.triplet[kept], src)
         return GraspSet(
             object=t_object, pair=np.zeros(kept.size, dtype=bool),
             source_index=t_index, thumb=rows.thumb[kept],
             spread_deg=np.degrees(np.arctan2(sin_phi, cos_phi)),
             theta_deg=np.degrees(np.arctan2(uy, ux)), extensions_mm=d, wrist_mm=wrist,
             contacts_mm=contacts, closing=closing, focus_mm=focus,
-            finger_regions=t_regions[np.arange(src.shape[0])[:, None], src], finger_source=src,
-            feasible=feasible[kept], reason=tuple(reasons[p] for p in kept.tolist()))
+            finger_regions=finger_regions, finger_source=src, feasible=feasible[kept],
+            reason=_reasons(reasons, kept), desired=rows.desired[kept[:, None], src])
 
     def _faces(self, faces: Sequence[tuple[int, Triplet]], rows: TripodRows, infeasible: bool
                ) -> tuple[GraspSet, Counter[str]]:
@@ -675,7 +695,8 @@ class BarrettHand(HandModel):
             None if np.isfinite(q) else names[k] if no_reach else Reason.CONE
             for q, no_reach, k in zip(best_q.tolist(), lack.tolist(), worst.tolist(),
                                       strict=True)]
-        return (self._build(faces, rows, theta, best_phi, reasons, infeasible),
+        return (self._build(faces, rows, theta, best_phi, np.isfinite(best_q), reasons,
+                            infeasible),
                 Counter(r for r in reasons if r))
 
     def _face_grid(self, rows: TripodRows, theta: Array, phi: Array

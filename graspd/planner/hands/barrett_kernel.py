@@ -145,7 +145,8 @@ def virtual_grasps(has, code, u, wrist, d, contacts, meta, infeasible):  # type:
     decided): those with a geometry (``infeasible``) or only the feasible ones, as the
     GraspSet's columns (``meta`` (B, 4): each pair's region ids, object and index); and the
     rejection counts' parts: how many grasps have no geometry, and the codes of those with
-    a geometry and a reason, in grasp order. u's components come back for numpy's arctan2."""
+    a geometry and a reason, in grasp order. u's components come back for numpy's arctan2;
+    the desired pushes (each contact's toward the other: -u, -u, u) for the quality."""
     R = has.size
     K = 0
     n_none = 0
@@ -170,6 +171,7 @@ def virtual_grasps(has, code, u, wrist, d, contacts, meta, infeasible):  # type:
     focus = np.empty((K, 2))
     con = np.empty((K, 3, 2))
     closing = np.empty((K, 3, 2))
+    desired = np.empty((K, 3, 2))
     regions = np.empty((K, 3), dtype=np.int64)
     source = np.empty((K, 3), dtype=np.int64)
     feasible = np.empty(K, dtype=np.bool_)
@@ -193,15 +195,17 @@ def virtual_grasps(has, code, u, wrist, d, contacts, meta, infeasible):  # type:
             con[k, f, 0], con[k, f, 1] = contacts[r, f, 0], contacts[r, f, 1]
         for f in range(2):
             closing[k, f, 0], closing[k, f, 1] = u[r, 0], u[r, 1]
+            desired[k, f, 0], desired[k, f, 1] = -u[r, 0], -u[r, 1]
             regions[k, f], source[k, f] = meta[b, ot], ot
         closing[k, 2, 0], closing[k, 2, 1] = -u[r, 0], -u[r, 1]
+        desired[k, 2, 0], desired[k, 2, 1] = u[r, 0], u[r, 1]
         regions[k, 2], source[k, 2] = meta[b, th], th
         wrist_k[k, 0], wrist_k[k, 1] = wrist[r, 0], wrist[r, 1]
         focus[k, 0], focus[k, 1] = wrist[r, 0], wrist[r, 1]
         feasible[k] = code[r] == NONE
         k += 1
     return (n_none, why, kept_code, obj, index, thumb, ux, uy, ext, wrist_k, focus, con,
-            closing, regions, source, feasible)
+            closing, desired, regions, source, feasible)
 
 
 @jit
@@ -336,8 +340,26 @@ def face_choose(d, focus, side, cone, phi_a, ang, phi, centroid, n_fl, n_cd, eta
     return best_phi, best_q, lack, worst
 
 
+@jit
+def isosceles(rel, rel_tol):  # type: ignore[no-untyped-def]
+    """The tripod rows (``rel`` (4, P): the components of ca - c3 and cb - c3) whose finger
+    contacts are equally far from the thumb contact to ``rel_tol``: |la - lb| <= rel_tol *
+    max(la, lb), la and lb as ``quality.norm``'s sqrt(x*x + y*y) (nan: not)."""
+    P = rel.shape[1]
+    out = np.empty(P, dtype=np.int64)
+    n = 0
+    for p in range(P):
+        la = math.sqrt(rel[0, p] * rel[0, p] + rel[1, p] * rel[1, p])
+        lb = math.sqrt(rel[2, p] * rel[2, p] + rel[3, p] * rel[3, p])
+        if abs(la - lb) <= rel_tol * (la if la >= lb else lb):
+            out[n] = p
+            n += 1
+    return out[:n]
+
+
 def warm_up() -> None:
     """Compile, or read from numba's cache, every kernel (a call on empty inputs)."""
+    isosceles(np.zeros((4, 0)), 1e-9)
     pts = np.zeros((0, 2))
     virtual_finger(np.zeros((0, 2, 2)), np.zeros((0, 2), dtype=np.int64),
                    np.zeros(0, dtype=np.int64), pts, pts, pts, np.zeros(0), 1.0, 1.0, 1e-9,

@@ -159,6 +159,9 @@ class GraspSet(Sequence[Grasp]):
     finger_source: IntArray  # (B, F)
     feasible: BoolArray
     reason: tuple[str | None, ...]
+    # (B, F, 2) the desired push at each finger's source contact (quality.criteria's), when
+    # the hand model has them at hand (else None: configure computes them from the sources).
+    desired: Array | None = None
 
     @property
     def fingers(self) -> int:
@@ -206,7 +209,8 @@ class GraspSet(Sequence[Grasp]):
             extensions_mm=self.extensions_mm[r], wrist_mm=self.wrist_mm[r],
             contacts_mm=self.contacts_mm[r], closing=self.closing[r], focus_mm=self.focus_mm[r],
             finger_regions=self.finger_regions[r], finger_source=self.finger_source[r],
-            feasible=self.feasible[r], reason=tuple(reasons[i] for i in r.tolist()))
+            feasible=self.feasible[r], reason=tuple(reasons[i] for i in r.tolist()),
+            desired=None if self.desired is None else self.desired[r])
 
     @staticmethod
     def empty(fingers: int) -> GraspSet:
@@ -254,6 +258,7 @@ class GraspSet(Sequence[Grasp]):
         def cat(name: str) -> NDArray[Any]:
             return np.concatenate([getattr(p, name) for p in parts])
 
+        known = all(p.desired is not None for p in parts)
         return GraspSet(
             object=cat("object"), pair=cat("pair"), source_index=cat("source_index"),
             thumb=cat("thumb"),
@@ -261,7 +266,8 @@ class GraspSet(Sequence[Grasp]):
             extensions_mm=cat("extensions_mm"), wrist_mm=cat("wrist_mm"),
             contacts_mm=cat("contacts_mm"), closing=cat("closing"), focus_mm=cat("focus_mm"),
             finger_regions=cat("finger_regions"), finger_source=cat("finger_source"),
-            feasible=cat("feasible"), reason=sum((p.reason for p in parts), ()))
+            feasible=cat("feasible"), reason=sum((p.reason for p in parts), ()),
+            desired=cat("desired") if known else None)
 
 
 def by_fingers(grasps: Sequence[Grasp]) -> list[tuple[IntArray, GraspSet]]:
