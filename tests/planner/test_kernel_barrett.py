@@ -317,3 +317,45 @@ def test_isosceles_rows_the_same(monkeypatch: pytest.MonkeyPatch) -> None:
     for k in range(4):  # the premise: both verdicts, where expected
         assert inside[3:][kind[3:] == k].all() if k < 2 else not inside[3:][kind[3:] == k].any()
     assert not inside[:3].any()
+
+
+def test_face_bounds_the_same(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The face tripods' search boxes (_face_bounds) by the kernel (only inside a kernels
+    scope) and by numpy, bit for bit: on random regions, axis-aligned ones among them (signed
+    zeros in the dot products), thumb regions shorter than two margins, and faces too short
+    or too far for an open box."""
+    from graspd.planner.geometry import region_arrays
+
+    calls: list[int] = []
+    spy_on(monkeypatch, barrett_kernel, "face_bounds", calls, lambda args: args[0].size)
+    rng = np.random.default_rng(9)
+    hand = BarrettHand(BarrettConfig())
+    regions = []
+    for k in range(60):
+        if k % 4 == 0:  # axis-aligned
+            direction = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]][k % 16 // 4])
+        else:
+            direction = _units(rng, 1)[0]
+        normal = np.array([-direction[1], direction[0]])
+        length = float(rng.choice([rng.uniform(2, 12), rng.uniform(40, 200)]))
+        regions.append(_region(k, rng.uniform(-150, 150, 2), direction, length, normal))
+    g = region_arrays(regions)
+    face = rng.integers(0, 60, 300).astype(np.intp)
+    thumb = rng.integers(0, 60, 300).astype(np.intp)
+    reach = math.tan(0.9 * math.radians(15.0))
+    want = hand._face_bounds(g, face, thumb, 5.0, reach)
+    assert calls == []
+    with kernels.scope("numba"):
+        got = hand._face_bounds(g, face, thumb, 5.0, reach)
+    assert calls == [300]
+    ok_w, place_w, *box_w = want
+    ok_g, place_g, *box_g = got
+    for x, y in [(ok_g, ok_w), *zip(box_g, box_w, strict=True),
+                 *((getattr(place_g, f.name), getattr(place_w, f.name))
+                   for f in dataclasses.fields(place_w))]:
+        if isinstance(x, np.ndarray):
+            assert (x.dtype, x.shape, x.tobytes()) == (y.dtype, y.shape, y.tobytes())
+        else:
+            assert x == y
+    assert 50 < ok_w.size < 250  # the premise: open and empty boxes both
+    assert (box_w[0][:, 0] < 5.0).any()  # a thumb region shorter than two margins

@@ -59,7 +59,7 @@ from graspd.config import BarrettConfig, PlannerConfig
 from graspd.plan import Pair, PairKind, Triplet
 from graspd.planner import kernels
 from graspd.planner.forceclosure import MIN_EPSILON
-from graspd.planner.geometry import region_arrays
+from graspd.planner.geometry import RegionArrays, region_arrays
 from graspd.planner.hands.base import (
     ROOM_TOL_MM,
     GraspSet,
@@ -496,26 +496,13 @@ class BarrettHand(HandModel):
             mine = [(i, p, th) for i, p, th in cand if p.object == obj_id]
             face = np.array([row_of[p.regions[1 - th]] for _, p, th in mine], dtype=np.intp)
             thumb = np.array([row_of[p.regions[th]] for _, p, th in mine], dtype=np.intp)
-            idx = columns(face, face, thumb)
-            lf, lt = g.length[face], g.length[thumb]
-            m = np.minimum(cfg.refine_margin_mm, lt / 2)
-            # The thumb's foot on the face line and its distance from it, linear in u_t.
-            rel = g.start[thumb] - g.start[face]
-            foot0, foot1 = np.einsum("bk,bk->b", rel, g.direction[face]), np.einsum(
-                "bk,bk->b", g.direction[thumb], g.direction[face])
-            p0, p1 = np.einsum("bk,bk->b", rel, g.normal[face]), np.einsum(
-                "bk,bk->b", g.direction[thumb], g.normal[face])
-            p_max = np.maximum(p0 + p1 * m, p0 + p1 * (lt - m))
-            s_hi = np.minimum(w + 2 * p_max * reach, lf - 2 * r)
-            lo = columns(m, np.full(len(mine), w + _FACE_MIN_SPREAD_MM))
-            hi = columns(lt - m, s_hi)
-            ok = np.nonzero(hi[:, 1] > lo[:, 1])[0]
+            ok, to_u, lo, hi = self._face_bounds(g, face, thumb, cfg.refine_margin_mm, reach)
             rejected[Reason.FACE] += len(mine) - ok.size
             if not ok.size:
                 continue
-            to_u = FacePlacement(foot0[ok], foot1[ok], lf[ok], p0[ok], p1[ok], r, w, reach)
+            idx = columns(face, face, thumb)
             obj = scene.objects[obj_id]
-            x, e = search_contacts(idx[ok], lo[ok], hi[ok], g, obj, cfg, to_u=to_u)
+            x, e = search_contacts(idx[ok], lo, hi, g, obj, cfg, to_u=to_u)
             found = np.nonzero(e > 0)[0]
             u = to_u(found, x[found])
             contacts, eps = scored(idx[ok[found]], u, g, obj, cfg)
@@ -533,6 +520,37 @@ class BarrettHand(HandModel):
                 source.append((i, th))
         return (tripods, np.concatenate(desired) if desired else np.zeros((0, 3, 2)),
                 np.array(source, dtype=np.intp).reshape(-1, 2))
+
+    def _face_bounds(self, g: RegionArrays, face: IntArray, thumb: IntArray, margin_mm: float,
+                     reach: float) -> tuple[IntArray, FacePlacement, Array, Array]:
+        """The face tripod candidates (rows ``face`` and ``thumb`` of ``g``) whose search box
+        of (u_t, s) is not empty: their positions, placement, and the boxes' lower and upper
+        corners (u_t a margin inside the thumb's region, w < s <= w + 2 p_max reach and a
+        fingertip radius inside the face's ends)."""
+        r, w = self.cfg.fingertip_radius_mm, self.w
+        if kernels.on():
+            from graspd.planner.hands.barrett_kernel import face_bounds
+
+            c = np.ascontiguousarray
+            ok, foot0, foot1, lf, p0, p1, lo, hi = face_bounds(
+                c(face), c(thumb), c(g.start), c(g.direction), c(g.normal), c(g.length),
+                float(margin_mm), w, w + _FACE_MIN_SPREAD_MM, reach, r)
+            return ok, FacePlacement(foot0, foot1, lf, p0, p1, r, w, reach), lo, hi
+        lf, lt = g.length[face], g.length[thumb]
+        m = np.minimum(margin_mm, lt / 2)
+        # The thumb's foot on the face line and its distance from it, linear in u_t.
+        rel = g.start[thumb] - g.start[face]
+        foot0, foot1 = np.einsum("bk,bk->b", rel, g.direction[face]), np.einsum(
+            "bk,bk->b", g.direction[thumb], g.direction[face])
+        p0, p1 = np.einsum("bk,bk->b", rel, g.normal[face]), np.einsum(
+            "bk,bk->b", g.direction[thumb], g.normal[face])
+        p_max = np.maximum(p0 + p1 * m, p0 + p1 * (lt - m))
+        s_hi = np.minimum(w + 2 * p_max * reach, lf - 2 * r)
+        lo = columns(m, np.full(face.size, w + _FACE_MIN_SPREAD_MM))
+        hi = columns(lt - m, s_hi)
+        ok = np.nonzero(hi[:, 1] > lo[:, 1])[0]
+        return (ok, FacePlacement(foot0[ok], foot1[ok], lf[ok], p0[ok], p1[ok], r, w, reach),
+                lo[ok], hi[ok])
 
     # -- triplets: thumb choice and 1-D wrist search ---------------------------------------
 

@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from graspd.planner.jit import jit, nan_min
+from graspd.planner.jit import jit, nan_max, nan_min
 
 # Reason codes, in the numpy path's order of precedence (NONE: feasible, or no geometry).
 NONE, NO_ROOM, SPREAD, EXTENSION_LOW, EXTENSION_HIGH, CONE, UNSURE = range(7)
@@ -341,6 +341,47 @@ def face_choose(d, focus, side, cone, phi_a, ang, phi, centroid, n_fl, n_cd, eta
 
 
 @jit
+def face_bounds(face, thumb, start, direction, normal, length, margin, w, min_spread, reach,  # type: ignore[no-untyped-def]
+                r):
+    """``BarrettHand._face_bounds``: per face tripod candidate (rows ``face`` and ``thumb``
+    of the region arrays) the search box of (u_t, s) and the placement's parameters, for the
+    candidates whose box is not empty (returned first, as indices). The dot products as
+    np.einsum's (0 + a0 b0) + a1 b1, the bounds as np.minimum / np.maximum (nan_min, nan_max)."""
+    K = face.size
+    ok = np.empty(K, dtype=np.int64)
+    foot0 = np.empty(K)
+    foot1 = np.empty(K)
+    lf = np.empty(K)
+    p0 = np.empty(K)
+    p1 = np.empty(K)
+    lo = np.empty((K, 2))
+    hi = np.empty((K, 2))
+    two_r = 2 * r
+    n = 0
+    for k in range(K):
+        f, t = face[k], thumb[k]
+        lt = length[t]
+        m = nan_min(margin, lt / 2)
+        rx, ry = start[t, 0] - start[f, 0], start[t, 1] - start[f, 1]
+        dfx, dfy, nfx, nfy = direction[f, 0], direction[f, 1], normal[f, 0], normal[f, 1]
+        dtx, dty = direction[t, 0], direction[t, 1]
+        a0 = (0.0 + rx * dfx) + ry * dfy
+        a1 = (0.0 + dtx * dfx) + dty * dfy
+        b0 = (0.0 + rx * nfx) + ry * nfy
+        b1 = (0.0 + dtx * nfx) + dty * nfy
+        p_max = nan_max(b0 + b1 * m, b0 + b1 * (lt - m))
+        s_hi = nan_min(w + 2 * p_max * reach, length[f] - two_r)
+        if not s_hi > min_spread:
+            continue
+        ok[n] = k
+        foot0[n], foot1[n], lf[n], p0[n], p1[n] = a0, a1, length[f], b0, b1
+        lo[n, 0], lo[n, 1] = m, min_spread
+        hi[n, 0], hi[n, 1] = lt - m, s_hi
+        n += 1
+    return ok[:n], foot0[:n], foot1[:n], lf[:n], p0[:n], p1[:n], lo[:n], hi[:n]
+
+
+@jit
 def isosceles(rel, rel_tol):  # type: ignore[no-untyped-def]
     """The tripod rows (``rel`` (4, P): the components of ca - c3 and cb - c3) whose finger
     contacts are equally far from the thumb contact to ``rel_tol``: |la - lb| <= rel_tol *
@@ -361,6 +402,8 @@ def warm_up() -> None:
     """Compile, or read from numba's cache, every kernel (a call on empty inputs)."""
     isosceles(np.zeros((4, 0)), 1e-9)
     pts = np.zeros((0, 2))
+    face_bounds(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), pts, pts, pts,
+                np.zeros(0), 1.0, 1.0, 2.0, 0.5, 1.0)
     virtual_finger(np.zeros((0, 2, 2)), np.zeros((0, 2), dtype=np.int64),
                    np.zeros(0, dtype=np.int64), pts, pts, pts, np.zeros(0), 1.0, 1.0, 1e-9,
                    0.0, 1.0, 0.0, 1.0, True, 0.5)
