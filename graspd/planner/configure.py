@@ -159,7 +159,7 @@ def _configurations(g: GraspSet, reach: list[str | None], tolerance_mm: Array,
     out = []
     for i in order:
         c: Configuration = new(Configuration)
-        c.__dict__.update(zip(_FIELDS, fields[i], strict=True))
+        c.__dict__.update(zip(_FIELDS, fields[i], strict=False))  # rows of _FIELDS' length
         out.append(c)
     return out
 

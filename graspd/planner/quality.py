@@ -98,9 +98,9 @@ def criteria(push: Array, desired: Array, extensions_mm: Array, focus_mm: Array,
     centroid_mm: broadcastable to focus_mm. Returns three arrays of the batch shape.
     """
     phi = angles_between(push, desired)
-    fl = np.sum(phi**2, axis=-1)
+    fl = np.add.reduce(phi**2, axis=-1)  # np.sum's reduction, without its Python
     d = np.asarray(extensions_mm, dtype=float)
     diff = d[..., :, None] - d[..., None, :]
-    fe = 0.5 * np.sum(diff**2, axis=(-2, -1))  # every unordered pair once
+    fe = 0.5 * np.add.reduce(diff**2, axis=(-2, -1))  # every unordered pair once
     cd = norm(np.asarray(focus_mm, dtype=float) - np.asarray(centroid_mm, dtype=float))
     return np.asarray(fl), np.asarray(fe), np.asarray(cd)

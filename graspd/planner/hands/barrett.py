@@ -703,8 +703,9 @@ class BarrettHand(HandModel):
         grid[:] = _spaced(self.phi_lo, self.phi_hi, n)
         best_phi, best_q, lack, worst = self._face_grid(rows, theta, grid)
         for h in (step, step / 4):  # finer grids around the best feasible spread
-            fine = np.clip(best_phi[:, None] + _spaced(-h, h, _FACE_ZOOM)[None, :],
-                           self.phi_lo, self.phi_hi)
+            # np.clip's bits (nan propagates, -0 stays) without its Python.
+            fine = np.minimum(self.phi_hi, np.maximum(
+                self.phi_lo, best_phi[:, None] + _spaced(-h, h, _FACE_ZOOM)[None, :]))
             fphi, fq, _, _ = self._face_grid(rows, theta, fine)
             better = fq < best_q
             best_phi, best_q = np.where(better, fphi, best_phi), np.where(better, fq, best_q)
