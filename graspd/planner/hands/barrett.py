@@ -672,19 +672,20 @@ class BarrettHand(HandModel):
         tb, pb = theta[built], spread[built]
         with np.errstate(invalid="ignore"):
             sin_p, cos_p = np.sin(pb), np.cos(pb)
-        kept, sin_phi, cos_phi, d, wrist, focus, ux, uy, closing, src, contacts = (
-            built_tripods(c(rows.c3), c(rows.ca), c(rows.cb), c(rows.ia), c(rows.ib),
-                          c(rows.thumb), c(rows.triplet), c(rows.contacts), c(built),
-                          np.cos(tb), np.sin(tb), sin_p, cos_p, c(pb), float(self.w)))
-        t_object, t_index, finger_regions = _triplet_columns(triplets, rows.triplet[kept], src)
+        (kept, sin_phi, cos_phi, d, wrist, focus, ux, uy, closing, src, contacts, tri, thumb,
+         desired) = built_tripods(c(rows.c3), c(rows.ca), c(rows.cb), c(rows.ia), c(rows.ib),
+                                  c(rows.thumb), c(rows.triplet), c(rows.contacts),
+                                  c(rows.desired), c(built), np.cos(tb), np.sin(tb), sin_p,
+                                  cos_p, c(pb), float(self.w))
+        t_object, t_index, finger_regions = _triplet_columns(triplets, tri, src)
         return GraspSet(
             object=t_object, pair=np.zeros(kept.size, dtype=bool),
-            source_index=t_index, thumb=rows.thumb[kept],
+            source_index=t_index, thumb=thumb,
             spread_deg=np.degrees(np.arctan2(sin_phi, cos_phi)),
             theta_deg=np.degrees(np.arctan2(uy, ux)), extensions_mm=d, wrist_mm=wrist,
             contacts_mm=contacts, closing=closing, focus_mm=focus,
             finger_regions=finger_regions, finger_source=src, feasible=feasible[kept],
-            reason=_reasons(reasons, kept), desired=rows.desired[kept[:, None], src])
+            reason=_reasons(reasons, kept), desired=desired)
 
     def _faces(self, faces: Sequence[tuple[int, Triplet]], rows: TripodRows, infeasible: bool
                ) -> tuple[GraspSet, Counter[str]]:

@@ -129,13 +129,14 @@ def evaluator_rows(g8, alpha, delta, delta_on, focus_rel, n_fl, n_cd, rel, nrm, 
 
 
 @jit
-def built_tripods(c3, ca, cb, ia, ib, thumb, triplet, contacts, built, cos_t, sin_t, sin_p,  # type: ignore[no-untyped-def]
-                  cos_p, spread, w):
+def built_tripods(c3, ca, cb, ia, ib, thumb, triplet, contacts, desired, built, cos_t, sin_t,  # type: ignore[no-untyped-def]
+                  sin_p, cos_p, spread, w):
     """``BarrettHand._build``'s solutions of rows ``built`` at orientations of cos and sin
     ``cos_t``, ``sin_t`` (numpy's), isosceles where ``spread`` (per built row) is finite,
     at spreads of sin and cos ``sin_p``, ``cos_p``: of those with finite extensions and
     focus, the rows kept, the spread's sin and cos, extensions,
-    wrist, focus, u's components, closing directions, finger sources and contacts."""
+    wrist, focus, u's components, closing directions, finger sources and contacts, and the
+    kept rows' triplets, thumbs and desired pushes (of ``desired`` (P, 3, 2)) per finger."""
     M = built.size
     ok = np.zeros(M, dtype=np.bool_)
     sp_all = np.empty(M)
@@ -193,6 +194,9 @@ def built_tripods(c3, ca, cb, ia, ib, thumb, triplet, contacts, built, cos_t, si
     closing = np.empty((n, 3, 2))
     src = np.empty((n, 3), dtype=np.int64)
     cont = np.empty((n, 3, 2))
+    tri = np.empty(n, dtype=np.int64)
+    thumb_k = np.empty(n, dtype=np.int64)
+    des = np.empty((n, 3, 2))
     i = 0
     for m in range(M):
         if not ok[m]:
@@ -217,10 +221,12 @@ def built_tripods(c3, ca, cb, ia, ib, thumb, triplet, contacts, built, cos_t, si
             src[i, 0], src[i, 1] = ib[r], ia[r]
         src[i, 2] = thumb[r]
         t = triplet[r]
+        tri[i], thumb_k[i] = t, thumb[r]
         for f in range(3):
             cont[i, f, 0], cont[i, f, 1] = contacts[t, src[i, f], 0], contacts[t, src[i, f], 1]
+            des[i, f, 0], des[i, f, 1] = desired[r, src[i, f], 0], desired[r, src[i, f], 1]
         i += 1
-    return kept, sin_phi, cos_phi, d, wrist, focus, ux, uy, closing, src, cont
+    return kept, sin_phi, cos_phi, d, wrist, focus, ux, uy, closing, src, cont, tri, thumb_k, des
 
 
 def warm_up() -> None:
@@ -230,4 +236,4 @@ def warm_up() -> None:
     tripod_rows(k3, k2, k3, False, k3, k2, z, z, zi)
     evaluator_rows(np.zeros((8, 0)), np.zeros((3, 0)), np.zeros((3, 0)), np.zeros((3, 0)),
                    np.zeros((2, 0)), z, z, np.zeros((4, 0)), np.zeros((6, 0)), 1.0)
-    built_tripods(k2, k2, k2, zi, zi, zi, zi, k3, zi, z, z, z, z, z, 1.0)
+    built_tripods(k2, k2, k2, zi, zi, zi, zi, k3, k3, zi, z, z, z, z, z, 1.0)
