@@ -359,3 +359,22 @@ def test_face_bounds_the_same(monkeypatch: pytest.MonkeyPatch) -> None:
             assert x == y
     assert 50 < ok_w.size < 250  # the premise: open and empty boxes both
     assert (box_w[0][:, 0] < 5.0).any()  # a thumb region shorter than two margins
+
+
+def test_face_grids_with_zero_desired_pushes_the_same() -> None:
+    """A zero desired push has no FL term in numpy (einsum's dot from +0 gives angle 0); the
+    kernel must not make it pi where both products are -0 (a push with both components
+    negative): feasible grids (cones off, wide bounds), every desired push zero."""
+    kernels.load()
+    rng = np.random.default_rng(3)
+    hand = BarrettHand(BarrettConfig(extension_min_mm=0.0, extension_max_mm=400.0,
+                                     spread_min_deg=0.0, spread_max_deg=180.0))
+    finite = 0
+    for _ in range(10):
+        rows = _random_rows(rng, 6, False)
+        rows = dataclasses.replace(rows, desired=np.zeros_like(rows.desired))
+        mid = (rows.ca + rows.cb) / 2 - rows.c3
+        theta = np.arctan2(mid[:, 1], mid[:, 0])
+        phi = np.tile(np.linspace(hand.phi_lo, hand.phi_hi, 37), (6, 1))
+        finite += int(np.isfinite(assert_same_grid(hand, (rows, theta, phi))[1]).sum())
+    assert finite > 10  # the premise: spreads that are scored

@@ -255,7 +255,7 @@ def face_geometry(c3, ca, cb, ia, ib, thumb, normals, desired, cos_t, sin_t, sin
             least = c_n if f == 0 else nan_min(least, c_n)
             bx, by = desired[i, s, 0], desired[i, s, 1]
             cross[r, f] = px * by - py * bx
-            dot[r, f] = px * bx + py * by
+            dot[r, f] = (0.0 + px * bx) + py * by  # einsum's: from +0 (a zero desired push)
         cone[r] = 1.0 if cone_cos != cone_cos else least - cone_cos
     return d, focus, side, cone, cross, dot
 
