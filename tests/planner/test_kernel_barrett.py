@@ -19,7 +19,7 @@ from helpers.kernels import sample_config, spy_on, with_kernels
 from graspd.config import BarrettConfig, Config
 from graspd.plan import Pair, PairKind, Region
 from graspd.planner import kernels
-from graspd.planner.hands import GraspSet, Reason
+from graspd.planner.hands import GraspSet, Reason, barrett
 from graspd.planner.hands.barrett import BarrettHand
 from graspd.planner.hands.base import Scene
 from graspd.planner.hands.tripods import TripodRows
@@ -170,7 +170,7 @@ def _unsure_grasps(hand: BarrettHand, pairs: list[tuple[int, Pair]], scene: Scen
 
 def test_numpy_outside_a_kernels_scope(monkeypatch: pytest.MonkeyPatch) -> None:
     calls: list[str] = []
-    for name in ("virtual_finger", "face_geometry", "face_choose"):
+    for name in ("virtual_finger", "virtual_grasps", "face_geometry", "face_choose"):
         spy_on(monkeypatch, barrett_kernel, name, calls, lambda args, name=name: name)
     rng = np.random.default_rng(1)
     pairs, scene = _random_scene(rng, 4, True)
@@ -183,7 +183,7 @@ def test_numpy_outside_a_kernels_scope(monkeypatch: pytest.MonkeyPatch) -> None:
     with kernels.scope("numba"):
         hand._virtual_finger(pairs, len(pairs), scene, True)
         hand._face_grid(rows, np.zeros(3), grid)
-    assert calls == ["virtual_finger", "face_geometry", "face_choose"]
+    assert calls == ["virtual_finger", "virtual_grasps", "face_geometry", "face_choose"]
 
 
 # -- the face tripods' spread search (_face_grid) ---------------------------------------------
@@ -283,3 +283,98 @@ def test_random_face_grids_reach_every_reason_the_same() -> None:
                                         strict=True))
     assert set(seen) == {None, Reason.SPREAD, Reason.EXTENSION_LOW, Reason.EXTENSION_HIGH,
                          Reason.CONE}  # the premise
+
+
+def test_isosceles_rows_the_same(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The isosceles test of the wrist search (|c3 ca| = |c3 cb| to 1e-9 relative), by the
+    kernel (only inside a kernels scope) and by numpy: on contacts rotated about the thumb
+    contact (equal up to rounding), ones scaled 5e-10 (inside) and 2e-9 (outside) off that,
+    random and nan rows."""
+    calls: list[int] = []
+    spy_on(monkeypatch, barrett_kernel, "isosceles", calls, lambda args: args[0].shape[1])
+    rng = np.random.default_rng(5)
+    P = 400
+    c3 = rng.uniform(-100, 100, (P, 2))
+    ra = rng.uniform(-150, 150, (P, 2))
+    a = rng.uniform(0, 2 * math.pi, P)
+    turned = np.stack([ra[:, 0] * np.cos(a) - ra[:, 1] * np.sin(a),
+                       ra[:, 0] * np.sin(a) + ra[:, 1] * np.cos(a)], axis=1)
+    kind = rng.integers(0, 4, P)
+    scale = np.choose(kind, [1.0, 1 + 5e-10, 1 + 2e-9, 1.0])[:, None]
+    rb = np.where(kind[:, None] == 3, rng.uniform(-150, 150, (P, 2)), turned * scale)
+    rb[:3] = np.nan
+    ca, cb = c3 + ra, c3 + rb
+    rows = dataclasses.replace(_random_rows(rng, P, True), c3=c3, ca=ca, cb=cb,
+                               rel=np.concatenate([ca - c3, cb - c3], axis=1).T.copy())
+    want = barrett._isosceles(rows)
+    assert calls == []
+    with kernels.scope("numba"):
+        got = barrett._isosceles(rows)
+    assert calls == [P]
+    assert (got.dtype, got.tolist()) == (want.dtype, want.tolist())
+    inside = np.zeros(P, dtype=bool)
+    inside[want] = True
+    for k in range(4):  # the premise: both verdicts, where expected
+        assert inside[3:][kind[3:] == k].all() if k < 2 else not inside[3:][kind[3:] == k].any()
+    assert not inside[:3].any()
+
+
+def test_face_bounds_the_same(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The face tripods' search boxes (_face_bounds) by the kernel (only inside a kernels
+    scope) and by numpy, bit for bit: on random regions, axis-aligned ones among them (signed
+    zeros in the dot products), thumb regions shorter than two margins, and faces too short
+    or too far for an open box."""
+    from graspd.planner.geometry import region_arrays
+
+    calls: list[int] = []
+    spy_on(monkeypatch, barrett_kernel, "face_bounds", calls, lambda args: args[0].size)
+    rng = np.random.default_rng(9)
+    hand = BarrettHand(BarrettConfig())
+    regions = []
+    for k in range(60):
+        if k % 4 == 0:  # axis-aligned
+            direction = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]][k % 16 // 4])
+        else:
+            direction = _units(rng, 1)[0]
+        normal = np.array([-direction[1], direction[0]])
+        length = float(rng.choice([rng.uniform(2, 12), rng.uniform(40, 200)]))
+        regions.append(_region(k, rng.uniform(-150, 150, 2), direction, length, normal))
+    g = region_arrays(regions)
+    face = rng.integers(0, 60, 300).astype(np.intp)
+    thumb = rng.integers(0, 60, 300).astype(np.intp)
+    reach = math.tan(0.9 * math.radians(15.0))
+    want = hand._face_bounds(g, face, thumb, 5.0, reach)
+    assert calls == []
+    with kernels.scope("numba"):
+        got = hand._face_bounds(g, face, thumb, 5.0, reach)
+    assert calls == [300]
+    ok_w, place_w, *box_w = want
+    ok_g, place_g, *box_g = got
+    for x, y in [(ok_g, ok_w), *zip(box_g, box_w, strict=True),
+                 *((getattr(place_g, f.name), getattr(place_w, f.name))
+                   for f in dataclasses.fields(place_w))]:
+        if isinstance(x, np.ndarray):
+            assert (x.dtype, x.shape, x.tobytes()) == (y.dtype, y.shape, y.tobytes())
+        else:
+            assert x == y
+    assert 50 < ok_w.size < 250  # the premise: open and empty boxes both
+    assert (box_w[0][:, 0] < 5.0).any()  # a thumb region shorter than two margins
+
+
+def test_face_grids_with_zero_desired_pushes_the_same() -> None:
+    """A zero desired push has no FL term in numpy (einsum's dot from +0 gives angle 0); the
+    kernel must not make it pi where both products are -0 (a push with both components
+    negative): feasible grids (cones off, wide bounds), every desired push zero."""
+    kernels.load()
+    rng = np.random.default_rng(3)
+    hand = BarrettHand(BarrettConfig(extension_min_mm=0.0, extension_max_mm=400.0,
+                                     spread_min_deg=0.0, spread_max_deg=180.0))
+    finite = 0
+    for _ in range(10):
+        rows = _random_rows(rng, 6, False)
+        rows = dataclasses.replace(rows, desired=np.zeros_like(rows.desired))
+        mid = (rows.ca + rows.cb) / 2 - rows.c3
+        theta = np.arctan2(mid[:, 1], mid[:, 0])
+        phi = np.tile(np.linspace(hand.phi_lo, hand.phi_hi, 37), (6, 1))
+        finite += int(np.isfinite(assert_same_grid(hand, (rows, theta, phi))[1]).sum())
+    assert finite > 10  # the premise: spreads that are scored

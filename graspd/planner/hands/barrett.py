@@ -59,7 +59,7 @@ from graspd.config import BarrettConfig, PlannerConfig
 from graspd.plan import Pair, PairKind, Triplet
 from graspd.planner import kernels
 from graspd.planner.forceclosure import MIN_EPSILON
-from graspd.planner.geometry import region_arrays
+from graspd.planner.geometry import RegionArrays, region_arrays
 from graspd.planner.hands.base import (
     ROOM_TOL_MM,
     GraspSet,
@@ -216,14 +216,32 @@ class _Slacks:
     cone: Array
 
 
-def _triplet_columns(triplets: Sequence[tuple[int, Triplet]], tri: IntArray
+def _triplet_columns(triplets: Sequence[tuple[int, Triplet]], tri: IntArray, src: IntArray
                      ) -> tuple[IntArray, IntArray, IntArray]:
-    """The object, index and regions (K, 3) of the triplets at positions ``tri`` (only
-    those: most triplets build no solution)."""
-    picked = [triplets[k] for k in tri.tolist()]
-    return (np.array([t.object for _, t in picked], dtype=np.intp),
-            np.array([i for i, _ in picked], dtype=np.intp),
-            np.array([t.regions for _, t in picked], dtype=np.intp).reshape(-1, 3))
+    """The object, index and finger regions (the regions of the source contacts ``src``
+    (K, 3)) of the triplets at positions ``tri`` (only those: most triplets build no
+    solution), from one array (5, K)."""
+    cols = np.array([(t.object, i, *t.regions) for i, t in (triplets[k] for k in tri.tolist())],
+                    dtype=np.intp).reshape(-1, 5).T.copy()
+    return cols[0], cols[1], cols[2 + src, np.arange(tri.size)[:, None]]
+
+
+def _isosceles(rows: TripodRows) -> IntArray:
+    """The rows whose finger contacts are equally far from the thumb contact (to
+    _ISOSCELES_REL): the isosceles case."""
+    if kernels.on():
+        from graspd.planner.hands.barrett_kernel import isosceles
+
+        return np.asarray(isosceles(np.ascontiguousarray(rows.rel), _ISOSCELES_REL))
+    la, lb = norm(rows.ca - rows.c3), norm(rows.cb - rows.c3)
+    return np.nonzero(np.abs(la - lb) <= _ISOSCELES_REL * np.maximum(la, lb))[0]
+
+
+def _reasons(reasons: list[str | None] | None, kept: IntArray) -> tuple[str | None, ...]:
+    """The reasons of the solutions ``kept`` (all feasible where ``reasons`` is None)."""
+    if reasons is None:
+        return (None,) * kept.size
+    return tuple(reasons[p] for p in kept.tolist())
 
 
 def _sources(rows: TripodRows, ids: IntArray, tp: Tripod) -> IntArray:
@@ -346,13 +364,13 @@ class BarrettHand(HandModel):
             return GraspSet.empty(3), rejected
         B = len(sq)
         c = np.array([p.contacts_mm for _, p in sq], dtype=float).reshape(B, 2, 2)
-        regs = np.array([p.regions for _, p in sq], dtype=np.intp).reshape(B, 2)
+        # Per pair: its region ids, object and index.
+        meta = np.array([(*p.regions, p.object, i) for i, p in sq], dtype=np.intp).reshape(B, 4)
         if kernels.on():
-            has, reasons, u, wrist, d, contacts = self._virtual_compiled(c, regs, scene)
-        else:  # grasp k: pair k // 2, its contact k % 2 the thumb's
-            k = np.arange(2 * B)
-            has, reasons, u, wrist, d, contacts = self._virtual_numpy(c, regs, k // 2, k % 2,
-                                                                      scene)
+            return self._virtual_compiled(c, meta, scene, infeasible, rejected), rejected
+        regs = meta[:, :2]
+        k = np.arange(2 * B)  # grasp k: pair k // 2, its contact k % 2 the thumb's
+        has, reasons, u, wrist, d, contacts = self._virtual_numpy(c, regs, k // 2, k % 2, scene)
         if not has.all():
             rejected[Reason.NO_ROOM] += int(np.sum(~has))
         rejected.update(r for r, h in zip(reasons, has.tolist(), strict=True) if h and r)
@@ -363,15 +381,14 @@ class BarrettHand(HandModel):
         uk = u[keep]
         reg_o, reg_t = regs[n, other], regs[n, thumb]
         return GraspSet(
-            object=np.array([p.object for _, p in sq], dtype=np.intp)[n],
-            pair=np.ones(keep.size, dtype=bool),
-            source_index=np.array([i for i, _ in sq], dtype=np.intp)[n], thumb=thumb,
-            spread_deg=np.zeros(keep.size),
+            object=meta[n, 2], pair=np.ones(keep.size, dtype=bool), source_index=meta[n, 3],
+            thumb=thumb, spread_deg=np.zeros(keep.size),
             theta_deg=np.degrees(np.arctan2(u[keep, 1], u[keep, 0])), extensions_mm=d[keep],
             wrist_mm=wrist[keep], contacts_mm=contacts[keep], closing=columns(uk, uk, -uk),
             focus_mm=wrist[keep], finger_regions=columns(reg_o, reg_o, reg_t),
-            finger_source=columns(other, other, thumb),
-            feasible=feasible[keep], reason=tuple(reasons[k] for k in keep.tolist())), rejected
+            finger_source=columns(other, other, thumb), feasible=feasible[keep],
+            reason=tuple(reasons[k] for k in keep.tolist()), desired=columns(-uk, -uk, uk)
+        ), rejected
 
     def _virtual_numpy(self, c: Array, regs: IntArray, n: IntArray, thumb: IntArray,
                        scene: Scene) -> tuple[NDArray[np.bool_], list[str | None], Array,
@@ -404,16 +421,16 @@ class BarrettHand(HandModel):
                             axis=1)
         return has, reasons, u, wrist, d, contacts
 
-    def _virtual_compiled(self, c: Array, regs: IntArray, scene: Scene
-                          ) -> tuple[NDArray[np.bool_], list[str | None], Array, Array, Array,
-                                     Array]:
-        """``_virtual_numpy`` by barrett_kernel (same results), the cone verdicts it leaves
-        unsure (a push within 1e-9 rad of the cone's edge) by numpy's."""
+    def _virtual_compiled(self, c: Array, meta: IntArray, scene: Scene, infeasible: bool,
+                          rejected: Counter[str]) -> GraspSet:
+        """``_virtual_finger``'s grasps by barrett_kernel (same results; its rejections into
+        ``rejected``), the cone verdicts it leaves unsure (a push within 1e-9 rad of the
+        cone's edge) by numpy's, the wrist orientations by numpy's arctan2."""
         from graspd.planner.hands import barrett_kernel as bk
 
         tab, cfg = scene.table, self.cfg
         has, code, u, wrist, d, contacts = bk.virtual_finger(
-            np.ascontiguousarray(c), np.ascontiguousarray(regs), np.ascontiguousarray(tab.ids),
+            np.ascontiguousarray(c), meta, np.ascontiguousarray(tab.ids),
             np.ascontiguousarray(tab.start_mm), np.ascontiguousarray(tab.end_mm),
             np.ascontiguousarray(tab.normal), np.ascontiguousarray(tab.length_mm, dtype=float),
             self.w, cfg.fingertip_radius_mm, ROOM_TOL_MM, self.phi_lo, self.phi_hi,
@@ -422,13 +439,24 @@ class BarrettHand(HandModel):
         unsure = np.nonzero(code == bk.UNSURE)[0]
         if unsure.size:
             b, th = unsure // 2, unsure % 2
-            ro, rt = tab.rows(regs[b, 1 - th]), tab.rows(regs[b, th])
+            ro, rt = tab.rows(meta[b, 1 - th]), tab.rows(meta[b, th])
             uq = u[unsure]
             normals = np.stack([tab.normal[ro], tab.normal[ro], tab.normal[rt]], axis=1)
             out = scene.pushes_outside_cones(np.stack([uq, uq, -uq], axis=1), normals)
             code[unsure] = np.where(out, bk.CONE, bk.NONE)
+        (n_none, why, kept_code, obj, index, thumb, ux, uy, ext, wrist_k, focus, con, closing,
+         desired, regions, source, feasible) = bk.virtual_grasps(has, code, u, wrist, d,
+                                                                 contacts, meta, infeasible)
         names = _VF_REASONS
-        return has, [names[k] for k in code.tolist()], u, wrist, d, contacts
+        if n_none:
+            rejected[Reason.NO_ROOM] += n_none
+        rejected.update([names[k] for k in why.tolist()])
+        return GraspSet(
+            object=obj, pair=np.ones(obj.size, dtype=bool), source_index=index, thumb=thumb,
+            spread_deg=np.zeros(obj.size), theta_deg=np.degrees(np.arctan2(uy, ux)),
+            extensions_mm=ext, wrist_mm=wrist_k, contacts_mm=con, closing=closing,
+            focus_mm=focus, finger_regions=regions, finger_source=source, feasible=feasible,
+            reason=tuple(names[k] for k in kept_code.tolist()), desired=desired)
 
     # -- pairs: two fingers on one face, a wrist width apart or more ------------------------
 
@@ -468,26 +496,13 @@ class BarrettHand(HandModel):
             mine = [(i, p, th) for i, p, th in cand if p.object == obj_id]
             face = np.array([row_of[p.regions[1 - th]] for _, p, th in mine], dtype=np.intp)
             thumb = np.array([row_of[p.regions[th]] for _, p, th in mine], dtype=np.intp)
-            idx = columns(face, face, thumb)
-            lf, lt = g.length[face], g.length[thumb]
-            m = np.minimum(cfg.refine_margin_mm, lt / 2)
-            # The thumb's foot on the face line and its distance from it, linear in u_t.
-            rel = g.start[thumb] - g.start[face]
-            foot0, foot1 = np.einsum("bk,bk->b", rel, g.direction[face]), np.einsum(
-                "bk,bk->b", g.direction[thumb], g.direction[face])
-            p0, p1 = np.einsum("bk,bk->b", rel, g.normal[face]), np.einsum(
-                "bk,bk->b", g.direction[thumb], g.normal[face])
-            p_max = np.maximum(p0 + p1 * m, p0 + p1 * (lt - m))
-            s_hi = np.minimum(w + 2 * p_max * reach, lf - 2 * r)
-            lo = columns(m, np.full(len(mine), w + _FACE_MIN_SPREAD_MM))
-            hi = columns(lt - m, s_hi)
-            ok = np.nonzero(hi[:, 1] > lo[:, 1])[0]
+            ok, to_u, lo, hi = self._face_bounds(g, face, thumb, cfg.refine_margin_mm, reach)
             rejected[Reason.FACE] += len(mine) - ok.size
             if not ok.size:
                 continue
-            to_u = FacePlacement(foot0[ok], foot1[ok], lf[ok], p0[ok], p1[ok], r, w, reach)
+            idx = columns(face, face, thumb)
             obj = scene.objects[obj_id]
-            x, e = search_contacts(idx[ok], lo[ok], hi[ok], g, obj, cfg, to_u=to_u)
+            x, e = search_contacts(idx[ok], lo, hi, g, obj, cfg, to_u=to_u)
             found = np.nonzero(e > 0)[0]
             u = to_u(found, x[found])
             contacts, eps = scored(idx[ok[found]], u, g, obj, cfg)
@@ -505,6 +520,37 @@ class BarrettHand(HandModel):
                 source.append((i, th))
         return (tripods, np.concatenate(desired) if desired else np.zeros((0, 3, 2)),
                 np.array(source, dtype=np.intp).reshape(-1, 2))
+
+    def _face_bounds(self, g: RegionArrays, face: IntArray, thumb: IntArray, margin_mm: float,
+                     reach: float) -> tuple[IntArray, FacePlacement, Array, Array]:
+        """The face tripod candidates (rows ``face`` and ``thumb`` of ``g``) whose search box
+        of (u_t, s) is not empty: their positions, placement, and the boxes' lower and upper
+        corners (u_t a margin inside the thumb's region, w < s <= w + 2 p_max reach and a
+        fingertip radius inside the face's ends)."""
+        r, w = self.cfg.fingertip_radius_mm, self.w
+        if kernels.on():
+            from graspd.planner.hands.barrett_kernel import face_bounds
+
+            c = np.ascontiguousarray
+            ok, foot0, foot1, lf, p0, p1, lo, hi = face_bounds(
+                c(face), c(thumb), c(g.start), c(g.direction), c(g.normal), c(g.length),
+                float(margin_mm), w, w + _FACE_MIN_SPREAD_MM, reach, r)
+            return ok, FacePlacement(foot0, foot1, lf, p0, p1, r, w, reach), lo, hi
+        lf, lt = g.length[face], g.length[thumb]
+        m = np.minimum(margin_mm, lt / 2)
+        # The thumb's foot on the face line and its distance from it, linear in u_t.
+        rel = g.start[thumb] - g.start[face]
+        foot0, foot1 = np.einsum("bk,bk->b", rel, g.direction[face]), np.einsum(
+            "bk,bk->b", g.direction[thumb], g.direction[face])
+        p0, p1 = np.einsum("bk,bk->b", rel, g.normal[face]), np.einsum(
+            "bk,bk->b", g.direction[thumb], g.normal[face])
+        p_max = np.maximum(p0 + p1 * m, p0 + p1 * (lt - m))
+        s_hi = np.minimum(w + 2 * p_max * reach, lf - 2 * r)
+        lo = columns(m, np.full(face.size, w + _FACE_MIN_SPREAD_MM))
+        hi = columns(lt - m, s_hi)
+        ok = np.nonzero(hi[:, 1] > lo[:, 1])[0]
+        return (ok, FacePlacement(foot0[ok], foot1[ok], lf[ok], p0[ok], p1[ok], r, w, reach),
+                lo[ok], hi[ok])
 
     # -- triplets: thumb choice and 1-D wrist search ---------------------------------------
 
@@ -538,11 +584,9 @@ class BarrettHand(HandModel):
         spread = np.full(P, np.nan)  # the isosceles family's spread, where it won
 
         # The isosceles case: both directions of the symmetry axis, the spread free.
-        ra, rb = rows.ca - rows.c3, rows.cb - rows.c3
-        la, lb = norm(ra), norm(rb)
-        iso = np.nonzero(np.abs(la - lb) <= _ISOSCELES_REL * np.maximum(la, lb))[0]
+        iso = _isosceles(rows)
         if iso.size:
-            mid = (ra + rb)[iso] / 2
+            mid = ((rows.ca - rows.c3) + (rows.cb - rows.c3))[iso] / 2
             axis = np.arctan2(mid[:, 1], mid[:, 0])
             fam = np.concatenate([iso, iso])
             fam_theta = np.concatenate([axis, axis + math.pi])
@@ -562,21 +606,25 @@ class BarrettHand(HandModel):
                     best_q[p] = fres.f[k]
                     theta[p], spread[p] = fam_theta[k], fres.t[k]
 
-        failed = np.nonzero(~np.isfinite(best_q))[0]
+        feasible = np.isfinite(best_q)
+        failed = np.nonzero(~feasible)[0]
         near, why = diagnose(ev, failed, _DIAGNOSE_STEPS * step, where=infeasible)
         theta[failed], spread[failed] = near, np.nan
-        reasons: list[str | None] = [None] * P
-        for q, r in zip(failed.tolist(), why, strict=True):
-            reasons[q] = r
-        return self._build(triplets, rows, theta, spread, reasons, infeasible), Counter(why)
+        reasons: list[str | None] | None = None  # of every row, when infeasible ones are built
+        if infeasible:
+            reasons = [None] * P
+            for q, r in zip(failed.tolist(), why, strict=True):
+                reasons[q] = r
+        return (self._build(triplets, rows, theta, spread, feasible, reasons, infeasible),
+                Counter(why))
 
     def _build(self, triplets: Sequence[tuple[int, Triplet]], rows: TripodRows, theta: Array,
-               spread: Array, reasons: list[str | None], infeasible: bool) -> GraspSet:
+               spread: Array, feasible: NDArray[np.bool_], reasons: list[str | None] | None,
+               infeasible: bool) -> GraspSet:
         """The solutions of ``rows`` at ``theta`` (isosceles ones at their ``spread``, the
-        others where it is nan): the feasible ones (reason None) and, with ``infeasible``,
-        the others too."""
+        others where it is nan): the ``feasible`` ones and, with ``infeasible``, the others
+        too, with their ``reasons`` (of every row, None where feasible; needed only then)."""
         P, w = rows.size, self.w
-        feasible = np.array([r is None for r in reasons], dtype=bool)
         # The chosen solution of every problem built, in two batch calls.
         built = np.arange(P) if infeasible else np.nonzero(feasible)[0]
         if kernels.on():
@@ -601,7 +649,7 @@ class BarrettHand(HandModel):
                        np.stack([rows.ia[kept], rows.ib[kept], rows.thumb[kept]], 1),
                        np.stack([rows.ib[kept], rows.ia[kept], rows.thumb[kept]], 1))
         tri = rows.triplet[kept]
-        t_object, t_index, t_regions = _triplet_columns(triplets, tri)
+        t_object, t_index, finger_regions = _triplet_columns(triplets, tri, src)
         return GraspSet(
             object=t_object, pair=np.zeros(kept.size, dtype=bool),
             source_index=t_index, thumb=rows.thumb[kept],
@@ -609,12 +657,11 @@ class BarrettHand(HandModel):
             theta_deg=np.degrees(np.arctan2(u[ok, 1], u[ok, 0])), extensions_mm=d[ok],
             wrist_mm=col("wrist")[ok], contacts_mm=rows.contacts[tri[:, None], src],
             closing=closing[ok], focus_mm=focus[ok],
-            finger_regions=t_regions[np.arange(src.shape[0])[:, None], src],
-            finger_source=src, feasible=feasible[kept],
-            reason=tuple(reasons[p] for p in kept.tolist()))
+            finger_regions=finger_regions, finger_source=src, feasible=feasible[kept],
+            reason=_reasons(reasons, kept), desired=rows.desired[kept[:, None], src])
 
     def _build_compiled(self, triplets: Sequence[tuple[int, Triplet]], rows: TripodRows,
-                        theta: Array, spread: Array, reasons: list[str | None],
+                        theta: Array, spread: Array, reasons: list[str | None] | None,
                         feasible: NDArray[np.bool_], built: IntArray) -> GraspSet:
         """``_build``'s solutions and columns by ``rows_kernel`` (the same bits): numpy's cos
         and sin of the orientations and spreads go in, numpy's arctan2 and degrees of the
@@ -625,19 +672,20 @@ class BarrettHand(HandModel):
         tb, pb = theta[built], spread[built]
         with np.errstate(invalid="ignore"):
             sin_p, cos_p = np.sin(pb), np.cos(pb)
-        kept, sin_phi, cos_phi, d, wrist, focus, ux, uy, closing, src, contacts = (
-            built_tripods(c(rows.c3), c(rows.ca), c(rows.cb), c(rows.ia), c(rows.ib),
-                          c(rows.thumb), c(rows.triplet), c(rows.contacts), c(built),
-                          np.cos(tb), np.sin(tb), sin_p, cos_p, c(pb), float(self.w)))
-        t_object, t_index, t_regions = _triplet_columns(triplets, rows.triplet[kept])
+        (kept, sin_phi, cos_phi, d, wrist, focus, ux, uy, closing, src, contacts, tri, thumb,
+         desired) = built_tripods(c(rows.c3), c(rows.ca), c(rows.cb), c(rows.ia), c(rows.ib),
+                                  c(rows.thumb), c(rows.triplet), c(rows.contacts),
+                                  c(rows.desired), c(built), np.cos(tb), np.sin(tb), sin_p,
+                                  cos_p, c(pb), float(self.w))
+        t_object, t_index, finger_regions = _triplet_columns(triplets, tri, src)
         return GraspSet(
             object=t_object, pair=np.zeros(kept.size, dtype=bool),
-            source_index=t_index, thumb=rows.thumb[kept],
+            source_index=t_index, thumb=thumb,
             spread_deg=np.degrees(np.arctan2(sin_phi, cos_phi)),
             theta_deg=np.degrees(np.arctan2(uy, ux)), extensions_mm=d, wrist_mm=wrist,
             contacts_mm=contacts, closing=closing, focus_mm=focus,
-            finger_regions=t_regions[np.arange(src.shape[0])[:, None], src], finger_source=src,
-            feasible=feasible[kept], reason=tuple(reasons[p] for p in kept.tolist()))
+            finger_regions=finger_regions, finger_source=src, feasible=feasible[kept],
+            reason=_reasons(reasons, kept), desired=desired)
 
     def _faces(self, faces: Sequence[tuple[int, Triplet]], rows: TripodRows, infeasible: bool
                ) -> tuple[GraspSet, Counter[str]]:
@@ -656,8 +704,9 @@ class BarrettHand(HandModel):
         grid[:] = _spaced(self.phi_lo, self.phi_hi, n)
         best_phi, best_q, lack, worst = self._face_grid(rows, theta, grid)
         for h in (step, step / 4):  # finer grids around the best feasible spread
-            fine = np.clip(best_phi[:, None] + _spaced(-h, h, _FACE_ZOOM)[None, :],
-                           self.phi_lo, self.phi_hi)
+            # np.clip's bits (nan propagates, -0 stays) without its Python.
+            fine = np.minimum(self.phi_hi, np.maximum(
+                self.phi_lo, best_phi[:, None] + _spaced(-h, h, _FACE_ZOOM)[None, :]))
             fphi, fq, _, _ = self._face_grid(rows, theta, fine)
             better = fq < best_q
             best_phi, best_q = np.where(better, fphi, best_phi), np.where(better, fq, best_q)
@@ -666,7 +715,8 @@ class BarrettHand(HandModel):
             None if np.isfinite(q) else names[k] if no_reach else Reason.CONE
             for q, no_reach, k in zip(best_q.tolist(), lack.tolist(), worst.tolist(),
                                       strict=True)]
-        return (self._build(faces, rows, theta, best_phi, reasons, infeasible),
+        return (self._build(faces, rows, theta, best_phi, np.isfinite(best_q), reasons,
+                            infeasible),
                 Counter(r for r in reasons if r))
 
     def _face_grid(self, rows: TripodRows, theta: Array, phi: Array

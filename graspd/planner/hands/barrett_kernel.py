@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from graspd.planner.jit import jit, nan_min
+from graspd.planner.jit import jit, nan_max, nan_min
 
 # Reason codes, in the numpy path's order of precedence (NONE: feasible, or no geometry).
 NONE, NO_ROOM, SPREAD, EXTENSION_LOW, EXTENSION_HIGH, CONE, UNSURE = range(7)
@@ -140,6 +140,75 @@ def virtual_finger(c, regs, ids, start, end, normal, length, w, tip_r_mm, room_t
 
 
 @jit
+def virtual_grasps(has, code, u, wrist, d, contacts, meta, infeasible):  # type: ignore[no-untyped-def]
+    """The grasps ``_virtual_finger`` returns, from ``virtual_finger``'s (its UNSURE codes
+    decided): those with a geometry (``infeasible``) or only the feasible ones, as the
+    GraspSet's columns (``meta`` (B, 4): each pair's region ids, object and index); and the
+    rejection counts' parts: how many grasps have no geometry, and the codes of those with
+    a geometry and a reason, in grasp order. u's components come back for numpy's arctan2;
+    the desired pushes (each contact's toward the other: -u, -u, u) for the quality."""
+    R = has.size
+    K = 0
+    n_none = 0
+    n_why = 0
+    for r in range(R):
+        if not has[r]:
+            n_none += 1
+            continue
+        if code[r] != NONE:
+            n_why += 1
+        if infeasible or code[r] == NONE:
+            K += 1
+    why = np.empty(n_why, dtype=np.int64)
+    kept_code = np.empty(K, dtype=np.int64)
+    obj = np.empty(K, dtype=np.int64)
+    index = np.empty(K, dtype=np.int64)
+    thumb = np.empty(K, dtype=np.int64)
+    ux = np.empty(K)
+    uy = np.empty(K)
+    ext = np.empty((K, 3))
+    wrist_k = np.empty((K, 2))
+    focus = np.empty((K, 2))
+    con = np.empty((K, 3, 2))
+    closing = np.empty((K, 3, 2))
+    desired = np.empty((K, 3, 2))
+    regions = np.empty((K, 3), dtype=np.int64)
+    source = np.empty((K, 3), dtype=np.int64)
+    feasible = np.empty(K, dtype=np.bool_)
+    k = 0
+    j = 0
+    for r in range(R):
+        if not has[r]:
+            continue
+        if code[r] != NONE:
+            why[j] = code[r]
+            j += 1
+        if not (infeasible or code[r] == NONE):
+            continue
+        b, th = r // 2, r % 2
+        ot = 1 - th
+        kept_code[k] = code[r]
+        obj[k], index[k], thumb[k] = meta[b, 2], meta[b, 3], th
+        ux[k], uy[k] = u[r, 0], u[r, 1]
+        for f in range(3):
+            ext[k, f] = d[r, f]
+            con[k, f, 0], con[k, f, 1] = contacts[r, f, 0], contacts[r, f, 1]
+        for f in range(2):
+            closing[k, f, 0], closing[k, f, 1] = u[r, 0], u[r, 1]
+            desired[k, f, 0], desired[k, f, 1] = -u[r, 0], -u[r, 1]
+            regions[k, f], source[k, f] = meta[b, ot], ot
+        closing[k, 2, 0], closing[k, 2, 1] = -u[r, 0], -u[r, 1]
+        desired[k, 2, 0], desired[k, 2, 1] = u[r, 0], u[r, 1]
+        regions[k, 2], source[k, 2] = meta[b, th], th
+        wrist_k[k, 0], wrist_k[k, 1] = wrist[r, 0], wrist[r, 1]
+        focus[k, 0], focus[k, 1] = wrist[r, 0], wrist[r, 1]
+        feasible[k] = code[r] == NONE
+        k += 1
+    return (n_none, why, kept_code, obj, index, thumb, ux, uy, ext, wrist_k, focus, con,
+            closing, desired, regions, source, feasible)
+
+
+@jit
 def face_geometry(c3, ca, cb, ia, ib, thumb, normals, desired, cos_t, sin_t, sin_p, cos_p,  # type: ignore[no-untyped-def]
                   m, w, cone_cos):
     """``solve_isosceles`` and the parts of ``_slack_matrix`` and ``_score`` before numpy's
@@ -186,7 +255,7 @@ def face_geometry(c3, ca, cb, ia, ib, thumb, normals, desired, cos_t, sin_t, sin
             least = c_n if f == 0 else nan_min(least, c_n)
             bx, by = desired[i, s, 0], desired[i, s, 1]
             cross[r, f] = px * by - py * bx
-            dot[r, f] = px * bx + py * by
+            dot[r, f] = (0.0 + px * bx) + py * by  # einsum's: from +0 (a zero desired push)
         cone[r] = 1.0 if cone_cos != cone_cos else least - cone_cos
     return d, focus, side, cone, cross, dot
 
@@ -271,12 +340,75 @@ def face_choose(d, focus, side, cone, phi_a, ang, phi, centroid, n_fl, n_cd, eta
     return best_phi, best_q, lack, worst
 
 
+@jit
+def face_bounds(face, thumb, start, direction, normal, length, margin, w, min_spread, reach,  # type: ignore[no-untyped-def]
+                r):
+    """``BarrettHand._face_bounds``: per face tripod candidate (rows ``face`` and ``thumb``
+    of the region arrays) the search box of (u_t, s) and the placement's parameters, for the
+    candidates whose box is not empty (returned first, as indices). The dot products as
+    np.einsum's (0 + a0 b0) + a1 b1, the bounds as np.minimum / np.maximum (nan_min, nan_max)."""
+    K = face.size
+    ok = np.empty(K, dtype=np.int64)
+    foot0 = np.empty(K)
+    foot1 = np.empty(K)
+    lf = np.empty(K)
+    p0 = np.empty(K)
+    p1 = np.empty(K)
+    lo = np.empty((K, 2))
+    hi = np.empty((K, 2))
+    two_r = 2 * r
+    n = 0
+    for k in range(K):
+        f, t = face[k], thumb[k]
+        lt = length[t]
+        m = nan_min(margin, lt / 2)
+        rx, ry = start[t, 0] - start[f, 0], start[t, 1] - start[f, 1]
+        dfx, dfy, nfx, nfy = direction[f, 0], direction[f, 1], normal[f, 0], normal[f, 1]
+        dtx, dty = direction[t, 0], direction[t, 1]
+        a0 = (0.0 + rx * dfx) + ry * dfy
+        a1 = (0.0 + dtx * dfx) + dty * dfy
+        b0 = (0.0 + rx * nfx) + ry * nfy
+        b1 = (0.0 + dtx * nfx) + dty * nfy
+        p_max = nan_max(b0 + b1 * m, b0 + b1 * (lt - m))
+        s_hi = nan_min(w + 2 * p_max * reach, length[f] - two_r)
+        if not s_hi > min_spread:
+            continue
+        ok[n] = k
+        foot0[n], foot1[n], lf[n], p0[n], p1[n] = a0, a1, length[f], b0, b1
+        lo[n, 0], lo[n, 1] = m, min_spread
+        hi[n, 0], hi[n, 1] = lt - m, s_hi
+        n += 1
+    return ok[:n], foot0[:n], foot1[:n], lf[:n], p0[:n], p1[:n], lo[:n], hi[:n]
+
+
+@jit
+def isosceles(rel, rel_tol):  # type: ignore[no-untyped-def]
+    """The tripod rows (``rel`` (4, P): the components of ca - c3 and cb - c3) whose finger
+    contacts are equally far from the thumb contact to ``rel_tol``: |la - lb| <= rel_tol *
+    max(la, lb), la and lb as ``quality.norm``'s sqrt(x*x + y*y) (nan: not)."""
+    P = rel.shape[1]
+    out = np.empty(P, dtype=np.int64)
+    n = 0
+    for p in range(P):
+        la = math.sqrt(rel[0, p] * rel[0, p] + rel[1, p] * rel[1, p])
+        lb = math.sqrt(rel[2, p] * rel[2, p] + rel[3, p] * rel[3, p])
+        if abs(la - lb) <= rel_tol * (la if la >= lb else lb):
+            out[n] = p
+            n += 1
+    return out[:n]
+
+
 def warm_up() -> None:
     """Compile, or read from numba's cache, every kernel (a call on empty inputs)."""
+    isosceles(np.zeros((4, 0)), 1e-9)
     pts = np.zeros((0, 2))
+    face_bounds(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), pts, pts, pts,
+                np.zeros(0), 1.0, 1.0, 2.0, 0.5, 1.0)
     virtual_finger(np.zeros((0, 2, 2)), np.zeros((0, 2), dtype=np.int64),
                    np.zeros(0, dtype=np.int64), pts, pts, pts, np.zeros(0), 1.0, 1.0, 1e-9,
                    0.0, 1.0, 0.0, 1.0, True, 0.5)
+    virtual_grasps(np.zeros(0, dtype=np.bool_), np.zeros(0, dtype=np.int64), pts, pts,
+                   np.zeros((0, 3)), np.zeros((0, 3, 2)), np.zeros((0, 4), dtype=np.int64), True)
     z, zi = np.zeros(0), np.zeros(0, dtype=np.int64)
     rows = np.zeros((0, 3, 2))
     d, focus, side, cone, cross, _ = face_geometry(
