@@ -109,23 +109,61 @@ class RegionArrays:
         at = (u_mm / np.maximum(self.length[regions], 1e-12) * bins).astype(np.intp)
         return np.minimum(np.maximum(at, 0, out=at), bins - 1, out=at)
 
-    def offset_near(self, regions: IntArray) -> Array:
-        """Per region (...,) and bin, the largest line offset in the bin and its neighbours,
-        (..., bins) as ``error_near``; 0 where the regions have none."""
+    @cached_property
+    def offset_table(self) -> Array:
+        """Per region and bin, the largest line offset in the bin and its neighbours,
+        (R, bins) as ``error_table``; 0 where the regions have none."""
         off = self.offset_mm
         if off is None or off.shape[1] == 0 or off.shape[1] != self.normal_error_deg.shape[1]:
-            return np.zeros(self.error_near(regions).shape)
+            return np.zeros(self.error_table.shape)
         near = off.copy()
         np.maximum(near[:, 1:], off[:, :-1], out=near[:, 1:])
         np.maximum(near[:, :-1], off[:, 1:], out=near[:, :-1])
-        return np.asarray(near[regions])
+        return near
+
+    @cached_property
+    def error_table(self) -> Array:
+        """``error_near`` of every region, (R, bins); one bin of 0 when there are none."""
+        if self.normal_error_deg.shape[1] == 0:
+            return np.zeros((len(self.length), 1))
+        return self._error_near
+
+    def offset_near(self, regions: IntArray) -> Array:
+        """Per region (...,) and bin, the largest line offset in the bin and its neighbours,
+        (..., bins) as ``error_near``; 0 where the regions have none."""
+        return np.asarray(self.offset_table[regions])
 
     def error_near(self, regions: IntArray) -> Array:
         """Per region (...,) the bound of each bin, as ``normal_error_at`` reads it, (..., bins);
         one bin of 0 when the regions have none."""
-        if self.normal_error_deg.shape[1] == 0:
-            return np.zeros((*np.shape(regions), 1))
-        return np.asarray(self._error_near[regions])
+        return np.asarray(self.error_table[regions])
+
+    def cones(self, beta_deg: float, tolerance_deg: float) -> tuple[Array, Array, Array]:
+        """Per region and bin (``error_table``), the robust test's narrowed cone half-angle
+        (degrees, as ``verified_epsilon`` narrows it), its cosine and its tangent (numpy's),
+        (R, bins) each; computed once per object and configuration, for the kernels, which
+        look up a contact's bin where the numpy code computes the cone of every contact
+        (the same numbers: numpy's cos and tan give the same bits wherever an argument
+        stands in its array)."""
+        key = ("cones", beta_deg, tolerance_deg)
+        got = self.memo.get(key)
+        if got is None:
+            robust = np.minimum(np.maximum(beta_deg - self.error_table - tolerance_deg, 0.0),
+                                89.0)
+            rad = np.radians(robust)
+            got = self.memo[key] = (robust, np.cos(rad), np.tan(rad))
+        return got  # type: ignore[return-value]
+
+    @cached_property
+    def contiguous(self) -> tuple[Array, Array, Array, Array]:
+        """start, direction, normal, length as contiguous float arrays (for the kernels)."""
+        return tuple(np.ascontiguousarray(a, dtype=float)  # type: ignore[return-value]
+                     for a in (self.start, self.direction, self.normal, self.length))
+
+    @cached_property
+    def memo(self) -> dict[tuple[object, ...], object]:
+        """Per-object quantities the stages compute once (keyed by what they depend on)."""
+        return {}
 
     def normal_error_at(self, regions: IntArray, u_mm: Array) -> Array:
         """Bound (degrees) on the true normal's deviation at arc length u along each region.
@@ -226,6 +264,41 @@ def verified_epsilon(contacts: Array, normals: Array, error_deg: Array, obj: Sce
     out = np.zeros(len(contacts))
     out[keep] = forceclosure.hull_epsilon_columns(wrenches.take(keep + len(unsure), axis=2))
     return out
+
+
+def verified_epsilon_at(g: RegionArrays, idx: IntArray, u: Array, obj: SceneObject,
+                        cfg: PlannerConfig, contacts: Array | None = None,
+                        focus: Array | None = None) -> tuple[Array, Array]:
+    """``verified_epsilon`` of grasps on regions ``idx`` (B, n), rows of ``g``, with contacts
+    at arc lengths ``u`` (B, n): the contacts (B, n, 2) - ``contacts``, else each region's
+    start + u direction - and their epsilons (B,).
+
+    With the kernels on, one compiled call that looks each contact's cone up in the object's
+    ``RegionArrays.cones``.
+    """
+    if not kernels.on():
+        if contacts is None:
+            contacts = g.start[idx] + u[..., None] * g.direction[idx]
+        return contacts, verified_epsilon(contacts, g.normal[idx], g.normal_error_at(idx, u),
+                                          obj, cfg, focus=focus)
+    from graspd.planner.hull_kernel import verified_at
+
+    robust, cos, tan = g.cones(cfg.beta_deg, cfg.normal_tolerance_deg)
+    center, scale = closure_scale(obj)
+    start, direction, normal, length = g.contiguous
+    made, eps = verified_at(
+        start, direction, normal, length, g.normal_error_deg.shape[1], robust, cos, tan,
+        np.ascontiguousarray(idx, dtype=np.int64), np.ascontiguousarray(u, dtype=float),
+        _NO_CONTACTS if contacts is None else np.ascontiguousarray(contacts, dtype=float),
+        contacts is None, math.tan(math.radians(cfg.beta_deg)), float(center[0]),
+        float(center[1]), float(scale),
+        _NO_FOCUS if focus is None else np.ascontiguousarray(focus, dtype=float),
+        focus is not None)
+    return np.asarray(made), np.asarray(eps)
+
+
+_NO_CONTACTS = np.zeros((0, 0, 2))
+_NO_FOCUS = np.zeros((0, 2))
 
 
 def _within(direction: Array, normal: Array, half_angle_deg: Array) -> BoolArray:

@@ -84,6 +84,9 @@ def warm_up() -> None:
     for n in (2, 3):
         z, h = np.zeros((0, n, 2)), np.zeros((0, n))
         verified(z, z, h, h, h, 0.3, 0.0, 0.0, 1.0, np.zeros((0, 2)), True)
+        z2, t = np.zeros((0, 2)), np.zeros((0, 1))
+        verified_at(z2, z2, z2, np.zeros(0), 0, t, t, t, np.zeros((0, n), dtype=np.int64), h,
+                    z, True, 0.3, 0.0, 0.0, 1.0, np.zeros((0, 2)), True)
 
 
 @jit
@@ -135,19 +138,58 @@ def verified(contacts, normals, robust_deg, cos_robust, tan_robust, mu, cx, cy, 
     w = np.empty((3, 2 * n))
     mu_row = np.full(n, mu)
     for b in range(B):
-        c, nrm, half, lim = contacts[b], normals[b], robust_deg[b], cos_robust[b]
-        if n == 2:
-            robust = _pair_closure(c, nrm, half, lim)
-        else:
-            robust = use_focus and _focus_closure(c, nrm, focus[b], half, lim)
-            if not robust:
-                sure = True  # every cone keeps a width: the exact test may certify it
-                for j in range(n):
-                    sure = sure and half[j] > 0
-                robust = sure and _epsilon(c, nrm, tan_robust[b], cx, cy, scale, w) > MIN_EPSILON
-        if robust:
-            out[b] = _epsilon(c, nrm, mu_row, cx, cy, scale, w)
+        out[b] = _verified(contacts[b], normals[b], robust_deg[b], cos_robust[b],
+                           tan_robust[b], mu_row, cx, cy, scale, focus, b, use_focus, w)
     return out
+
+
+@jit
+def verified_at(start, direction, normal, length, n_bins, robust_deg, cos_robust, tan_robust,  # type: ignore[no-untyped-def]
+                idx, u, contacts, make, mu, cx, cy, scale, focus, use_focus):
+    """``verified`` of grasps on regions ``idx`` (B, n) with contacts at arc lengths ``u``,
+    their cones looked up per region and error bin (R, bins: ``RegionArrays.cones``) at the
+    bin ``RegionArrays.error_bin`` gives; the contacts ``contacts`` (B, n, 2), or, when
+    ``make``, start + u direction of each region. Returns the contacts and the epsilons."""
+    B, n = idx.shape
+    out = np.zeros(B)
+    made = np.empty((B, n, 2)) if make else contacts
+    w = np.empty((3, 2 * n))
+    mu_row = np.full(n, mu)
+    nrm = np.empty((n, 2))
+    half, lim, tan = np.empty(n), np.empty(n), np.empty(n)
+    for b in range(B):
+        for j in range(n):
+            r = idx[b, j]
+            if make:
+                made[b, j, 0] = start[r, 0] + u[b, j] * direction[r, 0]
+                made[b, j, 1] = start[r, 1] + u[b, j] * direction[r, 1]
+            nrm[j, 0], nrm[j, 1] = normal[r, 0], normal[r, 1]
+            at = 0
+            if n_bins > 0:
+                at = min(max(int(u[b, j] / max(length[r], 1e-12) * n_bins), 0), n_bins - 1)
+            half[j], lim[j], tan[j] = robust_deg[r, at], cos_robust[r, at], tan_robust[r, at]
+        out[b] = _verified(made[b], nrm, half, lim, tan, mu_row, cx, cy, scale, focus, b,
+                           use_focus, w)
+    return made, out
+
+
+@jit
+def _verified(c, nrm, half, lim, tan, mu_row, cx, cy, scale, focus, b, use_focus, w):  # type: ignore[no-untyped-def]
+    """``verified`` of one grasp (its contacts, normals, cones: half-angles, cosines,
+    tangents), grasp ``b`` of ``focus``."""
+    n = c.shape[0]
+    if n == 2:
+        robust = _pair_closure(c, nrm, half, lim)
+    else:
+        robust = use_focus and _focus_closure(c, nrm, focus[b], half, lim)
+        if not robust:
+            sure = True  # every cone keeps a width: the exact test may certify it
+            for j in range(n):
+                sure = sure and half[j] > 0
+            robust = sure and _epsilon(c, nrm, tan, cx, cy, scale, w) > MIN_EPSILON
+    if robust:
+        return _epsilon(c, nrm, mu_row, cx, cy, scale, w)
+    return 0.0
 
 
 @jit

@@ -38,7 +38,7 @@ from graspd.planner.geometry import (
     dot2,
     pair_indices,
     region_arrays,
-    verified_epsilon,
+    verified_epsilon_at,
 )
 from graspd.planner.refine import refine
 
@@ -76,9 +76,8 @@ def find_pairs(regions: Sequence[Region], obj: SceneObject, cfg: PlannerConfig,
     rej["no mutual projection"] += n - int(np.count_nonzero(facing))
     ij = np.array([i.compress(facing), j.compress(facing)]).T  # (P, 2)
     u = np.array([(0.5 * (lo_i + hi_i)).compress(facing), (0.5 * (lo_j + hi_j)).compress(facing)]).T
-    contacts = g.start.take(ij, axis=0) + u[..., None] * g.direction.take(ij, axis=0)
+    contacts, eps = verified_epsilon_at(g, ij, u, obj, cfg)
     normals = g.normal.take(ij, axis=0)
-    eps = verified_epsilon(contacts, normals, g.normal_error_at(ij, u), obj, cfg)
     closed = eps > forceclosure.MIN_EPSILON
     rej["not force closure"] += len(closed) - int(np.count_nonzero(closed))
     if cfg.contacts == "refined":

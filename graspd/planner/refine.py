@@ -45,10 +45,11 @@ from graspd.config import PlannerConfig
 from graspd.plan import SceneObject
 from graspd.planner import kernels
 from graspd.planner.forceclosure import MIN_EPSILON, hull_epsilon_columns
-from graspd.planner.geometry import RegionArrays, closure_scale, verified_epsilon
+from graspd.planner.geometry import RegionArrays, closure_scale, verified_epsilon_at
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
+BoolArray = NDArray[np.bool_]
 
 GRID = {2: 7, 3: 3}  # coarse grid points per axis, by the number of parameters searched
 ZOOM = 5  # two parameters (pairs, face tripods): zoom grid points per axis
@@ -79,17 +80,33 @@ class _Tables:
 
     def __init__(self, idx: IntArray, g: RegionArrays, obj: SceneObject,
                  cfg: PlannerConfig) -> None:
-        self.idx, self.g, self.n, self.obj = idx, g, idx.shape[1], obj
-        robust = np.clip(cfg.beta_deg - g.error_near(idx) - cfg.normal_tolerance_deg,
-                         0.0, 89.0)  # (B, n, bins), as verified_epsilon narrows the cones
-        # Where the contour strays from the region's line, a point on the line is not on the
-        # surface (a region bent over a shallow vertex, a thin spike's rounded tip): no
-        # contact goes there.
-        self.cone = (robust > 0) & (g.offset_near(idx) <= MAX_OFFSET_MM)
-        self.cone_flat = self.cone.reshape(-1)
-        self.bins = robust.shape[2]
-        self.robust_deg = robust
-        self.nominal_deg = np.full(idx.shape + (1,), cfg.beta_deg)
+        self.idx, self.g, self.n, self.obj, self.cfg = idx, g, idx.shape[1], obj, cfg
+
+    @cached_property
+    def robust_deg(self) -> Array:
+        """(B, n, bins): the cones as ``verified_epsilon`` narrows them."""
+        cfg = self.cfg
+        return np.clip(cfg.beta_deg - self.g.error_near(self.idx) - cfg.normal_tolerance_deg,
+                       0.0, 89.0)
+
+    @cached_property
+    def cone(self) -> BoolArray:
+        """(B, n, bins): where a contact may go. Where the contour strays from the region's
+        line, a point on the line is not on the surface (a region bent over a shallow
+        vertex, a thin spike's rounded tip): no contact goes there."""
+        return (self.robust_deg > 0) & (self.g.offset_near(self.idx) <= MAX_OFFSET_MM)
+
+    @cached_property
+    def cone_flat(self) -> BoolArray:
+        return self.cone.reshape(-1)
+
+    @property
+    def bins(self) -> int:
+        return int(self.g.error_table.shape[1])
+
+    @cached_property
+    def nominal_deg(self) -> Array:
+        return np.full(self.idx.shape + (1,), self.cfg.beta_deg)
 
     @cached_property
     def robust(self) -> Array:
@@ -224,27 +241,50 @@ def search_contacts(idx: IntArray, lo: Array, hi: Array, g: RegionArrays, obj: S
 
 def _compiled_search(tab: _Tables, lo: Array, hi: Array, to_u: FacePlacement | None
                      ) -> tuple[Array, Array]:
-    """``search_contacts`` by ``refine_kernel.search``, on the same tables and grids."""
+    """``search_contacts`` by ``refine_kernel.search``, on the same tables and grids: the
+    kernel looks each contact's cone up in the object's tables (``_region_tables``)."""
     from graspd.planner import refine_kernel
 
     k_dims = lo.shape[1]
-    n_bins = tab.g.normal_error_deg.shape[1]
-    face = np.zeros((8, 0)) if to_u is None else to_u.table()
+    g, cfg = tab.g, tab.cfg
+    face = _NO_FACE if to_u is None else to_u.table()
     if k_dims == 2:
-        offsets, shrink, always = (_grid(2, ZOOM) - 0.5) * 2.0, ZOOM - 1, True
+        offsets, shrink, always = _zoom_offsets(), ZOOM - 1, True
     else:
         offsets, shrink, always = _moves(k_dims), 2, False
+    start, direction, normal, length, mu_robust, cone, mu_nominal = _region_tables(g, cfg)
     center, scale = closure_scale(tab.obj)
-    g, idx = tab.g, tab.idx
     x, e = refine_kernel.search(
-        *(np.ascontiguousarray(a, dtype=float) for a in (
-            g.start[idx], g.direction[idx], g.normal[idx], tab.mu(tab.robust_deg),
-            tab.mu(tab.nominal_deg)[..., 0], center)), float(scale),
-        np.ascontiguousarray(tab.cone_flat), np.ascontiguousarray(g.length[idx]),
-        n_bins, tab.bins, face, np.ascontiguousarray(lo, dtype=float),
-        np.ascontiguousarray(hi, dtype=float), _grid(k_dims, GRID[k_dims]), offsets,
-        float(GRID[k_dims] - 1), float(shrink), always, STEP_TOL_MM, MAX_ROUNDS)
+        start, direction, normal, np.ascontiguousarray(tab.idx, dtype=np.int64), mu_robust,
+        mu_nominal, center, float(scale), cone, length, g.normal_error_deg.shape[1], face,
+        np.ascontiguousarray(lo, dtype=float), np.ascontiguousarray(hi, dtype=float),
+        _grid(k_dims, GRID[k_dims]), offsets, float(GRID[k_dims] - 1), float(shrink), always,
+        STEP_TOL_MM, MAX_ROUNDS)
     return np.asarray(x), np.asarray(e)
+
+
+_NO_FACE = np.zeros((8, 0))
+
+
+@lru_cache(maxsize=1)
+def _zoom_offsets() -> Array:
+    """The zoom grid's offsets in half-cells, (ZOOM^2, 2)."""
+    return (_grid(2, ZOOM) - 0.5) * 2.0
+
+
+def _region_tables(g: RegionArrays, cfg: PlannerConfig
+                   ) -> tuple[Array, Array, Array, Array, Array, BoolArray, float]:
+    """What the compiled search reads per region, once per object: the segments as
+    contiguous arrays, the narrowed cones' friction (R, bins) and where a contact may go
+    (R, bins), as ``_Tables`` computes them per contact, and the nominal friction."""
+    key = ("refine", cfg.beta_deg, cfg.normal_tolerance_deg)
+    got = g.memo.get(key)
+    if got is None:
+        robust, _, mu_robust = g.cones(cfg.beta_deg, cfg.normal_tolerance_deg)
+        cone = (robust > 0) & (g.offset_table <= MAX_OFFSET_MM)
+        mu_nominal = float(_Tables.mu(np.full(1, cfg.beta_deg))[0])
+        got = g.memo[key] = (*g.contiguous, mu_robust, cone, mu_nominal)
+    return got  # type: ignore[return-value]
 
 
 def _descend(score: Callable[[IntArray, Array], Array], x: Array, e: Array, lo: Array,
@@ -298,9 +338,7 @@ def refine(contacts: Array, idx: IntArray, eps: Array, g: RegionArrays, obj: Sce
 def scored(idx: IntArray, u: Array, g: RegionArrays, obj: SceneObject, cfg: PlannerConfig,
            focus: Array | None = None) -> tuple[Array, Array]:
     """Contacts (B, n, 2) at arc lengths u on regions idx, and their ``verified_epsilon``."""
-    c = g.start[idx] + u[..., None] * g.direction[idx]
-    return c, verified_epsilon(c, g.normal[idx], g.normal_error_at(idx, u), obj, cfg,
-                               focus=focus)
+    return verified_epsilon_at(g, idx, u, obj, cfg, focus=focus)
 
 
 def refine_best(contacts: Array, idx: IntArray, eps: Array, g: RegionArrays, obj: SceneObject,

@@ -4,8 +4,9 @@ The numpy search runs its rounds (the coarse grid, then up to ``MAX_ROUNDS`` zoo
 steps) over all grasps at once, each round a dozen array calls around one hull test; here each
 grasp runs its own rounds (they never interact) with the same candidates in the same order,
 and the robust and nominal hull tests of a candidate are ``hull_kernel.hull_epsilon``. The
-wrenches come from the same per-grasp tables (``refine._Tables``), so every epsilon is the
-numpy one bit for bit: each grasp's cone edges (force and the two torque terms, per contact,
+wrenches come from the same numbers as ``refine._Tables``' (the cones of each region and error
+bin, ``refine._region_tables``, looked up by each contact), so every epsilon is the numpy one
+bit for bit: each grasp's cone edges (force and the two torque terms, per contact,
 error bin and edge) are computed once, before its search; a candidate only adds u times the
 torque's slope. Both parametrisations are here: the contacts' own arc lengths (pairs,
 triplets), and the Barrett Hand's face tripods (the thumb's arc length and the fingers'
@@ -24,48 +25,50 @@ from graspd.planner.jit import jit
 
 
 @jit
-def _edge(start, direction, normal, mu, center, scale, r, j, e, out):  # type: ignore[no-untyped-def]
-    """Cone edge ``e`` (0: n + mu t, 1: n - mu t) of contact j of grasp r, as
+def _edge(start, direction, normal, mu, center, scale, r, e, out):  # type: ignore[no-untyped-def]
+    """Cone edge ``e`` (0: n + mu t, 1: n - mu t) of a contact on region r, as
     ``refine._Tables._edges`` computes it: ``out`` = fx, fy, tau0, tau1 (its torque at arc
     length u is tau0 + u tau1)."""
-    nx, ny = normal[r, j, 0], normal[r, j, 1]
+    nx, ny = normal[r, 0], normal[r, 1]
     unit = 1.0 / np.sqrt(1.0 + mu * mu)
     smu = mu if e == 0 else -mu
     fx = (nx + smu * -ny) * unit
     fy = (ny + smu * nx) * unit
-    rx, ry = start[r, j, 0] - center[0], start[r, j, 1] - center[1]
+    rx, ry = start[r, 0] - center[0], start[r, 1] - center[1]
     out[0], out[1] = fx, fy
     out[2] = (rx * fy - ry * fx) / scale
-    out[3] = (direction[r, j, 0] * fy - direction[r, j, 1] * fx) / scale
+    out[3] = (direction[r, 0] * fy - direction[r, 1] * fx) / scale
 
 
 @jit
-def _grasp_edges(start, direction, normal, mu_robust, mu_nominal, center, scale, r, robust,  # type: ignore[no-untyped-def]
-                 nominal):
-    """Every cone edge of grasp r, once per grasp (they do not depend on the arc lengths):
-    ``robust`` (n, bins, 2, 4) per contact, error bin and edge, ``nominal`` (n, 2, 4)."""
+def _grasp_edges(start, direction, normal, mu_robust, mu_nominal, center, scale, regions,  # type: ignore[no-untyped-def]
+                 robust, nominal):
+    """Every cone edge of a grasp on ``regions`` (n,), once per grasp (they do not depend on
+    the arc lengths): ``robust`` (n, bins, 2, 4) per contact, error bin and edge,
+    ``nominal`` (n, 2, 4)."""
     for j in range(robust.shape[0]):
+        r = regions[j]
         for e in range(2):
             for b in range(robust.shape[1]):
-                _edge(start, direction, normal, mu_robust[r, j, b], center, scale, r, j, e,
+                _edge(start, direction, normal, mu_robust[r, b], center, scale, r, e,
                       robust[j, b, e])
-            _edge(start, direction, normal, mu_nominal[r, j], center, scale, r, j, e,
-                  nominal[j, e])
+            _edge(start, direction, normal, mu_nominal, center, scale, r, e, nominal[j, e])
 
 
 @jit
-def _epsilon(robust, nominal, cone, lengths, n_bins, bins, r, u, w):  # type: ignore[no-untyped-def]
-    """``_Tables.epsilon`` of grasp ``r`` (its edges ``robust``, ``nominal``) with contacts
-    at arc lengths ``u`` (n,): the nominal epsilon where the narrowed cones are in force
-    closure, else 0 (``w``: a (3, 2n) buffer)."""
+def _epsilon(robust, nominal, cone, lengths, n_bins, regions, u, w):  # type: ignore[no-untyped-def]
+    """``_Tables.epsilon`` of a grasp on ``regions`` (its edges ``robust``, ``nominal``) with
+    contacts at arc lengths ``u`` (n,): the nominal epsilon where the narrowed cones are in
+    force closure, else 0 (``w``: a (3, 2n) buffer)."""
     n = u.size
     ok = True
     for j in range(n):
+        r = regions[j]
         b = 0
         if n_bins > 0:
-            at = u[j] / max(lengths[r, j], 1e-12) * n_bins
+            at = u[j] / max(lengths[r], 1e-12) * n_bins
             b = min(max(int(at), 0), n_bins - 1)
-        ok = ok and cone[(r * n + j) * bins + b]
+        ok = ok and cone[r, b]
         for e in range(2):
             t = robust[j, b, e]
             p = e * n + j
@@ -81,14 +84,15 @@ def _epsilon(robust, nominal, cone, lengths, n_bins, bins, r, u, w):  # type: ig
 
 
 @jit
-def _score(robust, nominal, cone, lengths, n_bins, bins, face, r, x, u, w):  # type: ignore[no-untyped-def]
-    """The search's objective at ``x``: its contacts' epsilon; with ``face`` (rows foot0,
-    foot1, face length, p0, p1 per grasp, then fingertip radius, wrist width, reach) x is
-    (thumb arc length, separation), 0 where that places no face tripod."""
+def _score(robust, nominal, cone, lengths, n_bins, face, r, regions, x, u, w):  # type: ignore[no-untyped-def]
+    """The search's objective at ``x`` for grasp r (on ``regions``): its contacts' epsilon;
+    with ``face`` (rows foot0, foot1, face length, p0, p1 per grasp, then fingertip radius,
+    wrist width, reach) x is (thumb arc length, separation), 0 where that places no face
+    tripod."""
     if face.shape[1] == 0:
         for j in range(x.size):
             u[j] = x[j]
-        return _epsilon(robust, nominal, cone, lengths, n_bins, bins, r, u, w)
+        return _epsilon(robust, nominal, cone, lengths, n_bins, regions, u, w)
     ut, sep = x[0], x[1]
     f = face[0, r] + face[1, r] * ut
     u[0], u[1], u[2] = f - sep / 2, f + sep / 2, ut
@@ -97,18 +101,20 @@ def _score(robust, nominal, cone, lengths, n_bins, bins, face, r, x, u, w):  # t
             and (sep <= wrist + 2 * (face[3, r] + face[4, r] * ut) * reach))
     if not fits:
         return 0.0
-    return _epsilon(robust, nominal, cone, lengths, n_bins, bins, r, u, w)
+    return _epsilon(robust, nominal, cone, lengths, n_bins, regions, u, w)
 
 
 @jit
-def search(start, direction, normal, mu_robust, mu_nominal, center, scale, cone, lengths,  # type: ignore[no-untyped-def]
-           n_bins, bins, face, lo, hi, frac, offsets, spacing_div, shrink, always, step_tol,
+def search(start, direction, normal, idx, mu_robust, mu_nominal, center, scale, cone,  # type: ignore[no-untyped-def]
+           lengths, n_bins, face, lo, hi, frac, offsets, spacing_div, shrink, always, step_tol,
            max_rounds):
-    """The best point x (B, k) and its epsilon (B,) per grasp: the coarse grid ``frac``,
-    then rounds of ``offsets`` around the best (``refine._descend``)."""
+    """The best point x (B, k) and its epsilon (B,) per grasp on regions ``idx`` (B, n): the
+    coarse grid ``frac``, then rounds of ``offsets`` around the best (``refine._descend``).
+    Per region (R, ...): the segments, the narrowed cones' friction and where a contact may
+    go per error bin (R, bins); the nominal friction ``mu_nominal``."""
     B, k = lo.shape
-    n = lengths.shape[1]
-    robust = np.empty((n, mu_robust.shape[2], 2, 4))
+    n = idx.shape[1]
+    robust = np.empty((n, mu_robust.shape[1], 2, 4))
     nominal = np.empty((n, 2, 4))
     x_out, e_out = np.zeros((B, k)), np.zeros(B)
     w = np.empty((3, 2 * n))
@@ -117,13 +123,14 @@ def search(start, direction, normal, mu_robust, mu_nominal, center, scale, cone,
     cand = np.empty(k)
     step = np.empty(k)
     for r in range(B):
-        _grasp_edges(start, direction, normal, mu_robust, mu_nominal, center, scale, r, robust,
-                     nominal)
+        regions = idx[r]
+        _grasp_edges(start, direction, normal, mu_robust, mu_nominal, center, scale, regions,
+                     robust, nominal)
         best_e = -math.inf
         for g in range(frac.shape[0]):
             for d in range(k):
                 xg[d] = lo[r, d] + frac[g, d] * (hi[r, d] - lo[r, d])
-            eg = _score(robust, nominal, cone, lengths, n_bins, bins, face, r, xg, u, w)
+            eg = _score(robust, nominal, cone, lengths, n_bins, face, r, regions, xg, u, w)
             if eg > best_e:
                 best_e = eg
                 x_out[r] = xg
@@ -140,7 +147,8 @@ def search(start, direction, normal, mu_robust, mu_nominal, center, scale, cone,
                 for d in range(k):
                     cand[d] = min(max(x_out[r, d] + offsets[o, d] * step[d], lo[r, d]),
                                   hi[r, d])
-                ec = _score(robust, nominal, cone, lengths, n_bins, bins, face, r, cand, u, w)
+                ec = _score(robust, nominal, cone, lengths, n_bins, face, r, regions, cand, u,
+                            w)
                 if ec > best_c:
                     best_c, best_o = ec, o
             better = best_c > e_out[r]
@@ -157,9 +165,10 @@ def search(start, direction, normal, mu_robust, mu_nominal, center, scale, cone,
 
 def warm_up() -> None:
     """Compile, or read from numba's cache, the kernel (calls on empty inputs)."""
+    z2, z1 = np.zeros((0, 2)), np.zeros(0)
     for k, n in ((2, 2), (3, 3), (2, 3)):
-        z = np.zeros((0, n, 2))
         face = np.zeros((8, 1 if k < n else 0))
-        search(z, z, z, np.zeros((0, n, 1)), np.zeros((0, n)), np.zeros(2), 1.0,
-               np.zeros(0, dtype=np.bool_), np.zeros((0, n)), 0, 1, face, np.zeros((0, k)),
-               np.zeros((0, k)), np.zeros((1, k)), np.zeros((1, k)), 1.0, 2.0, True, 0.5, 12)
+        search(z2, z2, z2, np.zeros((0, n), dtype=np.int64), np.zeros((0, 1)), 0.3,
+               np.zeros(2), 1.0, np.zeros((0, 1), dtype=np.bool_), z1, 0, face,
+               np.zeros((0, k)), np.zeros((0, k)), np.zeros((1, k)), np.zeros((1, k)), 1.0,
+               2.0, True, 0.5, 12)

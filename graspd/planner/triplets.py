@@ -42,7 +42,7 @@ from numpy.typing import NDArray
 from graspd.config import PlannerConfig
 from graspd.plan import Region, SceneObject, Triplet
 from graspd.planner import forceclosure, halfplanes, kernels
-from graspd.planner.geometry import RegionArrays, region_arrays, verified_epsilon
+from graspd.planner.geometry import RegionArrays, region_arrays, verified_epsilon_at
 from graspd.planner.refine import MAX_TRIPLETS, refine_best
 
 Array = NDArray[np.float64]
@@ -144,8 +144,7 @@ def find_triplets(regions: Sequence[Region], obj: SceneObject, cfg: PlannerConfi
     idx, u, contacts, focus, n_spans = _candidates(g, origin, cfg)
     rej["not positively spanning"] += math.comb(n_reg, 3) - n_spans
     rej["empty intersection"] += n_spans - len(idx)
-    eps = verified_epsilon(contacts, g.normal.take(idx, axis=0), g.normal_error_at(idx, u),
-                           obj, cfg, focus=focus)
+    _, eps = verified_epsilon_at(g, idx, u, obj, cfg, contacts=contacts, focus=focus)
     closed = eps > forceclosure.MIN_EPSILON
     rej["not force closure"] += len(closed) - int(np.count_nonzero(closed))
     if cfg.contacts == "refined":
