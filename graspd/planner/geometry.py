@@ -208,6 +208,12 @@ def closure_scale(obj: SceneObject) -> tuple[Array, float]:
     return np.asarray(obj.centroid_mm, dtype=float), scale if scale > 0 else 1.0
 
 
+def closure_floats(obj: SceneObject) -> tuple[float, float, float]:
+    """``closure_scale`` as three floats (centroid x, y, scale), for the kernels."""
+    scale = mean_semi_axis_mm(obj)
+    return float(obj.centroid_mm[0]), float(obj.centroid_mm[1]), scale if scale > 0 else 1.0
+
+
 def verified_epsilon(contacts: Array, normals: Array, error_deg: Array, obj: SceneObject,
                      cfg: PlannerConfig, focus: Array | None = None) -> Array:
     """Nominal ε (μ = tan β) of each grasp that passes the robust test; 0 for the others.
@@ -284,14 +290,13 @@ def verified_epsilon_at(g: RegionArrays, idx: IntArray, u: Array, obj: SceneObje
     from graspd.planner.hull_kernel import verified_at
 
     robust, cos, tan = g.cones(cfg.beta_deg, cfg.normal_tolerance_deg)
-    center, scale = closure_scale(obj)
+    cx, cy, scale = closure_floats(obj)
     start, direction, normal, length = g.contiguous
     made, eps = verified_at(
         start, direction, normal, length, g.normal_error_deg.shape[1], robust, cos, tan,
         np.ascontiguousarray(idx, dtype=np.int64), np.ascontiguousarray(u, dtype=float),
         _NO_CONTACTS if contacts is None else np.ascontiguousarray(contacts, dtype=float),
-        contacts is None, math.tan(math.radians(cfg.beta_deg)), float(center[0]),
-        float(center[1]), float(scale),
+        contacts is None, math.tan(math.radians(cfg.beta_deg)), cx, cy, scale,
         _NO_FOCUS if focus is None else np.ascontiguousarray(focus, dtype=float),
         focus is not None)
     return np.asarray(made), np.asarray(eps)

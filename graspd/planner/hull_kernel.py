@@ -138,7 +138,7 @@ def verified(contacts, normals, robust_deg, cos_robust, tan_robust, mu, cx, cy, 
     w = np.empty((3, 2 * n))
     mu_row = np.full(n, mu)
     for b in range(B):
-        out[b] = _verified(contacts[b], normals[b], robust_deg[b], cos_robust[b],
+        out[b] = verified_one(contacts[b], normals[b], robust_deg[b], cos_robust[b],
                            tan_robust[b], mu_row, cx, cy, scale, focus, b, use_focus, w)
     return out
 
@@ -158,23 +158,33 @@ def verified_at(start, direction, normal, length, n_bins, robust_deg, cos_robust
     nrm = np.empty((n, 2))
     half, lim, tan = np.empty(n), np.empty(n), np.empty(n)
     for b in range(B):
-        for j in range(n):
-            r = idx[b, j]
-            if make:
-                made[b, j, 0] = start[r, 0] + u[b, j] * direction[r, 0]
-                made[b, j, 1] = start[r, 1] + u[b, j] * direction[r, 1]
-            nrm[j, 0], nrm[j, 1] = normal[r, 0], normal[r, 1]
-            at = 0
-            if n_bins > 0:
-                at = min(max(int(u[b, j] / max(length[r], 1e-12) * n_bins), 0), n_bins - 1)
-            half[j], lim[j], tan[j] = robust_deg[r, at], cos_robust[r, at], tan_robust[r, at]
-        out[b] = _verified(made[b], nrm, half, lim, tan, mu_row, cx, cy, scale, focus, b,
+        grasp_cones(start, direction, normal, length, n_bins, robust_deg, cos_robust,
+                    tan_robust, idx[b], u[b], make, made[b], nrm, half, lim, tan)
+        out[b] = verified_one(made[b], nrm, half, lim, tan, mu_row, cx, cy, scale, focus, b,
                            use_focus, w)
     return made, out
 
 
 @jit
-def _verified(c, nrm, half, lim, tan, mu_row, cx, cy, scale, focus, b, use_focus, w):  # type: ignore[no-untyped-def]
+def grasp_cones(start, direction, normal, length, n_bins, robust_deg, cos_robust, tan_robust,  # type: ignore[no-untyped-def]
+                regions, u, make, c, nrm, half, lim, tan):
+    """One grasp's normals ``nrm`` and narrowed cones (``half``, ``lim``, ``tan``) looked up
+    at arc lengths ``u`` along ``regions`` (n,), and, when ``make``, its contacts ``c``
+    (start + u direction)."""
+    for j in range(regions.size):
+        r = regions[j]
+        if make:
+            c[j, 0] = start[r, 0] + u[j] * direction[r, 0]
+            c[j, 1] = start[r, 1] + u[j] * direction[r, 1]
+        nrm[j, 0], nrm[j, 1] = normal[r, 0], normal[r, 1]
+        at = 0
+        if n_bins > 0:
+            at = min(max(int(u[j] / max(length[r], 1e-12) * n_bins), 0), n_bins - 1)
+        half[j], lim[j], tan[j] = robust_deg[r, at], cos_robust[r, at], tan_robust[r, at]
+
+
+@jit
+def verified_one(c, nrm, half, lim, tan, mu_row, cx, cy, scale, focus, b, use_focus, w):  # type: ignore[no-untyped-def]
     """``verified`` of one grasp (its contacts, normals, cones: half-angles, cosines,
     tangents), grasp ``b`` of ``focus``."""
     n = c.shape[0]

@@ -81,9 +81,7 @@ def find_pairs(regions: Sequence[Region], obj: SceneObject, cfg: PlannerConfig,
     closed = eps > forceclosure.MIN_EPSILON
     rej["not force closure"] += len(closed) - int(np.count_nonzero(closed))
     if cfg.contacts == "refined":
-        contacts, eps = contacts.copy(), eps.copy()
-        sel = closed.nonzero()[0]
-        contacts[sel], eps[sel] = refine(contacts[sel], ij[sel], eps[sel], g, obj, cfg)
+        contacts, eps = refine(contacts, eps, ij, closed.nonzero()[0], g, obj, cfg)
 
     toward = dot2(contacts[:, 1] - contacts[:, 0], normals[:, 0] - normals[:, 1])
     ids = np.array([r.id for r in regions])

@@ -34,6 +34,7 @@ a grasp keeps its focus contacts unless that epsilon beats theirs: refinement ne
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
@@ -45,7 +46,12 @@ from graspd.config import PlannerConfig
 from graspd.plan import SceneObject
 from graspd.planner import kernels
 from graspd.planner.forceclosure import MIN_EPSILON, hull_epsilon_columns
-from graspd.planner.geometry import RegionArrays, closure_scale, verified_epsilon_at
+from graspd.planner.geometry import (
+    RegionArrays,
+    closure_floats,
+    closure_scale,
+    verified_epsilon_at,
+)
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -264,6 +270,7 @@ def _compiled_search(tab: _Tables, lo: Array, hi: Array, to_u: FacePlacement | N
 
 
 _NO_FACE = np.zeros((8, 0))
+_NO_FOCUS = np.zeros((0, 2))
 
 
 @lru_cache(maxsize=1)
@@ -313,25 +320,40 @@ def _descend(score: Callable[[IntArray, Array], Array], x: Array, e: Array, lo: 
     return x, e
 
 
-def refine(contacts: Array, idx: IntArray, eps: Array, g: RegionArrays, obj: SceneObject,
-           cfg: PlannerConfig, focus: Array | None = None) -> tuple[Array, Array]:
-    """Refined contacts (B, n, 2) and their nominal epsilon (B,) for grasps on regions ``idx``
-    (B, n) (rows of ``g``) whose focus contacts ``contacts`` have epsilon ``eps``.
-
-    Grasps whose refined epsilon does not beat ``eps`` keep their contacts and epsilon.
-    ``focus`` (B, 2), for triplets: lets ``verified_epsilon`` certify the result cheaply.
+def refine(contacts: Array, eps: Array, idx: IntArray, rows: IntArray, g: RegionArrays,
+           obj: SceneObject, cfg: PlannerConfig, focus: Array | None = None
+           ) -> tuple[Array, Array]:
+    """The contacts (B, n, 2) and nominal epsilons (B,) of grasps on regions ``idx`` (B, n)
+    (rows of ``g``) with grasps ``rows`` refined: copies of ``contacts``, ``eps`` (their focus
+    contacts' epsilons) where a refined grasp whose epsilon beats its focus contacts' has
+    its contacts and epsilon. ``focus`` (B, 2), for triplets: lets ``verified_epsilon``
+    certify the result cheaply.
     """
     out_c, out_e = np.array(contacts, dtype=float, copy=True), np.array(eps, dtype=float)
-    if len(idx) == 0:
+    if len(rows) == 0:
         return out_c, out_e
-    length = g.length[idx]
+    sub = idx[rows]
+    length = g.length[sub]
     lo = np.minimum(cfg.refine_margin_mm, length / 2)
-    u, e = search_contacts(idx, lo, length - lo, g, obj, cfg)
+    u, e = search_contacts(sub, lo, length - lo, g, obj, cfg)
+    if kernels.on():  # the scoring and the choice in one compiled call
+        from graspd.planner.refine_kernel import adopt
+
+        robust, cos, tan = g.cones(cfg.beta_deg, cfg.normal_tolerance_deg)
+        cx, cy, scale = closure_floats(obj)
+        start, direction, normal, lengths = g.contiguous
+        adopt(start, direction, normal, lengths, g.normal_error_deg.shape[1], robust, cos, tan,
+              np.ascontiguousarray(idx, dtype=np.int64),
+              np.ascontiguousarray(rows, dtype=np.int64), u, e,
+              math.tan(math.radians(cfg.beta_deg)), cx, cy, scale,
+              _NO_FOCUS if focus is None else np.ascontiguousarray(focus, dtype=float),
+              focus is not None, out_c, out_e)
+        return out_c, out_e
     tried = np.nonzero(e > 0)[0]
-    c, nominal = scored(idx[tried], u[tried], g, obj, cfg,
-                        None if focus is None else focus[tried])
-    won = nominal > out_e[tried]
-    out_c[tried[won]], out_e[tried[won]] = c[won], nominal[won]
+    at = rows[tried]
+    c, nominal = scored(sub[tried], u[tried], g, obj, cfg, None if focus is None else focus[at])
+    won = nominal > out_e[at]
+    out_c[at[won]], out_e[at[won]] = c[won], nominal[won]
     return out_c, out_e
 
 
@@ -341,13 +363,7 @@ def scored(idx: IntArray, u: Array, g: RegionArrays, obj: SceneObject, cfg: Plan
     return verified_epsilon_at(g, idx, u, obj, cfg, focus=focus)
 
 
-def refine_best(contacts: Array, idx: IntArray, eps: Array, g: RegionArrays, obj: SceneObject,
-                cfg: PlannerConfig, limit: int, focus: Array | None = None
-                ) -> tuple[Array, Array]:
-    """``refine`` of the ``limit`` grasps of largest ``eps``; the others unchanged."""
-    top = np.argsort(-eps, kind="stable")[:limit]
-    out_c, out_e = np.array(contacts, dtype=float, copy=True), np.array(eps, dtype=float)
-    out_c[top], out_e[top] = refine(contacts[top], idx[top], eps[top], g, obj, cfg,
-                                    None if focus is None else focus[top])
-    return out_c, out_e
-
+def best_rows(eps: Array, rows: IntArray, limit: int) -> IntArray:
+    """The ``limit`` of ``rows`` of largest ``eps`` (the first of equals first), in that
+    order: the grasps ``refine`` takes when only some may be refined."""
+    return rows.take(np.argsort(-eps.take(rows), kind="stable")[:limit])

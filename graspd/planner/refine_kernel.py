@@ -20,7 +20,7 @@ import math
 import numpy as np
 
 from graspd.planner.forceclosure import MIN_EPSILON
-from graspd.planner.hull_kernel import hull_epsilon
+from graspd.planner.hull_kernel import grasp_cones, hull_epsilon, verified_one
 from graspd.planner.jit import jit
 
 
@@ -163,6 +163,30 @@ def search(start, direction, normal, idx, mu_robust, mu_nominal, center, scale, 
     return x_out, e_out
 
 
+@jit
+def adopt(start, direction, normal, length, n_bins, robust_deg, cos_robust, tan_robust, idx,  # type: ignore[no-untyped-def]
+          rows, u, e, mu, cx, cy, scale, focus, use_focus, contacts, eps):
+    """``refine.refine``'s end: each searched grasp ``rows[t]`` that found a point (e > 0)
+    scored at its arc lengths ``u[t]`` as ``refine.scored`` scores it (``verified_at``), and
+    those contacts and that epsilon written to ``contacts``, ``eps`` where it beats theirs."""
+    n = idx.shape[1]
+    w = np.empty((3, 2 * n))
+    mu_row = np.full(n, mu)
+    c, nrm = np.empty((n, 2)), np.empty((n, 2))
+    half, lim, tan = np.empty(n), np.empty(n), np.empty(n)
+    for t in range(rows.size):
+        if not e[t] > 0:
+            continue
+        b = rows[t]
+        grasp_cones(start, direction, normal, length, n_bins, robust_deg, cos_robust,
+                    tan_robust, idx[b], u[t], True, c, nrm, half, lim, tan)
+        nominal = verified_one(c, nrm, half, lim, tan, mu_row, cx, cy, scale, focus, b,
+                               use_focus, w)
+        if nominal > eps[b]:
+            contacts[b] = c
+            eps[b] = nominal
+
+
 def warm_up() -> None:
     """Compile, or read from numba's cache, the kernel (calls on empty inputs)."""
     z2, z1 = np.zeros((0, 2)), np.zeros(0)
@@ -172,3 +196,8 @@ def warm_up() -> None:
                np.zeros(2), 1.0, np.zeros((0, 1), dtype=np.bool_), z1, 0, face,
                np.zeros((0, k)), np.zeros((0, k)), np.zeros((1, k)), np.zeros((1, k)), 1.0,
                2.0, True, 0.5, 12)
+        if k == n:
+            t, h = np.zeros((0, 1)), np.zeros((0, n))
+            adopt(z2, z2, z2, z1, 0, t, t, t, np.zeros((0, n), dtype=np.int64),
+                  np.zeros(0, dtype=np.int64), h, z1, 0.3, 0.0, 0.0, 1.0, z2, True,
+                  np.zeros((0, n, 2)), z1)

@@ -43,7 +43,7 @@ from graspd.config import PlannerConfig
 from graspd.plan import Region, SceneObject, Triplet
 from graspd.planner import forceclosure, halfplanes, kernels
 from graspd.planner.geometry import RegionArrays, region_arrays, verified_epsilon_at
-from graspd.planner.refine import MAX_TRIPLETS, refine_best
+from graspd.planner.refine import MAX_TRIPLETS, best_rows, refine
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -148,10 +148,9 @@ def find_triplets(regions: Sequence[Region], obj: SceneObject, cfg: PlannerConfi
     closed = eps > forceclosure.MIN_EPSILON
     rej["not force closure"] += len(closed) - int(np.count_nonzero(closed))
     if cfg.contacts == "refined":
-        sel = closed.nonzero()[0]
-        contacts, eps = contacts.copy(), eps.copy()
-        contacts[sel], eps[sel] = refine_best(contacts[sel], idx[sel], eps[sel], g, obj, cfg,
-                                              MAX_TRIPLETS, focus[sel])
+        contacts, eps = refine(contacts, eps, idx,
+                               best_rows(eps, closed.nonzero()[0], MAX_TRIPLETS), g, obj, cfg,
+                               focus)
 
     ids = np.array([r.id for r in regions])
     return [Triplet(obj.id, (r0, r1, r2), c, f, e) for (r0, r1, r2), c, f, e in zip(

@@ -107,3 +107,20 @@ def test_contact_search_on_the_tables_is_bit_for_bit_the_numpy_one(bins: bool) -
             got = refine.search_contacts(idx, lo, hi, g, obj, cfg.planner)
         np.testing.assert_array_equal(got[0], want[0])
         np.testing.assert_array_equal(got[1], want[1])
+
+
+@pytest.mark.parametrize("n", [2, 3])
+def test_refinement_adopts_what_the_numpy_refinement_adopts(n: int) -> None:
+    g, obj, cfg, rng = _setup("scissors", True, seed=6)
+    idx, u = _grasps(g, n, 200, rng)
+    focus = g.start[idx].mean(axis=1) if n == 3 else None
+    contacts, eps = verified_epsilon_at(g, idx, u, obj, cfg.planner, focus=focus)
+    rows = rng.permutation(len(idx))[:120]  # some, in no order
+    want = refine.refine(contacts, eps, idx, rows, g, obj, cfg.planner, focus)
+    moved = np.any(want[0] != contacts, axis=(1, 2))
+    assert 0 < np.count_nonzero(moved) < len(rows)  # the premise: some won, some did not
+    assert not moved[np.setdiff1d(np.arange(len(idx)), rows)].any()
+    with kernels.scope("numba"):
+        got = refine.refine(contacts, eps, idx, rows, g, obj, cfg.planner, focus)
+    np.testing.assert_array_equal(got[0], want[0])
+    np.testing.assert_array_equal(got[1], want[1])
