@@ -155,10 +155,10 @@ class RegionArrays:
         return got  # type: ignore[return-value]
 
     @cached_property
-    def contiguous(self) -> tuple[Array, Array, Array, Array]:
-        """start, direction, normal, length as contiguous float arrays (for the kernels)."""
+    def contiguous(self) -> tuple[Array, Array, Array, Array, Array]:
+        """start, end, direction, normal, length as contiguous float arrays (the kernels')."""
         return tuple(np.ascontiguousarray(a, dtype=float)  # type: ignore[return-value]
-                     for a in (self.start, self.direction, self.normal, self.length))
+                     for a in (self.start, self.end, self.direction, self.normal, self.length))
 
     @cached_property
     def memo(self) -> dict[tuple[object, ...], object]:
@@ -291,7 +291,7 @@ def verified_epsilon_at(g: RegionArrays, idx: IntArray, u: Array, obj: SceneObje
 
     robust, cos, tan = g.cones(cfg.beta_deg, cfg.normal_tolerance_deg)
     cx, cy, scale = closure_floats(obj)
-    start, direction, normal, length = g.contiguous
+    start, _, direction, normal, length = g.contiguous
     made, eps = verified_at(
         start, direction, normal, length, g.normal_error_deg.shape[1], robust, cos, tan,
         np.ascontiguousarray(idx, dtype=np.int64), np.ascontiguousarray(u, dtype=float),

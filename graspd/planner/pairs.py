@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 
 from graspd.config import PlannerConfig
 from graspd.plan import Pair, PairKind, Region, SceneObject
-from graspd.planner import forceclosure
+from graspd.planner import forceclosure, kernels
 from graspd.planner.geometry import (
     RegionArrays,
     dot2,
@@ -59,23 +59,7 @@ def find_pairs(regions: Sequence[Region], obj: SceneObject, cfg: PlannerConfig,
     if n_reg < 2:
         return []
     g = arrays if arrays is not None else region_arrays(regions)
-    i, j = pair_indices(n_reg)
-    beta = math.radians(cfg.beta_deg)
-
-    nx, ny = g.normal[:, 0], g.normal[:, 1]
-    dots = np.multiply.outer(nx, nx) + np.multiply.outer(ny, ny)  # n_i . n_j, (R, R)
-    opposed = dots.take(i * n_reg + j) <= -math.cos(2 * beta)
-    rej["normals not opposed"] += len(opposed) - int(np.count_nonzero(opposed))
-    i, j = i.compress(opposed), j.compress(opposed)
-
-    # Region i projected onto region j and j onto i, in one batch.
-    lo, hi = _projection_overlap(g, np.concatenate([i, j]), np.concatenate([j, i]))
-    n = len(i)
-    lo_j, lo_i, hi_j, hi_i = lo[:n], lo[n:], hi[:n], hi[n:]
-    facing = (hi_j > lo_j) & (hi_i > lo_i)
-    rej["no mutual projection"] += n - int(np.count_nonzero(facing))
-    ij = np.array([i.compress(facing), j.compress(facing)]).T  # (P, 2)
-    u = np.array([(0.5 * (lo_i + hi_i)).compress(facing), (0.5 * (lo_j + hi_j)).compress(facing)]).T
+    ij, u = _candidates(g, cfg, rej)
     contacts, eps = verified_epsilon_at(g, ij, u, obj, cfg)
     normals = g.normal.take(ij, axis=0)
     closed = eps > forceclosure.MIN_EPSILON
@@ -90,6 +74,40 @@ def find_pairs(regions: Sequence[Region], obj: SceneObject, cfg: PlannerConfig,
                                        list(contacts.compress(closed, axis=0)),
                                        toward.compress(closed).tolist(),
                                        eps.compress(closed).tolist(), strict=True)]
+
+
+def _candidates(g: RegionArrays, cfg: PlannerConfig, rej: Counter[str]
+                ) -> tuple[IntArray, Array]:
+    """The compatible pairs i < j (in ``pair_indices`` order), (P, 2), and the arc lengths
+    of their contacts, the centres of the feasible regions (P, 2); the others counted in
+    ``rej``. With the kernels on, ``triplets_kernel.pair_candidates``, bit for bit."""
+    n_reg = len(g.length)
+    beta = math.radians(cfg.beta_deg)
+    if kernels.on():
+        from graspd.planner.triplets_kernel import pair_candidates
+
+        start, end, direction, normal, length = g.contiguous
+        ij, u, n_opposed = pair_candidates(start, end, direction, normal, length,
+                                           -math.cos(2 * beta))
+        rej["normals not opposed"] += n_reg * (n_reg - 1) // 2 - n_opposed
+        rej["no mutual projection"] += n_opposed - len(ij)
+        return ij, u
+    i, j = pair_indices(n_reg)
+    nx, ny = g.normal[:, 0], g.normal[:, 1]
+    dots = np.multiply.outer(nx, nx) + np.multiply.outer(ny, ny)  # n_i . n_j, (R, R)
+    opposed = dots.take(i * n_reg + j) <= -math.cos(2 * beta)
+    rej["normals not opposed"] += len(opposed) - int(np.count_nonzero(opposed))
+    i, j = i.compress(opposed), j.compress(opposed)
+
+    # Region i projected onto region j and j onto i, in one batch.
+    lo, hi = _projection_overlap(g, np.concatenate([i, j]), np.concatenate([j, i]))
+    n = len(i)
+    lo_j, lo_i, hi_j, hi_i = lo[:n], lo[n:], hi[:n], hi[n:]
+    facing = (hi_j > lo_j) & (hi_i > lo_i)
+    rej["no mutual projection"] += n - int(np.count_nonzero(facing))
+    ij = np.array([i.compress(facing), j.compress(facing)]).T  # (P, 2)
+    u = np.array([(0.5 * (lo_i + hi_i)).compress(facing), (0.5 * (lo_j + hi_j)).compress(facing)]).T
+    return ij, u
 
 
 def _projection_overlap(g: RegionArrays, src: IntArray, dst: IntArray) -> tuple[Array, Array]:

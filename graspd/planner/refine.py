@@ -258,7 +258,7 @@ def _compiled_search(tab: _Tables, lo: Array, hi: Array, to_u: FacePlacement | N
         offsets, shrink, always = _zoom_offsets(), ZOOM - 1, True
     else:
         offsets, shrink, always = _moves(k_dims), 2, False
-    start, direction, normal, length, mu_robust, cone, mu_nominal = _region_tables(g, cfg)
+    start, _, direction, normal, length, mu_robust, cone, mu_nominal = _region_tables(g, cfg)
     center, scale = closure_scale(tab.obj)
     x, e = refine_kernel.search(
         start, direction, normal, np.ascontiguousarray(tab.idx, dtype=np.int64), mu_robust,
@@ -280,7 +280,7 @@ def _zoom_offsets() -> Array:
 
 
 def _region_tables(g: RegionArrays, cfg: PlannerConfig
-                   ) -> tuple[Array, Array, Array, Array, Array, BoolArray, float]:
+                   ) -> tuple[Array, Array, Array, Array, Array, Array, BoolArray, float]:
     """What the compiled search reads per region, once per object: the segments as
     contiguous arrays, the narrowed cones' friction (R, bins) and where a contact may go
     (R, bins), as ``_Tables`` computes them per contact, and the nominal friction."""
@@ -341,7 +341,7 @@ def refine(contacts: Array, eps: Array, idx: IntArray, rows: IntArray, g: Region
 
         robust, cos, tan = g.cones(cfg.beta_deg, cfg.normal_tolerance_deg)
         cx, cy, scale = closure_floats(obj)
-        start, direction, normal, lengths = g.contiguous
+        start, _, direction, normal, lengths = g.contiguous
         adopt(start, direction, normal, lengths, g.normal_error_deg.shape[1], robust, cos, tan,
               np.ascontiguousarray(idx, dtype=np.int64),
               np.ascontiguousarray(rows, dtype=np.int64), u, e,

@@ -1,5 +1,6 @@
-"""The candidate triplets of ``triplets.find_triplets`` compiled with numba (the ``fast``
-extra), bit for bit: the positive-spanning filter, the interior projections, the half-plane
+"""The candidate triplets of ``triplets.find_triplets``, and the candidate pairs of
+``pairs.find_pairs`` (``pair_candidates``), compiled with numba (the ``fast`` extra), bit for
+bit. For the triplets: the positive-spanning filter, the interior projections, the half-plane
 table (``halfplanes.LineTable``: every group's tightest bound on every line, the pairwise
 pre-filter, the edges, area and centroid of each triplet's nine half-planes), the area filter
 and the focus projected on each region.
@@ -164,7 +165,53 @@ def candidates(start, end, direction, normal, length, origin, cb, sb, floor):  #
     return idx[:n_good].copy(), u, contacts, foci, n_spans
 
 
+@jit
+def _overlap(start, end, direction, normal, length, s, d):  # type: ignore[no-untyped-def]
+    """``pairs._projection_overlap`` of region s onto region d: the bounds lo, hi."""
+    nsx, nsy, ndx, ndy = normal[s, 0], normal[s, 1], normal[d, 0], normal[d, 1]
+    sdx, sdy, ddx, ddy = start[d, 0], start[d, 1], direction[d, 0], direction[d, 1]
+    denom = nsx * ndx + nsy * ndy
+    u0 = u1 = 0.0
+    for e in range(2):
+        px, py = (start[s, 0], start[s, 1]) if e == 0 else (end[s, 0], end[s, 1])
+        t = ((sdx - px) * ndx + (sdy - py) * ndy) / denom
+        qx, qy = px + t * nsx, py + t * nsy
+        u = (qx - sdx) * ddx + (qy - sdy) * ddy
+        if e == 0:
+            u0 = u
+        else:
+            u1 = u
+    return nan_max(nan_min(u0, u1), 0.0), nan_min(nan_max(u0, u1), length[d])
+
+
+@jit
+def pair_candidates(start, end, direction, normal, length, most_opposed):  # type: ignore[no-untyped-def]
+    """``pairs._candidates``: the pairs i < j (in order) whose normals are opposed
+    (n_i . n_j <= ``most_opposed``) and whose projections onto each other overlap, (P, 2),
+    their contacts' arc lengths, the centres of the overlaps (P, 2), and how many pairs
+    are opposed."""
+    n = start.shape[0]
+    most = n * (n - 1) // 2
+    ij = np.empty((most, 2), dtype=np.int64)
+    u = np.empty((most, 2))
+    n_opposed = n_good = 0
+    for i in range(n):
+        for j in range(i + 1, n):
+            if not normal[i, 0] * normal[j, 0] + normal[i, 1] * normal[j, 1] <= most_opposed:
+                continue
+            n_opposed += 1
+            lo_j, hi_j = _overlap(start, end, direction, normal, length, i, j)
+            lo_i, hi_i = _overlap(start, end, direction, normal, length, j, i)
+            if hi_j > lo_j and hi_i > lo_i:
+                ij[n_good, 0], ij[n_good, 1] = i, j
+                u[n_good, 0], u[n_good, 1] = 0.5 * (lo_i + hi_i), 0.5 * (lo_j + hi_j)
+                n_good += 1
+    return ij[:n_good].copy(), u[:n_good].copy(), n_opposed
+
+
 def warm_up() -> None:
-    """Compile (or load) the kernel for the dtypes and layouts ``find_triplets`` passes."""
+    """Compile (or load) the kernels for the dtypes and layouts ``find_triplets`` and
+    ``find_pairs`` pass."""
     empty = np.zeros((0, 2))
     candidates(empty, empty, empty, empty, np.zeros(0), np.zeros(2), 1.0, 0.0, 1e-12)
+    pair_candidates(empty, empty, empty, empty, np.zeros(0), -0.9)
