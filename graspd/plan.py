@@ -15,7 +15,7 @@ from __future__ import annotations
 from collections import Counter
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,6 +26,17 @@ Array = NDArray[np.float64]
 Rejections = dict[str, Counter[str]]
 
 PLAN_VERSION = 1
+_D = TypeVar("_D")
+
+
+def from_fields(cls: type[_D], **fields: Any) -> _D:
+    """An instance of the frozen dataclass ``cls`` with these fields (all of them, by name),
+    as ``cls(**fields)`` makes it but without the generated ``__init__``'s ``object.__setattr__``
+    per field (half its cost: the planner makes hundreds of regions, pairs and triplets per
+    frame)."""
+    made = object.__new__(cls)
+    made.__dict__.update(fields)
+    return made
 
 
 class PairKind(StrEnum):

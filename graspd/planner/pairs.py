@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspd.config import PlannerConfig
-from graspd.plan import Pair, PairKind, Region, SceneObject
+from graspd.plan import Pair, PairKind, Region, SceneObject, from_fields
 from graspd.planner import forceclosure, kernels
 from graspd.planner.geometry import (
     RegionArrays,
@@ -69,7 +69,9 @@ def find_pairs(regions: Sequence[Region], obj: SceneObject, cfg: PlannerConfig,
 
     toward = dot2(contacts[:, 1] - contacts[:, 0], normals[:, 0] - normals[:, 1])
     ids = np.array([r.id for r in regions])
-    return [Pair(obj.id, (a, b), c, PairKind.SQUEEZE if t > 0 else PairKind.EXPAND, e)
+    oid, squeeze, expand = obj.id, PairKind.SQUEEZE, PairKind.EXPAND
+    return [from_fields(Pair, object=oid, regions=(a, b), contacts_mm=c,
+                        kind=squeeze if t > 0 else expand, epsilon=e)
             for (a, b), c, t, e in zip(ids.take(ij.compress(closed, axis=0)).tolist(),
                                        list(contacts.compress(closed, axis=0)),
                                        toward.compress(closed).tolist(),

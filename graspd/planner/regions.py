@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspd.config import PlannerConfig
-from graspd.plan import Region, SceneObject
+from graspd.plan import Region, SceneObject, from_fields
 from graspd.planner import kernels
 from graspd.planner.curvature import curvature_rings
 from graspd.planner.geometry import RegionArrays, dot2
@@ -164,9 +164,10 @@ def stacked_regions(objects: Sequence[SceneObject], cfg: PlannerConfig, first_id
         normal, length = seg.normal.take(mine, axis=0), seg.length.take(mine)
         error = seg.normal_error_deg.take(mine, axis=0)
         offset = seg.offset_mm.take(mine, axis=0)
-        found = [Region(id=rid, object=obj.id, contour=ring_contour[ring], start_mm=s, end_mm=e,
-                        normal=n, length_mm=ln, normal_error_deg=tuple(err),
-                        offset_mm=tuple(off))
+        oid = obj.id
+        found = [from_fields(Region, id=rid, object=oid, contour=ring_contour[ring], start_mm=s,
+                             end_mm=e, normal=n, length_mm=ln, normal_error_deg=tuple(err),
+                             offset_mm=tuple(off))
                  for rid, ring, s, e, n, ln, err, off in zip(
                      range(next_id, next_id + len(mine)), seg.ring.take(mine).tolist(),
                      start, end, normal, length.tolist(), error.tolist(), offset.tolist(),

@@ -40,7 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspd.config import PlannerConfig
-from graspd.plan import Region, SceneObject, Triplet
+from graspd.plan import Region, SceneObject, Triplet, from_fields
 from graspd.planner import forceclosure, halfplanes, kernels
 from graspd.planner.geometry import RegionArrays, region_arrays, verified_epsilon_at
 from graspd.planner.refine import MAX_TRIPLETS, best_rows, refine
@@ -153,7 +153,9 @@ def find_triplets(regions: Sequence[Region], obj: SceneObject, cfg: PlannerConfi
                                focus)
 
     ids = np.array([r.id for r in regions])
-    return [Triplet(obj.id, (r0, r1, r2), c, f, e) for (r0, r1, r2), c, f, e in zip(
+    oid = obj.id
+    return [from_fields(Triplet, object=oid, regions=(r0, r1, r2), contacts_mm=c, focus_mm=f,
+                        epsilon=e) for (r0, r1, r2), c, f, e in zip(
         ids.take(idx.compress(closed, axis=0)).tolist(), list(contacts.compress(closed, axis=0)),
         list(focus.compress(closed, axis=0)), eps.compress(closed).tolist(), strict=True)]
 
