@@ -92,15 +92,6 @@ class RegionArrays:
     normal_error_deg: Array  # (R, ERROR_BINS), see Region.normal_error_deg
     offset_mm: Array | None = None  # (R, ERROR_BINS), see Region.offset_mm (None: all 0)
 
-    @cached_property
-    def _error_near(self) -> Array:
-        """Per region and bin, the largest error in the bin and its two neighbours."""
-        e = self.normal_error_deg
-        near = e.copy()
-        np.maximum(near[:, 1:], e[:, :-1], out=near[:, 1:])
-        np.maximum(near[:, :-1], e[:, 1:], out=near[:, :-1])
-        return near
-
     def error_bin(self, regions: IntArray, u_mm: Array) -> IntArray:
         """The error bin of arc length u along each region (0 when there are no bins)."""
         bins = self.normal_error_deg.shape[1]
@@ -110,23 +101,30 @@ class RegionArrays:
         return np.minimum(np.maximum(at, 0, out=at), bins - 1, out=at)
 
     @cached_property
+    def _near(self) -> tuple[Array, Array]:
+        """``error_table`` and ``offset_table`` (the kernels make both in one call)."""
+        e, off = self.normal_error_deg, self.offset_mm
+        if kernels.on():
+            from graspd.planner.hull_kernel import near_tables
+
+            return near_tables(np.ascontiguousarray(e, dtype=float), _NO_BINS if off is None
+                               else np.ascontiguousarray(off, dtype=float))
+        error = _neighbour_max(e) if e.shape[1] else np.zeros((len(self.length), 1))
+        if off is None or off.shape[1] == 0 or off.shape[1] != e.shape[1]:
+            return error, np.zeros(error.shape)
+        return error, _neighbour_max(off)
+
+    @property
+    def error_table(self) -> Array:
+        """Per region and bin, the largest normal error in the bin and its two neighbours,
+        (R, bins), as ``normal_error_at`` reads it; one bin of 0 when there are none."""
+        return self._near[0]
+
+    @property
     def offset_table(self) -> Array:
         """Per region and bin, the largest line offset in the bin and its neighbours,
         (R, bins) as ``error_table``; 0 where the regions have none."""
-        off = self.offset_mm
-        if off is None or off.shape[1] == 0 or off.shape[1] != self.normal_error_deg.shape[1]:
-            return np.zeros(self.error_table.shape)
-        near = off.copy()
-        np.maximum(near[:, 1:], off[:, :-1], out=near[:, 1:])
-        np.maximum(near[:, :-1], off[:, 1:], out=near[:, :-1])
-        return near
-
-    @cached_property
-    def error_table(self) -> Array:
-        """``error_near`` of every region, (R, bins); one bin of 0 when there are none."""
-        if self.normal_error_deg.shape[1] == 0:
-            return np.zeros((len(self.length), 1))
-        return self._error_near
+        return self._near[1]
 
     def offset_near(self, regions: IntArray) -> Array:
         """Per region (...,) and bin, the largest line offset in the bin and its neighbours,
@@ -148,8 +146,13 @@ class RegionArrays:
         key = ("cones", beta_deg, tolerance_deg)
         got = self.memo.get(key)
         if got is None:
-            robust = np.minimum(np.maximum(beta_deg - self.error_table - tolerance_deg, 0.0),
-                                89.0)
+            if kernels.on():
+                from graspd.planner.hull_kernel import narrowed
+
+                robust = narrowed(self.error_table, beta_deg, tolerance_deg)
+            else:
+                robust = np.minimum(np.maximum(beta_deg - self.error_table - tolerance_deg,
+                                               0.0), 89.0)
             rad = np.radians(robust)
             got = self.memo[key] = (robust, np.cos(rad), np.tan(rad))
         return got  # type: ignore[return-value]
@@ -175,7 +178,18 @@ class RegionArrays:
         if bins == 0:
             return np.zeros(np.shape(u_mm))
         at = self.error_bin(regions, u_mm)
-        return np.asarray(self._error_near.take(np.asarray(regions) * bins + at))
+        return np.asarray(self.error_table.take(np.asarray(regions) * bins + at))
+
+
+def _neighbour_max(x: Array) -> Array:
+    """Per row and bin of x (R, bins), the largest of the bin and its two neighbours."""
+    near = x.copy()
+    np.maximum(near[:, 1:], x[:, :-1], out=near[:, 1:])
+    np.maximum(near[:, :-1], x[:, 1:], out=near[:, :-1])
+    return near
+
+
+_NO_BINS = np.zeros((0, 0))
 
 
 def region_arrays(regions: Sequence[Region]) -> RegionArrays:

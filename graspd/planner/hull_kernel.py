@@ -76,11 +76,46 @@ def hull_epsilon(w):  # type: ignore[no-untyped-def]
                     eps = nan_min(eps, (offset if below else -offset) / norm)
     return 0.0 if (flat or not math.isfinite(eps)) else eps
 
+@jit
+def near_tables(error, offset):  # type: ignore[no-untyped-def]
+    """``RegionArrays.error_table`` and ``offset_table`` of the bins ``error`` (R, bins) and
+    ``offset`` (R, bins, else no offsets): per bin the largest of it and its two neighbours
+    (np.maximum with the left one, then with the right one), one bin of 0 without bins, 0
+    without offsets."""
+    rows, bins = error.shape
+    near = np.zeros((rows, max(bins, 1)))
+    off = np.zeros((rows, max(bins, 1)))
+    with_offset = bins > 0 and offset.shape[0] == rows and offset.shape[1] == bins
+    for k in range(2 if with_offset else 1):
+        x, out = (error, near) if k == 0 else (offset, off)
+        for r in range(rows):
+            for b in range(bins):
+                v = x[r, b]
+                if b > 0:
+                    v = nan_max(v, x[r, b - 1])
+                if b < bins - 1:
+                    v = nan_max(v, x[r, b + 1])
+                out[r, b] = v
+    return near, off
+
+
+@jit
+def narrowed(error, beta_deg, tolerance_deg):  # type: ignore[no-untyped-def]
+    """``RegionArrays.cones``' half-angles: min(max(beta - error - tolerance, 0), 89)."""
+    out = np.empty(error.shape)
+    for r in range(error.shape[0]):
+        for b in range(error.shape[1]):
+            out[r, b] = nan_min(nan_max((beta_deg - error[r, b]) - tolerance_deg, 0.0), 89.0)
+    return out
+
+
 def warm_up() -> None:
     """Compile, or read from numba's cache, the kernel (a call on empty inputs)."""
     hull_epsilon_columns(np.zeros((3, 6, 0)))
     z = np.zeros((0, 3, 2))
     contact_epsilon(z, z, np.zeros((0, 3)), np.zeros((0, 2)), np.zeros(0))
+    near_tables(np.zeros((0, 16)), np.zeros((0, 0)))
+    narrowed(np.zeros((0, 1)), 15.0, 1.0)
     for n in (2, 3):
         z, h = np.zeros((0, n, 2)), np.zeros((0, n))
         verified(z, z, h, h, h, 0.3, 0.0, 0.0, 1.0, np.zeros((0, 2)), True)

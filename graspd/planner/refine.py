@@ -279,6 +279,12 @@ def _zoom_offsets() -> Array:
     return (_grid(2, ZOOM) - 0.5) * 2.0
 
 
+@lru_cache(maxsize=8)
+def _nominal_mu(beta_deg: float) -> float:
+    """``_Tables.mu`` of the nominal cone (numpy's tan, as the numpy search computes it)."""
+    return float(_Tables.mu(np.full(1, beta_deg))[0])
+
+
 def _region_tables(g: RegionArrays, cfg: PlannerConfig
                    ) -> tuple[Array, Array, Array, Array, Array, Array, BoolArray, float]:
     """What the compiled search reads per region, once per object: the segments as
@@ -289,7 +295,7 @@ def _region_tables(g: RegionArrays, cfg: PlannerConfig
     if got is None:
         robust, _, mu_robust = g.cones(cfg.beta_deg, cfg.normal_tolerance_deg)
         cone = (robust > 0) & (g.offset_table <= MAX_OFFSET_MM)
-        mu_nominal = float(_Tables.mu(np.full(1, cfg.beta_deg))[0])
+        mu_nominal = _nominal_mu(cfg.beta_deg)
         got = g.memo[key] = (*g.contiguous, mu_robust, cone, mu_nominal)
     return got  # type: ignore[return-value]
 

@@ -124,3 +124,29 @@ def test_refinement_adopts_what_the_numpy_refinement_adopts(n: int) -> None:
         got = refine.refine(contacts, eps, idx, rows, g, obj, cfg.planner, focus)
     np.testing.assert_array_equal(got[0], want[0])
     np.testing.assert_array_equal(got[1], want[1])
+
+
+def test_the_compiled_tables_are_the_numpy_tables() -> None:
+    rng = np.random.default_rng(7)
+    rows = 30
+    shapes = ((16, 16), (16, None), (0, None), (16, 0), (8, 16), (1, 1))
+    closed = opened = 0
+    for bins, offset_bins in shapes:
+        error = rng.uniform(0.0, 14.0, (rows, bins))
+        error[rng.random(error.shape) < 0.2] = 0.0  # ties with the neighbours
+        offset = None if offset_bins is None else rng.uniform(0.0, 1.0, (rows, offset_bins))
+        z = np.zeros((rows, 2))
+        # two instances: the tables are cached per instance
+        want, got = (RegionArrays(z, z, z, z, np.ones(rows), error, offset) for _ in range(2))
+        want_cones = want.cones(15.0, 1.5)
+        with kernels.scope("numba"):
+            got_cones = got.cones(15.0, 1.5)
+            assert got.offset_table is got.offset_table  # computed once
+        np.testing.assert_array_equal(got.error_table, want.error_table)
+        np.testing.assert_array_equal(got.offset_table, want.offset_table)
+        for x, y in zip(got_cones, want_cones, strict=True):
+            np.testing.assert_array_equal(x, y)
+        assert want.error_table.shape == (rows, max(bins, 1))
+        closed += np.count_nonzero(want_cones[0] == 0)
+        opened += np.count_nonzero(want_cones[0] > 0)
+    assert closed > 0 and opened > 0  # the premise: both clamps of the half-angle
