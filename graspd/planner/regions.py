@@ -59,6 +59,13 @@ class Segments:
     offset_mm: Array  # (R, ERROR_BINS): see Region.offset_mm
     ring: IntArray  # (R,) index of the contour (in the list given) each segment is on
 
+    def take(self, rows: IntArray) -> Segments:
+        """The segments ``rows``, in that order."""
+        return Segments(self.start.take(rows, axis=0), self.end.take(rows, axis=0),
+                        self.normal.take(rows, axis=0), self.length.take(rows),
+                        self.normal_error_deg.take(rows, axis=0),
+                        self.offset_mm.take(rows, axis=0), self.ring.take(rows))
+
     @staticmethod
     def empty() -> Segments:
         z2, z1 = np.zeros((0, 2)), np.zeros(0)
@@ -149,31 +156,30 @@ def stacked_regions(objects: Sequence[SceneObject], cfg: PlannerConfig, first_id
     rej = rejections if rejections is not None else Counter()
     owners = [(obj, c) for obj in objects for c in obj.contours]
     seg = contour_segments([c.points_mm for _, c in owners], cfg, rej)
-    ring_object = np.array([obj.id for obj, _ in owners], dtype=np.intp)
     ring_contour = [c.id for _, c in owners]
-    seg_object = ring_object.take(seg.ring)
+    every = np.arange(len(seg.length))
+    seg_object = None if len(objects) == 1 else np.array(
+        [obj.id for obj, _ in owners], dtype=np.intp).take(seg.ring)
     per_object: dict[int, tuple[list[Region], RegionArrays]] = {}
     next_id = first_id
     for obj in objects:
-        mine = (seg_object == obj.id).nonzero()[0]
+        mine = every if seg_object is None else (seg_object == obj.id).nonzero()[0]
         if len(mine) > cfg.max_regions:
             rej["over max_regions"] += len(mine) - cfg.max_regions
             longest = np.argsort(-seg.length.take(mine), kind="stable")[:cfg.max_regions]
             mine = np.sort(mine.take(longest))
-        start, end = seg.start.take(mine, axis=0), seg.end.take(mine, axis=0)
-        normal, length = seg.normal.take(mine, axis=0), seg.length.take(mine)
-        error = seg.normal_error_deg.take(mine, axis=0)
-        offset = seg.offset_mm.take(mine, axis=0)
+        part = seg if len(mine) == len(every) else seg.take(mine)  # (all, in order: as is)
         oid = obj.id
         found = [from_fields(Region, id=rid, object=oid, contour=ring_contour[ring], start_mm=s,
                              end_mm=e, normal=n, length_mm=ln, normal_error_deg=tuple(err),
                              offset_mm=tuple(off))
                  for rid, ring, s, e, n, ln, err, off in zip(
-                     range(next_id, next_id + len(mine)), seg.ring.take(mine).tolist(),
-                     start, end, normal, length.tolist(), error.tolist(), offset.tolist(),
-                     strict=True)]
-        per_object[obj.id] = found, RegionArrays(start, end, normal[:, ::-1] * _TO_DIRECTION,
-                                                  normal, length, error, offset)
+                     range(next_id, next_id + len(mine)), part.ring.tolist(), part.start,
+                     part.end, part.normal, part.length.tolist(), part.normal_error_deg.tolist(),
+                     part.offset_mm.tolist(), strict=True)]
+        per_object[obj.id] = found, RegionArrays(
+            part.start, part.end, part.normal[:, ::-1] * _TO_DIRECTION, part.normal,
+            part.length, part.normal_error_deg, part.offset_mm)
         next_id += len(mine)
     return per_object
 
