@@ -166,11 +166,21 @@ class Plan:
     def reject(self, stage: str, reason: str, n: int = 1) -> None:
         """Count ``n`` candidates dropped by ``stage`` for ``reason``."""
         if n:
-            self.rejections.setdefault(stage, Counter())[reason] += n
+            self._stage(stage)[reason] += n
 
     def merge_rejections(self, stage: str, counts: Counter[str] | dict[str, int]) -> None:
+        mine = None  # the stage's counter, made at its first nonzero count (as ``reject``)
         for reason, n in counts.items():
-            self.reject(stage, reason, n)
+            if n:
+                if mine is None:
+                    mine = self._stage(stage)
+                mine[reason] = mine.get(reason, 0) + n
+
+    def _stage(self, stage: str) -> Counter[str]:
+        got = self.rejections.get(stage)
+        if got is None:
+            got = self.rejections[stage] = Counter()
+        return got
 
     def source_epsilon(self, c: Configuration) -> float:
         """The Ferrari-Canny epsilon of the pair or triplet ``c`` was made from (0 when the

@@ -1,16 +1,19 @@
-"""``plan.from_fields``, with which the planner makes its regions, pairs and triplets: the
-same objects as the dataclasses' own constructors make (every field, nothing else), still
-frozen; on a bundled sample's plan."""
+"""What the planner records in a Plan: its regions, pairs and triplets, made with
+``plan.from_fields`` - the same objects as the dataclasses' own constructors make (every
+field, nothing else), still frozen, on a bundled sample's plan - and its rejection counts
+(``Plan.reject``, ``Plan.merge_rejections``)."""
 
 from __future__ import annotations
 
 import dataclasses
+from collections import Counter
 
 import numpy as np
 import pytest
 
+from graspd.calibration import Calibration
 from graspd.config import Config
-from graspd.plan import Pair, PairKind, Region, Triplet, from_fields
+from graspd.plan import Pair, PairKind, Plan, Region, Triplet, from_fields
 from graspd.planner.pipeline import plan_image
 from graspd.samples import load_sample
 
@@ -41,3 +44,18 @@ def test_from_fields_makes_what_the_constructor_makes() -> None:
     q = Pair(1, (2, 3), c, PairKind.EXPAND, 0.25)
     assert list(vars(p)) == list(vars(q)) and repr(p) == repr(q) and p.contacts_mm is c
     assert dataclasses.replace(p, epsilon=0.5).epsilon == 0.5
+
+
+def test_rejections_add_up_and_a_stage_appears_with_its_first_count() -> None:
+    plan = Plan(calibration=Calibration.from_scale(0.3), width=1, height=1)
+    plan.merge_rejections("pairs", Counter({"not force closure": 0}))
+    plan.reject("hand", "unreachable", 0)
+    assert plan.rejections == {}
+    plan.merge_rejections("pairs", Counter({"normals not opposed": 3, "not force closure": 0}))
+    plan.reject("pairs", "normals not opposed")
+    plan.merge_rejections("regions", {"shorter than min_region_mm": 2})
+    plan.merge_rejections("pairs", Counter({"not force closure": 5, "normals not opposed": 1}))
+    assert list(plan.rejections) == ["pairs", "regions"]
+    assert plan.rejections["pairs"] == Counter({"normals not opposed": 5, "not force closure": 5})
+    assert plan.rejections["regions"] == Counter({"shorter than min_region_mm": 2})
+    assert all(isinstance(c, Counter) for c in plan.rejections.values())
