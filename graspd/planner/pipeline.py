@@ -12,8 +12,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections import Counter
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable, Sequence
 from typing import TypeVar
 
 import numpy as np
@@ -77,14 +76,21 @@ def _new_plan(cfg: Config, cal: Calibration, width: int, height: int, path: str 
                 timings_ms={stage: 0.0 for stage in STAGES})
 
 
-@contextmanager
-def _timed(plan: Plan, stage: str) -> Iterator[None]:
-    t0 = time.perf_counter()
-    try:
-        yield
-    finally:
-        plan.timings_ms[stage] = plan.timings_ms.get(stage, 0.0) + (
-            time.perf_counter() - t0) * 1e3
+class _Timed:
+    """Adds the block's wall time (ms) to ``plan.timings_ms[stage]`` (a class: half a
+    generator context manager's cost, four times a plan)."""
+
+    __slots__ = ("plan", "stage", "t0")
+
+    def __init__(self, plan: Plan, stage: str) -> None:
+        self.plan, self.stage = plan, stage
+
+    def __enter__(self) -> None:
+        self.t0 = time.perf_counter()
+
+    def __exit__(self, *exc: object) -> None:
+        timings = self.plan.timings_ms
+        timings[self.stage] = timings.get(self.stage, 0.0) + (time.perf_counter() - self.t0) * 1e3
 
 
 def _synthesise(plan: Plan, objects: Sequence[SceneObject], cfg: Config,
@@ -95,13 +101,13 @@ def _synthesise(plan: Plan, objects: Sequence[SceneObject], cfg: Config,
     planned = [o for o in objects if not o.touches_border]
     plan.reject("regions", "object touches border", len(objects) - len(planned))
     with kernels.scope(cfg.planner.kernels):
-        with _timed(plan, "regions"):
+        with _Timed(plan, "regions"):
             regions = regions_stage(plan, planned, cfg)
-        with _timed(plan, "pairs"):
+        with _Timed(plan, "pairs"):
             pairs_stage(plan, planned, regions, cfg)
-        with _timed(plan, "triplets"):
+        with _Timed(plan, "triplets"):
             triplets_stage(plan, planned, regions, cfg)
-        with _timed(plan, "hand"):
+        with _Timed(plan, "hand"):
             hand_stage(plan, objects, cfg, keep_all)
 
 

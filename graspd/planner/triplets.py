@@ -96,10 +96,9 @@ def _candidates(g: RegionArrays, origin: Array, cfg: PlannerConfig
         from graspd.planner.triplets_kernel import candidates
 
         beta = math.radians(cfg.beta_deg)
-        return candidates(start, end, np.ascontiguousarray(g.direction, dtype=float),
-                          np.ascontiguousarray(g.normal, dtype=float),
-                          np.ascontiguousarray(g.length, dtype=float), origin,
-                          math.cos(beta), math.sin(beta), floor)
+        _, _, direction, normal, length = g.contiguous
+        return candidates(start, end, direction, normal, length, origin, math.cos(beta),
+                          math.sin(beta), floor)
     rows, pairs = _triplet_tables(len(start))
 
     # 1. Positive spanning with the margin: w_i = n_j x n_k (sum_i w_i n_i = 0) all of one
