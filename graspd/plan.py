@@ -15,7 +15,7 @@ from __future__ import annotations
 from collections import Counter
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,6 +26,17 @@ Array = NDArray[np.float64]
 Rejections = dict[str, Counter[str]]
 
 PLAN_VERSION = 1
+_D = TypeVar("_D")
+
+
+def from_fields(cls: type[_D], **fields: Any) -> _D:
+    """An instance of the frozen dataclass ``cls`` with these fields (all of them, by name),
+    as ``cls(**fields)`` makes it but without the generated ``__init__``'s ``object.__setattr__``
+    per field (half its cost: the planner makes hundreds of regions, pairs and triplets per
+    frame)."""
+    made = object.__new__(cls)
+    made.__dict__.update(fields)
+    return made
 
 
 class PairKind(StrEnum):
@@ -155,11 +166,21 @@ class Plan:
     def reject(self, stage: str, reason: str, n: int = 1) -> None:
         """Count ``n`` candidates dropped by ``stage`` for ``reason``."""
         if n:
-            self.rejections.setdefault(stage, Counter())[reason] += n
+            self._stage(stage)[reason] += n
 
     def merge_rejections(self, stage: str, counts: Counter[str] | dict[str, int]) -> None:
+        mine = None  # the stage's counter, made at its first nonzero count (as ``reject``)
         for reason, n in counts.items():
-            self.reject(stage, reason, n)
+            if n:
+                if mine is None:
+                    mine = self._stage(stage)
+                mine[reason] = mine.get(reason, 0) + n
+
+    def _stage(self, stage: str) -> Counter[str]:
+        got = self.rejections.get(stage)
+        if got is None:
+            got = self.rejections[stage] = Counter()
+        return got
 
     def source_epsilon(self, c: Configuration) -> float:
         """The Ferrari-Canny epsilon of the pair or triplet ``c`` was made from (0 when the

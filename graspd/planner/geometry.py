@@ -92,15 +92,6 @@ class RegionArrays:
     normal_error_deg: Array  # (R, ERROR_BINS), see Region.normal_error_deg
     offset_mm: Array | None = None  # (R, ERROR_BINS), see Region.offset_mm (None: all 0)
 
-    @cached_property
-    def _error_near(self) -> Array:
-        """Per region and bin, the largest error in the bin and its two neighbours."""
-        e = self.normal_error_deg
-        near = e.copy()
-        np.maximum(near[:, 1:], e[:, :-1], out=near[:, 1:])
-        np.maximum(near[:, :-1], e[:, 1:], out=near[:, :-1])
-        return near
-
     def error_bin(self, regions: IntArray, u_mm: Array) -> IntArray:
         """The error bin of arc length u along each region (0 when there are no bins)."""
         bins = self.normal_error_deg.shape[1]
@@ -109,23 +100,73 @@ class RegionArrays:
         at = (u_mm / np.maximum(self.length[regions], 1e-12) * bins).astype(np.intp)
         return np.minimum(np.maximum(at, 0, out=at), bins - 1, out=at)
 
+    @cached_property
+    def _near(self) -> tuple[Array, Array]:
+        """``error_table`` and ``offset_table`` (the kernels make both in one call)."""
+        e, off = self.normal_error_deg, self.offset_mm
+        if kernels.on():
+            from graspd.planner.hull_kernel import near_tables
+
+            return near_tables(np.ascontiguousarray(e, dtype=float), _NO_BINS if off is None
+                               else np.ascontiguousarray(off, dtype=float))
+        error = _neighbour_max(e) if e.shape[1] else np.zeros((len(self.length), 1))
+        if off is None or off.shape[1] == 0 or off.shape[1] != e.shape[1]:
+            return error, np.zeros(error.shape)
+        return error, _neighbour_max(off)
+
+    @property
+    def error_table(self) -> Array:
+        """Per region and bin, the largest normal error in the bin and its two neighbours,
+        (R, bins), as ``normal_error_at`` reads it; one bin of 0 when there are none."""
+        return self._near[0]
+
+    @property
+    def offset_table(self) -> Array:
+        """Per region and bin, the largest line offset in the bin and its neighbours,
+        (R, bins) as ``error_table``; 0 where the regions have none."""
+        return self._near[1]
+
     def offset_near(self, regions: IntArray) -> Array:
         """Per region (...,) and bin, the largest line offset in the bin and its neighbours,
         (..., bins) as ``error_near``; 0 where the regions have none."""
-        off = self.offset_mm
-        if off is None or off.shape[1] == 0 or off.shape[1] != self.normal_error_deg.shape[1]:
-            return np.zeros(self.error_near(regions).shape)
-        near = off.copy()
-        np.maximum(near[:, 1:], off[:, :-1], out=near[:, 1:])
-        np.maximum(near[:, :-1], off[:, 1:], out=near[:, :-1])
-        return np.asarray(near[regions])
+        return np.asarray(self.offset_table[regions])
 
     def error_near(self, regions: IntArray) -> Array:
         """Per region (...,) the bound of each bin, as ``normal_error_at`` reads it, (..., bins);
         one bin of 0 when the regions have none."""
-        if self.normal_error_deg.shape[1] == 0:
-            return np.zeros((*np.shape(regions), 1))
-        return np.asarray(self._error_near[regions])
+        return np.asarray(self.error_table[regions])
+
+    def cones(self, beta_deg: float, tolerance_deg: float) -> tuple[Array, Array, Array]:
+        """Per region and bin (``error_table``), the robust test's narrowed cone half-angle
+        (degrees, as ``verified_epsilon`` narrows it), its cosine and its tangent (numpy's),
+        (R, bins) each; computed once per object and configuration, for the kernels, which
+        look up a contact's bin where the numpy code computes the cone of every contact
+        (the same numbers: numpy's cos and tan give the same bits wherever an argument
+        stands in its array)."""
+        key = ("cones", beta_deg, tolerance_deg)
+        got = self.memo.get(key)
+        if got is None:
+            if kernels.on():
+                from graspd.planner.hull_kernel import narrowed
+
+                robust = narrowed(self.error_table, beta_deg, tolerance_deg)
+            else:
+                robust = np.minimum(np.maximum(beta_deg - self.error_table - tolerance_deg,
+                                               0.0), 89.0)
+            rad = np.radians(robust)
+            got = self.memo[key] = (robust, np.cos(rad), np.tan(rad))
+        return got  # type: ignore[return-value]
+
+    @cached_property
+    def contiguous(self) -> tuple[Array, Array, Array, Array, Array]:
+        """start, end, direction, normal, length as contiguous float arrays (the kernels')."""
+        return tuple(np.ascontiguousarray(a, dtype=float)  # type: ignore[return-value]
+                     for a in (self.start, self.end, self.direction, self.normal, self.length))
+
+    @cached_property
+    def memo(self) -> dict[tuple[object, ...], object]:
+        """Per-object quantities the stages compute once (keyed by what they depend on)."""
+        return {}
 
     def normal_error_at(self, regions: IntArray, u_mm: Array) -> Array:
         """Bound (degrees) on the true normal's deviation at arc length u along each region.
@@ -137,7 +178,18 @@ class RegionArrays:
         if bins == 0:
             return np.zeros(np.shape(u_mm))
         at = self.error_bin(regions, u_mm)
-        return np.asarray(self._error_near.take(np.asarray(regions) * bins + at))
+        return np.asarray(self.error_table.take(np.asarray(regions) * bins + at))
+
+
+def _neighbour_max(x: Array) -> Array:
+    """Per row and bin of x (R, bins), the largest of the bin and its two neighbours."""
+    near = x.copy()
+    np.maximum(near[:, 1:], x[:, :-1], out=near[:, 1:])
+    np.maximum(near[:, :-1], x[:, 1:], out=near[:, :-1])
+    return near
+
+
+_NO_BINS = np.zeros((0, 0))
 
 
 def region_arrays(regions: Sequence[Region]) -> RegionArrays:
@@ -168,6 +220,12 @@ def closure_scale(obj: SceneObject) -> tuple[Array, float]:
     """Torque reference and length scale for ε: the centroid and the mean semi-axis."""
     scale = mean_semi_axis_mm(obj)
     return np.asarray(obj.centroid_mm, dtype=float), scale if scale > 0 else 1.0
+
+
+def closure_floats(obj: SceneObject) -> tuple[float, float, float]:
+    """``closure_scale`` as three floats (centroid x, y, scale), for the kernels."""
+    scale = mean_semi_axis_mm(obj)
+    return float(obj.centroid_mm[0]), float(obj.centroid_mm[1]), scale if scale > 0 else 1.0
 
 
 def verified_epsilon(contacts: Array, normals: Array, error_deg: Array, obj: SceneObject,
@@ -226,6 +284,40 @@ def verified_epsilon(contacts: Array, normals: Array, error_deg: Array, obj: Sce
     out = np.zeros(len(contacts))
     out[keep] = forceclosure.hull_epsilon_columns(wrenches.take(keep + len(unsure), axis=2))
     return out
+
+
+def verified_epsilon_at(g: RegionArrays, idx: IntArray, u: Array, obj: SceneObject,
+                        cfg: PlannerConfig, contacts: Array | None = None,
+                        focus: Array | None = None) -> tuple[Array, Array]:
+    """``verified_epsilon`` of grasps on regions ``idx`` (B, n), rows of ``g``, with contacts
+    at arc lengths ``u`` (B, n): the contacts (B, n, 2) - ``contacts``, else each region's
+    start + u direction - and their epsilons (B,).
+
+    With the kernels on, one compiled call that looks each contact's cone up in the object's
+    ``RegionArrays.cones``.
+    """
+    if not kernels.on():
+        if contacts is None:
+            contacts = g.start[idx] + u[..., None] * g.direction[idx]
+        return contacts, verified_epsilon(contacts, g.normal[idx], g.normal_error_at(idx, u),
+                                          obj, cfg, focus=focus)
+    from graspd.planner.hull_kernel import verified_at
+
+    robust, cos, tan = g.cones(cfg.beta_deg, cfg.normal_tolerance_deg)
+    cx, cy, scale = closure_floats(obj)
+    start, _, direction, normal, length = g.contiguous
+    made, eps = verified_at(
+        start, direction, normal, length, g.normal_error_deg.shape[1], robust, cos, tan,
+        np.ascontiguousarray(idx, dtype=np.int64), np.ascontiguousarray(u, dtype=float),
+        _NO_CONTACTS if contacts is None else np.ascontiguousarray(contacts, dtype=float),
+        contacts is None, math.tan(math.radians(cfg.beta_deg)), cx, cy, scale,
+        _NO_FOCUS if focus is None else np.ascontiguousarray(focus, dtype=float),
+        focus is not None)
+    return np.asarray(made), np.asarray(eps)
+
+
+_NO_CONTACTS = np.zeros((0, 0, 2))
+_NO_FOCUS = np.zeros((0, 2))
 
 
 def _within(direction: Array, normal: Array, half_angle_deg: Array) -> BoolArray:

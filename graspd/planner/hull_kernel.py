@@ -76,14 +76,52 @@ def hull_epsilon(w):  # type: ignore[no-untyped-def]
                     eps = nan_min(eps, (offset if below else -offset) / norm)
     return 0.0 if (flat or not math.isfinite(eps)) else eps
 
+@jit
+def near_tables(error, offset):  # type: ignore[no-untyped-def]
+    """``RegionArrays.error_table`` and ``offset_table`` of the bins ``error`` (R, bins) and
+    ``offset`` (R, bins, else no offsets): per bin the largest of it and its two neighbours
+    (np.maximum with the left one, then with the right one), one bin of 0 without bins, 0
+    without offsets."""
+    rows, bins = error.shape
+    near = np.zeros((rows, max(bins, 1)))
+    off = np.zeros((rows, max(bins, 1)))
+    with_offset = bins > 0 and offset.shape[0] == rows and offset.shape[1] == bins
+    for k in range(2 if with_offset else 1):
+        x, out = (error, near) if k == 0 else (offset, off)
+        for r in range(rows):
+            for b in range(bins):
+                v = x[r, b]
+                if b > 0:
+                    v = nan_max(v, x[r, b - 1])
+                if b < bins - 1:
+                    v = nan_max(v, x[r, b + 1])
+                out[r, b] = v
+    return near, off
+
+
+@jit
+def narrowed(error, beta_deg, tolerance_deg):  # type: ignore[no-untyped-def]
+    """``RegionArrays.cones``' half-angles: min(max(beta - error - tolerance, 0), 89)."""
+    out = np.empty(error.shape)
+    for r in range(error.shape[0]):
+        for b in range(error.shape[1]):
+            out[r, b] = nan_min(nan_max((beta_deg - error[r, b]) - tolerance_deg, 0.0), 89.0)
+    return out
+
+
 def warm_up() -> None:
     """Compile, or read from numba's cache, the kernel (a call on empty inputs)."""
     hull_epsilon_columns(np.zeros((3, 6, 0)))
     z = np.zeros((0, 3, 2))
     contact_epsilon(z, z, np.zeros((0, 3)), np.zeros((0, 2)), np.zeros(0))
+    near_tables(np.zeros((0, 16)), np.zeros((0, 0)))
+    narrowed(np.zeros((0, 1)), 15.0, 1.0)
     for n in (2, 3):
         z, h = np.zeros((0, n, 2)), np.zeros((0, n))
         verified(z, z, h, h, h, 0.3, 0.0, 0.0, 1.0, np.zeros((0, 2)), True)
+        z2, t = np.zeros((0, 2)), np.zeros((0, 1))
+        verified_at(z2, z2, z2, np.zeros(0), 0, t, t, t, np.zeros((0, n), dtype=np.int64), h,
+                    z, True, 0.3, 0.0, 0.0, 1.0, np.zeros((0, 2)), True)
 
 
 @jit
@@ -135,19 +173,68 @@ def verified(contacts, normals, robust_deg, cos_robust, tan_robust, mu, cx, cy, 
     w = np.empty((3, 2 * n))
     mu_row = np.full(n, mu)
     for b in range(B):
-        c, nrm, half, lim = contacts[b], normals[b], robust_deg[b], cos_robust[b]
-        if n == 2:
-            robust = _pair_closure(c, nrm, half, lim)
-        else:
-            robust = use_focus and _focus_closure(c, nrm, focus[b], half, lim)
-            if not robust:
-                sure = True  # every cone keeps a width: the exact test may certify it
-                for j in range(n):
-                    sure = sure and half[j] > 0
-                robust = sure and _epsilon(c, nrm, tan_robust[b], cx, cy, scale, w) > MIN_EPSILON
-        if robust:
-            out[b] = _epsilon(c, nrm, mu_row, cx, cy, scale, w)
+        out[b] = verified_one(contacts[b], normals[b], robust_deg[b], cos_robust[b],
+                           tan_robust[b], mu_row, cx, cy, scale, focus, b, use_focus, w)
     return out
+
+
+@jit
+def verified_at(start, direction, normal, length, n_bins, robust_deg, cos_robust, tan_robust,  # type: ignore[no-untyped-def]
+                idx, u, contacts, make, mu, cx, cy, scale, focus, use_focus):
+    """``verified`` of grasps on regions ``idx`` (B, n) with contacts at arc lengths ``u``,
+    their cones looked up per region and error bin (R, bins: ``RegionArrays.cones``) at the
+    bin ``RegionArrays.error_bin`` gives; the contacts ``contacts`` (B, n, 2), or, when
+    ``make``, start + u direction of each region. Returns the contacts and the epsilons."""
+    B, n = idx.shape
+    out = np.zeros(B)
+    made = np.empty((B, n, 2)) if make else contacts
+    w = np.empty((3, 2 * n))
+    mu_row = np.full(n, mu)
+    nrm = np.empty((n, 2))
+    half, lim, tan = np.empty(n), np.empty(n), np.empty(n)
+    for b in range(B):
+        grasp_cones(start, direction, normal, length, n_bins, robust_deg, cos_robust,
+                    tan_robust, idx[b], u[b], make, made[b], nrm, half, lim, tan)
+        out[b] = verified_one(made[b], nrm, half, lim, tan, mu_row, cx, cy, scale, focus, b,
+                           use_focus, w)
+    return made, out
+
+
+@jit
+def grasp_cones(start, direction, normal, length, n_bins, robust_deg, cos_robust, tan_robust,  # type: ignore[no-untyped-def]
+                regions, u, make, c, nrm, half, lim, tan):
+    """One grasp's normals ``nrm`` and narrowed cones (``half``, ``lim``, ``tan``) looked up
+    at arc lengths ``u`` along ``regions`` (n,), and, when ``make``, its contacts ``c``
+    (start + u direction)."""
+    for j in range(regions.size):
+        r = regions[j]
+        if make:
+            c[j, 0] = start[r, 0] + u[j] * direction[r, 0]
+            c[j, 1] = start[r, 1] + u[j] * direction[r, 1]
+        nrm[j, 0], nrm[j, 1] = normal[r, 0], normal[r, 1]
+        at = 0
+        if n_bins > 0:
+            at = min(max(int(u[j] / max(length[r], 1e-12) * n_bins), 0), n_bins - 1)
+        half[j], lim[j], tan[j] = robust_deg[r, at], cos_robust[r, at], tan_robust[r, at]
+
+
+@jit
+def verified_one(c, nrm, half, lim, tan, mu_row, cx, cy, scale, focus, b, use_focus, w):  # type: ignore[no-untyped-def]
+    """``verified`` of one grasp (its contacts, normals, cones: half-angles, cosines,
+    tangents), grasp ``b`` of ``focus``."""
+    n = c.shape[0]
+    if n == 2:
+        robust = _pair_closure(c, nrm, half, lim)
+    else:
+        robust = use_focus and _focus_closure(c, nrm, focus[b], half, lim)
+        if not robust:
+            sure = True  # every cone keeps a width: the exact test may certify it
+            for j in range(n):
+                sure = sure and half[j] > 0
+            robust = sure and _epsilon(c, nrm, tan, cx, cy, scale, w) > MIN_EPSILON
+    if robust:
+        return _epsilon(c, nrm, mu_row, cx, cy, scale, w)
+    return 0.0
 
 
 @jit

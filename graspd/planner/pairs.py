@@ -31,14 +31,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspd.config import PlannerConfig
-from graspd.plan import Pair, PairKind, Region, SceneObject
-from graspd.planner import forceclosure
+from graspd.plan import Pair, PairKind, Region, SceneObject, from_fields
+from graspd.planner import forceclosure, kernels
 from graspd.planner.geometry import (
     RegionArrays,
     dot2,
     pair_indices,
     region_arrays,
-    verified_epsilon,
+    verified_epsilon_at,
 )
 from graspd.planner.refine import refine
 
@@ -59,9 +59,42 @@ def find_pairs(regions: Sequence[Region], obj: SceneObject, cfg: PlannerConfig,
     if n_reg < 2:
         return []
     g = arrays if arrays is not None else region_arrays(regions)
-    i, j = pair_indices(n_reg)
-    beta = math.radians(cfg.beta_deg)
+    ij, u = _candidates(g, cfg, rej)
+    contacts, eps = verified_epsilon_at(g, ij, u, obj, cfg)
+    normals = g.normal.take(ij, axis=0)
+    closed = eps > forceclosure.MIN_EPSILON
+    rej["not force closure"] += len(closed) - int(np.count_nonzero(closed))
+    if cfg.contacts == "refined":
+        contacts, eps = refine(contacts, eps, ij, closed.nonzero()[0], g, obj, cfg)
 
+    toward = dot2(contacts[:, 1] - contacts[:, 0], normals[:, 0] - normals[:, 1])
+    ids = np.array([r.id for r in regions])
+    oid, squeeze, expand = obj.id, PairKind.SQUEEZE, PairKind.EXPAND
+    return [from_fields(Pair, object=oid, regions=(a, b), contacts_mm=c,
+                        kind=squeeze if t > 0 else expand, epsilon=e)
+            for (a, b), c, t, e in zip(ids.take(ij.compress(closed, axis=0)).tolist(),
+                                       list(contacts.compress(closed, axis=0)),
+                                       toward.compress(closed).tolist(),
+                                       eps.compress(closed).tolist(), strict=True)]
+
+
+def _candidates(g: RegionArrays, cfg: PlannerConfig, rej: Counter[str]
+                ) -> tuple[IntArray, Array]:
+    """The compatible pairs i < j (in ``pair_indices`` order), (P, 2), and the arc lengths
+    of their contacts, the centres of the feasible regions (P, 2); the others counted in
+    ``rej``. With the kernels on, ``triplets_kernel.pair_candidates``, bit for bit."""
+    n_reg = len(g.length)
+    beta = math.radians(cfg.beta_deg)
+    if kernels.on():
+        from graspd.planner.triplets_kernel import pair_candidates
+
+        start, end, direction, normal, length = g.contiguous
+        ij, u, n_opposed = pair_candidates(start, end, direction, normal, length,
+                                           -math.cos(2 * beta))
+        rej["normals not opposed"] += n_reg * (n_reg - 1) // 2 - n_opposed
+        rej["no mutual projection"] += n_opposed - len(ij)
+        return ij, u
+    i, j = pair_indices(n_reg)
     nx, ny = g.normal[:, 0], g.normal[:, 1]
     dots = np.multiply.outer(nx, nx) + np.multiply.outer(ny, ny)  # n_i . n_j, (R, R)
     opposed = dots.take(i * n_reg + j) <= -math.cos(2 * beta)
@@ -76,23 +109,7 @@ def find_pairs(regions: Sequence[Region], obj: SceneObject, cfg: PlannerConfig,
     rej["no mutual projection"] += n - int(np.count_nonzero(facing))
     ij = np.array([i.compress(facing), j.compress(facing)]).T  # (P, 2)
     u = np.array([(0.5 * (lo_i + hi_i)).compress(facing), (0.5 * (lo_j + hi_j)).compress(facing)]).T
-    contacts = g.start.take(ij, axis=0) + u[..., None] * g.direction.take(ij, axis=0)
-    normals = g.normal.take(ij, axis=0)
-    eps = verified_epsilon(contacts, normals, g.normal_error_at(ij, u), obj, cfg)
-    closed = eps > forceclosure.MIN_EPSILON
-    rej["not force closure"] += len(closed) - int(np.count_nonzero(closed))
-    if cfg.contacts == "refined":
-        contacts, eps = contacts.copy(), eps.copy()
-        sel = closed.nonzero()[0]
-        contacts[sel], eps[sel] = refine(contacts[sel], ij[sel], eps[sel], g, obj, cfg)
-
-    toward = dot2(contacts[:, 1] - contacts[:, 0], normals[:, 0] - normals[:, 1])
-    ids = np.array([r.id for r in regions])
-    return [Pair(obj.id, (a, b), c, PairKind.SQUEEZE if t > 0 else PairKind.EXPAND, e)
-            for (a, b), c, t, e in zip(ids.take(ij.compress(closed, axis=0)).tolist(),
-                                       list(contacts.compress(closed, axis=0)),
-                                       toward.compress(closed).tolist(),
-                                       eps.compress(closed).tolist(), strict=True)]
+    return ij, u
 
 
 def _projection_overlap(g: RegionArrays, src: IntArray, dst: IntArray) -> tuple[Array, Array]:

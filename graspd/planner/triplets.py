@@ -40,10 +40,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspd.config import PlannerConfig
-from graspd.plan import Region, SceneObject, Triplet
+from graspd.plan import Region, SceneObject, Triplet, from_fields
 from graspd.planner import forceclosure, halfplanes, kernels
-from graspd.planner.geometry import RegionArrays, region_arrays, verified_epsilon
-from graspd.planner.refine import MAX_TRIPLETS, refine_best
+from graspd.planner.geometry import RegionArrays, region_arrays, verified_epsilon_at
+from graspd.planner.refine import MAX_TRIPLETS, best_rows, refine
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -96,10 +96,9 @@ def _candidates(g: RegionArrays, origin: Array, cfg: PlannerConfig
         from graspd.planner.triplets_kernel import candidates
 
         beta = math.radians(cfg.beta_deg)
-        return candidates(start, end, np.ascontiguousarray(g.direction, dtype=float),
-                          np.ascontiguousarray(g.normal, dtype=float),
-                          np.ascontiguousarray(g.length, dtype=float), origin,
-                          math.cos(beta), math.sin(beta), floor)
+        _, _, direction, normal, length = g.contiguous
+        return candidates(start, end, direction, normal, length, origin, math.cos(beta),
+                          math.sin(beta), floor)
     rows, pairs = _triplet_tables(len(start))
 
     # 1. Positive spanning with the margin: w_i = n_j x n_k (sum_i w_i n_i = 0) all of one
@@ -144,18 +143,18 @@ def find_triplets(regions: Sequence[Region], obj: SceneObject, cfg: PlannerConfi
     idx, u, contacts, focus, n_spans = _candidates(g, origin, cfg)
     rej["not positively spanning"] += math.comb(n_reg, 3) - n_spans
     rej["empty intersection"] += n_spans - len(idx)
-    eps = verified_epsilon(contacts, g.normal.take(idx, axis=0), g.normal_error_at(idx, u),
-                           obj, cfg, focus=focus)
+    _, eps = verified_epsilon_at(g, idx, u, obj, cfg, contacts=contacts, focus=focus)
     closed = eps > forceclosure.MIN_EPSILON
     rej["not force closure"] += len(closed) - int(np.count_nonzero(closed))
     if cfg.contacts == "refined":
-        sel = closed.nonzero()[0]
-        contacts, eps = contacts.copy(), eps.copy()
-        contacts[sel], eps[sel] = refine_best(contacts[sel], idx[sel], eps[sel], g, obj, cfg,
-                                              MAX_TRIPLETS, focus[sel])
+        contacts, eps = refine(contacts, eps, idx,
+                               best_rows(eps, closed.nonzero()[0], MAX_TRIPLETS), g, obj, cfg,
+                               focus)
 
     ids = np.array([r.id for r in regions])
-    return [Triplet(obj.id, (r0, r1, r2), c, f, e) for (r0, r1, r2), c, f, e in zip(
+    oid = obj.id
+    return [from_fields(Triplet, object=oid, regions=(r0, r1, r2), contacts_mm=c, focus_mm=f,
+                        epsilon=e) for (r0, r1, r2), c, f, e in zip(
         ids.take(idx.compress(closed, axis=0)).tolist(), list(contacts.compress(closed, axis=0)),
         list(focus.compress(closed, axis=0)), eps.compress(closed).tolist(), strict=True)]
 
