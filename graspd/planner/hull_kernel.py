@@ -15,7 +15,7 @@ import math
 import numpy as np
 
 from graspd.planner.forceclosure import MIN_EPSILON, REL_TOL
-from graspd.planner.jit import jit, nan_max, nan_min
+from graspd.planner.jit import jit, jit_inline, nan_max, nan_min
 
 _SIDE_TOL = REL_TOL * 10  # as forceclosure's (REL_TOL * 10)
 @jit
@@ -140,7 +140,7 @@ def contact_epsilon(contacts, normals, mu, center, scale):  # type: ignore[no-un
     return out
 
 
-@jit
+@jit_inline
 def _epsilon(c, normals, mu, cx, cy, scale, w):  # type: ignore[no-untyped-def]
     """One grasp's epsilon (contacts, normals (n, 2), mu (n,)), its wrenches written to
     ``w`` (3, 2n)."""
@@ -218,7 +218,7 @@ def grasp_cones(start, direction, normal, length, n_bins, robust_deg, cos_robust
         half[j], lim[j], tan[j] = robust_deg[r, at], cos_robust[r, at], tan_robust[r, at]
 
 
-@jit
+@jit_inline
 def verified_one(c, nrm, half, lim, tan, mu_row, cx, cy, scale, focus, b, use_focus, w):  # type: ignore[no-untyped-def]
     """``verified`` of one grasp (its contacts, normals, cones: half-angles, cosines,
     tangents), grasp ``b`` of ``focus``."""
@@ -237,7 +237,7 @@ def verified_one(c, nrm, half, lim, tan, mu_row, cx, cy, scale, focus, b, use_fo
     return 0.0
 
 
-@jit
+@jit_inline
 def _pair_closure(c, nrm, half, lim):  # type: ignore[no-untyped-def]
     """``geometry.pair_closure`` of one pair."""
     lx, ly = c[1, 0] - c[0, 0], c[1, 1] - c[0, 1]
@@ -251,7 +251,7 @@ def _pair_closure(c, nrm, half, lim):  # type: ignore[no-untyped-def]
     return ok and (squeeze or expand)
 
 
-@jit
+@jit_inline
 def _focus_closure(c, nrm, focus, half, lim):  # type: ignore[no-untyped-def]
     """``geometry.focus_closure`` of one triplet."""
     s = np.empty(3)

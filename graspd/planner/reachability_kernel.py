@@ -16,13 +16,13 @@ import math
 
 import numpy as np
 
-from graspd.planner.jit import jit, nan_max, nan_min
+from graspd.planner.jit import jit, jit_inline, nan_max, nan_min
 from graspd.planner.reachability import _CLEAR_TOL_MM
 
 PRESHAPE, CLOSING, TIPS = 1, 2, 3  # reach's codes (0: reachable)
 
 
-@jit
+@jit_inline
 def _point_segment(px, py, ax, ay, bx, by):  # type: ignore[no-untyped-def]
     """``geometry._point_segment`` of one point and segment (np.clip: max, then min)."""
     abx, aby = bx - ax, by - ay

@@ -21,7 +21,7 @@ import numpy as np
 
 from graspd.planner.forceclosure import MIN_EPSILON
 from graspd.planner.hull_kernel import grasp_cones, hull_epsilon, verified_one
-from graspd.planner.jit import jit
+from graspd.planner.jit import jit, jit_inline
 
 
 @jit
@@ -55,7 +55,7 @@ def _grasp_edges(start, direction, normal, mu_robust, mu_nominal, center, scale,
             _edge(start, direction, normal, mu_nominal, center, scale, r, e, nominal[j, e])
 
 
-@jit
+@jit_inline
 def _epsilon(robust, nominal, cone, lengths, n_bins, regions, u, w):  # type: ignore[no-untyped-def]
     """``_Tables.epsilon`` of a grasp on ``regions`` (its edges ``robust``, ``nominal``) with
     contacts at arc lengths ``u`` (n,): the nominal epsilon where the narrowed cones are in
@@ -83,7 +83,7 @@ def _epsilon(robust, nominal, cone, lengths, n_bins, regions, u, w):  # type: ig
     return hull_epsilon(w)
 
 
-@jit
+@jit_inline
 def _score(robust, nominal, cone, lengths, n_bins, face, r, regions, x, u, w):  # type: ignore[no-untyped-def]
     """The search's objective at ``x`` for grasp r (on ``regions``): its contacts' epsilon;
     with ``face`` (rows foot0, foot1, face length, p0, p1 per grasp, then fingertip radius,

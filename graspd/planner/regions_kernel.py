@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from graspd.config import PlannerConfig
 from graspd.planner.curvature import MIN_SAMPLES
-from graspd.planner.jit import jit, nan_max, nan_min
+from graspd.planner.jit import jit, jit_inline, nan_max, nan_min
 from graspd.planner.regions import ERROR_BINS, Segments
 
 _DEG = 180.0 / math.pi  # np.degrees(x) is x * (180 / pi)
@@ -120,7 +120,7 @@ def pairwise_sum(a, lo, n):  # type: ignore[no-untyped-def]
     return sums[0]
 
 
-@jit
+@jit_inline
 def _lerp(x, x0, x1, f0, f1):  # type: ignore[no-untyped-def]
     """np.interp's value at x0 < x < x1 (nan one way: it tries the other)."""
     slope = (f1 - f0) / (x1 - x0)
@@ -244,7 +244,7 @@ def resample(xy, counts, step_mm):  # type: ignore[no-untyped-def]
     return pts, size, step
 
 
-@jit
+@jit_inline
 def _wrap(i, s, m):  # type: ignore[no-untyped-def]
     """Sample i (less than m away from the ring [s, s + m)) taken back into the ring:
     s + (i - s) % m without the division."""
@@ -337,7 +337,7 @@ def runs(pts, start, size, k, ang, alpha_deg):  # type: ignore[no-untyped-def]
     return q, a[:n_runs], b[:n_runs], run_ring[:n_runs], chord_y, chord_x, no_flat
 
 
-@jit
+@jit_inline
 def _less(a, b):  # type: ignore[no-untyped-def]
     """numpy's sort order of floats: nan last."""
     return a < b or (b != b and a == a)
@@ -369,7 +369,7 @@ def searchsorted_left(arr, keys):  # type: ignore[no-untyped-def]
     return out
 
 
-@jit
+@jit_inline
 def _mod(x, y):  # type: ignore[no-untyped-def]
     """``np.mod(x, y)`` of floats, y > 0 (the remainder takes the sign of y)."""
     m = np.fmod(x, y)
@@ -381,7 +381,7 @@ def _mod(x, y):  # type: ignore[no-untyped-def]
     return m
 
 
-@jit
+@jit_inline
 def _spread(phi, lo, hi):  # type: ignore[no-untyped-def]
     """max - min of phi[lo:hi] (np.maximum / np.minimum.reduceat)."""
     top = bottom = phi[lo]

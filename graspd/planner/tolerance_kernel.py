@@ -21,11 +21,11 @@ import numpy as np
 
 from graspd.planner.forceclosure import MIN_EPSILON
 from graspd.planner.hull_kernel import hull_epsilon
-from graspd.planner.jit import jit, nan_max, nan_min
+from graspd.planner.jit import jit, jit_inline, nan_max, nan_min
 from graspd.planner.tolerance import _CERT_MARGIN, _FC_SAMPLES
 
 
-@jit
+@jit_inline
 def _certified(eps: float, m: float, speed: float) -> float:
     """``tolerance._certified`` of one check."""
     reach = (eps - MIN_EPSILON - _CERT_MARGIN) / speed
@@ -34,7 +34,7 @@ def _certified(eps: float, m: float, speed: float) -> float:
     return -math.inf
 
 
-@jit
+@jit_inline
 def _epsilon(b, d, m, lam0, rate, starts, t, fx, fy, centre, scale, w):  # type: ignore[no-untyped-def]
     """Epsilon of grasp ``b`` shifted by ``m`` along direction ``d`` (``eps_at``), with
     ``w`` (3, 2F) as scratch."""

@@ -20,13 +20,13 @@ import math
 import numpy as np
 
 from graspd.planner.halfplanes import _PARALLEL
-from graspd.planner.jit import jit, nan_max, nan_min
+from graspd.planner.jit import jit, jit_inline, nan_max, nan_min
 from graspd.planner.triplets import MIN_AREA_MM2
 
 _MIN_EDGE_MM = 1e-9  # LineTable.pair_meets' default min_edge
 
 
-@jit
+@jit_inline
 def _sum9(x):  # type: ignore[no-untyped-def]
     """numpy's sum of 9 contiguous values (pairwise_sum: 8 accumulators, then the 9th)."""
     return 0.0 + ((((x[0] + x[1]) + (x[2] + x[3])) + ((x[4] + x[5]) + (x[6] + x[7]))) + x[8])

@@ -21,7 +21,7 @@ import math
 import numpy as np
 
 from graspd.planner.hands.tripods import TripodEvaluator
-from graspd.planner.jit import jit, nan_max, nan_min
+from graspd.planner.jit import jit, jit_inline, nan_max, nan_min
 from graspd.planner.optimize import SearchResult, Segments
 from graspd.planner.quality import Array
 
@@ -40,12 +40,12 @@ ROOT_STEPS_MAX = 100_000  # a bracket halves at least every other step: never re
 HB_W, HB_ETA, HB_ETA2, HB_PHI_LO, HB_PHI_HI, HB_D_LO, HB_D_HI, HB_CONE_COS, HB_CONE_ON = range(9)
 
 
-@jit
+@jit_inline
 def _finite_or(x: float, other: float) -> float:
     return x if math.isfinite(x) else other
 
 
-@jit
+@jit_inline
 def _slacks(g8, cs, hb, i, t, S):  # type: ignore[no-untyped-def]
     """The five slacks of row ``i`` at ``t`` into ``S`` (non-finite ones -inf); returns the
     solution's parts that Q needs."""
@@ -82,7 +82,7 @@ def _slacks(g8, cs, hb, i, t, S):  # type: ignore[no-untyped-def]
     return c, s, f1, a1, p1, sp, cp, phi, d0, d1, d2
 
 
-@jit
+@jit_inline
 def cone_cos_min(cs, i, f1, c, s, cp, sp):  # type: ignore[no-untyped-def]
     """The least cos(push, normal) of row i's fingers at theta (cos c, sin s) and spread
     (cos cp, sin sp), pushing along -k1, -k2 and u: each cos(angle - A) as cos(angle) cos(A) +
@@ -101,12 +101,12 @@ def cos_sin(alpha: Array) -> Array:
     return np.concatenate([np.cos(alpha), np.sin(alpha)])
 
 
-@jit
+@jit_inline
 def _wrap(x: float) -> float:
     return x - TWO_PI * np.rint(x / TWO_PI)
 
 
-@jit
+@jit_inline
 def _evaluate(g8, cs, qr, hb, i, t, want_f, S):  # type: ignore[no-untyped-def]
     """The slacks into ``S`` and, when ``want_f``, Q where every slack is > 0 (inf
     elsewhere; inf when not asked)."""
@@ -132,7 +132,7 @@ def _evaluate(g8, cs, qr, hb, i, t, want_f, S):  # type: ignore[no-untyped-def]
     return _finite_or(q, math.inf)
 
 
-@jit
+@jit_inline
 def _margin(S) -> float:  # type: ignore[no-untyped-def]
     g = S[0]
     for k in range(1, C):
@@ -140,7 +140,7 @@ def _margin(S) -> float:  # type: ignore[no-untyped-def]
     return float(g)
 
 
-@jit
+@jit_inline
 def _penalised(g8, cs, qr, hb, i, x, base, S):  # type: ignore[no-untyped-def]
     """``optimize._refine``'s objective: Q where feasible, else above ``base``."""
     fx = _evaluate(g8, cs, qr, hb, i, x, True, S)

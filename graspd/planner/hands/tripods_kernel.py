@@ -41,7 +41,7 @@ from graspd.planner.hands.tripods import (
     _finite,
     _pole_offsets,
 )
-from graspd.planner.jit import jit, nan_max, nan_min
+from graspd.planner.jit import jit, jit_inline, nan_max, nan_min
 from graspd.planner.optimize import IntArray, Segments
 from graspd.planner.quality import Array
 
@@ -55,7 +55,7 @@ ANG_A, ANG_B, ANG_POLE, ANG_POLE_DZ, ANG_THUMB = range(5)
 ACOS_A, ACOS_B, ACOS_THUMB, ACOS_FINGERS = range(4)
 
 
-@jit
+@jit_inline
 def _npmod(a: float, b: float) -> float:
     """np.mod of floats (npy_divmod): the remainder with the sign of b."""
     if b > 0 and abs(a) < b:  # fmod, exactly, where it is a or a - b (both exact)
@@ -74,19 +74,19 @@ def _npmod(a: float, b: float) -> float:
     return mod
 
 
-@jit
+@jit_inline
 def _clip1(x: float) -> float:
     """np.clip(x, -1, 1), nan kept."""
     return nan_min(nan_max(x, -1.0), 1.0)
 
 
-@jit
+@jit_inline
 def _fin(x: float) -> float:
     """``tripods._finite`` of one value."""
     return -math.inf if x != x else min(max(x, -BIG), BIG)
 
 
-@jit
+@jit_inline
 def _argmax(x) -> int:  # type: ignore[no-untyped-def]
     """np.argmax: the first maximum, or the first nan."""
     best = 0
@@ -434,19 +434,19 @@ def orientation_runs(rows: TripodRows, bounds: HandBounds, step: float
 # -- diagnose -------------------------------------------------------------------------------
 
 
-@jit
+@jit_inline
 def _offsets(rel, i, c, s):  # type: ignore[no-untyped-def]
     """The finger contacts' offsets (c - c3) . v and positions (c - c3) . u."""
     rax, ray, rbx, rby = rel[0, i], rel[1, i], rel[2, i], rel[3, i]
     return ray * c - rax * s, rby * c - rbx * s, rax * c + ray * s, rbx * c + rby * s
 
 
-@jit
+@jit_inline
 def _sides(aa: float, ab: float) -> bool:
     return nan_max(aa, ab) > 0 and nan_min(aa, ab) < 0
 
 
-@jit
+@jit_inline
 def _fingers(aa, ab, pa, pb):  # type: ignore[no-untyped-def]
     """``TripodEvaluator.solved``'s finger assignment: f1, a1, a2, p1, h."""
     if aa >= ab:
