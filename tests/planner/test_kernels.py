@@ -325,3 +325,45 @@ def test_python_m_kernels_compiles_them_and_says_so() -> None:
                           text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.startswith("numba kernels loaded in")
+
+
+_NO_NEW_SIGNATURES = """
+import sys
+from numba.core.registry import CPUDispatcher
+from graspd.bench.run import sample_image
+from graspd.config import Config
+from graspd.planner import kernels
+from graspd.planner.pipeline import plan_image
+from graspd.samples import SAMPLES
+
+def signatures():
+    return {(o.__module__, o.__name__, str(s)) for n, m in list(sys.modules.items())
+            if n.startswith("graspd") for o in vars(m).values()
+            if isinstance(o, CPUDispatcher) for s in o.signatures}
+
+assert kernels.load().loaded
+after_load = signatures()
+cfg = Config()
+with kernels.scope("numba"):
+    for name in SAMPLES:
+        image, scfg = sample_image(name, cfg)
+        plan_image(image, scfg)
+        plan_image(image, scfg, keep_all=True)
+new = signatures() - after_load
+print("\\n".join(sorted(f"{m}.{f}{s}" for m, f, s in new)))
+"""
+
+
+@pytest.mark.subprocess
+def test_the_warm_up_compiles_every_signature_the_pipeline_calls() -> None:
+    """A kernel called with a layout its warm-up did not compile (an F-ordered array where
+    the warm-up passed a C one) is compiled at its first call instead: ~25 s inside the
+    daemon's first plan. In a fresh process: after ``kernels.load()``, planning every sample
+    (with and without the discarded configurations) adds no signature to any kernel."""
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-c", _NO_NEW_SIGNATURES], capture_output=True,
+                          text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "", "compiled after the warm-up:\n" + proc.stdout

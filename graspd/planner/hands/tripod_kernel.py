@@ -98,7 +98,7 @@ def cone_cos_min(cs, i, f1, c, s, cp, sp):  # type: ignore[no-untyped-def]
 def cos_sin(alpha: Array) -> Array:
     """(6, P): cos and sin of the normals' directions ``alpha`` (3, P), by numpy (as
     ``TripodEvaluator.slacks`` takes them)."""
-    return np.concatenate([np.cos(alpha), np.sin(alpha)])
+    return np.ascontiguousarray(np.concatenate([np.cos(alpha), np.sin(alpha)]))
 
 
 @jit_inline
