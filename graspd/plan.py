@@ -13,6 +13,7 @@ in the JSON, converted with the plan's calibration. Conventions used by every st
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any, TypeVar
@@ -37,6 +38,18 @@ def from_fields(cls: type[_D], **fields: Any) -> _D:
     made = object.__new__(cls)
     made.__dict__.update(fields)
     return made
+
+
+def from_rows(cls: type[_D], names: tuple[str, ...], rows: Iterable[Iterable[Any]]) -> list[_D]:
+    """``from_fields`` for many instances: one per row of values, in ``names``' order (every
+    field of ``cls``)."""
+    new = object.__new__
+    out = []
+    for row in rows:
+        made = new(cls)
+        made.__dict__.update(zip(names, row, strict=False))  # rows of names' length
+        out.append(made)
+    return out
 
 
 class PairKind(StrEnum):

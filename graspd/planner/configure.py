@@ -22,7 +22,16 @@ import numpy as np
 
 from graspd.config import Config
 from graspd.errors import InputError
-from graspd.plan import Configuration, Pair, PairKind, Region, SceneObject, Source, Triplet
+from graspd.plan import (
+    Configuration,
+    Pair,
+    PairKind,
+    Region,
+    SceneObject,
+    Source,
+    Triplet,
+    from_rows,
+)
 from graspd.planner.hands import GraspSet, HandModel, Scene, make_hand
 from graspd.planner.hands.base import unique_inverse
 from graspd.planner.quality import Array, criteria, normalised_sum, unit
@@ -153,15 +162,9 @@ def _configurations(g: GraspSet, reach: list[str | None], tolerance_mm: Array,
         feasible, usable, tols, ranks, repeat(hand.name),
         [r if f else why for f, why, r in zip(feasible, g.reason, reach, strict=True)],
         repeat(None)))
-    # Without the frozen dataclass's __init__, whose object.__setattr__ per field costs ~3 us
-    # a configuration: the same objects as Configuration(**values).
-    new = object.__new__
-    out = []
-    for i in order:
-        c: Configuration = new(Configuration)
-        c.__dict__.update(zip(_FIELDS, fields[i], strict=False))  # rows of _FIELDS' length
-        out.append(c)
-    return out
+    # Without the frozen dataclass's __init__ (its object.__setattr__ per field costs ~3 us a
+    # configuration): the same objects as Configuration(**values).
+    return from_rows(Configuration, _FIELDS, (fields[i] for i in order))
 
 
 def _desired_pushes(g: GraspSet, pairs: Sequence[Pair], triplets: Sequence[Triplet]) -> Array:
