@@ -120,8 +120,11 @@ def compile_all() -> None:
 
 
 def use_versioned_cache() -> str:
-    """Point numba's cache at the directory of this version of the kernels (before numba is
-    imported, which reads ``NUMBA_CACHE_DIR`` once); returns it."""
+    """Point numba's cache at the directory of this version of the kernels, before any kernel
+    is defined (each reads numba's ``CACHE_DIR`` when it is decorated); returns it. Sets
+    ``NUMBA_CACHE_DIR`` (for numba's import and child processes) and, when numba is imported
+    already (a test's ``importorskip``, a script), numba's config as well: else its kernels
+    would cache next to their sources, each keyed by its own file alone."""
     digest = hashlib.sha256()
     for name in ("graspd.planner.jit", *MODULES):
         spec = importlib.util.find_spec(name)
@@ -132,12 +135,14 @@ def use_versioned_cache() -> str:
     current = os.environ.get("NUMBA_CACHE_DIR", "")
     if os.path.basename(current) == version:  # set already (an earlier call, a parent)
         return current
-    if "numba" in sys.modules:  # too late to move it
-        return current
     base = current or os.path.join(
         os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "graspd", "numba")
-    os.environ["NUMBA_CACHE_DIR"] = os.path.join(base, version)
-    return os.environ["NUMBA_CACHE_DIR"]
+    path = os.environ["NUMBA_CACHE_DIR"] = os.path.join(base, version)
+    if "numba" in sys.modules:  # it read the variable at its import: tell its config
+        import numba.core.config
+
+        numba.core.config.CACHE_DIR = path  # type: ignore[attr-defined]
+    return path
 
 
 def status() -> KernelStatus:

@@ -316,6 +316,22 @@ def test_the_cache_directory_is_named_by_the_kernel_sources(
     assert kernels.use_versioned_cache() != again
 
 
+def test_numba_imported_first_still_caches_in_the_versioned_directory(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Any) -> None:
+    """numba reads NUMBA_CACHE_DIR once, at its import; a kernel decorated after
+    ``use_versioned_cache`` caches where numba's config then says, so the config is set too
+    (else a process that imported numba first - a test's importorskip - caches every kernel
+    next to its source, keyed by that one file)."""
+    import numba.core.config
+
+    monkeypatch.setattr(numba.core.config, "CACHE_DIR", "")  # as imported without the variable
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    got = kernels.use_versioned_cache()
+    assert got.startswith(str(tmp_path / "graspd" / "numba"))
+    assert got == numba.core.config.CACHE_DIR
+
+
 @pytest.mark.subprocess
 def test_python_m_kernels_compiles_them_and_says_so() -> None:
     import subprocess
