@@ -224,8 +224,16 @@ def closure_scale(obj: SceneObject) -> tuple[Array, float]:
 
 def closure_floats(obj: SceneObject) -> tuple[float, float, float]:
     """``closure_scale`` as three floats (centroid x, y, scale), for the kernels."""
-    scale = mean_semi_axis_mm(obj)
-    return float(obj.centroid_mm[0]), float(obj.centroid_mm[1]), scale if scale > 0 else 1.0
+    center, scale = closure_scale(obj)
+    return float(center[0]), float(center[1]), float(scale)
+
+
+def kernel_focus(focus: Array | None) -> tuple[Array, bool]:
+    """A kernel's ``focus`` argument and whether there is one: the foci (B, 2) as a
+    contiguous float array, or an empty one."""
+    if focus is None:
+        return _NO_FOCUS, False
+    return np.ascontiguousarray(focus, dtype=float), True
 
 
 def verified_epsilon(contacts: Array, normals: Array, error_deg: Array, obj: SceneObject,
@@ -257,8 +265,7 @@ def verified_epsilon(contacts: Array, normals: Array, error_deg: Array, obj: Sce
             np.ascontiguousarray(contacts, dtype=float), np.ascontiguousarray(normals,
                                                                                 dtype=float),
             robust_deg, np.cos(rad), np.tan(rad), mu, float(center[0]), float(center[1]),
-            float(scale), np.zeros((0, 2)) if focus is None else np.ascontiguousarray(
-                focus, dtype=float), focus is not None))
+            float(scale), *kernel_focus(focus)))
     if contacts.shape[1] == 2:
         robust = pair_closure(contacts, normals, robust_deg)
         out = np.zeros(len(contacts))
@@ -311,8 +318,7 @@ def verified_epsilon_at(g: RegionArrays, idx: IntArray, u: Array, obj: SceneObje
         np.ascontiguousarray(idx, dtype=np.int64), np.ascontiguousarray(u, dtype=float),
         _NO_CONTACTS if contacts is None else np.ascontiguousarray(contacts, dtype=float),
         contacts is None, math.tan(math.radians(cfg.beta_deg)), cx, cy, scale,
-        _NO_FOCUS if focus is None else np.ascontiguousarray(focus, dtype=float),
-        focus is not None)
+        *kernel_focus(focus))
     return np.asarray(made), np.asarray(eps)
 
 

@@ -200,6 +200,15 @@ def verified_at(start, direction, normal, length, n_bins, robust_deg, cos_robust
     return made, out
 
 
+@jit_inline
+def error_bin(u, length, n_bins):  # type: ignore[no-untyped-def]
+    """``RegionArrays.error_bin`` of arc length u along a region of that length (0 when
+    there are no bins)."""
+    if n_bins == 0:
+        return 0
+    return min(max(int(u / max(length, 1e-12) * n_bins), 0), n_bins - 1)
+
+
 @jit
 def grasp_cones(start, direction, normal, length, n_bins, robust_deg, cos_robust, tan_robust,  # type: ignore[no-untyped-def]
                 regions, u, make, c, nrm, half, lim, tan):
@@ -212,9 +221,7 @@ def grasp_cones(start, direction, normal, length, n_bins, robust_deg, cos_robust
             c[j, 0] = start[r, 0] + u[j] * direction[r, 0]
             c[j, 1] = start[r, 1] + u[j] * direction[r, 1]
         nrm[j, 0], nrm[j, 1] = normal[r, 0], normal[r, 1]
-        at = 0
-        if n_bins > 0:
-            at = min(max(int(u[j] / max(length[r], 1e-12) * n_bins), 0), n_bins - 1)
+        at = error_bin(u[j], length[r], n_bins)
         half[j], lim[j], tan[j] = robust_deg[r, at], cos_robust[r, at], tan_robust[r, at]
 
 

@@ -50,6 +50,7 @@ from graspd.planner.geometry import (
     RegionArrays,
     closure_floats,
     closure_scale,
+    kernel_focus,
     verified_epsilon_at,
 )
 
@@ -270,7 +271,6 @@ def _compiled_search(tab: _Tables, lo: Array, hi: Array, to_u: FacePlacement | N
 
 
 _NO_FACE = np.zeros((8, 0))
-_NO_FOCUS = np.zeros((0, 2))
 
 
 @lru_cache(maxsize=1)
@@ -351,22 +351,16 @@ def refine(contacts: Array, eps: Array, idx: IntArray, rows: IntArray, g: Region
         adopt(start, direction, normal, lengths, g.normal_error_deg.shape[1], robust, cos, tan,
               np.ascontiguousarray(idx, dtype=np.int64),
               np.ascontiguousarray(rows, dtype=np.int64), u, e,
-              math.tan(math.radians(cfg.beta_deg)), cx, cy, scale,
-              _NO_FOCUS if focus is None else np.ascontiguousarray(focus, dtype=float),
-              focus is not None, out_c, out_e)
+              math.tan(math.radians(cfg.beta_deg)), cx, cy, scale, *kernel_focus(focus),
+              out_c, out_e)
         return out_c, out_e
     tried = np.nonzero(e > 0)[0]
     at = rows[tried]
-    c, nominal = scored(sub[tried], u[tried], g, obj, cfg, None if focus is None else focus[at])
+    c, nominal = verified_epsilon_at(g, sub[tried], u[tried], obj, cfg,
+                                     focus=None if focus is None else focus[at])
     won = nominal > out_e[at]
     out_c[at[won]], out_e[at[won]] = c[won], nominal[won]
     return out_c, out_e
-
-
-def scored(idx: IntArray, u: Array, g: RegionArrays, obj: SceneObject, cfg: PlannerConfig,
-           focus: Array | None = None) -> tuple[Array, Array]:
-    """Contacts (B, n, 2) at arc lengths u on regions idx, and their ``verified_epsilon``."""
-    return verified_epsilon_at(g, idx, u, obj, cfg, focus=focus)
 
 
 def best_rows(eps: Array, rows: IntArray, limit: int) -> IntArray:

@@ -20,7 +20,7 @@ import math
 import numpy as np
 
 from graspd.planner.forceclosure import MIN_EPSILON
-from graspd.planner.hull_kernel import grasp_cones, hull_epsilon, verified_one
+from graspd.planner.hull_kernel import error_bin, grasp_cones, hull_epsilon, verified_one
 from graspd.planner.jit import jit, jit_inline
 
 
@@ -64,10 +64,7 @@ def _epsilon(robust, nominal, cone, lengths, n_bins, regions, u, w):  # type: ig
     ok = True
     for j in range(n):
         r = regions[j]
-        b = 0
-        if n_bins > 0:
-            at = u[j] / max(lengths[r], 1e-12) * n_bins
-            b = min(max(int(at), 0), n_bins - 1)
+        b = error_bin(u[j], lengths[r], n_bins)
         ok = ok and cone[r, b]
         for e in range(2):
             t = robust[j, b, e]
@@ -167,8 +164,9 @@ def search(start, direction, normal, idx, mu_robust, mu_nominal, center, scale, 
 def adopt(start, direction, normal, length, n_bins, robust_deg, cos_robust, tan_robust, idx,  # type: ignore[no-untyped-def]
           rows, u, e, mu, cx, cy, scale, focus, use_focus, contacts, eps):
     """``refine.refine``'s end: each searched grasp ``rows[t]`` that found a point (e > 0)
-    scored at its arc lengths ``u[t]`` as ``refine.scored`` scores it (``verified_at``), and
-    those contacts and that epsilon written to ``contacts``, ``eps`` where it beats theirs."""
+    scored at its arc lengths ``u[t]`` (``verified_at``, as the numpy path's
+    ``verified_epsilon_at``), and those contacts and that epsilon written to ``contacts``,
+    ``eps`` where it beats theirs."""
     n = idx.shape[1]
     w = np.empty((3, 2 * n))
     mu_row = np.full(n, mu)

@@ -59,7 +59,7 @@ from graspd.config import BarrettConfig, PlannerConfig
 from graspd.plan import Pair, PairKind, Triplet
 from graspd.planner import kernels
 from graspd.planner.forceclosure import MIN_EPSILON
-from graspd.planner.geometry import RegionArrays, region_arrays
+from graspd.planner.geometry import RegionArrays, region_arrays, verified_epsilon_at
 from graspd.planner.hands.base import (
     ROOM_TOL_MM,
     GraspSet,
@@ -86,7 +86,7 @@ from graspd.planner.optimize import (
     search,
 )
 from graspd.planner.quality import Array, criteria, norm, normalised_sum, unit
-from graspd.planner.refine import FacePlacement, scored, search_contacts
+from graspd.planner.refine import FacePlacement, search_contacts
 
 _DIAGNOSE_STEPS = 3  # rejection reasons are looked for on a grid this many steps coarser
 _ISOSCELES_REL = 1e-9  # |c3c1| and |c3c2| equal to this relative precision: the isosceles case
@@ -505,7 +505,7 @@ class BarrettHand(HandModel):
             x, e = search_contacts(idx[ok], lo, hi, g, obj, cfg, to_u=to_u)
             found = np.nonzero(e > 0)[0]
             u = to_u(found, x[found])
-            contacts, eps = scored(idx[ok[found]], u, g, obj, cfg)
+            contacts, eps = verified_epsilon_at(g, idx[ok[found]], u, obj, cfg)
             good = np.nonzero(eps > MIN_EPSILON)[0]
             rejected[Reason.FACE] += ok.size - good.size
             if not good.size:
